@@ -1,0 +1,216 @@
+"""The fast engine: Algorithm 1 compiled with Numba, over the transition table.
+
+Same algorithm, same draw layout (`dronecoach.core.draws`) and same channel semantics as the
+reference loop in `dronecoach.agent`; the table (`dronecoach.core.transitions`) replaces the
+Gymnasium environment. One call runs one episode of one agent; `run_agent` loops over episodes.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from dronecoach.agent import EpisodeStats, QLearningConfig
+from dronecoach.channels import ChannelTable
+from dronecoach.core import draws
+from dronecoach.core.rewards import ShapingRewards
+from dronecoach.core.transitions import TransitionTable
+from dronecoach.trainer import GREEDY_TOL, JUDGES, Trainer
+
+# Slots of the per-episode statistics vector.
+RET, RECV, STEPS, COLL, REACHED, PS_I, PS_D, PS_X, RS_I, RS_D, RS_X = range(11)
+N_STATS = 11
+
+
+@njit(cache=True, inline="always")
+def _pick(u, n):
+    k = int(u * n)
+    return n - 1 if k >= n else k
+
+
+@njit(cache=True)
+def _greedy(q, s, u):
+    n = q.shape[1]
+    best = q[s, 0]
+    for a in range(1, n):
+        if q[s, a] > best:
+            best = q[s, a]
+    ties = 0
+    for a in range(n):
+        if q[s, a] >= best - GREEDY_TOL:
+            ties += 1
+    k = _pick(u, ties)
+    for a in range(n):
+        if q[s, a] >= best - GREEDY_TOL:
+            if k == 0:
+                return a
+            k -= 1
+    return n - 1
+
+
+@njit(cache=True)
+def _other(u, n, excluded):
+    k = _pick(u, n - 1)
+    return k if k < excluded else k + 1
+
+
+@njit(cache=True)
+def _judge(trainer_q, s, a, outcome, judge):
+    if judge == 0 or outcome == 3:
+        return outcome
+    n = trainer_q.shape[1]
+    best = trainer_q[s, 0]
+    total = 0.0
+    for b in range(n):
+        best = max(best, trainer_q[s, b])
+        total += trainer_q[s, b]
+    if trainer_q[s, a] >= best - GREEDY_TOL:
+        return 2
+    return 1 if trainer_q[s, a] >= total / n else 0
+
+
+@njit(cache=True)
+def episode(
+    q, next_state, reward, outcome, terminal, start, u,
+    alpha, gamma, epsilon, l_a, l_rho, availability, accuracy,
+    trainer_q, judge, shaping, act_tab, act_cnt, eval_tab, eval_cnt,
+    stats, act_conf, eval_conf,
+):  # fmt: skip
+    """One episode; q, stats and the confusion counts are updated in place."""
+    n_actions = q.shape[1]
+    n_classes = eval_cnt.shape[0]
+    advised = l_a > 0.0 or l_rho > 0.0
+    s = start
+    for t in range(u.shape[0]):
+        row = u[t]
+        if row[0] < epsilon:
+            a = _pick(row[1], n_actions)
+        else:
+            a = _greedy(q, s, row[2])
+        if advised and row[3] < l_a and row[4] < availability:
+            intended = _greedy(trainer_q, s, row[13])
+            if row[5] >= accuracy:
+                intended = _other(row[6], n_actions, intended)
+            got = act_tab[intended, _pick(row[7], act_cnt[intended])]
+            stats[PS_I] += 1
+            if got < 0:
+                act_conf[intended, n_actions] += 1
+            else:
+                act_conf[intended, got] += 1
+                stats[PS_D] += 1
+                if got != intended:
+                    stats[PS_X] += 1
+                a = got
+        s2 = next_state[s, a]
+        r = reward[s, a]
+        o = outcome[s, a]
+        stats[RET] += r
+        if o == 0:
+            stats[COLL] += 1
+        if advised and row[8] < l_rho and row[9] < availability:
+            intended = _judge(trainer_q, s, a, o, judge)
+            if row[10] >= accuracy:
+                intended = _other(row[11], n_classes, intended)
+            got = eval_tab[intended, _pick(row[12], eval_cnt[intended])]
+            stats[RS_I] += 1
+            if got < 0:
+                eval_conf[intended, n_classes] += 1
+            else:
+                eval_conf[intended, got] += 1
+                stats[RS_D] += 1
+                if got != intended:
+                    stats[RS_X] += 1
+                r = shaping[got]
+        stats[RECV] += r
+        done = terminal[s2]
+        if done:
+            target = r
+        else:
+            best = q[s2, 0]
+            for b in range(1, n_actions):
+                best = max(best, q[s2, b])
+            target = r + gamma * best
+        q[s, a] += alpha * (target - q[s, a])
+        s = s2
+        stats[STEPS] = t + 1
+        if done:
+            stats[REACHED] = 1
+            break
+
+
+@dataclass
+class AgentRun:
+    """Everything one agent's training produced."""
+
+    episodes: list[EpisodeStats]
+    wall_seconds: list[float]
+    q: np.ndarray
+
+
+def run_agent(
+    table: TransitionTable,
+    rng: np.random.Generator,
+    episodes: int,
+    max_steps: int,
+    config: QLearningConfig,
+    trainer: Trainer | None = None,
+    channel: ChannelTable | None = None,
+    l_a: float = 0.0,
+    l_rho: float = 0.0,
+    shaping: ShapingRewards | None = None,
+) -> AgentRun:
+    """Train one agent for `episodes` episodes; draws come from `rng`, one block per episode."""
+    if (l_a > 0 or l_rho > 0) and (trainer is None or channel is None):
+        raise ValueError("advice needs a trainer and a channel table")
+    q = np.full((table.n_states, table.n_actions), config.q_init, dtype=np.float64)
+    trainer_q = trainer.q if trainer is not None else q
+    judge = JUDGES.index(trainer.judge) if trainer is not None else 0
+    availability = trainer.availability if trainer is not None else 1.0
+    accuracy = trainer.accuracy if trainer is not None else 1.0
+    tab = channel or _IDENTITY
+    shaping_values = np.array((shaping or ShapingRewards()).by_class(), dtype=np.float64)
+    out, walls = [], []
+    for _ in range(episodes):
+        u = draws.episode_draws(rng, max_steps)
+        t0 = time.perf_counter()
+        stats = np.zeros(N_STATS)
+        act_conf = np.zeros((9, 10), np.int64)
+        eval_conf = np.zeros((4, 5), np.int64)
+        episode(
+            q, table.next_state, table.reward, table.outcome, table.terminal,
+            table.start_state, u, config.alpha, config.gamma, config.epsilon, l_a, l_rho,
+            availability, accuracy, trainer_q, judge, shaping_values,
+            tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts,
+            stats, act_conf, eval_conf,
+        )  # fmt: skip
+        walls.append(time.perf_counter() - t0)
+        out.append(
+            EpisodeStats(
+                env_return=float(stats[RET]),
+                received_return=float(stats[RECV]),
+                steps=int(stats[STEPS]),
+                collisions=int(stats[COLL]),
+                reached=bool(stats[REACHED]),
+                ps_intended=int(stats[PS_I]),
+                ps_delivered=int(stats[PS_D]),
+                ps_different=int(stats[PS_X]),
+                rs_intended=int(stats[RS_I]),
+                rs_delivered=int(stats[RS_D]),
+                rs_different=int(stats[RS_X]),
+                action_confusion=act_conf,
+                evaluation_confusion=eval_conf,
+            )
+        )
+    return AgentRun(out, walls, q)
+
+
+def _identity_table() -> ChannelTable:
+    from dronecoach.channels import DirectChannel
+
+    return DirectChannel().table()
+
+
+_IDENTITY = _identity_table()

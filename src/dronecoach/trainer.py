@@ -1,0 +1,121 @@
+"""The trainer: a previously trained agent that advises actions and evaluates steps.
+
+Advice goes trainer -> channel -> agent. The trainer decides whether to speak (advice due with
+probability L_a / L_rho, and the trainer there with probability `availability`), what it means
+to say (its greedy action or its judgement; with probability 1 - `accuracy` a uniformly random
+*other* one), and the channel decides what the agent hears.
+
+Judges of a step (reward shaping):
+- "outcome": collision -> very bad, further -> bad, closer -> well, target -> perfect.
+- "q_values": from the trainer's own Q-values only: reaching the exit is perfect; an action
+  among the trainer's greedy ones is well; one at or above the mean Q-value of the state is
+  bad; one below it is very bad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from dronecoach.core import draws
+from dronecoach.core.actions import Evaluation, Outcome
+from dronecoach.core.transitions import TransitionTable
+from dronecoach.errors import UserError
+
+Judge = Literal["outcome", "q_values"]
+JUDGES: tuple[str, ...] = ("outcome", "q_values")
+GREEDY_TOL = 1e-9
+
+
+def greedy(q_row: np.ndarray, u: float) -> int:
+    """Greedy action of one Q-table row, ties broken by the uniform u."""
+    best = np.flatnonzero(q_row >= q_row.max() - GREEDY_TOL)
+    return int(best[draws.pick(u, len(best))])
+
+
+@dataclass(frozen=True)
+class Advice:
+    """One piece of advice: what the trainer meant and what the agent got (None: nothing)."""
+
+    intended: int
+    delivered: int | None
+
+
+@dataclass
+class Trainer:
+    """A Q-table that advises; see the module docstring."""
+
+    q: np.ndarray
+    judge: Judge = "outcome"
+    availability: float = 1.0
+    accuracy: float = 1.0
+
+    def evaluate(self, s: int, a: int, outcome: int) -> int:
+        """The evaluative class this trainer gives action a in state s."""
+        if self.judge == "outcome" or outcome == Outcome.TARGET:
+            return int(outcome)
+        row = self.q[s]
+        if row[a] >= row.max() - GREEDY_TOL:
+            return int(Evaluation.WELL)
+        return int(Evaluation.BAD if row[a] >= row.mean() else Evaluation.VERY_BAD)
+
+    def advise_action(self, s: int, u: np.ndarray, l_a: float, channel) -> Advice | None:
+        """Policy shaping: maybe advise an action for state s (u is the step's draw row)."""
+        if not (u[draws.PS_DUE] < l_a and u[draws.PS_AVAILABLE] < self.availability):
+            return None
+        intended = greedy(self.q[s], u[draws.TRAINER_TIE])
+        if u[draws.PS_ACCURATE] >= self.accuracy:
+            intended = draws.pick_other(u[draws.PS_WRONG], self.q.shape[1], intended)
+        return Advice(intended, channel.deliver_action(intended, u[draws.PS_CHANNEL]))
+
+    def advise_evaluation(
+        self, s: int, a: int, outcome: int, u: np.ndarray, l_rho: float, channel
+    ) -> Advice | None:
+        """Reward shaping: maybe evaluate the step (s, a) that had this outcome."""
+        if not (u[draws.RS_DUE] < l_rho and u[draws.RS_AVAILABLE] < self.availability):
+            return None
+        intended = self.evaluate(s, a, outcome)
+        if u[draws.RS_ACCURATE] >= self.accuracy:
+            intended = draws.pick_other(u[draws.RS_WRONG], len(Evaluation), intended)
+        return Advice(intended, channel.deliver_evaluation(intended, u[draws.RS_CHANNEL]))
+
+
+def save_q(path: str | Path, q: np.ndarray, table: TransitionTable) -> None:
+    """Write a trainer Q-table with the map layout it belongs to."""
+    np.savez(
+        path,
+        q=q,
+        scenario=np.array(table.grid.name),
+        map_digest=np.array(table.grid.digest),
+        map_text=np.array(table.grid.to_text()),
+        cells=table.cells,
+    )
+
+
+def load_q(path: str | Path, table: TransitionTable) -> np.ndarray:
+    """Read a trainer Q-table, checking it was made for this map and state layout."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            q, digest, cells = data["q"], str(data["map_digest"]), data["cells"]
+            scenario = str(data["scenario"])
+    except FileNotFoundError:
+        raise UserError(f"trainer file {path} does not exist") from None
+    except (OSError, ValueError, KeyError) as exc:
+        raise UserError(
+            f"trainer file {path} is not a dronecoach trainer (.npz with q, map_digest, cells): {exc}"
+        ) from None
+    if digest != table.grid.digest or not np.array_equal(cells, table.cells):
+        raise UserError(
+            f"trainer file {path} was trained on map {scenario!r}, which differs from "
+            f"{table.grid.name!r}; use a trainer of the same map"
+        )
+    if q.shape != (table.n_states, table.n_actions):
+        raise UserError(
+            f"trainer file {path} has a Q-table of shape {q.shape}, expected "
+            f"{(table.n_states, table.n_actions)}"
+        )
+    return q.astype(np.float64)
