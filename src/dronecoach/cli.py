@@ -1,0 +1,43 @@
+"""The `dronecoach` command line. Each feature adds its sub-commands through an `add_commands`
+function; user mistakes (`UserError`) print one message and exit 2, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from rich.console import Console
+
+from dronecoach.errors import UserError
+
+console = Console(stderr=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from dronecoach import experiment_cli
+
+    parser = argparse.ArgumentParser(
+        prog="dronecoach",
+        description="Interactive reinforcement learning of drone control, advised by voice.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in (experiment_cli,):
+        module.add_commands(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        return 2
+    except KeyboardInterrupt:
+        console.print("[yellow]interrupted[/]")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
