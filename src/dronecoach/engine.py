@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from numba import njit
@@ -205,6 +206,16 @@ def run_agent(
             )
         )
     return AgentRun(out, walls, q)
+
+
+@cache
+def warm_up() -> None:
+    """Compile (or load from Numba's cache) the episode kernel, so timings exclude it."""
+    from dronecoach.core.grid import GridMap
+    from dronecoach.core.transitions import build_table
+
+    tiny = build_table(GridMap(2, 1, (0, 0), (1, 0)))
+    run_agent(tiny, np.random.default_rng(0), 1, 1, QLearningConfig())
 
 
 def _identity_table() -> ChannelTable:

@@ -151,6 +151,8 @@ def run_task(task: AgentTask) -> AgentResult:
 
 def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
     """A chunk of tasks (the unit shipped to a worker)."""
+    if any(t.backend == "grid" for t in tasks):
+        engine.warm_up()
     return [run_task(t) for t in tasks]
 
 
@@ -205,6 +207,8 @@ def run_experiment(
 ) -> ExperimentResult:
     """Run every phase of the experiment; `on_agent` is called as each agent finishes."""
     executor = executor or SerialExecutor()
+    if config.backend == "grid":
+        engine.warm_up()
     t0 = time.perf_counter()
     channel = make_channel(config, base_dir)
     channel_table = channel.table()

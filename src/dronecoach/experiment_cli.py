@@ -1,0 +1,75 @@
+"""`dronecoach run`: run an experiment (a preset or a TOML file) and write its run folder."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from dronecoach.config import PRESETS, load_config
+from dronecoach.errors import UserError
+
+console = Console()
+if not console.is_terminal:
+    console = Console(width=120)
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run an experiment and write results, figures and report.md",
+        description="Run an experiment: a preset (" + ", ".join(PRESETS) + ") or a TOML file.",
+    )
+    p.add_argument("experiment", help="preset name or path to an experiment .toml")
+    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--seed", type=int, default=None, help="override the config's root seed")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from dronecoach.executors import make_executor
+    from dronecoach.experiment import run_experiment
+    from dronecoach.report import write_report
+    from dronecoach.results import summary_rows, write_results
+
+    config = load_config(args.experiment)
+    if args.seed is not None:
+        if args.seed < 0:
+            raise UserError(f"--seed must be >= 0, got {args.seed}")
+        config = config.model_copy(update={"seed": args.seed})
+    if args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    out = args.out or Path("runs") / config.name
+    base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
+    total = len(config.scenarios) * len(config.conditions) * config.agents
+    progress = Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("agents"), TimeElapsedColumn(), console=console, disable=args.quiet,
+    )  # fmt: skip
+    with progress, make_executor(args.workers) as executor:
+        bar = progress.add_task(f"{config.name}", total=total)
+        result = run_experiment(
+            config, executor, on_agent=lambda r: progress.advance(bar), base_dir=base_dir
+        )
+    paths = write_results(result, out)
+    report = write_report(result, out)
+    table = Table(title=f"{config.name} ({config.backend}, {config.channel.kind} channel)")
+    for col in ("scenario", "condition", "mean return", "std", "95 % CI", "steps/ep", "wall s"):
+        table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
+    for r in summary_rows(result.agents):
+        table.add_row(
+            r["scenario"], r["condition"], f"{r['mean_return']:.1f}", f"{r['std_return']:.1f}",
+            f"{r['ci95_low']:.1f}–{r['ci95_high']:.1f}", f"{r['mean_steps']:.1f}",
+            f"{r['wall_seconds']:.3f}",
+        )  # fmt: skip
+    console.print(table)
+    console.print(
+        f"{total} agents in {result.wall_seconds:.2f} s. Wrote {out}/: "
+        f"{', '.join(p.name for p in paths.values())}, {report.name}"
+    )
+    return 0

@@ -1,0 +1,261 @@
+"""The run report: learning curves (the paper's Fig. 5), execution time (Fig. 7), our table
+beside the paper's Table, and a check of which of the paper's claims hold here."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import matplotlib.ticker
+import numpy as np
+
+from dronecoach.experiment import AgentResult, ExperimentResult
+from dronecoach.results import summary_rows
+
+# Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
+# by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
+# obstacles", "pillars" is "With obstacles". tests/test_report.py checks these against the seed.
+PAPER_TABLE: dict[tuple[str, str], tuple[float, float]] = {
+    ("open", "autonomous"): (854.7, 264.6),
+    ("open", "policy_shaping"): (952.2, 64.8),
+    ("open", "reward_shaping"): (738.6, 147.1),
+    ("open", "policy_and_reward_shaping"): (808.2, 40.5),
+    ("pillars", "autonomous"): (902.4, 200.0),
+    ("pillars", "policy_shaping"): (979.6, 50.4),
+    ("pillars", "reward_shaping"): (765.5, 139.2),
+    ("pillars", "policy_and_reward_shaping"): (819.1, 35.8),
+}
+# Execution times in hours given in the paper's text (the others are only in its Fig. 7).
+PAPER_HOURS = {
+    ("open", "autonomous"): 48.5,
+    ("pillars", "autonomous"): 23.8,
+    ("open", "policy_and_reward_shaping"): 21.6,
+    ("pillars", "policy_and_reward_shaping"): 13.1,
+}
+COLORS = {
+    "autonomous": "tab:blue",
+    "policy_shaping": "tab:orange",
+    "reward_shaping": "tab:green",
+    "policy_and_reward_shaping": "tab:red",
+}
+
+
+def _color(condition: str, i: int) -> str:
+    return COLORS.get(condition, f"C{i + 4}")
+
+
+def _groups(agents: Sequence[AgentResult]) -> dict[str, dict[str, list[AgentResult]]]:
+    out: dict[str, dict[str, list[AgentResult]]] = {}
+    for a in agents:
+        out.setdefault(a.scenario, {}).setdefault(a.condition, []).append(a)
+    return out
+
+
+def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str = "") -> None:
+    """Mean return per episode per condition, band = one standard deviation over agents.
+
+    Top row: the environment's return; bottom row: the return the agents received (after
+    reward shaping), which is what the paper's reward-shaping curves show.
+    """
+    groups = _groups(agents)
+    fig, axes = plt.subplots(2, len(groups), figsize=(5.5 * len(groups), 7), squeeze=False)
+    for col, (scenario, conds) in enumerate(groups.items()):
+        for row, attr in enumerate(("env_return", "received_return")):
+            ax = axes[row, col]
+            for i, (cond, group) in enumerate(conds.items()):
+                values = np.array([[getattr(e, attr) for e in a.episodes] for a in group])
+                mean, std = values.mean(axis=0), values.std(axis=0)
+                x = np.arange(1, values.shape[1] + 1)
+                ax.plot(x, mean, color=_color(cond, i), label=cond.replace("_", " "), lw=1.8)
+                ax.fill_between(x, mean - std, mean + std, color=_color(cond, i), alpha=0.15)
+            kind = "environment return" if row == 0 else "received return (after shaping)"
+            ax.set_title(f"{scenario}: {kind}", fontsize=10)
+            ax.set_xlabel("episode")
+            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+            ax.set_ylabel("mean return over agents")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="lower right")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_execution_time(summary: list[dict], path: Path) -> None:
+    """Wall time and total agent steps per condition and scenario (the paper's Fig. 7)."""
+    scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
+    conditions = list(dict.fromkeys(r["condition"] for r in summary))
+    by = {(r["scenario"], r["condition"]): r for r in summary}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    width = 0.8 / len(conditions)
+    for ax, key, label in (
+        (axes[0], "wall_seconds", "wall time of the agents' training (s)"),
+        (axes[1], "total_steps", "total agent steps"),
+    ):
+        for i, cond in enumerate(conditions):
+            vals = [by[(s, cond)][key] if (s, cond) in by else 0 for s in scenarios]
+            ax.bar(np.arange(len(scenarios)) + i * width, vals, width, color=_color(cond, i),
+                   label=cond.replace("_", " "))  # fmt: skip
+        ax.set_xticks(np.arange(len(scenarios)) + width * (len(conditions) - 1) / 2, scenarios)
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_confusion(matrix: np.ndarray, rows: Sequence[str], cols: Sequence[str], path: Path,
+                   title: str) -> None:  # fmt: skip
+    """Row-normalised confusion matrix with counts."""
+    m = np.asarray(matrix, dtype=float)
+    norm = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(cols), 1.0 + 0.5 * len(rows)))
+    ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            if m[i, j]:
+                ax.text(j, i, f"{int(m[i, j])}", ha="center", va="center", fontsize=7,
+                        color="white" if norm[i, j] > 0.6 else "black")  # fmt: skip
+    ax.set_xticks(range(len(cols)), cols, rotation=45, ha="right", fontsize=8)
+    ax.set_yticks(range(len(rows)), rows, fontsize=8)
+    ax.set_xlabel("delivered")
+    ax.set_ylabel("intended")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _md_table(header: Sequence[str], rows: list[Sequence]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
+    """The paper's main claims, each with whether our numbers agree and the evidence."""
+    by = {(r["scenario"], r["condition"]): r for r in summary}
+    scenarios = [s for s in ("open", "pillars") if any(k[0] == s for k in by)]
+    out = []
+
+    def have(*conds: str) -> bool:
+        return all((s, c) in by for s in scenarios for c in conds) and bool(scenarios)
+
+    paper4 = ("autonomous", "policy_shaping", "reward_shaping", "policy_and_reward_shaping")
+    if have(*paper4):
+        best = {s: max(paper4, key=lambda c: by[(s, c)]["mean_return"]) for s in scenarios}
+        out.append((
+            "Policy shaping gives the highest average reward in both scenarios.",
+            all(b == "policy_shaping" for b in best.values()),
+            "highest here: " + ", ".join(f"{s}: {b}" for s, b in best.items()),
+        ))  # fmt: skip
+        low = {s: min(paper4, key=lambda c: by[(s, c)]["std_return"]) for s in scenarios}
+        out.append((
+            "Policy and reward shaping together give the lowest standard deviation.",
+            all(b == "policy_and_reward_shaping" for b in low.values()),
+            "lowest here: " + ", ".join(f"{s}: {b}" for s, b in low.items()),
+        ))  # fmt: skip
+    if have("autonomous", "reward_shaping"):
+        diffs = {
+            s: by[(s, "reward_shaping")]["mean_received_return"]
+            - by[(s, "autonomous")]["mean_return"]
+            for s in scenarios
+        }
+        out.append((
+            "Reward-shaping agents collect less reward than autonomous ones (perfect = 800 < 1000).",
+            all(d < 0 for d in diffs.values()),
+            "received (reward shaping) minus autonomous: "
+            + ", ".join(f"{s}: {d:+.1f}" for s, d in diffs.items()),
+        ))  # fmt: skip
+    if have("autonomous", "policy_and_reward_shaping"):
+        ratio = {
+            s: by[(s, "policy_and_reward_shaping")]["total_steps"]
+            / by[(s, "autonomous")]["total_steps"]
+            for s in scenarios
+        }
+        out.append((
+            "Policy plus reward shaping trains faster than autonomous (paper: 55.5 % and 45.0 % "
+            "shorter).",
+            all(r < 1 for r in ratio.values()),
+            "total steps vs autonomous: " + ", ".join(f"{s}: {100 * (1 - r):.1f} % shorter"
+                                                     for s, r in ratio.items()),
+        ))  # fmt: skip
+    if have("autonomous") and len(scenarios) == 2:
+        o, p = (
+            by[("open", "autonomous")]["total_steps"],
+            by[("pillars", "autonomous")]["total_steps"],
+        )
+        out.append((
+            "Agents need less time in the scenario with obstacles (smaller state space).",
+            p < o,
+            f"autonomous total steps: open {o}, pillars {p}",
+        ))  # fmt: skip
+    return out
+
+
+def write_report(result: ExperimentResult, out: Path, extra_sections: Sequence[str] = ()) -> Path:
+    """Figures and report.md in the run folder; returns the report's path."""
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = result.config
+    summary = summary_rows(result.agents)
+    plot_learning_curves(result.agents, out / "learning_curves.png",
+                         f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes")  # fmt: skip
+    plot_execution_time(summary, out / "execution_time.png")
+
+    ours = []
+    for r in summary:
+        paper = PAPER_TABLE.get((r["scenario"], r["condition"]))
+        ours.append([
+            r["scenario"], r["condition"].replace("_", " "),
+            f"{paper[0]:.1f}" if paper else "–", f"{paper[1]:.1f}" if paper else "–",
+            f"{r['mean_return']:.1f}", f"{r['std_return']:.1f}",
+            f"[{r['ci95_low']:.1f}, {r['ci95_high']:.1f}]", f"{r['mean_received_return']:.1f}",
+            f"{r['mean_steps']:.1f}", f"{100 * r['reached_rate']:.1f} %",
+            f"{r['wall_seconds']:.3f}",
+        ])  # fmt: skip
+    claim_rows = [
+        [text, {True: "holds", False: "does not hold", None: "n/a"}[ok], why]
+        for text, ok, why in claims(summary)
+    ]
+    trainers = ", ".join(result.trainers) or "none (no advised condition)"
+    sections = [
+        f"# {cfg.name}: results",
+        f"Backend **{cfg.backend}**, channel **{cfg.channel.kind}**, seed {cfg.seed}; "
+        f"{len(cfg.scenarios)} scenario(s) x {len(cfg.conditions)} condition(s) x {cfg.agents} "
+        f"agents x {cfg.episodes} episodes, step limit {cfg.max_steps}. Trainer: "
+        f"{cfg.trainer.source} (judge {cfg.trainer.judge}, availability "
+        f"{cfg.trainer.availability}, accuracy {cfg.trainer.accuracy}); trainers for {trainers}. "
+        f"Whole run: {result.wall_seconds:.2f} s.",
+        "## Average reward: ours beside the paper's",
+        "Mean and standard deviation over agents of each agent's mean episode return (as in the "
+        "paper's Table); *received* is the return after reward shaping replaced rewards.",
+        _md_table(
+            ["scenario", "condition", "paper mean", "paper std", "mean return", "std",
+             "95 % CI", "received", "steps/episode", "reached", "wall s"],
+            ours,
+        ),  # fmt: skip
+        "## Learning curves (paper Fig. 5)",
+        "![learning curves](learning_curves.png)",
+        "## Execution time (paper Fig. 7)",
+        "The paper reports hours of simulator time (autonomous 48.5 h open / 23.8 h pillars; "
+        "policy + reward shaping 21.6 h / 13.1 h). Here the same comparison as wall time of the "
+        "agents' training and as total agent steps, the machine-independent measure.",
+        "![execution time](execution_time.png)",
+        "## Which of the paper's claims hold here",
+        _md_table(["claim", "here", "evidence"], claim_rows) if claim_rows else
+        "The paper's four conditions are not all in this run; no claim to check.",
+        "Caveat: differences smaller than the 95 % intervals above are not evidence either way. "
+        "The grid model is deterministic and much easier than a simulated quadrotor: every agent "
+        "reaches the exit within a few hundred steps even in its first episode, so returns sit "
+        "close to 1000 and the spread between conditions is small.",
+        *extra_sections,
+    ]  # fmt: skip
+    path = out / "report.md"
+    path.write_text("\n\n".join(sections) + "\n")
+    return path
