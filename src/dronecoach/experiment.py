@@ -143,7 +143,7 @@ def run_task(task: AgentTask) -> AgentResult:
                 cond.policy_shaping,
                 cond.reward_shaping,
                 task.shaping,
-            )  # fmt: skip
+            )
         )
         walls.append(time.perf_counter() - t0)
     return AgentResult(label, cond.name, task.agent, episodes, walls, q)

@@ -236,10 +236,21 @@ def write_report(result: ExperimentResult, out: Path, extra_sections: Sequence[s
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
         "paper's Table); *received* is the return after reward shaping replaced rewards.",
         _md_table(
-            ["scenario", "condition", "paper mean", "paper std", "mean return", "std",
-             "95 % CI", "received", "steps/episode", "reached", "wall s"],
+            [
+                "scenario",
+                "condition",
+                "paper mean",
+                "paper std",
+                "mean return",
+                "std",
+                "95 % CI",
+                "received",
+                "steps/episode",
+                "reached",
+                "wall s",
+            ],
             ours,
-        ),  # fmt: skip
+        ),
         "## Learning curves (paper Fig. 5)",
         "![learning curves](learning_curves.png)",
         "## Execution time (paper Fig. 7)",
@@ -248,14 +259,15 @@ def write_report(result: ExperimentResult, out: Path, extra_sections: Sequence[s
         "agents' training and as total agent steps, the machine-independent measure.",
         "![execution time](execution_time.png)",
         "## Which of the paper's claims hold here",
-        _md_table(["claim", "here", "evidence"], claim_rows) if claim_rows else
-        "The paper's four conditions are not all in this run; no claim to check.",
+        _md_table(["claim", "here", "evidence"], claim_rows)
+        if claim_rows
+        else "The paper's four conditions are not all in this run; no claim to check.",
         "Caveat: differences smaller than the 95 % intervals above are not evidence either way. "
         "The grid model is deterministic and much easier than a simulated quadrotor: every agent "
         "reaches the exit within a few hundred steps even in its first episode, so returns sit "
         "close to 1000 and the spread between conditions is small.",
         *extra_sections,
-    ]  # fmt: skip
+    ]
     path = out / "report.md"
     path.write_text("\n\n".join(sections) + "\n")
     return path
