@@ -63,7 +63,8 @@ def select_action(q_row: np.ndarray, u: np.ndarray, epsilon: float) -> int:
 def run_episode(
     env,
     q: np.ndarray,
-    u: np.ndarray,
+    rng: np.random.Generator,
+    max_steps: int,
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: AdviceChannel | None = None,
@@ -71,12 +72,12 @@ def run_episode(
     l_rho: float = 0.0,
     shaping: ShapingRewards | None = None,
 ) -> EpisodeStats:
-    """One episode of Algorithm 1 on `env`, updating q in place; u is (max_steps, N_DRAWS)."""
+    """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng."""
     shaping_values = (shaping or ShapingRewards()).by_class()
     stats = EpisodeStats()
     s, _ = env.reset()
-    for t in range(len(u)):
-        row = u[t]
+    for t in range(max_steps):
+        row = draws.step_draws(rng)
         a = select_action(q[s], row, config.epsilon)
         if trainer is not None:
             advice = trainer.advise_action(s, row, l_a, channel)

@@ -16,7 +16,7 @@ from numba import njit
 
 from dronecoach.agent import EpisodeStats, QLearningConfig
 from dronecoach.channels import ChannelTable
-from dronecoach.core import draws
+from dronecoach.core.draws import N_DRAWS
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.core.transitions import TransitionTable
 from dronecoach.trainer import GREEDY_TOL, JUDGES, Trainer
@@ -75,18 +75,20 @@ def _judge(trainer_q, s, a, outcome, judge):
 
 @njit(cache=True)
 def episode(
-    q, next_state, reward, outcome, terminal, start, u,
+    q, next_state, reward, outcome, terminal, start, rng, max_steps,
     alpha, gamma, epsilon, l_a, l_rho, availability, accuracy,
     trainer_q, judge, shaping, act_tab, act_cnt, eval_tab, eval_cnt,
-    stats, act_conf, eval_conf,
+    stats, act_conf, eval_conf, e,
 ):  # fmt: skip
-    """One episode; q, stats and the confusion counts are updated in place."""
+    """Episode e; q, stats[e] and the confusion counts [e] are updated in place."""
     n_actions = q.shape[1]
     n_classes = eval_cnt.shape[0]
     advised = l_a > 0.0 or l_rho > 0.0
     s = start
-    for t in range(u.shape[0]):
-        row = u[t]
+    row = np.empty(N_DRAWS)
+    for t in range(max_steps):
+        for k in range(N_DRAWS):
+            row[k] = rng.random()
         if row[0] < epsilon:
             a = _pick(row[1], n_actions)
         else:
@@ -96,36 +98,36 @@ def episode(
             if row[5] >= accuracy:
                 intended = _other(row[6], n_actions, intended)
             got = act_tab[intended, _pick(row[7], act_cnt[intended])]
-            stats[PS_I] += 1
+            stats[e, PS_I] += 1
             if got < 0:
-                act_conf[intended, n_actions] += 1
+                act_conf[e, intended, n_actions] += 1
             else:
-                act_conf[intended, got] += 1
-                stats[PS_D] += 1
+                act_conf[e, intended, got] += 1
+                stats[e, PS_D] += 1
                 if got != intended:
-                    stats[PS_X] += 1
+                    stats[e, PS_X] += 1
                 a = got
         s2 = next_state[s, a]
         r = reward[s, a]
         o = outcome[s, a]
-        stats[RET] += r
+        stats[e, RET] += r
         if o == 0:
-            stats[COLL] += 1
+            stats[e, COLL] += 1
         if advised and row[8] < l_rho and row[9] < availability:
             intended = _judge(trainer_q, s, a, o, judge)
             if row[10] >= accuracy:
                 intended = _other(row[11], n_classes, intended)
             got = eval_tab[intended, _pick(row[12], eval_cnt[intended])]
-            stats[RS_I] += 1
+            stats[e, RS_I] += 1
             if got < 0:
-                eval_conf[intended, n_classes] += 1
+                eval_conf[e, intended, n_classes] += 1
             else:
-                eval_conf[intended, got] += 1
-                stats[RS_D] += 1
+                eval_conf[e, intended, got] += 1
+                stats[e, RS_D] += 1
                 if got != intended:
-                    stats[RS_X] += 1
+                    stats[e, RS_X] += 1
                 r = shaping[got]
-        stats[RECV] += r
+        stats[e, RECV] += r
         done = terminal[s2]
         if done:
             target = r
@@ -136,10 +138,27 @@ def episode(
             target = r + gamma * best
         q[s, a] += alpha * (target - q[s, a])
         s = s2
-        stats[STEPS] = t + 1
+        stats[e, STEPS] = t + 1
         if done:
-            stats[REACHED] = 1
+            stats[e, REACHED] = 1
             break
+
+
+@njit(cache=True)
+def run_episodes(
+    q, next_state, reward, outcome, terminal, start, rng, max_steps,
+    alpha, gamma, epsilon, l_a, l_rho, availability, accuracy,
+    trainer_q, judge, shaping, act_tab, act_cnt, eval_tab, eval_cnt,
+    stats, act_conf, eval_conf,
+):  # fmt: skip
+    """All episodes of one agent in one compiled call (a call costs ~12 us to dispatch)."""
+    for e in range(stats.shape[0]):
+        episode(
+            q, next_state, reward, outcome, terminal, start, rng, max_steps,
+            alpha, gamma, epsilon, l_a, l_rho, availability, accuracy,
+            trainer_q, judge, shaping, act_tab, act_cnt, eval_tab, eval_cnt,
+            stats, act_conf, eval_conf, e,
+        )  # fmt: skip
 
 
 @dataclass
@@ -163,7 +182,7 @@ def run_agent(
     l_rho: float = 0.0,
     shaping: ShapingRewards | None = None,
 ) -> AgentRun:
-    """Train one agent for `episodes` episodes; draws come from `rng`, one block per episode."""
+    """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws)."""
     if (l_a > 0 or l_rho > 0) and (trainer is None or channel is None):
         raise ValueError("advice needs a trainer and a channel table")
     q = np.full((table.n_states, table.n_actions), config.q_init, dtype=np.float64)
@@ -173,38 +192,38 @@ def run_agent(
     accuracy = trainer.accuracy if trainer is not None else 1.0
     tab = channel or _IDENTITY
     shaping_values = np.array((shaping or ShapingRewards()).by_class(), dtype=np.float64)
-    out, walls = [], []
-    for _ in range(episodes):
-        u = draws.episode_draws(rng, max_steps)
-        t0 = time.perf_counter()
-        stats = np.zeros(N_STATS)
-        act_conf = np.zeros((9, 10), np.int64)
-        eval_conf = np.zeros((4, 5), np.int64)
-        episode(
-            q, table.next_state, table.reward, table.outcome, table.terminal,
-            table.start_state, u, config.alpha, config.gamma, config.epsilon, l_a, l_rho,
-            availability, accuracy, trainer_q, judge, shaping_values,
-            tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts,
-            stats, act_conf, eval_conf,
-        )  # fmt: skip
-        walls.append(time.perf_counter() - t0)
-        out.append(
-            EpisodeStats(
-                env_return=float(stats[RET]),
-                received_return=float(stats[RECV]),
-                steps=int(stats[STEPS]),
-                collisions=int(stats[COLL]),
-                reached=bool(stats[REACHED]),
-                ps_intended=int(stats[PS_I]),
-                ps_delivered=int(stats[PS_D]),
-                ps_different=int(stats[PS_X]),
-                rs_intended=int(stats[RS_I]),
-                rs_delivered=int(stats[RS_D]),
-                rs_different=int(stats[RS_X]),
-                action_confusion=act_conf,
-                evaluation_confusion=eval_conf,
-            )
+    stats = np.zeros((episodes, N_STATS))
+    act_conf = np.zeros((episodes, 9, 10), np.int64)
+    eval_conf = np.zeros((episodes, 4, 5), np.int64)
+    t0 = time.perf_counter()
+    run_episodes(
+        q, table.next_state, table.reward, table.outcome, table.terminal,
+        table.start_state, rng, max_steps, config.alpha, config.gamma, config.epsilon, l_a, l_rho,
+        availability, accuracy, trainer_q, judge, shaping_values,
+        tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts,
+        stats, act_conf, eval_conf,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    # One call runs every episode: split its wall time over episodes by their steps.
+    walls = list(wall * stats[:, STEPS] / max(stats[:, STEPS].sum(), 1))
+    out = [
+        EpisodeStats(
+            env_return=float(st[RET]),
+            received_return=float(st[RECV]),
+            steps=int(st[STEPS]),
+            collisions=int(st[COLL]),
+            reached=bool(st[REACHED]),
+            ps_intended=int(st[PS_I]),
+            ps_delivered=int(st[PS_D]),
+            ps_different=int(st[PS_X]),
+            rs_intended=int(st[RS_I]),
+            rs_delivered=int(st[RS_D]),
+            rs_different=int(st[RS_X]),
+            action_confusion=act_conf[e],
+            evaluation_confusion=eval_conf[e],
         )
+        for e, st in enumerate(stats)
+    ]
     return AgentRun(out, walls, q)
 
 

@@ -25,7 +25,6 @@ from dronecoach import engine
 from dronecoach.agent import EpisodeStats, QLearningConfig, run_episode
 from dronecoach.channels import AdviceChannel, ChannelTable, DirectChannel, TableChannel
 from dronecoach.config import ConditionConfig, ExperimentConfig
-from dronecoach.core import draws
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import TransitionTable, build_table
@@ -130,13 +129,13 @@ def run_task(task: AgentTask) -> AgentResult:
     channel = TableChannel(task.channel) if task.channel is not None else DirectChannel()
     episodes, walls = [], []
     for _ in range(task.episodes):
-        u = draws.episode_draws(rng, task.max_steps)
         t0 = time.perf_counter()
         episodes.append(
             run_episode(
                 env,
                 q,
-                u,
+                rng,
+                task.max_steps,
                 task.learning,
                 trainer,
                 channel,

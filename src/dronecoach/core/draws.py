@@ -1,8 +1,9 @@
 """The fixed layout of uniform random numbers one agent step consumes.
 
-Every step reads one row of `N_DRAWS` uniforms in [0, 1), used or not, from the agent's own
-stream. Streams are drawn per agent and episode, so results never depend on how agents are
-batched or spread over workers, and the fast engine and the Python loop see the same numbers.
+Every step takes the next `N_DRAWS` uniforms in [0, 1) from the agent's own generator, used or
+not, in this order. Each agent has its own stream, so results never depend on how agents are
+batched or spread over workers, and the fast engine (which draws from the same generator inside
+compiled code) and the Python loop see the same numbers.
 """
 
 import numpy as np
@@ -24,9 +25,9 @@ TRAINER_TIE = 13  # which of the trainer's tied greedy actions
 N_DRAWS = 14
 
 
-def episode_draws(rng: np.random.Generator, max_steps: int) -> np.ndarray:
-    """The (max_steps, N_DRAWS) uniforms of one episode."""
-    return rng.random((max_steps, N_DRAWS))
+def step_draws(rng: np.random.Generator) -> np.ndarray:
+    """The N_DRAWS uniforms of one step."""
+    return rng.random(N_DRAWS)
 
 
 def pick(u: float, n: int) -> int:

@@ -1,0 +1,76 @@
+"""Speed of the fast engine against a plain Python loop over the Gymnasium env, and of the
+whole `paper` preset. Prints figures and ratios measured side by side in this run.
+
+    python benchmarks/bench_engine.py [--agents 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import dronecoach  # noqa: F401
+from dronecoach import engine
+from dronecoach.agent import QLearningConfig, run_episode
+from dronecoach.config import load_config
+from dronecoach.core import build_table, load_scenario
+from dronecoach.executors import make_executor
+from dronecoach.experiment import run_experiment
+
+CFG = QLearningConfig()
+
+
+def python_loop(scenario: str, agents: int, episodes: int, max_steps: int) -> tuple[int, float]:
+    """Scalar Q-learner (dronecoach.agent) stepping the Gymnasium env through gym.make."""
+    env = gym.make("dronecoach/UAVGrid-v0", scenario=scenario, max_steps=max_steps)
+    steps, t0 = 0, time.perf_counter()
+    for seed in range(agents):
+        rng = np.random.default_rng(seed)
+        q = np.zeros((env.observation_space.n, env.action_space.n))
+        for _ in range(episodes):
+            steps += run_episode(env, q, rng, max_steps, CFG).steps
+    return steps, time.perf_counter() - t0
+
+
+def fast_engine(scenario: str, agents: int, episodes: int, max_steps: int) -> tuple[int, float]:
+    table = build_table(load_scenario(scenario))
+    engine.warm_up()
+    steps, t0 = 0, time.perf_counter()
+    for seed in range(agents):
+        run = engine.run_agent(table, np.random.default_rng(seed), episodes, max_steps, CFG)
+        steps += sum(e.steps for e in run.episodes)
+    return steps, time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--agents", type=int, default=40)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+
+    print(f"agent-steps per second, {args.agents} agents x 20 episodes, scenario open")
+    py_steps, py_t = python_loop("open", args.agents, 20, 500)
+    fast_steps, fast_t = fast_engine("open", args.agents, 20, 500)
+    assert py_steps == fast_steps, "the two loops must make the same steps on the same draws"
+    print(f"  python loop over gym env : {py_steps / py_t:12,.0f} steps/s ({py_t:.3f} s)")
+    print(f"  fast engine (numba)      : {fast_steps / fast_t:12,.0f} steps/s ({fast_t:.4f} s)")
+    print(f"  ratio                    : {py_t / fast_t:12.1f} x")
+
+    cfg = load_config("paper")
+    for workers in (1, 2):
+        with make_executor(workers) as ex:
+            run_experiment(cfg, ex)  # warm: worker start-up and Numba cache load
+            times = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                run_experiment(cfg, ex)
+                times.append(time.perf_counter() - t0)
+        print(f"paper preset (160 agents), {workers} worker(s): best {min(times):.3f} s, "
+              f"median {np.median(times):.3f} s of {args.repeats}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

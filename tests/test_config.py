@@ -1,0 +1,72 @@
+"""Experiment files: the paper preset and clear errors for every kind of mistake."""
+
+import pytest
+
+from dronecoach.config import ConfigError, load_config, parse_config
+
+
+def test_paper_preset_is_the_paper_protocol():
+    cfg = load_config("paper")
+    assert cfg.scenarios == ["open", "pillars"]
+    assert (cfg.agents, cfg.episodes) == (20, 20)
+    assert (cfg.agent.alpha, cfg.agent.gamma, cfg.agent.epsilon) == (0.1, 0.95, 0.1)
+    assert [(c.name, c.policy_shaping, c.reward_shaping) for c in cfg.conditions] == [
+        ("autonomous", 0.0, 0.0),
+        ("policy_shaping", 0.15, 0.0),
+        ("reward_shaping", 0.0, 0.15),
+        ("policy_and_reward_shaping", 0.15, 0.15),
+    ]
+    assert (cfg.rewards.collision, cfg.rewards.further, cfg.rewards.closer, cfg.rewards.target) == (
+        -20, -1, 1.5, 1000
+    )  # fmt: skip
+    assert (cfg.shaping.very_bad, cfg.shaping.bad, cfg.shaping.well, cfg.shaping.perfect) == (
+        -10, -0.5, 1, 800
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        (
+            {"agent": {"alhpa": 0.2}},
+            "unknown key 'agent.alhpa'; allowed here: alpha, epsilon, gamma, q_init",
+        ),
+        ({"sed": 1}, "unknown key 'sed'; allowed here: "),
+        ({"agents": "many"}, "agents: Input should be a valid integer"),
+        (
+            {"trainer": {"accuracy": 1.5}},
+            "trainer.accuracy: Input should be less than or equal to 1 (got 1.5)",
+        ),
+        ({"conditions": [{"name": "x", "policy_shaping": -0.1}]}, "conditions.0.policy_shaping"),
+        ({"scenarios": ["mars"]}, "scenarios: unknown scenario 'mars'; use one of open, pillars"),
+        ({"channel": {"kind": "telepathy"}}, "channel: Input tag 'telepathy'"),
+        ({"trainer": {"judge": "mood"}}, "trainer.judge: Input should be 'outcome' or 'q_values'"),
+        (
+            {"conditions": [{"name": "ps", "policy_shaping": 0.2}]},
+            "needs a condition without advice",
+        ),
+        ({"trainer": {"source": "files"}}, "[trainer.files] has no entry for open, pillars"),
+        ({"conditions": [{"name": "a"}, {"name": "a"}]}, "condition names must be unique"),
+    ],
+)
+def test_config_errors_name_the_field(data, message):
+    with pytest.raises(ConfigError) as info:
+        parse_config(data, source="exp.toml")
+    assert str(info.value).startswith("exp.toml: invalid experiment config")
+    assert message in str(info.value)
+
+
+def test_relative_paths_resolve_against_the_file(tmp_path):
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "tiny.txt").write_text("S.T\n")
+    (tmp_path / "exp.toml").write_text('scenarios = ["maps/tiny.txt"]\nagents = 1\n')
+    cfg = load_config(tmp_path / "exp.toml")
+    assert cfg.scenarios == [str(tmp_path / "maps" / "tiny.txt")]
+
+
+def test_bad_toml_and_missing_file(tmp_path):
+    (tmp_path / "bad.toml").write_text("agents = = 3\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(tmp_path / "bad.toml")
+    with pytest.raises(ConfigError, match="no such experiment file"):
+        load_config(tmp_path / "none.toml")
