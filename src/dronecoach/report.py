@@ -91,21 +91,24 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
     scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
     conditions = list(dict.fromkeys(r["condition"] for r in summary))
     by = {(r["scenario"], r["condition"]): r for r in summary}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     width = 0.8 / len(conditions)
-    for ax, key, label in (
-        (axes[0], "wall_seconds", "wall time of the agents' training (s)"),
-        (axes[1], "total_steps", "total agent steps"),
+    wall_max = max((r["wall_seconds"] for r in summary), default=0)
+    scale, unit = (1000.0, "ms") if wall_max < 1 else (1.0, "s")
+    for ax, key, factor, label in (
+        (axes[0], "wall_seconds", scale, f"wall time of the agents' training ({unit})"),
+        (axes[1], "total_steps", 1, "total agent steps"),
     ):
         for i, cond in enumerate(conditions):
-            vals = [by[(s, cond)][key] if (s, cond) in by else 0 for s in scenarios]
+            vals = [by[(s, cond)][key] * factor if (s, cond) in by else 0 for s in scenarios]
             ax.bar(np.arange(len(scenarios)) + i * width, vals, width, color=_color(cond, i),
                    label=cond.replace("_", " "))  # fmt: skip
         ax.set_xticks(np.arange(len(scenarios)) + width * (len(conditions) - 1) / 2, scenarios)
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    axes[1].legend(fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
