@@ -79,9 +79,28 @@ class ProcessExecutor(Executor):
             self._pool = None
 
 
-def make_executor(workers: int = 1) -> Executor:
-    """Serial for one worker, a process pool otherwise."""
-    return SerialExecutor() if workers <= 1 else ProcessExecutor(workers)
+EXECUTORS = ("serial", "process", "ray")
+
+
+def make_executor(
+    workers: int | None = 1, kind: str | None = None, address: str | None = None
+) -> Executor:
+    """An executor by kind; without a kind, serial for one worker and a process pool otherwise.
+
+    kind "ray" runs on the Ray cluster at `address`, or on a private local one (127.0.0.1)
+    when there is none; it needs the optional extra `dronecoach[ray]`.
+    """
+    if kind is None:
+        kind = "serial" if (workers or 1) <= 1 else "process"
+    if kind == "serial":
+        return SerialExecutor()
+    if kind == "process":
+        return ProcessExecutor(workers)
+    if kind == "ray":
+        from dronecoach.executors_ray import RayExecutor
+
+        return RayExecutor(address=address, workers=workers)
+    raise ValueError(f"unknown executor {kind!r}; known: {', '.join(EXECUTORS)}")
 
 
 def chunked(items: Sequence[Any], n_chunks: int) -> list[list[Any]]:

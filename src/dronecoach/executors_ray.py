@@ -1,0 +1,100 @@
+"""A Ray executor: the `Executor` interface over a Ray cluster (local or existing).
+
+Ray is an optional extra (`pip install 'dronecoach[ray]'`), imported only when this executor
+is made. Without an address it starts a private local instance bound to 127.0.0.1 (no
+dashboard) and shuts it down on `close`; with an address it joins that cluster and leaves it
+running. Each item becomes one Ray task, so callers ship *chunks* of work: a Ray task costs
+about 1 ms, a grid agent run about 1 ms too.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from dronecoach.errors import UserError
+from dronecoach.executors import Executor, OnDone
+
+LOOPBACK = "127.0.0.1"
+INSTALL_HINT = "pip install 'dronecoach[ray]'"
+
+
+def import_ray(local: bool = False):
+    """The ray module, or a UserError saying how to install it.
+
+    local: we are about to start our own instance. Keep it on loopback: on Linux Ray otherwise
+    advertises the machine's address and its servers listen on every interface. Ray reads the
+    variable when first imported, hence here (never for a remote cluster: there the driver must
+    advertise a reachable address).
+    """
+    if local:
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    try:
+        import ray
+    except ImportError:
+        raise UserError(
+            f"--executor ray needs Ray, which is not installed; install it with: {INSTALL_HINT}"
+        ) from None
+    return ray
+
+
+def _apply(fn: Callable[[Any], Any], item: Any) -> Any:
+    """The body of every Ray task (module level, so workers import it from the package)."""
+    return fn(item)
+
+
+class RayExecutor(Executor):
+    """Runs items as Ray tasks; results in input order, `on_done` as each one finishes."""
+
+    def __init__(self, address: str | None = None, workers: int | None = None):
+        ray = import_ray(local=address is None)
+        self._ray = ray
+        self._owns = False
+        if not ray.is_initialized():
+            if address is None:
+                ray.init(
+                    address="local",
+                    num_cpus=workers,
+                    include_dashboard=False,
+                    _node_ip_address=LOOPBACK,
+                    log_to_driver=False,
+                    logging_level="WARNING",
+                )
+                self._owns = True
+            else:
+                try:
+                    ray.init(address=address, log_to_driver=False, logging_level="WARNING")
+                except ConnectionError as exc:
+                    raise UserError(f"cannot reach the Ray cluster at {address}: {exc}") from None
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        self.workers = workers or max(1, cpus)
+        self._task = ray.remote(num_cpus=1)(_apply)
+
+    def run(self, fn, items: Sequence[Any], on_done: OnDone | None = None) -> list[Any]:
+        ray = self._ray
+        refs = [self._task.remote(fn, item) for item in items]
+        index = {ref: i for i, ref in enumerate(refs)}
+        results: list[Any] = [None] * len(items)
+        pending = list(refs)
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                if pending:
+                    more, pending = ray.wait(pending, num_returns=len(pending), timeout=0)
+                    ready += more
+                for ref in ready:
+                    i = index[ref]
+                    results[i] = ray.get(ref)
+                    if on_done:
+                        on_done(i, results[i])
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+        return results
+
+    def close(self) -> None:
+        if self._owns and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._owns = False

@@ -1,0 +1,427 @@
+"""Sweep files: a base experiment plus axes to vary, expanded into runs.
+
+A *run* is one agent's training for one combination of axis values (a *cell*) and one
+replicate r (agent index r, 0 <= r < seeds). Each run has its own fully resolved
+`ExperimentConfig` and is keyed by the hash of that config and r, so a result store can skip
+what is done no matter which sweep (or which order) produced it.
+
+Axes are dotted paths into the experiment config (`trainer.accuracy`, `agent.alpha`,
+`episodes`, `backend`, `channel.<field>`, ...) plus four special names: `scenario` (one
+scenario per run), `condition` (a condition name of the base), and `policy_shaping` /
+`reward_shaping` (L_a / L_rho of the run's condition). Values are lists or ranges
+`{start, stop, step}` (stop included when it falls on the grid) or `{start, stop, num}`.
+
+Advised runs with `trainer.source = "best_autonomous"` get their trainer from a *trainer
+pool*: `trainer_pool` autonomous agents of the same scenario and learning settings (the base's
+first unadvised condition, agents 0..pool-1), the best one picked as `run_experiment` does.
+Pool runs are stored and resumable like any run; runs that differ only in advice settings
+share a pool.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from dronecoach.config import (
+    PRESETS,
+    ConditionConfig,
+    ConfigError,
+    ExperimentConfig,
+    _describe,
+    load_config,
+    parse_config,
+)
+from dronecoach.experiment import AgentTask, make_tasks, scenario_label
+
+STORE_VERSION = 1
+SPECIAL_AXES = ("scenario", "condition", "policy_shaping", "reward_shaping")
+# Config fields a sweep sets itself; varying them directly would be ambiguous.
+RESERVED_PATHS = {
+    "scenarios": "use the axis 'scenario'",
+    "conditions": "use the axes 'condition', 'policy_shaping', 'reward_shaping'",
+    "agents": "set 'seeds' (replicates per cell) and 'trainer_pool'",
+    "name": "the sweep's 'name' names it",
+}
+RANGE_KEYS = {"start", "stop", "step", "num"}
+SWEEP_CONDITION = "sweep"
+
+
+class SweepError(ConfigError):
+    """A sweep file that does not validate."""
+
+
+class SweepSpec(BaseModel):
+    """The sweep file as written (axes not yet expanded)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = "sweep"
+    seeds: int = Field(10, ge=1, description="replicates (agents) per cell")
+    trainer_pool: int | None = Field(None, ge=1, description="default: the base's agents")
+    chunk_size: int | None = Field(None, ge=1, description="runs per shipped chunk")
+    base: str | dict[str, Any] = "paper"
+    axes: dict[str, Any] = Field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One agent's training: a cell, a replicate, its resolved config and its store key."""
+
+    index: int
+    cell: tuple[tuple[str, Any], ...]
+    replicate: int
+    config: ExperimentConfig
+    condition: ConditionConfig
+    key: str
+    pool: str | None  # key of the trainer pool it needs, if any
+
+    @property
+    def scenario(self) -> str:
+        return self.config.scenarios[0]
+
+
+@dataclass(frozen=True)
+class Pool:
+    """The autonomous agents one trainer is picked from; `members` are their run keys."""
+
+    key: str
+    config: ExperimentConfig
+    condition: ConditionConfig
+    members: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """An expanded sweep: axes with their values, runs in cell-then-replicate order, pools."""
+
+    spec: SweepSpec
+    axes: dict[str, list[Any]]
+    runs: list[Run]
+    pools: dict[str, Pool]
+    base: ExperimentConfig
+
+    @property
+    def cells(self) -> int:
+        return math.prod(len(v) for v in self.axes.values())
+
+
+def _hash(payload: Any) -> str:
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _flatten_axes(axes: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """`trainer.accuracy = [...]` in TOML nests tables; turn them back into dotted names."""
+    flat: dict[str, Any] = {}
+    for name, value in axes.items():
+        path = f"{prefix}{name}"
+        if isinstance(value, dict) and value and not set(value) <= RANGE_KEYS | {"values"}:
+            flat.update(_flatten_axes(value, f"{path}."))
+        else:
+            flat[path] = value
+    return flat
+
+
+def _expand_values(path: str, value: Any) -> list[Any]:
+    """An axis's list of values, from a list, a range table or {values = [...]}."""
+    where = f"axes.{path}"
+    if isinstance(value, list):
+        if not value:
+            raise ValueError(f"{where}: needs at least one value")
+        if len({json.dumps(v, sort_keys=True) for v in value}) != len(value):
+            raise ValueError(f"{where}: a value is listed twice ({value})")
+        return value
+    if isinstance(value, dict) and set(value) == {"values"}:
+        return _expand_values(path, value["values"])
+    if isinstance(value, dict):
+        unknown = set(value) - RANGE_KEYS
+        if unknown or "start" not in value or "stop" not in value:
+            raise ValueError(
+                f"{where}: a range needs start, stop and one of step or num "
+                f"(got keys {', '.join(sorted(value))})"
+            )
+        nums = {k: v for k, v in value.items() if k in RANGE_KEYS}
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in nums.values()):
+            raise ValueError(f"{where}: range bounds must be numbers (got {value})")
+        start, stop = value["start"], value["stop"]
+        if ("step" in value) == ("num" in value):
+            raise ValueError(f"{where}: give exactly one of step or num (got {value})")
+        if "num" in value:
+            num = value["num"]
+            if not isinstance(num, int) or num < 1:
+                raise ValueError(f"{where}: num must be a whole number >= 1 (got {num!r})")
+            if num == 1:
+                return [start]
+            return [round(start + (stop - start) * i / (num - 1), 10) for i in range(num)]
+        step = value["step"]
+        if step == 0 or (stop - start) * step < 0:
+            raise ValueError(f"{where}: step {step} never gets from {start} to {stop}")
+        count = math.floor((stop - start) / step + 1e-9) + 1
+        integral = all(isinstance(v, int) for v in (start, stop, step))
+        return [start + i * step if integral else round(start + i * step, 10) for i in range(count)]
+    raise ValueError(
+        f"{where}: give a list of values or a range {{start, stop, step}} (got {value!r})"
+    )
+
+
+def _check_path(path: str) -> None:
+    """A dotted path must name a config field (same hints as experiment configs)."""
+    if path in SPECIAL_AXES:
+        return
+    parts = path.split(".")
+    if parts[0] in RESERVED_PATHS:
+        raise ValueError(f"axes.{path}: not an axis; {RESERVED_PATHS[parts[0]]}")
+    for depth in range(len(parts)):
+        allowed = _describe(ExperimentConfig, tuple(parts[:depth]))
+        if allowed is None or parts[depth] not in allowed:
+            if allowed is None:
+                raise ValueError(f"axes.{path}: '{'.'.join(parts[:depth])}' has no fields")
+            names = sorted(set(allowed) - set(RESERVED_PATHS)) + list(SPECIAL_AXES)
+            hint = ", ".join(names) if depth == 0 else ", ".join(allowed)
+            raise ValueError(f"axes.{path}: unknown config field '{parts[depth]}'; allowed: {hint}")
+
+
+def _set_path(data: dict[str, Any], path: str, value: Any) -> None:
+    node = data
+    parts = path.split(".")
+    for part in parts[:-1]:
+        child = node.get(part)
+        node[part] = dict(child) if isinstance(child, dict) else {}
+        node = node[part]
+    node[parts[-1]] = value
+
+
+def _load_base(base: str | dict[str, Any], base_dir: Path) -> dict[str, Any]:
+    """The base experiment as a dict of fields (preset name, path, or inline table)."""
+    if isinstance(base, dict):
+        config = parse_config(base, source="sweep base", base_dir=base_dir)
+    elif base in PRESETS:
+        config = load_config(base)
+    else:
+        path = Path(base)
+        config = load_config(path if path.is_absolute() else base_dir / path)
+    return config.model_dump(mode="json")
+
+
+def _format_spec_error(exc: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid sweep file"]
+    for err in exc.errors():
+        where = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        if err["type"] == "extra_forbidden":
+            lines.append(
+                f"  - unknown key '{where}'; allowed here: {', '.join(SweepSpec.model_fields)}"
+            )
+        else:
+            lines.append(f"  - {where}: {err['msg']}")
+    return "\n".join(lines)
+
+
+def parse_sweep(
+    data: dict[str, Any], source: str = "<sweep>", base_dir: Path | None = None
+) -> Plan:
+    """Validate a sweep mapping and expand it; every mistake is listed in one SweepError."""
+    try:
+        spec = SweepSpec.model_validate(data)
+    except ValidationError as exc:
+        raise SweepError(_format_spec_error(exc, source)) from None
+    return expand(spec, source, base_dir or Path.cwd())
+
+
+def load_sweep(path: str | Path) -> Plan:
+    """Read and expand a sweep TOML file."""
+    path = Path(path)
+    if not path.exists():
+        raise SweepError(f"{path}: no such sweep file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+    return parse_sweep(data, source=str(path), base_dir=path.parent.resolve())
+
+
+def _resolve(
+    base: dict[str, Any], cell: dict[str, Any], pool_size: int
+) -> tuple[dict[str, Any], ConditionConfig | dict[str, Any]]:
+    """The run's config dict and condition dict for one cell (not validated yet)."""
+    data = copy.deepcopy(base)
+    conditions = {c["name"]: c for c in data["conditions"]}
+    if "condition" in cell:
+        cond = dict(conditions.get(cell["condition"], {"name": cell["condition"]}))
+    elif "policy_shaping" in cell or "reward_shaping" in cell:
+        cond = {"name": SWEEP_CONDITION, "policy_shaping": 0.0, "reward_shaping": 0.0}
+    else:
+        cond = dict(data["conditions"][0])
+    for k in ("policy_shaping", "reward_shaping"):
+        if k in cell:
+            cond[k] = cell[k]
+    for path, value in cell.items():
+        if path == "scenario":
+            data["scenarios"] = [value]
+        elif path not in SPECIAL_AXES:
+            _set_path(data, path, value)
+    data["agents"] = pool_size
+    plain = [
+        c for c in base["conditions"] if not c.get("policy_shaping") and not c.get("reward_shaping")
+    ]
+    pool_cond = plain[0] if plain else {"name": "autonomous"}
+    advised = bool(cond.get("policy_shaping")) or bool(cond.get("reward_shaping"))
+    data["conditions"] = (
+        [pool_cond, cond] if advised and cond["name"] != pool_cond["name"] else [cond]
+    )
+    return data, cond
+
+
+def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
+    """Axes x seeds -> runs (cell order = axes in file order, last axis fastest), and pools."""
+    errors: list[str] = []
+    try:
+        base = _load_base(spec.base, base_dir)
+    except ConfigError as exc:
+        raise SweepError(f"{source}: base experiment: {exc}") from None
+    pool_size = spec.trainer_pool or base["agents"]
+    axes: dict[str, list[Any]] = {}
+    for path, value in _flatten_axes(spec.axes).items():
+        try:
+            _check_path(path)
+            axes[path] = _expand_values(path, value)
+        except ValueError as exc:
+            errors.append(f"  - {exc}")
+    if "condition" in axes:
+        names = [c["name"] for c in base["conditions"]]
+        bad = [v for v in axes["condition"] if v not in names]
+        if bad:
+            errors.append(f"  - axes.condition: {bad} not among the base's conditions {names}")
+    if "scenario" not in axes and len(base["scenarios"]) > 1:
+        axes = {"scenario": list(base["scenarios"]), **axes}
+    if errors:
+        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+
+    # Each value alone against the base first: errors then name the axis value at fault.
+    # (the other axes at their first values; duplicates of one problem are listed once).
+    first = {a: v[0] for a, v in axes.items()}
+    for path, values in axes.items():
+        for value in values:
+            data, _ = _resolve(base, {**first, path: value}, pool_size)
+            for m in _validate(data):
+                line = f"  - axes.{path} = {value!r}: {m}"
+                if line not in errors:
+                    errors.append(line)
+    if errors:
+        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+
+    runs: list[Run] = []
+    pools: dict[str, Pool] = {}
+    names = list(axes)
+    cache: dict[str, ExperimentConfig] = {}
+    for combo in itertools.product(*(axes[n] for n in names)):
+        cell = dict(zip(names, combo, strict=True))
+        data, cond_data = _resolve(base, cell, pool_size)
+        text = json.dumps(data, sort_keys=True)
+        if text not in cache:
+            msg = _validate(data)
+            if msg:
+                shown = ", ".join(f"{k}={v!r}" for k, v in cell.items())
+                raise SweepError(
+                    "\n".join(
+                        [f"{source}: invalid sweep cell ({shown})", *(f"  - {m}" for m in msg)]
+                    )
+                )
+            cache[text] = ExperimentConfig.model_validate(data)
+        config = cache[text]
+        condition = next(c for c in config.conditions if c.name == cond_data["name"])
+        pool_key = None
+        if condition.advised and config.trainer.source == "best_autonomous":
+            pool_key = _pool(config, pools)
+        resolved = config.model_dump(mode="json")
+        resolved.pop("name")
+        if not condition.advised:
+            # Nothing about advice reaches an unadvised run: such runs of cells that differ
+            # only in advice settings are the same run (one key, trained once).
+            for unused in ("trainer", "channel", "shaping", "conditions"):
+                resolved.pop(unused)
+        for r in range(spec.seeds):
+            key = _hash(
+                {"v": STORE_VERSION, "config": resolved, "condition": condition.name, "agent": r}
+            )
+            runs.append(Run(len(runs), tuple(cell.items()), r, config, condition, key, pool_key))
+    return Plan(spec, axes, runs, pools, ExperimentConfig.model_validate(base))
+
+
+def _validate(data: dict[str, Any]) -> list[str]:
+    """Problems of a resolved run config, one line each ([] when valid)."""
+    problems = []
+    if len(data.get("scenarios", [])) != 1:
+        problems.append("a run has one scenario; add the axis 'scenario'")
+    try:
+        parse_config(data, source="run")
+    except ConfigError as exc:
+        problems.extend(line.strip().removeprefix("- ") for line in str(exc).splitlines()[1:])
+    return problems
+
+
+def _pool(config: ExperimentConfig, pools: dict[str, Pool]) -> str:
+    """The key of the trainer pool this advised config needs (registered in pools)."""
+    cond = next(c for c in config.conditions if not c.advised)
+    relevant = config.model_dump(
+        mode="json",
+        include={
+            "seed",
+            "scenarios",
+            "agents",
+            "episodes",
+            "max_steps",
+            "backend",
+            "agent",
+            "rewards",
+        },
+    )
+    key = _hash({"v": STORE_VERSION, "pool": relevant, "condition": cond.name})
+    if key not in pools:
+        members = tuple(
+            _hash({"v": STORE_VERSION, "pool_member": key, "agent": i})
+            for i in range(config.agents)
+        )
+        pool_config = config.model_copy(update={"conditions": [cond]})
+        pools[key] = Pool(key, pool_config, cond, members)
+    return key
+
+
+def agent_task(
+    config: ExperimentConfig, condition: ConditionConfig, agent: int, trainer=None, channel=None
+) -> AgentTask:
+    """The task of agent `agent` under `condition`, built like `make_tasks` builds them."""
+    one = config.model_copy(update={"agents": 1})
+    task = make_tasks(
+        one, [condition], {config.scenarios[0]: trainer} if trainer else None, channel
+    )[0]
+    return replace(task, agent=agent)
+
+
+def cell_label(cell: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
+    """Axis values of a cell as a dict; the scenario shown under its reported name."""
+    return {k: scenario_label(v) if k == "scenario" else v for k, v in cell}
+
+
+__all__ = [
+    "SPECIAL_AXES",
+    "Plan",
+    "Pool",
+    "Run",
+    "SweepError",
+    "SweepSpec",
+    "agent_task",
+    "cell_label",
+    "expand",
+    "load_sweep",
+    "parse_sweep",
+]

@@ -1,0 +1,133 @@
+"""`dronecoach sweep FILE.toml --out DIR`: run a sweep into a resumable folder.
+
+The folder keeps a self-contained copy of the sweep (`sweep.toml`, base inlined, axes
+expanded), so `dronecoach sweep --resume --out DIR` can finish it without the original file.
+A folder that holds a different sweep is refused unless --resume says to add to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import tomllib
+from pathlib import Path
+
+import tomli_w
+from rich.console import Console
+
+from dronecoach.errors import UserError
+from dronecoach.executors import EXECUTORS, make_executor
+from dronecoach.sweep import Plan, load_sweep, parse_sweep
+
+console = Console(stderr=True)
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a sweep of experiments (axes x seeds) into a resumable folder",
+        description="Run every run of a sweep file that DIR does not hold yet, then write "
+        "runs.csv, cells.csv, trainers.csv and report.md (+ PNGs) into DIR.",
+    )
+    p.add_argument("file", nargs="?", type=Path, help="sweep TOML file (optional with --resume)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="sweep folder")
+    p.add_argument("--executor", choices=EXECUTORS, default="process", help="default: process")
+    p.add_argument("--workers", type=int, default=None, help="workers (default: all CPUs)")
+    p.add_argument("--address", default=None, help="address of an existing Ray cluster")
+    p.add_argument("--resume", action="store_true", help="continue the sweep held in DIR")
+    p.add_argument("--chunk-size", type=int, default=None, help="runs per shipped chunk")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+
+def fingerprint(plan: Plan) -> str:
+    """Identity of a sweep: the hash of its run keys in order."""
+    return hashlib.sha256("\n".join(r.key for r in plan.runs).encode()).hexdigest()[:16]
+
+
+def resolved_toml(plan: Plan) -> str:
+    """A self-contained sweep file: base inlined, axes as value lists."""
+    data = plan.spec.model_dump(mode="json", exclude_none=True)
+    data["base"] = plan.base.model_dump(mode="json")
+    data["axes"] = {k: list(v) for k, v in plan.axes.items()}
+    return f"# fingerprint = {fingerprint(plan)}\n" + tomli_w.dumps(data)
+
+
+def prepare(file: Path | None, out: Path, resume: bool) -> Plan:
+    """The plan to run in `out`, checking it against what the folder already holds."""
+    saved = out / "sweep.toml"
+    if file is None:
+        if not resume:
+            raise UserError("give a sweep file, or --resume with --out DIR to finish DIR's sweep")
+        if not saved.exists():
+            raise UserError(f"{out}: no sweep to resume here (no sweep.toml)")
+        return parse_sweep(tomllib.loads(saved.read_text()), source=str(saved), base_dir=out)
+    plan = load_sweep(file)
+    if saved.exists():
+        first = saved.read_text().splitlines()[0]
+        if first != f"# fingerprint = {fingerprint(plan)}" and not resume:
+            raise UserError(
+                f"{out} holds a different sweep; choose another --out, or pass --resume to add "
+                f"this sweep's runs to the same store"
+            )
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = saved.with_suffix(".toml.tmp")
+    tmp.write_text(resolved_toml(plan))
+    tmp.replace(saved)
+    return plan
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from dronecoach.sweep_runner import run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise UserError("--workers must be at least 1")
+    if args.address and args.executor != "ray":
+        raise UserError("--address is for --executor ray")
+    plan = prepare(args.file, args.out, args.resume)
+    workers = args.workers
+    if workers is None and args.executor == "process":
+        workers = os.cpu_count() or 1
+    console.print(
+        f"sweep [bold]{plan.spec.name}[/]: {len(plan.runs)} runs ({plan.cells} cells x "
+        f"{plan.spec.seeds} seeds), {len(plan.pools)} trainer pools -> {args.out}",
+        highlight=False,
+    )
+    with make_executor(workers, args.executor, args.address) as executor:
+        summary = run_sweep(
+            plan,
+            args.out,
+            executor,
+            progress=not args.no_progress,
+            console=console,
+            chunk=args.chunk_size,
+        )
+    rate = summary.ran / summary.wall_seconds if summary.wall_seconds else 0.0
+    console.print(
+        f"done: {summary.ran} runs in {summary.wall_seconds:.1f} s ({rate:.0f} runs/s), "
+        f"{summary.skipped} already in the store, {summary.failed} failed; "
+        f"report: {summary.outputs['report']}",
+        highlight=False,
+    )
+    return 1 if summary.failed else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m dronecoach.sweep_cli ...`: the sweep command alone."""
+    import sys
+
+    from dronecoach.cli import console as cli_console
+
+    parser = argparse.ArgumentParser(prog="dronecoach")
+    add_commands(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["sweep", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return args.func(args)
+    except UserError as exc:
+        cli_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,266 @@
+"""Sweep outputs, rebuilt from the store: runs.csv, cells.csv, trainers.csv, report.md + PNGs.
+
+`runs.csv` has one row per run of the plan (finished or failed), in plan order, with only
+deterministic columns (no wall times), so a resumed sweep's file equals an uninterrupted one
+byte for byte. `cells.csv` aggregates the finished runs of each combination of axis values:
+mean and sample std of the runs' mean episode return, its Student-t 95 % interval, mean steps.
+Plots average over the axes they do not show (said under each figure).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dronecoach.results import mean_ci, write_csv
+from dronecoach.store import Store
+from dronecoach.sweep import Plan, cell_label
+
+RUN_METRICS = (
+    "mean_return", "final_return", "mean_steps", "final_steps", "reached_rate",
+    "mean_received_return", "collisions", "advice_intended", "advice_delivered",
+    "advice_different",
+)  # fmt: skip
+CELL_METRICS = (
+    "runs", "mean_return", "std_return", "ci95_low", "ci95_high", "mean_steps",
+    "final_return", "reached_rate", "failed",
+)  # fmt: skip
+TRAINER_COLUMNS = (
+    "pool", "scenario", "episodes", "agents", "trainer_agent", "trainer_mean_return",
+    "pool_mean_return",
+)  # fmt: skip
+
+
+def run_rows(plan: Plan, store: Store) -> list[dict]:
+    """One row per run: axis values, replicate, key, status, error, metrics."""
+    stored = store.get(r.key for r in plan.runs)
+    rows = []
+    for run in plan.runs:
+        row = {"run": run.index, **cell_label(run.cell), "replicate": run.replicate}
+        row["seed"] = run.config.seed
+        row["key"] = run.key
+        o = stored.get(run.key)
+        if o is None:
+            row["status"] = "missing"
+        elif not o.ok:
+            row["status"], row["error"] = "failed", o.error
+        else:
+            eps = o.episodes or []
+            row["status"] = "ok"
+            row.update(
+                mean_return=float(np.mean([e.env_return for e in eps])),
+                final_return=eps[-1].env_return,
+                mean_steps=float(np.mean([e.steps for e in eps])),
+                final_steps=eps[-1].steps,
+                reached_rate=float(np.mean([e.reached for e in eps])),
+                mean_received_return=float(np.mean([e.received_return for e in eps])),
+                collisions=sum(e.collisions for e in eps),
+                advice_intended=sum(e.ps_intended + e.rs_intended for e in eps),
+                advice_delivered=sum(e.ps_delivered + e.rs_delivered for e in eps),
+                advice_different=sum(e.ps_different + e.rs_different for e in eps),
+            )
+        rows.append(row)
+    return rows
+
+
+def _aggregate(rows: Sequence[dict]) -> dict:
+    ok = [r for r in rows if r["status"] == "ok"]
+    out = {"runs": len(ok), "failed": sum(r["status"] == "failed" for r in rows)}
+    if ok:
+        mean, std, lo, hi = mean_ci([r["mean_return"] for r in ok])
+        out.update(
+            mean_return=mean,
+            std_return=std,
+            ci95_low=lo,
+            ci95_high=hi,
+            mean_steps=float(np.mean([r["mean_steps"] for r in ok])),
+            final_return=float(np.mean([r["final_return"] for r in ok])),
+            reached_rate=float(np.mean([r["reached_rate"] for r in ok])),
+        )
+    return out
+
+
+def group_rows(rows: Sequence[dict], by: Sequence[str]) -> list[dict]:
+    """Aggregate run rows by some axis columns (first-seen order)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in by), []).append(r)
+    return [{**dict(zip(by, k, strict=True)), **_aggregate(g)} for k, g in groups.items()]
+
+
+def _numeric(values: Sequence) -> bool:
+    return len(values) > 1 and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in values
+    )
+
+
+def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
+    """Heat maps over L_a x L_rho (or the first two numeric axes) and line plots per axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures: list[tuple[str, str]] = []
+    axes = plan.axes
+    numeric = [a for a, v in axes.items() if _numeric(v)]
+    facet = "scenario" if "scenario" in axes else None
+    facets = (
+        sorted({r[facet] for r in rows}, key=[r[facet] for r in rows].index) if facet else [None]
+    )
+    pair = (
+        ("policy_shaping", "reward_shaping")
+        if {"policy_shaping", "reward_shaping"} <= set(numeric)
+        else tuple(numeric[:2])
+    )
+    others = lambda shown: [a for a in axes if a not in shown]  # noqa: E731
+    if len(pair) == 2:
+        x, y = pair
+        for metric, label, cmap in (
+            ("mean_return", "mean episode return", "viridis"),
+            ("mean_steps", "mean steps per episode", "magma_r"),
+        ):
+            fig, panels = plt.subplots(
+                1,
+                len(facets),
+                figsize=(4.6 * len(facets), 4),
+                squeeze=False,
+                constrained_layout=True,
+            )
+            for panel, f in zip(panels[0], facets, strict=True):
+                sub = [r for r in rows if facet is None or r[facet] == f]
+                cells = {(c[x], c[y]): c for c in group_rows(sub, (x, y))}
+                grid = np.array(
+                    [
+                        [cells.get((xv, yv), {}).get(metric, np.nan) for xv in axes[x]]
+                        for yv in axes[y]
+                    ]
+                )
+                im = panel.imshow(grid, origin="lower", cmap=cmap, aspect="auto")
+                panel.set_xticks(range(len(axes[x])), [f"{v:g}" for v in axes[x]])
+                panel.set_yticks(range(len(axes[y])), [f"{v:g}" for v in axes[y]])
+                panel.set_xlabel("L_a (policy shaping)" if x == "policy_shaping" else x)
+                panel.set_ylabel("L_rho (reward shaping)" if y == "reward_shaping" else y)
+                panel.set_title(f if f is not None else plan.spec.name)
+                if grid.size <= 64:
+                    for (j, i), v in np.ndenumerate(grid):
+                        if np.isfinite(v):
+                            panel.text(
+                                i, j, f"{v:.0f}", ha="center", va="center", color="w", fontsize=7
+                            )
+                fig.colorbar(im, ax=panel, label=label)
+            name = f"heatmap_{metric}.png"
+            fig.savefig(out / name, dpi=110)
+            plt.close(fig)
+            rest = others((x, y, facet))
+            figures.append(
+                (
+                    name,
+                    f"{label} over {x} x {y}"
+                    + (f", averaged over {', '.join(rest)}" if rest else ""),
+                )
+            )
+    for axis in numeric:
+        fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+        for f in facets:
+            sub = [r for r in rows if facet is None or r[facet] == f]
+            agg = {c[axis]: c for c in group_rows(sub, (axis,)) if c["runs"]}
+            xs = [v for v in axes[axis] if v in agg]
+            mean = [agg[v]["mean_return"] for v in xs]
+            ax.plot(xs, mean, marker="o", label=f if f is not None else "mean return")
+            ax.fill_between(
+                xs, [agg[v]["ci95_low"] for v in xs], [agg[v]["ci95_high"] for v in xs], alpha=0.25
+            )
+        ax.set_xlabel(axis)
+        ax.set_ylabel("mean episode return (95 % CI)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        name = f"line_{axis.replace('.', '_')}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        rest = others((axis, facet))
+        figures.append(
+            (
+                name,
+                f"mean return over {axis}" + (f", pooled over {', '.join(rest)}" if rest else ""),
+            )
+        )
+    return figures
+
+
+def _md_table(rows: Sequence[dict], columns: Sequence[str]) -> list[str]:
+    def fmt(v) -> str:
+        return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in columns) + " |" for r in rows]
+    return lines
+
+
+def write_outputs(plan: Plan, store: Store, out: Path) -> dict[str, Path]:
+    """All sweep outputs from what the store holds now; returns the paths by role."""
+    from dronecoach.sweep_runner import pool_choices
+
+    axis_cols = list(plan.axes)
+    rows = run_rows(plan, store)
+    run_cols = ["run", *axis_cols, "replicate", "seed", "key", "status", "error", *RUN_METRICS]
+    cells = group_rows(rows, axis_cols) if axis_cols else [_aggregate(rows)]
+    trainers = pool_choices(plan, store)
+    paths = {
+        "runs": out / "runs.csv",
+        "cells": out / "cells.csv",
+        "trainers": out / "trainers.csv",
+        "report": out / "report.md",
+    }
+    write_csv(paths["runs"], rows, run_cols)
+    write_csv(paths["cells"], cells, [*axis_cols, *CELL_METRICS])
+    write_csv(paths["trainers"], trainers, TRAINER_COLUMNS)
+    figures = _plots(plan, rows, out) if any(r["status"] == "ok" for r in rows) else []
+    for name, _ in figures:
+        paths[name] = out / name
+
+    ok = sum(r["status"] == "ok" for r in rows)
+    failed = [r for r in rows if r["status"] == "failed"]
+    lines = [
+        f"# Sweep `{plan.spec.name}`",
+        "",
+        f"{len(rows)} runs ({plan.cells} cells x {plan.spec.seeds} seeds): {ok} finished, "
+        f"{len(failed)} failed, {len(rows) - ok - len(failed)} missing; "
+        f"{len(plan.pools)} trainer pools.",
+        "",
+        "A run is one agent's training for one cell (combination of axis values) and one seed "
+        "(agent index). Cell statistics are over the runs' mean episode returns; the interval "
+        "is Student-t 95 %.",
+        "",
+        "## Axes",
+        "",
+        *(f"- `{a}`: {', '.join(map(str, v))}" for a, v in plan.axes.items()),
+        "",
+    ]
+    for name, caption in figures:
+        lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
+    done_cells = [c for c in cells if c.get("runs")]
+    if done_cells:
+        best = sorted(done_cells, key=lambda c: -c["mean_return"])[:10]
+        lines += [
+            "## Best cells by mean return",
+            "",
+            *_md_table(best, [*axis_cols, *CELL_METRICS[:6]]),
+            "",
+        ]
+    if trainers:
+        lines += ["## Trainers", "", *_md_table(trainers, TRAINER_COLUMNS), ""]
+    if failed:
+        lines += ["## Failed runs", ""]
+        lines += [f"- run {r['run']} (`{r['key']}`): {r['error']}" for r in failed[:20]]
+        if len(failed) > 20:
+            lines.append(f"- ... {len(failed) - 20} more in runs.csv")
+        lines.append("")
+    tmp = paths["report"].with_suffix(".md.tmp")
+    tmp.write_text("\n".join(lines))
+    tmp.replace(paths["report"])
+    (out / "axes.json").write_text(json.dumps(plan.axes, indent=1))
+    return paths

@@ -1,0 +1,326 @@
+"""Running a sweep: pools first, then runs, in chunks on any executor, into the store.
+
+The driver skips every run the store already holds, ships the rest in chunks
+(`run_jobs` is the worker side: it catches each run's exception, so one bad run is recorded
+with its error and never stops its chunk or the sweep), and commits each finished chunk
+before counting it done. Outputs are rebuilt from the store at the end, so a resumed sweep
+writes exactly what an uninterrupted one would.
+
+Fault injection for tests (`DRONECOACH_SWEEP_FAULTS`, comma separated): `fail:I` makes run I
+raise, `die:I` makes the process running run I exit at once (a dying worker), `kill_after:N`
+makes the driver SIGKILL itself after committing N chunks (a crashed driver).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from dronecoach.config import ExperimentConfig
+from dronecoach.errors import UserError
+from dronecoach.executors import Executor, SerialExecutor
+from dronecoach.experiment import (
+    AgentResult,
+    AgentTask,
+    make_channel,
+    pick_trainer,
+    run_task,
+    scenario_label,
+    transition_table,
+)
+from dronecoach.store import Outcome, Store
+from dronecoach.sweep import Plan, agent_task
+from dronecoach.trainer import Trainer, load_q
+
+FAULTS_ENV = "DRONECOACH_SWEEP_FAULTS"
+MAX_CHUNK = 64
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run to do: its store key, its task, whether to keep its Q-table, a test fault."""
+
+    key: str
+    task: AgentTask
+    keep_q: bool = False
+    fault: str | None = None
+
+
+def run_jobs(jobs: list[Job]) -> list[Outcome]:
+    """Worker side: run each job, turning its exception into a failed outcome."""
+    out = []
+    for job in jobs:
+        t0 = time.perf_counter()
+        try:
+            if job.fault == "die":
+                os._exit(17)
+            if job.fault == "fail":
+                raise RuntimeError("injected failure")
+            result = run_task(job.task)
+            out.append(
+                Outcome(
+                    job.key,
+                    result.episodes,
+                    None,
+                    result.q if job.keep_q else None,
+                    time.perf_counter() - t0,
+                )
+            )
+        except Exception as exc:
+            last = traceback.extract_tb(exc.__traceback__)[-1]
+            where = f" ({Path(last.filename).name}:{last.lineno})" if last else ""
+            out.append(
+                Outcome(
+                    job.key,
+                    None,
+                    f"{type(exc).__name__}: {exc}{where}",
+                    None,
+                    time.perf_counter() - t0,
+                )
+            )
+    return out
+
+
+@dataclass
+class SweepSummary:
+    """What a pass over a sweep did."""
+
+    total: int
+    skipped: int
+    ran: int
+    failed: int
+    wall_seconds: float
+    outputs: dict[str, Path] = field(default_factory=dict)
+
+
+def _faults() -> tuple[dict[int, str], int | None]:
+    spec = os.environ.get(FAULTS_ENV, "")
+    per_run: dict[int, str] = {}
+    kill_after = None
+    for item in filter(None, (s.strip() for s in spec.split(","))):
+        kind, _, value = item.partition(":")
+        if kind == "kill_after":
+            kill_after = int(value)
+        elif kind in ("fail", "die"):
+            per_run[int(value)] = kind
+        else:
+            raise ValueError(f"{FAULTS_ENV}: unknown fault {item!r}")
+    return per_run, kill_after
+
+
+def chunk_size(n: int, workers: int, requested: int | None = None) -> int:
+    """Runs per chunk: about 8 chunks per worker, at most MAX_CHUNK (progress, loss on crash)."""
+    if requested:
+        return requested
+    return max(1, min(MAX_CHUNK, math.ceil(n / max(1, workers * 8))))
+
+
+class _Progress:
+    """A rich progress bar: runs done / total, rate, ETA, failures."""
+
+    def __init__(self, total: int, enabled: bool, console: Console | None):
+        self.failed = 0
+        self.started = time.perf_counter()
+        self._done = 0
+        self._bar = Progress(
+            TextColumn("[bold]sweep"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[rate]} runs/s"),
+            TextColumn("[red]{task.fields[failed]} failed"),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+            console=console or Console(stderr=True),
+            disable=not enabled,
+        )
+        self._task = self._bar.add_task("sweep", total=total, rate="-", failed=0)
+
+    def __enter__(self) -> _Progress:
+        self._bar.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._bar.__exit__(*exc)
+
+    def advance(self, outcomes: list[Outcome]) -> None:
+        self._done += len(outcomes)
+        self.failed += sum(not o.ok for o in outcomes)
+        elapsed = time.perf_counter() - self.started
+        rate = f"{self._done / elapsed:.0f}" if elapsed > 0 else "-"
+        self._bar.update(self._task, advance=len(outcomes), rate=rate, failed=self.failed)
+
+
+def _trainer_for(config: ExperimentConfig, q: np.ndarray) -> Trainer:
+    t = config.trainer
+    return Trainer(q, t.judge, t.availability, t.accuracy)
+
+
+def run_sweep(
+    plan: Plan,
+    out: Path,
+    executor: Executor | None = None,
+    *,
+    progress: bool = True,
+    console: Console | None = None,
+    chunk: int | None = None,
+    on_chunk: Callable[[list[Outcome]], None] | None = None,
+) -> SweepSummary:
+    """Do every run of the plan that the store in `out` lacks, then write the outputs."""
+    from dronecoach.sweep_report import write_outputs
+
+    executor = executor or SerialExecutor()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    faults, kill_after = _faults()
+    committed = 0
+
+    with Store(out / "store.sqlite") as store:
+        done = store.done()
+        pool_jobs = [
+            Job(member, agent_task(pool.config, pool.condition, i), keep_q=True)
+            for pool in plan.pools.values()
+            for i, member in enumerate(pool.members)
+            if member not in done
+        ]
+        todo = list({r.key: r for r in plan.runs if r.key not in done}.values())
+        total = len({r.key for r in plan.runs}) + sum(len(p.members) for p in plan.pools.values())
+        skipped = total - len(pool_jobs) - len(todo)
+
+        with _Progress(len(pool_jobs) + len(todo), progress, console) as bar:
+
+            def record(outcomes: list[Outcome]) -> None:
+                nonlocal committed
+                store.put(outcomes)
+                bar.advance(outcomes)
+                committed += 1
+                if on_chunk:
+                    on_chunk(outcomes)
+                if kill_after is not None and committed >= kill_after:
+                    os.kill(os.getpid(), signal.SIGKILL)
+
+            def execute(jobs: list[Job]) -> None:
+                if not jobs:
+                    return
+                size = chunk_size(len(jobs), executor.workers, chunk or plan.spec.chunk_size)
+                chunks = [jobs[i : i + size] for i in range(0, len(jobs), size)]
+                try:
+                    executor.run(run_jobs, chunks, lambda _i, outcomes: record(outcomes))
+                except UserError:
+                    raise
+                except Exception as exc:
+                    if type(exc).__name__ in ("BrokenProcessPool", "WorkerCrashedError"):
+                        raise UserError(
+                            f"a worker died ({type(exc).__name__}); every finished run is in "
+                            f"{out / 'store.sqlite'}: run the sweep again with --resume to do the rest"
+                        ) from None
+                    raise
+
+            execute(pool_jobs)
+
+            trainers, pool_errors = _pool_trainers(plan, store)
+            channels: dict[str, object] = {}
+            jobs: list[Job] = []
+            blocked: list[Outcome] = []
+            for run in todo:
+                trainer = None
+                if run.condition.advised:
+                    if run.pool is not None:
+                        if run.pool in pool_errors:
+                            blocked.append(Outcome(run.key, None, pool_errors[run.pool]))
+                            continue
+                        trainer = _trainer_for(run.config, trainers[run.pool])
+                    else:
+                        try:
+                            trainer = _file_trainer(run.config)
+                        except Exception as exc:
+                            blocked.append(Outcome(run.key, None, f"trainer file: {exc}"))
+                            continue
+                channel = None
+                if run.condition.advised:
+                    ckey = json.dumps(run.config.channel.model_dump(mode="json"), sort_keys=True)
+                    if ckey not in channels:
+                        channels[ckey] = make_channel(run.config).table()
+                    channel = channels[ckey]
+                task = agent_task(run.config, run.condition, run.replicate, trainer, channel)
+                jobs.append(Job(run.key, task, fault=faults.get(run.index)))
+            if blocked:
+                record(blocked)
+            execute(jobs)
+        failed = bar.failed
+
+        outputs = write_outputs(plan, store, out)
+    return SweepSummary(
+        total, skipped, len(pool_jobs) + len(todo), failed, time.perf_counter() - t0, outputs
+    )
+
+
+def _pool_trainers(plan: Plan, store: Store) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Each pool's trainer Q-table (best autonomous agent), or why there is none."""
+    trainers: dict[str, np.ndarray] = {}
+    errors: dict[str, str] = {}
+    for key, pool in plan.pools.items():
+        stored = store.get(pool.members)
+        bad = [m for m in pool.members if m not in stored or not stored[m].ok]
+        if bad:
+            errors[key] = f"trainer pool {key}: {len(bad)} of {len(pool.members)} agents failed"
+            continue
+        label = scenario_label(pool.config.scenarios[0])
+        agents = [
+            AgentResult(label, pool.condition.name, i, stored[m].episodes, [], stored[m].q)
+            for i, m in enumerate(pool.members)
+        ]
+        trainers[key] = pick_trainer(agents).q
+    return trainers, errors
+
+
+def pool_choices(plan: Plan, store: Store) -> list[dict]:
+    """One row per trainer pool: which agent became the trainer and how it did."""
+    rows = []
+    for key, pool in plan.pools.items():
+        stored = store.get(pool.members)
+        if any(m not in stored or not stored[m].ok for m in pool.members):
+            rows.append({"pool": key, "scenario": scenario_label(pool.config.scenarios[0])})
+            continue
+        agents = [
+            AgentResult("", pool.condition.name, i, stored[m].episodes, [], stored[m].q)
+            for i, m in enumerate(pool.members)
+        ]
+        best = pick_trainer(agents)
+        rows.append(
+            {
+                "pool": key,
+                "scenario": scenario_label(pool.config.scenarios[0]),
+                "episodes": pool.config.episodes,
+                "agents": len(agents),
+                "trainer_agent": best.agent,
+                "trainer_mean_return": best.mean_return,
+                "pool_mean_return": float(np.mean([a.mean_return for a in agents])),
+            }
+        )
+    return rows
+
+
+def _file_trainer(config: ExperimentConfig) -> Trainer:
+    scenario = config.scenarios[0]
+    table = transition_table(scenario, config.rewards.scheme())
+    return _trainer_for(config, load_q(config.trainer.files[scenario], table))
