@@ -28,7 +28,7 @@ class Executor(ABC):
     ) -> list[Any]:
         """Apply fn to every item; on_done(index, result) is called as each one finishes."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most executors hold nothing)
         """Release workers; the executor may not be used afterwards."""
 
     def __enter__(self) -> Executor:

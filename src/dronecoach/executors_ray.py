@@ -3,7 +3,7 @@
 Ray is an optional extra (`pip install 'dronecoach[ray]'`), imported only when this executor
 is made. Without an address it starts a private local instance bound to 127.0.0.1 (no
 dashboard) and shuts it down on `close`; with an address it joins that cluster and leaves it
-running. Each item becomes one Ray task, so callers ship *chunks* of work: a Ray task costs
+running (`close` only disconnects). Each item becomes one Ray task, so callers ship *chunks* of work: a Ray task costs
 about 1 ms, a grid agent run about 1 ms too.
 """
 
@@ -65,8 +65,9 @@ class RayExecutor(Executor):
             else:
                 try:
                     ray.init(address=address, log_to_driver=False, logging_level="WARNING")
-                except ConnectionError as exc:
+                except (ConnectionError, RuntimeError) as exc:
                     raise UserError(f"cannot reach the Ray cluster at {address}: {exc}") from None
+                self._owns = True  # our connection: close() disconnects, the cluster stays
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = workers or max(1, cpus)
         self._task = ray.remote(num_cpus=1)(_apply)

@@ -307,8 +307,8 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
         raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
 
     # Each value alone against the base first: errors then name the axis value at fault.
-    # (the other axes at their first values; duplicates of one problem are listed once).
-    first = {a: v[0] for a, v in axes.items()}
+    # (with the first scenario, as a run has one; cross-axis problems surface per cell below).
+    first = {"scenario": axes["scenario"][0]} if "scenario" in axes else {}
     for path, values in axes.items():
         for value in values:
             data, _ = _resolve(base, {**first, path: value}, pool_size)

@@ -20,7 +20,7 @@ from dronecoach.errors import UserError
 from dronecoach.executors import EXECUTORS, make_executor
 from dronecoach.sweep import Plan, load_sweep, parse_sweep
 
-console = Console(stderr=True)
+console = Console(stderr=True, soft_wrap=True)
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     """`python -m dronecoach.sweep_cli ...`: the sweep command alone."""
     import sys
 
-    from dronecoach.cli import console as cli_console
+    from rich.markup import escape
 
     parser = argparse.ArgumentParser(prog="dronecoach")
     add_commands(parser.add_subparsers(dest="command", required=True))
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except UserError as exc:
-        cli_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
         return 2
 
 

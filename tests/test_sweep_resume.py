@@ -1,0 +1,129 @@
+"""The result store never loses finished work; resumed sweeps equal uninterrupted ones."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+
+import pytest
+from sweep_helpers import write_sweep
+
+from dronecoach.errors import UserError
+from dronecoach.executors import ProcessExecutor, SerialExecutor
+from dronecoach.store import Outcome, Store
+from dronecoach.sweep import load_sweep
+from dronecoach.sweep_cli import main as sweep_main
+from dronecoach.sweep_runner import FAULTS_ENV, run_sweep
+
+OUTPUTS = ("runs.csv", "cells.csv", "trainers.csv")
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The tiny sweep run once, uninterrupted, serially."""
+    tmp = tmp_path_factory.mktemp("ref")
+    plan = load_sweep(write_sweep(tmp))
+    run_sweep(plan, tmp / "out", SerialExecutor(), progress=False)
+    return {name: (tmp / "out" / name).read_text() for name in OUTPUTS}
+
+
+def stored_rows(out) -> int:
+    with sqlite3.connect(out / "store.sqlite") as db:
+        return db.execute("SELECT count(*) FROM runs").fetchone()[0]
+
+
+def test_driver_killed_midway_then_resumed(tmp_path, reference):
+    sweep = write_sweep(tmp_path)
+    out = tmp_path / "out"
+    env = {**os.environ, FAULTS_ENV: "kill_after:4"}
+    cmd = [sys.executable, "-m", "dronecoach.sweep_cli", str(sweep), "--out", str(out)]
+    cmd += ["--executor", "serial", "--chunk-size", "2", "--no-progress"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    assert stored_rows(out) == 4 * 2  # exactly the committed chunks survive
+    assert not (out / "runs.csv").exists()
+    # Resume from the folder alone (the sweep file is not needed any more).
+    assert sweep_main(["--resume", "--out", str(out), "--executor", "serial", "--no-progress"]) == 0
+    for name in OUTPUTS:
+        assert (out / name).read_text() == reference[name], name
+    assert stored_rows(out) == 42 + 8
+
+
+def test_failed_run_is_recorded_and_retried(tmp_path, reference, monkeypatch):
+    plan = load_sweep(write_sweep(tmp_path))
+    out = tmp_path / "out"
+    monkeypatch.setenv(FAULTS_ENV, "fail:20")
+    summary = run_sweep(plan, out, SerialExecutor(), progress=False)
+    assert summary.failed == 1
+    runs = (out / "runs.csv").read_text().splitlines()
+    row = runs[1 + 20]
+    assert ",failed,RuntimeError: injected failure" in row
+    assert sum(",ok," in r for r in runs) == len(plan.runs) - 1  # the sweep went on
+    assert "## Failed runs" in (out / "report.md").read_text()
+    cells = (out / "cells.csv").read_text()
+    assert cells != reference["cells.csv"]
+    monkeypatch.delenv(FAULTS_ENV)
+    again = run_sweep(plan, out, SerialExecutor(), progress=False)
+    assert again.ran == 1 and again.failed == 0
+    for name in OUTPUTS:
+        assert (out / name).read_text() == reference[name], name
+
+
+def test_worker_death_then_resume_with_process_pool(tmp_path, reference, monkeypatch):
+    plan = load_sweep(write_sweep(tmp_path))
+    out = tmp_path / "out"
+    monkeypatch.setenv(FAULTS_ENV, "die:30")
+    with ProcessExecutor(2) as ex, pytest.raises(UserError, match=r"worker died.*--resume"):
+        run_sweep(plan, out, ex, progress=False, chunk=3)
+    kept = stored_rows(out)
+    assert 8 <= kept < 50  # pools and some runs survived, not everything
+    monkeypatch.delenv(FAULTS_ENV)
+    with ProcessExecutor(2) as ex:
+        summary = run_sweep(plan, out, ex, progress=False, chunk=3)
+    assert summary.skipped == kept and summary.failed == 0
+    for name in OUTPUTS:
+        assert (out / name).read_text() == reference[name], name
+
+
+def test_rerun_skips_everything(tmp_path, reference):
+    plan = load_sweep(write_sweep(tmp_path))
+    out = tmp_path / "out"
+    run_sweep(plan, out, SerialExecutor(), progress=False)
+    again = run_sweep(plan, out, SerialExecutor(), progress=False)
+    assert again.ran == 0 and again.skipped == 50
+    assert (out / "runs.csv").read_text() == reference["runs.csv"]
+
+
+def test_failure_never_overwrites_success(tmp_path):
+    from dronecoach.agent import EpisodeStats
+
+    with Store(tmp_path / "s.sqlite") as store:
+        store.put([Outcome("k", [EpisodeStats(env_return=1.5, steps=3)])])
+        store.put([Outcome("k", None, "boom"), Outcome("j", None, "first")])
+        store.put([Outcome("j", None, "second")])
+        got = store.get(["k", "j"])
+    assert got["k"].ok and got["k"].episodes[0].env_return == 1.5
+    assert got["j"].error == "second" and store_done_is(tmp_path, {"k"})
+
+
+def store_done_is(tmp_path, keys) -> bool:
+    with Store(tmp_path / "s.sqlite") as store:
+        return store.done() == keys
+
+
+def test_folder_with_another_sweep_is_refused(tmp_path):
+    out = tmp_path / "out"
+    a = write_sweep(tmp_path)
+    b = write_sweep(
+        tmp_path, (tmp_path / "sweep.toml").read_text().replace("seeds = 3", "seeds = 2"), "b.toml"
+    )
+    assert sweep_main([str(a), "--out", str(out), "--executor", "serial", "--no-progress"]) == 0
+    assert sweep_main([str(b), "--out", str(out), "--executor", "serial", "--no-progress"]) == 2
+    assert (
+        sweep_main([str(b), "--out", str(out), "--executor", "serial", "--no-progress", "--resume"])
+        == 0
+    )
+    assert len((out / "runs.csv").read_text().splitlines()) == 1 + 16 * 2
