@@ -13,7 +13,7 @@ from sweep_helpers import write_sweep
 
 from dronecoach.errors import UserError
 from dronecoach.executors import ProcessExecutor, SerialExecutor
-from dronecoach.store import Outcome, Store
+from dronecoach.store import Outcome, Store, encode_episodes
 from dronecoach.sweep import load_sweep
 from dronecoach.sweep_cli import main as sweep_main
 from dronecoach.sweep_runner import FAULTS_ENV, run_sweep
@@ -101,7 +101,7 @@ def test_failure_never_overwrites_success(tmp_path):
     from dronecoach.agent import EpisodeStats
 
     with Store(tmp_path / "s.sqlite") as store:
-        store.put([Outcome("k", [EpisodeStats(env_return=1.5, steps=3)])])
+        store.put([Outcome("k", encode_episodes([EpisodeStats(env_return=1.5, steps=3)]))])
         store.put([Outcome("k", None, "boom"), Outcome("j", None, "first")])
         store.put([Outcome("j", None, "second")])
         got = store.get(["k", "j"])

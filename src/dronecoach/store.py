@@ -42,10 +42,11 @@ CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT);
 
 @dataclass
 class Outcome:
-    """What a worker sends back for one run: episodes (or an error) and, for pools, Q."""
+    """What a worker sends back for one run: its episodes as compact JSON rows (or an error)
+    and, for pool agents, the Q-table. Encoded in the worker, so the driver only stores it."""
 
     key: str
-    episodes: list[EpisodeStats] | None
+    episodes_json: str | None
     error: str | None = None
     q: np.ndarray | None = None
     wall_seconds: float = 0.0
@@ -53,6 +54,10 @@ class Outcome:
     @property
     def ok(self) -> bool:
         return self.error is None
+
+    @property
+    def episodes(self) -> list[EpisodeStats] | None:
+        return decode_episodes(self.episodes_json) if self.episodes_json is not None else None
 
 
 def encode_episodes(episodes: Iterable[EpisodeStats]) -> str:
@@ -143,7 +148,7 @@ class Store:
             ):
                 out[key] = Outcome(
                     key,
-                    decode_episodes(episodes) if status == "ok" else None,
+                    episodes if status == "ok" else None,
                     error,
                     np.load(io.BytesIO(q), allow_pickle=False) if q is not None else None,
                     wall or 0.0,

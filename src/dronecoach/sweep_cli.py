@@ -103,9 +103,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             console=console,
             chunk=args.chunk_size,
         )
-    rate = summary.ran / summary.wall_seconds if summary.wall_seconds else 0.0
+    rate = summary.ran / summary.run_seconds if summary.run_seconds else 0.0
     console.print(
-        f"done: {summary.ran} runs in {summary.wall_seconds:.1f} s ({rate:.0f} runs/s), "
+        f"done: {summary.ran} runs in {summary.run_seconds:.1f} s ({rate:.0f} runs/s), "
         f"{summary.skipped} already in the store, {summary.failed} failed; "
         f"report: {summary.outputs['report']}",
         highlight=False,

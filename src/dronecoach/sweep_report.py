@@ -200,7 +200,7 @@ def _md_table(rows: Sequence[dict], columns: Sequence[str]) -> list[str]:
     return lines
 
 
-def write_outputs(plan: Plan, store: Store, out: Path) -> dict[str, Path]:
+def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> dict[str, Path]:
     """All sweep outputs from what the store holds now; returns the paths by role."""
     from dronecoach.sweep_runner import pool_choices
 
@@ -218,7 +218,7 @@ def write_outputs(plan: Plan, store: Store, out: Path) -> dict[str, Path]:
     write_csv(paths["runs"], rows, run_cols)
     write_csv(paths["cells"], cells, [*axis_cols, *CELL_METRICS])
     write_csv(paths["trainers"], trainers, TRAINER_COLUMNS)
-    figures = _plots(plan, rows, out) if any(r["status"] == "ok" for r in rows) else []
+    figures = _plots(plan, rows, out) if plots and any(r["status"] == "ok" for r in rows) else []
     for name, _ in figures:
         paths[name] = out / name
 

@@ -46,7 +46,7 @@ from dronecoach.experiment import (
     scenario_label,
     transition_table,
 )
-from dronecoach.store import Outcome, Store
+from dronecoach.store import Outcome, Store, encode_episodes
 from dronecoach.sweep import Plan, agent_task
 from dronecoach.trainer import Trainer, load_q
 
@@ -78,7 +78,7 @@ def run_jobs(jobs: list[Job]) -> list[Outcome]:
             out.append(
                 Outcome(
                     job.key,
-                    result.episodes,
+                    encode_episodes(result.episodes),
                     None,
                     result.q if job.keep_q else None,
                     time.perf_counter() - t0,
@@ -108,6 +108,7 @@ class SweepSummary:
     ran: int
     failed: int
     wall_seconds: float
+    run_seconds: float  # planning + runs, without writing outputs
     outputs: dict[str, Path] = field(default_factory=dict)
 
 
@@ -183,8 +184,12 @@ def run_sweep(
     console: Console | None = None,
     chunk: int | None = None,
     on_chunk: Callable[[list[Outcome]], None] | None = None,
+    plots: bool = True,
 ) -> SweepSummary:
-    """Do every run of the plan that the store in `out` lacks, then write the outputs."""
+    """Do every run of the plan that the store in `out` lacks, then write the outputs.
+
+    plots=False writes the tables and report.md without figures (benchmarks, quick checks).
+    """
     from dronecoach.sweep_report import write_outputs
 
     executor = executor or SerialExecutor()
@@ -267,10 +272,16 @@ def run_sweep(
                 record(blocked)
             execute(jobs)
         failed = bar.failed
-
-        outputs = write_outputs(plan, store, out)
+        run_seconds = time.perf_counter() - t0
+        outputs = write_outputs(plan, store, out, plots=plots)
     return SweepSummary(
-        total, skipped, len(pool_jobs) + len(todo), failed, time.perf_counter() - t0, outputs
+        total,
+        skipped,
+        len(pool_jobs) + len(todo),
+        failed,
+        time.perf_counter() - t0,
+        run_seconds,
+        outputs,
     )
 
 
