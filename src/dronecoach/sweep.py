@@ -26,6 +26,7 @@ import itertools
 import json
 import math
 import tomllib
+import typing
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -38,7 +39,6 @@ from dronecoach.config import (
     ConditionConfig,
     ConfigError,
     ExperimentConfig,
-    _describe,
     load_config,
     parse_config,
 )
@@ -175,21 +175,44 @@ def _expand_values(path: str, value: Any) -> list[Any]:
     )
 
 
+def _models(annotation: Any) -> list[type[BaseModel]]:
+    """The pydantic models an annotation can hold (unions and Annotated unwrapped)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _models(arg)]
+
+
+def _fields_at(parts: list[str]) -> list[str] | None:
+    """Field names under a dotted prefix of ExperimentConfig (union members merged, so
+    `channel.<field>` works for every channel kind); None where the prefix is a leaf."""
+    models: list[type[BaseModel]] = [ExperimentConfig]
+    for part in parts:
+        models = [
+            m for model in models if part in model.model_fields
+            for m in _models(model.model_fields[part].annotation)
+        ]  # fmt: skip
+        if not models:
+            return None
+    return sorted({name for model in models for name in model.model_fields})
+
+
 def _check_path(path: str) -> None:
-    """A dotted path must name a config field (same hints as experiment configs)."""
+    """A dotted path must name a config field (hints list the allowed names, as configs do)."""
     if path in SPECIAL_AXES:
         return
     parts = path.split(".")
     if parts[0] in RESERVED_PATHS:
         raise ValueError(f"axes.{path}: not an axis; {RESERVED_PATHS[parts[0]]}")
     for depth in range(len(parts)):
-        allowed = _describe(ExperimentConfig, tuple(parts[:depth]))
-        if allowed is None or parts[depth] not in allowed:
-            if allowed is None:
-                raise ValueError(f"axes.{path}: '{'.'.join(parts[:depth])}' has no fields")
-            names = sorted(set(allowed) - set(RESERVED_PATHS)) + list(SPECIAL_AXES)
-            hint = ", ".join(names) if depth == 0 else ", ".join(allowed)
-            raise ValueError(f"axes.{path}: unknown config field '{parts[depth]}'; allowed: {hint}")
+        allowed = _fields_at(parts[:depth])
+        if allowed is None:
+            raise ValueError(f"axes.{path}: '{'.'.join(parts[:depth])}' has no fields")
+        if parts[depth] not in allowed:
+            if depth == 0:
+                allowed = sorted(set(allowed) - set(RESERVED_PATHS)) + list(SPECIAL_AXES)
+            raise ValueError(
+                f"axes.{path}: unknown config field '{parts[depth]}'; allowed: {', '.join(allowed)}"
+            )
 
 
 def _set_path(data: dict[str, Any], path: str, value: Any) -> None:

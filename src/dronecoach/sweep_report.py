@@ -148,8 +148,15 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
                 if grid.size <= 64:
                     for (j, i), v in np.ndenumerate(grid):
                         if np.isfinite(v):
+                            light = im.norm(v) > 0.5 if cmap == "viridis" else im.norm(v) < 0.5
                             panel.text(
-                                i, j, f"{v:.0f}", ha="center", va="center", color="w", fontsize=7
+                                i,
+                                j,
+                                f"{v:.0f}",
+                                ha="center",
+                                va="center",
+                                color="k" if light else "w",
+                                fontsize=7,
                             )
                 fig.colorbar(im, ax=panel, label=label)
             name = f"heatmap_{metric}.png"
@@ -193,7 +200,7 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
 
 def _md_table(rows: Sequence[dict], columns: Sequence[str]) -> list[str]:
     def fmt(v) -> str:
-        return f"{v:.3g}" if isinstance(v, float) else str(v)
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
 
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in columns) + " |" for r in rows]

@@ -21,6 +21,7 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ from rich.progress import (
 )
 
 from dronecoach.config import ExperimentConfig
+from dronecoach.core.rewards import EnvRewards
 from dronecoach.errors import UserError
 from dronecoach.executors import Executor, SerialExecutor
 from dronecoach.experiment import (
@@ -331,7 +333,13 @@ def pool_choices(plan: Plan, store: Store) -> list[dict]:
     return rows
 
 
+@lru_cache(maxsize=64)
+def _file_q(path: str, scenario: str, rewards: EnvRewards) -> np.ndarray:
+    return load_q(Path(path), transition_table(scenario, rewards))
+
+
 def _file_trainer(config: ExperimentConfig) -> Trainer:
+    """The trainer of `trainer.source = "files"`: the scenario's Q-table file (read once)."""
     scenario = config.scenarios[0]
-    table = transition_table(scenario, config.rewards.scheme())
-    return _trainer_for(config, load_q(config.trainer.files[scenario], table))
+    q = _file_q(str(config.trainer.files[scenario]), scenario, config.rewards.scheme())
+    return _trainer_for(config, q)
