@@ -127,3 +127,17 @@ def test_folder_with_another_sweep_is_refused(tmp_path):
         == 0
     )
     assert len((out / "runs.csv").read_text().splitlines()) == 1 + 16 * 2
+
+
+def test_dronecoach_cli_has_sweep(tmp_path):
+    """`dronecoach sweep` through the main CLI (needs the lead's experiment_cli, merged)."""
+    pytest.importorskip("dronecoach.experiment_cli", reason="main CLI not merged on this branch")
+    from dronecoach.cli import main
+
+    sweep = write_sweep(tmp_path)
+    out = tmp_path / "out"
+    assert (
+        main(["sweep", str(sweep), "--out", str(out), "--executor", "serial", "--no-progress"]) == 0
+    )
+    assert (out / "cells.csv").exists()
+    assert main(["sweep", "--out", str(tmp_path / "nothing"), "--resume"]) == 2
