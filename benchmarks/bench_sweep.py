@@ -5,8 +5,10 @@
 Each executor runs the same sweep into a fresh folder (so nothing is skipped); the clock covers
 planning, shipping, running and storing every run, not executor start-up (Ray's start is
 reported separately) nor the report. All executors' runs.csv must be identical. Overhead per
-run = (wall x workers - serial wall) / runs: the worker time each run costs beyond the work
-itself, assuming perfect parallel speed-up.
+run = (wall x workers - serial wall) / runs: the worker time each run costs beyond the serial
+cost, assuming perfect parallel speed-up (on a loaded machine it also counts CPU contention).
+"Not running" = (wall x workers - time workers spent inside runs) / runs: the time per run the
+workers were not training (shipping, storing, scheduling, imbalance), whatever the load.
 """
 
 from __future__ import annotations
@@ -76,24 +78,36 @@ def main() -> None:
                         plots=False,
                     )
                 out = Path(tmp) / kind
+                busy: list[float] = []
                 summary = run_sweep(
-                    plan, out, executor, progress=False, chunk=args.chunk_size, plots=False
+                    plan,
+                    out,
+                    executor,
+                    progress=False,
+                    chunk=args.chunk_size,
+                    plots=False,
+                    on_chunk=lambda outcomes, busy=busy: busy.extend(
+                        o.wall_seconds for o in outcomes
+                    ),
                 )
-            results[kind] = (summary.run_seconds, start, executor.workers)
+            results[kind] = (summary.run_seconds, start, executor.workers, sum(busy))
             runs_csv[kind] = (out / "runs.csv").read_text()
 
     if len(set(runs_csv.values())) > 1:
         raise SystemExit("executors disagree on runs.csv: this is a bug")
     base = results.get("serial")
-    print(f"{'executor':<9} {'workers':>7} {'start s':>8} {'wall s':>7} {'runs/s':>8} "
-          f"{'x serial':>9} {'overhead ms/run':>16} {'cost/run vs serial':>19}")  # fmt: skip
-    for kind, (wall, start, workers) in results.items():
+    print(
+        f"{'executor':<9} {'workers':>7} {'start s':>8} {'wall s':>7} {'runs/s':>8} "
+        f"{'x serial':>9} {'overhead ms/run':>16} {'cost/run vs serial':>19} {'not running ms/run':>19}"
+    )
+    for kind, (wall, start, workers, busy) in results.items():
         line = f"{kind:<9} {workers:>7} {start:>8.2f} {wall:>7.2f} {n / wall:>8.0f}"
         if base:
             speedup = base[0] / wall
             overhead = (wall * workers - base[0]) / n * 1000
             cost = wall * workers / base[0]
             line += f" {speedup:>9.2f} {overhead:>16.3f} {cost:>19.2f}"
+        line += f" {(wall * workers - busy) / n * 1000:>19.3f}"
         print(line)
     print("identical runs.csv across executors: yes")
 

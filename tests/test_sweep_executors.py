@@ -117,7 +117,7 @@ def ray_cluster(tmp_path, monkeypatch):
         yield f"127.0.0.1:{port}"
     finally:
         pgid = proc.pid  # start_new_session: the group holds only this cluster's processes
-        for sig, wait in ((signal.SIGTERM, 5), (signal.SIGKILL, 10)):
+        for sig, wait in ((signal.SIGTERM, 2), (signal.SIGKILL, 10)):
             try:
                 os.killpg(pgid, sig)
             except ProcessLookupError:
