@@ -157,3 +157,44 @@ def test_paper_sweep_equals_run_experiment(tmp_path):
         assert [e.env_return for e in eps] == [e.env_return for e in ref.episodes]
         assert [e.steps for e in eps] == [e.steps for e in ref.episodes]
         assert [e.ps_delivered for e in eps] == [e.ps_delivered for e in ref.episodes]
+
+
+def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
+    """trainer.source = "files" needs no pool; a map file on the scenario axis resolves next to
+    the sweep file."""
+    from importlib import resources
+
+    import numpy as np
+
+    from dronecoach.experiment import transition_table
+    from dronecoach.trainer import save_q
+
+    table = transition_table("open", load_config("paper").rewards.scheme())
+    save_q(tmp_path / "open.npz", np.zeros((table.n_states, table.n_actions)), table)
+    sweep = write_sweep(
+        tmp_path,
+        "seeds = 2\n[base]\nepisodes = 3\nscenarios = ['open']\n"
+        "trainer = {source = 'files', files = {open = 'open.npz'}}\n"
+        "[axes]\npolicy_shaping = [0.0, 0.5]\n",
+    )
+    plan = load_sweep(sweep)
+    assert plan.pools == {}
+    summary = run_sweep(plan, tmp_path / "out", SerialExecutor(), progress=False, plots=False)
+    assert summary.failed == 0 and summary.ran == 4
+
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    pillars = resources.files("dronecoach.maps").joinpath("pillars.txt").read_text()
+    (maps / "mine.txt").write_text(pillars)
+    sweep = write_sweep(
+        tmp_path,
+        "seeds = 2\ntrainer_pool = 2\n[base]\nepisodes = 3\n"
+        "[axes]\nscenario = ['open', 'maps/mine.txt']\npolicy_shaping = [0.0, 0.5]\n",
+        "maps.toml",
+    )
+    plan = load_sweep(sweep)
+    assert plan.axes["scenario"] == ["open", str(maps / "mine.txt")]
+    summary = run_sweep(plan, tmp_path / "out2", SerialExecutor(), progress=False, plots=False)
+    assert summary.failed == 0
+    runs = (tmp_path / "out2" / "runs.csv").read_text()
+    assert ",mine,0.5," in runs  # reported under the map's name

@@ -34,6 +34,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from dronecoach.channels import ChannelTable
 from dronecoach.config import (
     PRESETS,
     ConditionConfig,
@@ -42,7 +43,9 @@ from dronecoach.config import (
     load_config,
     parse_config,
 )
+from dronecoach.core.grid import SCENARIOS
 from dronecoach.experiment import AgentTask, make_tasks, scenario_label
+from dronecoach.trainer import Trainer
 
 STORE_VERSION = 1
 SPECIAL_AXES = ("scenario", "condition", "policy_shaping", "reward_shaping")
@@ -320,6 +323,13 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             axes[path] = _expand_values(path, value)
         except ValueError as exc:
             errors.append(f"  - {exc}")
+    if "scenario" in axes:  # map files given relative to the sweep file
+        axes["scenario"] = [
+            str(base_dir / v)
+            if isinstance(v, str) and v not in SCENARIOS and (base_dir / v).is_file()
+            else v
+            for v in axes["scenario"]
+        ]  # fmt: skip
     if "condition" in axes:
         names = [c["name"] for c in base["conditions"]]
         bad = [v for v in axes["condition"] if v not in names]
@@ -421,7 +431,11 @@ def _pool(config: ExperimentConfig, pools: dict[str, Pool]) -> str:
 
 
 def agent_task(
-    config: ExperimentConfig, condition: ConditionConfig, agent: int, trainer=None, channel=None
+    config: ExperimentConfig,
+    condition: ConditionConfig,
+    agent: int,
+    trainer: Trainer | None = None,
+    channel: ChannelTable | None = None,
 ) -> AgentTask:
     """The task of agent `agent` under `condition`, built like `make_tasks` builds them."""
     one = config.model_copy(update={"agents": 1})
