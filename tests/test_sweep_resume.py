@@ -141,3 +141,21 @@ def test_dronecoach_cli_has_sweep(tmp_path):
     )
     assert (out / "cells.csv").exists()
     assert main(["sweep", "--out", str(tmp_path / "nothing"), "--resume"]) == 2
+
+
+def test_failed_pool_agent_blocks_only_advised_runs(tmp_path, reference, monkeypatch):
+    plan = load_sweep(write_sweep(tmp_path))
+    out = tmp_path / "out"
+    monkeypatch.setenv(FAULTS_ENV, "pool_fail:1")
+    summary = run_sweep(plan, out, SerialExecutor(), progress=False, plots=False)
+    runs = (out / "runs.csv").read_text().splitlines()[1:]
+    blocked = [r for r in runs if ",failed," in r]
+    assert len(blocked) == 36 and all(
+        "trainer pool" in r and "1 of 4 agents failed" in r for r in blocked
+    )
+    assert all(",0.0,0.0," in r for r in runs if ",ok," in r)  # unadvised runs went on
+    assert summary.failed == 2 + 36  # agent 1 of both pools + every advised run (all distinct)
+    monkeypatch.delenv(FAULTS_ENV)
+    run_sweep(plan, out, SerialExecutor(), progress=False)
+    for name in OUTPUTS:
+        assert (out / name).read_text() == reference[name], name

@@ -278,7 +278,7 @@ def load_sweep(path: str | Path) -> Plan:
 
 def _resolve(
     base: dict[str, Any], cell: dict[str, Any], pool_size: int
-) -> tuple[dict[str, Any], ConditionConfig | dict[str, Any]]:
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """The run's config dict and condition dict for one cell (not validated yet)."""
     data = copy.deepcopy(base)
     conditions = {c["name"]: c for c in data["conditions"]}

@@ -7,8 +7,9 @@ before counting it done. Outputs are rebuilt from the store at the end, so a res
 writes exactly what an uninterrupted one would.
 
 Fault injection for tests (`DRONECOACH_SWEEP_FAULTS`, comma separated): `fail:I` makes run I
-raise, `die:I` makes the process running run I exit at once (a dying worker), `kill_after:N`
-makes the driver SIGKILL itself after committing N chunks (a crashed driver).
+raise, `pool_fail:I` makes agent I of every trainer pool raise, `die:I` makes the process
+running run I exit at once (a dying worker), `kill_after:N` makes the driver SIGKILL itself
+after committing N chunks (a crashed driver).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from dronecoach.experiment import (
     transition_table,
 )
 from dronecoach.store import Outcome, Store, encode_episodes
-from dronecoach.sweep import Plan, agent_task
+from dronecoach.sweep import Plan, Run, agent_task
 from dronecoach.trainer import Trainer, load_q
 
 FAULTS_ENV = "DRONECOACH_SWEEP_FAULTS"
@@ -124,6 +125,8 @@ def _faults() -> tuple[dict[int, str], int | None]:
             kill_after = int(value)
         elif kind in ("fail", "die"):
             per_run[int(value)] = kind
+        elif kind == "pool_fail":
+            per_run[-1 - int(value)] = "fail"  # pool agent i of every pool: key -1 - i
         else:
             raise ValueError(f"{FAULTS_ENV}: unknown fault {item!r}")
     return per_run, kill_after
@@ -204,7 +207,7 @@ def run_sweep(
     with Store(out / "store.sqlite") as store:
         done = store.done()
         pool_jobs = [
-            Job(member, agent_task(pool.config, pool.condition, i), keep_q=True)
+            Job(member, agent_task(pool.config, pool.condition, i), True, faults.get(-1 - i))
             for pool in plan.pools.values()
             for i, member in enumerate(pool.members)
             if member not in done
@@ -249,27 +252,13 @@ def run_sweep(
             jobs: list[Job] = []
             blocked: list[Outcome] = []
             for run in todo:
-                trainer = None
-                if run.condition.advised:
-                    if run.pool is not None:
-                        if run.pool in pool_errors:
-                            blocked.append(Outcome(run.key, None, pool_errors[run.pool]))
-                            continue
-                        trainer = _trainer_for(run.config, trainers[run.pool])
-                    else:
-                        try:
-                            trainer = _file_trainer(run.config)
-                        except Exception as exc:
-                            blocked.append(Outcome(run.key, None, f"trainer file: {exc}"))
-                            continue
-                channel = None
-                if run.condition.advised:
-                    ckey = json.dumps(run.config.channel.model_dump(mode="json"), sort_keys=True)
-                    if ckey not in channels:
-                        channels[ckey] = make_channel(run.config).table()
-                    channel = channels[ckey]
-                task = agent_task(run.config, run.condition, run.replicate, trainer, channel)
-                jobs.append(Job(run.key, task, fault=faults.get(run.index)))
+                try:
+                    job = _job(run, trainers, pool_errors, channels, faults)
+                except Exception as exc:  # a run that cannot even be set up is a failed run
+                    why = str(exc) if isinstance(exc, _Blocked) else f"{type(exc).__name__}: {exc}"
+                    blocked.append(Outcome(run.key, None, why))
+                    continue
+                jobs.append(job)
             if blocked:
                 record(blocked)
             execute(jobs)
@@ -285,6 +274,34 @@ def run_sweep(
         run_seconds,
         outputs,
     )
+
+
+class _Blocked(Exception):
+    """A run that cannot start (its trainer pool failed)."""
+
+
+def _job(
+    run: Run,
+    trainers: dict[str, np.ndarray],
+    pool_errors: dict[str, str],
+    channels: dict[str, object],
+    faults: dict[int, str],
+) -> Job:
+    """The job of one run: its trainer (from its pool or a file) and channel table."""
+    trainer = channel = None
+    if run.condition.advised:
+        if run.pool is not None:
+            if run.pool in pool_errors:
+                raise _Blocked(pool_errors[run.pool])
+            trainer = _trainer_for(run.config, trainers[run.pool])
+        else:
+            trainer = _file_trainer(run.config)
+        ckey = json.dumps(run.config.channel.model_dump(mode="json"), sort_keys=True)
+        if ckey not in channels:
+            channels[ckey] = make_channel(run.config).table()
+        channel = channels[ckey]
+    task = agent_task(run.config, run.condition, run.replicate, trainer, channel)
+    return Job(run.key, task, fault=faults.get(run.index))
 
 
 def _pool_trainers(plan: Plan, store: Store) -> tuple[dict[str, np.ndarray], dict[str, str]]:
