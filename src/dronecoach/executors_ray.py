@@ -10,6 +10,7 @@ about 1 ms, a grid agent run about 1 ms too.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -53,6 +54,16 @@ class RayExecutor(Executor):
         self._owns = False
         if not ray.is_initialized():
             if address is None:
+                from ray._private import ray_constants
+
+                if ray_constants.ENABLE_RAY_CLUSTER:
+                    warnings.warn(
+                        "ray was imported before RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 was set: the "
+                        "local Ray instance may listen on every interface; set the variable "
+                        "before importing ray",
+                        RuntimeWarning,
+                        stacklevel=2,
+                    )
                 ray.init(
                     address="local",
                     num_cpus=workers,
