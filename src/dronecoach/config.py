@@ -205,20 +205,19 @@ def parse_config(
     """Validate a config mapping; relative map and trainer paths resolve against base_dir."""
     if base_dir is not None:
         data = dict(data)
+
+        def resolve(s: Any) -> Any:
+            if not isinstance(s, str) or s in SCENARIOS or Path(s).is_absolute():
+                return s
+            return str(base_dir / s)
+
         if isinstance(data.get("scenarios"), list):
-            data["scenarios"] = [
-                s
-                if s in SCENARIOS or not isinstance(s, str) or Path(s).is_absolute()
-                else str(base_dir / s)
-                for s in data["scenarios"]
-            ]
+            data["scenarios"] = [resolve(s) for s in data["scenarios"]]
         trainer = data.get("trainer")
         if isinstance(trainer, dict) and isinstance(trainer.get("files"), dict):
             trainer = dict(trainer)
-            trainer["files"] = {
-                k: str(base_dir / v) if isinstance(v, str) and not Path(v).is_absolute() else v
-                for k, v in trainer["files"].items()
-            }
+            # Keys name scenarios (resolved like `scenarios`); values are trainer files.
+            trainer["files"] = {resolve(k): resolve(v) for k, v in trainer["files"].items()}
             data["trainer"] = trainer
     try:
         return ExperimentConfig.model_validate(data)

@@ -92,6 +92,7 @@ def agent_seed(root: int, scenario: str, condition: str, agent: int) -> np.rando
     return np.random.SeedSequence(root, spawn_key=key)
 
 
+@lru_cache(maxsize=256)
 def scenario_label(scenario: str) -> str:
     """The name a scenario is reported and seeded under (built-in name or map file stem)."""
     return load_scenario(scenario).name

@@ -11,6 +11,7 @@ from rich.table import Table
 
 from dronecoach.config import PRESETS, load_config
 from dronecoach.errors import UserError
+from dronecoach.executors import EXECUTORS
 
 console = Console()
 if not console.is_terminal:
@@ -26,6 +27,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("experiment", help="preset name or path to an experiment .toml")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument(
+        "--executor", choices=EXECUTORS, default=None,
+        help="serial, process (local pool) or ray (default: serial for 1 worker, else process)",
+    )  # fmt: skip
+    p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     p.add_argument("--seed", type=int, default=None, help="override the config's root seed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
@@ -51,7 +57,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
         TextColumn("agents"), TimeElapsedColumn(), console=console, disable=args.quiet,
     )  # fmt: skip
-    with progress, make_executor(args.workers) as executor:
+    with progress, make_executor(args.workers, args.executor, args.address) as executor:
         bar = progress.add_task(f"{config.name}", total=total)
         result = run_experiment(
             config, executor, on_agent=lambda r: progress.advance(bar), base_dir=base_dir
