@@ -70,3 +70,14 @@ def test_bad_toml_and_missing_file(tmp_path):
         load_config(tmp_path / "bad.toml")
     with pytest.raises(ConfigError, match="no such experiment file"):
         load_config(tmp_path / "none.toml")
+
+
+def test_trainer_files_keys_resolve_like_scenarios(tmp_path):
+    (tmp_path / "tiny.txt").write_text("S.T\n")
+    (tmp_path / "exp.toml").write_text(
+        'scenarios = ["tiny.txt"]\n[trainer]\nsource = "files"\n'
+        '[trainer.files]\n"tiny.txt" = "t.npz"\n'
+        '[[conditions]]\nname = "ps"\npolicy_shaping = 0.5\n'
+    )
+    cfg = load_config(tmp_path / "exp.toml")
+    assert cfg.trainer.files == {str(tmp_path / "tiny.txt"): tmp_path / "t.npz"}
