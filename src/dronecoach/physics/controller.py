@@ -1,0 +1,179 @@
+"""Geometric tracking controller on SE(3) (Lee, Leok & McClamroch, CDC 2010), compiled.
+
+Per physics step the controller reads the free joint's state, follows a minimum-jerk
+(quintic) reference from a start to a goal position and yaw, computes the total thrust and
+body moments, and turns them into the four rotor thrusts with the inverse mixing matrix.
+It also says whether the drone has *settled* at the goal (see `Tolerances`).
+
+Everything per step is scalar arithmetic inside one Numba function: no NumPy temporaries and
+no `np.cross` (tens of microseconds each in plain NumPy), so one step costs about a
+microsecond on top of `mj_step`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from dronecoach.physics.model import GRAVITY, Quadrotor
+
+# Layout of the reference array `ref` (float64[REF_SIZE]).
+REF_P0, REF_P1, REF_YAW0, REF_YAW1, REF_DURATION = 0, 3, 6, 7, 8
+REF_SIZE = 9
+# Layout of the parameter array `par` (float64[PAR_SIZE]).
+(
+    P_MASS, P_JX, P_JY, P_JZ, P_KX, P_KXZ, P_KV, P_KVZ, P_KR, P_KRZ, P_KW, P_KWZ, P_FMAX,
+    P_TOL_POS, P_TOL_VEL, P_TOL_YAW, P_TOL_RATE,
+) = range(17)  # fmt: skip
+PAR_SIZE = 17 + 16  # then the 4x4 inverse mixing matrix, row-major
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """When an action counts as done: all four hold at once, after the reference has ended."""
+
+    position: float = 0.05  # m, distance to the goal point
+    velocity: float = 0.05  # m/s, speed
+    yaw: float = math.radians(2.0)  # rad, yaw error
+    rate: float = 0.1  # rad/s, body angular speed
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Feedback gains; position gains are per unit mass, attitude gains per unit inertia."""
+
+    position: float = 16.0  # (rad/s)^2: 4 rad/s natural frequency
+    position_z: float = 25.0
+    velocity: float = 7.2  # 1/s: damping ratio 0.9
+    velocity_z: float = 9.0
+    attitude: float = 400.0  # (rad/s)^2: 20 rad/s
+    attitude_z: float = 100.0
+    rate: float = 36.0  # 1/s
+    rate_z: float = 18.0
+
+
+def mixing_matrix(quad: Quadrotor) -> np.ndarray:
+    """(thrust, Mx, My, Mz) = A @ rotor thrusts, for the rotor sites of `dronecoach.physics.model`."""
+    a = np.zeros((4, 4))
+    for i, ((x, y), spin) in enumerate(zip(quad.rotor_positions(), quad.rotor_spins(), strict=True)):
+        a[:, i] = (1.0, y, -x, spin * quad.torque_coefficient)
+    return a
+
+
+def parameters(
+    quad: Quadrotor, gains: Gains | None = None, tol: Tolerances | None = None
+) -> np.ndarray:
+    """The flat parameter array the compiled controller reads."""
+    g, t = gains or Gains(), tol or Tolerances()
+    jx, jy, jz = quad.inertia
+    m = quad.mass
+    par = np.zeros(PAR_SIZE)
+    par[:17] = (
+        m, jx, jy, jz, m * g.position, m * g.position_z, m * g.velocity, m * g.velocity_z,
+        g.attitude, g.attitude_z, g.rate, g.rate_z, quad.max_thrust,
+        t.position, t.velocity, t.yaw, t.rate,
+    )  # fmt: skip
+    par[17:] = np.linalg.inv(mixing_matrix(quad)).ravel()
+    return par
+
+
+@njit(cache=True, inline="always")
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def control(qpos, qvel, t, ref, par, ctrl):  # noqa: C901 - one straight-line step
+    """Write rotor thrusts into `ctrl` for time t since the reference began; 1 if settled."""
+    m = par[P_MASS]
+    # Minimum-jerk profile s(tau) and its first two time derivatives.
+    dur = ref[REF_DURATION]
+    if t >= dur:
+        s, ds, dds = 1.0, 0.0, 0.0
+    else:
+        tau = t / dur
+        tau2 = tau * tau
+        s = tau2 * tau * (10.0 - 15.0 * tau + 6.0 * tau2)
+        ds = tau2 * (30.0 - 60.0 * tau + 30.0 * tau2) / dur
+        dds = tau * (60.0 - 180.0 * tau + 120.0 * tau2) / (dur * dur)
+    # Rotation matrix from the quaternion (w, x, y, z).
+    qw, qx, qy, qz = qpos[3], qpos[4], qpos[5], qpos[6]
+    r00 = 1 - 2 * (qy * qy + qz * qz)
+    r01 = 2 * (qx * qy - qw * qz)
+    r02 = 2 * (qx * qz + qw * qy)
+    r10 = 2 * (qx * qy + qw * qz)
+    r11 = 1 - 2 * (qx * qx + qz * qz)
+    r12 = 2 * (qy * qz - qw * qx)
+    r20 = 2 * (qx * qz - qw * qy)
+    r21 = 2 * (qy * qz + qw * qx)
+    r22 = 1 - 2 * (qx * qx + qy * qy)
+    # Translational errors and the desired force vector.
+    f = np.empty(3)
+    err2 = 0.0
+    for k in range(3):
+        d = ref[REF_P1 + k] - ref[REF_P0 + k]
+        ex = qpos[k] - (ref[REF_P0 + k] + d * s)
+        ev = qvel[k] - d * ds
+        kx = par[P_KXZ] if k == 2 else par[P_KX]
+        kv = par[P_KVZ] if k == 2 else par[P_KV]
+        f[k] = -kx * ex - kv * ev + m * d * dds
+        ge = qpos[k] - ref[REF_P1 + k]
+        err2 += ge * ge
+    f[2] += m * GRAVITY
+    thrust = f[0] * r02 + f[1] * r12 + f[2] * r22
+    # Desired attitude: b3 along f, b1 as close as possible to the desired yaw direction.
+    nf = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+    b3x, b3y, b3z = f[0] / nf, f[1] / nf, f[2] / nf
+    dyaw = ref[REF_YAW1] - ref[REF_YAW0]
+    yaw_d = ref[REF_YAW0] + dyaw * s
+    yaw_rate_d = dyaw * ds
+    cx, cy = math.cos(yaw_d), math.sin(yaw_d)
+    # b2 = b3 x c / |.|, with c = (cx, cy, 0)
+    b2x, b2y, b2z = -b3z * cy, b3z * cx, b3x * cy - b3y * cx
+    n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    # b1 = b2 x b3
+    b1x = b2y * b3z - b2z * b3y
+    b1y = b2z * b3x - b2x * b3z
+    b1z = b2x * b3y - b2y * b3x
+    # E = Rd^T R; eR = 0.5 vee(E - E^T).
+    e01 = b1x * r01 + b1y * r11 + b1z * r21
+    e02 = b1x * r02 + b1y * r12 + b1z * r22
+    e10 = b2x * r00 + b2y * r10 + b2z * r20
+    e12 = b2x * r02 + b2y * r12 + b2z * r22
+    e20 = b3x * r00 + b3y * r10 + b3z * r20
+    e21 = b3x * r01 + b3y * r11 + b3z * r21
+    erx = 0.5 * (e21 - e12)
+    ery = 0.5 * (e02 - e20)
+    erz = 0.5 * (e10 - e01)
+    # Desired body rate (0, 0, yaw rate) in the desired frame, seen in the body frame: R^T Rd.
+    # R^T Rd = E^T, so its third column is (e20, e21, e22).
+    e22 = b3x * r02 + b3y * r12 + b3z * r22
+    wx, wy, wz = qvel[3], qvel[4], qvel[5]
+    ewx = wx - e20 * yaw_rate_d
+    ewy = wy - e21 * yaw_rate_d
+    ewz = wz - e22 * yaw_rate_d
+    jx, jy, jz = par[P_JX], par[P_JY], par[P_JZ]
+    mx = jx * (-par[P_KR] * erx - par[P_KW] * ewx) + (jz - jy) * wy * wz
+    my = jy * (-par[P_KR] * ery - par[P_KW] * ewy) + (jx - jz) * wz * wx
+    mz = jz * (-par[P_KRZ] * erz - par[P_KWZ] * ewz) + (jy - jx) * wx * wy
+    fmax = par[P_FMAX]
+    for i in range(4):
+        o = 17 + 4 * i
+        u = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my + par[o + 3] * mz
+        ctrl[i] = 0.0 if u < 0.0 else (fmax if u > fmax else u)
+    if t < dur:
+        return 0
+    yaw = math.atan2(r10, r00)
+    v2 = qvel[0] * qvel[0] + qvel[1] * qvel[1] + qvel[2] * qvel[2]
+    w2 = wx * wx + wy * wy + wz * wz
+    ok = (
+        err2 <= par[P_TOL_POS] ** 2
+        and v2 <= par[P_TOL_VEL] ** 2
+        and abs(_wrap(yaw - ref[REF_YAW1])) <= par[P_TOL_YAW]
+        and w2 <= par[P_TOL_RATE] ** 2
+    )
+    return 1 if ok else 0
