@@ -43,8 +43,8 @@ As UAVGrid-v0: `x`, `y`, `heading` ("N"/"E"/"S"/"W"), `altitude` (measured, m), 
 `settled`, `blocked`, `contact` and `sim_steps` (physics steps of the last action).
 
 ## Rendering
-"rgb_array": a 640 x 480 frame from MuJoCo's offscreen renderer (camera "overview", or "top"
-with `camera="top"`). Headless: `MUJOCO_GL=egl` (default, Mesa EGL) or `MUJOCO_GL=osmesa`
+"rgb_array": a frame from MuJoCo's offscreen renderer, `render_size` (height, width) up to the
+default 480 x 640, from camera "overview" or, with `camera="top"`, from above. Headless: `MUJOCO_GL=egl` (default, Mesa EGL) or `MUJOCO_GL=osmesa`
 (Debian package `libosmesa6`), set before mujoco is imported.
 """
 
@@ -54,10 +54,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-import dronecoach.physics  # noqa: F401 - sets the MUJOCO_GL default before mujoco loads
 import gymnasium as gym
 import mujoco
 
+import dronecoach.physics  # noqa: F401 - sets the MUJOCO_GL default before mujoco loads
 from dronecoach.core.actions import OUTCOME_NAMES, Heading, Outcome
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards
@@ -83,6 +83,7 @@ class UAVPhysicsEnv(gym.Env):
         wind: float = DEFAULT_WIND,
         start_jitter: float = DEFAULT_JITTER,
         camera: str = "overview",
+        render_size: tuple[int, int] = (480, 640),
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
@@ -93,6 +94,7 @@ class UAVPhysicsEnv(gym.Env):
         self.wind = float(wind)
         self.start_jitter = float(start_jitter)
         self.camera = camera
+        self.render_size = render_size
         self.observation_space = gym.spaces.Discrete(self.table.n_states)
         self.action_space = gym.spaces.Discrete(self.table.n_actions)
         self.executor = Executor(self.grid)
@@ -177,7 +179,7 @@ class UAVPhysicsEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.executor.model, 480, 640)
+            self._renderer = mujoco.Renderer(self.executor.model, *self.render_size)
         self._renderer.update_scene(self.executor.data, camera=self.camera)
         return self._renderer.render()
 

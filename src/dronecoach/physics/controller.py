@@ -58,7 +58,9 @@ class Gains:
 def mixing_matrix(quad: Quadrotor) -> np.ndarray:
     """(thrust, Mx, My, Mz) = A @ rotor thrusts, for the rotor sites of `dronecoach.physics.model`."""
     a = np.zeros((4, 4))
-    for i, ((x, y), spin) in enumerate(zip(quad.rotor_positions(), quad.rotor_spins(), strict=True)):
+    for i, ((x, y), spin) in enumerate(
+        zip(quad.rotor_positions(), quad.rotor_spins(), strict=True)
+    ):
         a[:, i] = (1.0, y, -x, spin * quad.torque_coefficient)
     return a
 
@@ -86,7 +88,7 @@ def _wrap(a):
 
 
 @njit(cache=True)
-def control(qpos, qvel, t, ref, par, ctrl):  # noqa: C901 - one straight-line step
+def control(qpos, qvel, t, ref, par, ctrl):
     """Write rotor thrusts into `ctrl` for time t since the reference began; 1 if settled."""
     m = par[P_MASS]
     # Minimum-jerk profile s(tau) and its first two time derivatives.

@@ -94,7 +94,12 @@ class Executor:
 
     # -- state -------------------------------------------------------------------------------
     def place(
-        self, x: int, y: int, heading: int, level: int, offset: tuple[float, float, float] = (0, 0, 0)
+        self,
+        x: int,
+        y: int,
+        heading: int,
+        level: int,
+        offset: tuple[float, float, float] = (0, 0, 0),
     ) -> None:
         """Hover at rest at a cell centre (plus an offset dx, dy, dyaw), motors at hover thrust."""
         d = self.data
@@ -147,7 +152,7 @@ class Executor:
         ref[7] = yaw0 + (yaw_goal - yaw0 + math.pi) % (2 * math.pi) - math.pi
         ref[8] = duration
         self._force[0], self._force[1] = wind
-        limit = int(round((duration + TIMEOUT_MARGIN) / TIMESTEP))
+        limit = round((duration + TIMEOUT_MARGIN) / TIMESTEP)
         control, step, hook, every = ctl.control, mujoco.mj_step, self.hook, self.hook_every
         settled = contact = False
         n = 0

@@ -109,15 +109,17 @@ def _drone(quad: Quadrotor) -> tuple[str, str]:
     ixx, iyy, izz = quad.inertia
     parts = [
         f'<inertial pos="0 0 0" mass="{quad.mass:g}" diaginertia="{ixx:g} {iyy:g} {izz:g}"/>',
-        '<geom name="hull" type="box" size="0.05 0.035 0.02" rgba="0.15 0.15 0.18 1"/>',
+        '<geom name="hull" type="box" size="0.05 0.035 0.02" rgba="1 0.55 0.05 1"/>',
     ]
     actuators = []
-    for i, ((x, y), spin) in enumerate(zip(quad.rotor_positions(), quad.rotor_spins(), strict=True)):
+    for i, ((x, y), spin) in enumerate(
+        zip(quad.rotor_positions(), quad.rotor_spins(), strict=True)
+    ):
         parts.append(
-            f'<geom name="arm{i}" type="capsule" fromto="0 0 0 {x:g} {y:g} 0" size="0.008" '
-            'rgba="0.2 0.2 0.2 1"/>'
+            f'<geom name="arm{i}" type="capsule" fromto="0 0 0 {x:g} {y:g} 0" size="0.01" '
+            'rgba="0.1 0.1 0.1 1"/>'
         )
-        colour = "0.85 0.2 0.2 0.6" if x > 0 else "0.2 0.4 0.85 0.6"
+        colour = "0.9 0.15 0.15 0.85" if x > 0 else "0.15 0.35 0.9 0.85"
         parts.append(
             f'<geom name="rotor{i}" type="cylinder" pos="{x:g} {y:g} 0.02" '
             f'size="{quad.rotor_radius:g} 0.004" rgba="{colour}"/>'
@@ -130,6 +132,8 @@ def _drone(quad: Quadrotor) -> tuple[str, str]:
         )
     for name, axis in SENSOR_AXES.items():
         parts.append(f'<site name="{name}" zaxis="{axis}" size="0.01"/>')
+    # A camera that follows the drone from behind-south, its orientation fixed in the world.
+    parts.append('<camera name="chase" mode="trackcom" pos="0 -2.2 2.2" xyaxes="1 0 0 0 0.7 0.7"/>')
     body = (
         '<body name="drone" pos="0.5 0.5 1.5">\n<freejoint name="drone"/>\n'
         + "\n".join(parts)

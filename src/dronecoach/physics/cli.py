@@ -1,0 +1,142 @@
+"""`dronecoach fly`: a greedy policy flown by the simulated quadrotor, as a GIF and a plot."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dronecoach.core.actions import ACTION_NAMES
+from dronecoach.core.grid import load_scenario
+from dronecoach.core.transitions import build_table
+from dronecoach.errors import UserError
+
+DEFAULT_TRAIN_EPISODES = 300
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    """Register the `fly` sub-command."""
+    p = subparsers.add_parser(
+        "fly",
+        help="fly a greedy policy on the MuJoCo physics backend; write an animation and a plot",
+        description=(
+            "Fly the greedy policy of a trainer Q-table (.npz written by dronecoach.trainer.save_q) "
+            "with the simulated quadrotor, or first train one quickly on the grid. Writes "
+            "fly.gif (or .mp4), trajectory.png and flight.json into --out."
+        ),
+    )
+    p.add_argument("--scenario", default="pillars", help='"open", "pillars" or a map file')
+    p.add_argument("--trainer", type=Path, help="trainer Q-table .npz; default: train one now")
+    p.add_argument(
+        "--train-episodes",
+        type=int,
+        default=DEFAULT_TRAIN_EPISODES,
+        help=f"grid episodes when training a policy now (default {DEFAULT_TRAIN_EPISODES})",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of training and of the flight")
+    p.add_argument("--max-steps", type=int, default=60, help="discrete actions at most")
+    p.add_argument("--out", type=Path, default=Path("runs/fly"), help="output folder")
+    p.add_argument("--format", choices=("gif", "mp4"), default="gif", help="animation format")
+    p.add_argument("--camera", choices=("overview", "top", "chase"), default="overview")
+    p.add_argument("--fps", type=int, default=20, help="animation frames per second")
+    p.add_argument(
+        "--speed", type=float, default=2.0, help="playback speed relative to simulated time"
+    )
+    p.add_argument("--no-animation", action="store_true", help="only the plot (no rendering)")
+    p.set_defaults(func=fly)
+
+
+def fly(args: argparse.Namespace) -> int:
+    from dronecoach.envs.uav_physics import UAVPhysicsEnv
+    from dronecoach.physics.media import plot_trajectory, write_animation
+    from dronecoach.physics.model import TIMESTEP
+    from dronecoach.trainer import greedy, load_q
+
+    if args.max_steps < 1 or args.fps < 1 or args.speed <= 0 or args.train_episodes < 1:
+        raise UserError("--max-steps, --fps, --train-episodes must be >= 1 and --speed > 0")
+    table = build_table(load_scenario(args.scenario))
+    if args.trainer is not None:
+        q = load_q(args.trainer, table)
+        source = str(args.trainer)
+    else:
+        from dronecoach.agent import QLearningConfig
+        from dronecoach.engine import run_agent
+
+        run = run_agent(
+            table, np.random.default_rng(args.seed), args.train_episodes, 500, QLearningConfig()
+        )
+        q = run.q
+        source = f"trained now on the grid: {args.train_episodes} episodes, seed {args.seed}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    env = UAVPhysicsEnv(
+        table=table,
+        max_steps=args.max_steps,
+        render_mode=None if args.no_animation else "rgb_array",
+        camera=args.camera,
+        render_size=(240, 320),
+    )
+    path: list[tuple[float, float, float]] = []
+    frames: list[np.ndarray] = []
+    every = max(1, round(args.speed / (args.fps * TIMESTEP)))
+
+    def sample() -> None:
+        path.append(tuple(float(v) for v in env.executor.data.qpos[:3]))
+        if not args.no_animation and len(path) % every_path == 0:
+            frames.append(env.render())
+
+    # Sample the path every 10 physics steps; a frame every `every` physics steps.
+    env.executor.hook, env.executor.hook_every = sample, 10
+    every_path = max(1, round(every / 10))
+    s, info = env.reset(seed=args.seed)
+    sample()
+    steps, collisions, actions = 0, [], []
+    t0 = time.perf_counter()
+    terminated = truncated = False
+    while not (terminated or truncated):
+        a = greedy(q[s], 0.0)
+        s, _, terminated, truncated, info = env.step(a)
+        sample()
+        steps += 1
+        actions.append(ACTION_NAMES[a])
+        if info["collided"]:
+            collisions.append(info["pose"]["position"][:2])
+    wall = time.perf_counter() - t0
+    for _ in range(args.fps // 2 if not args.no_animation else 0):
+        frames.append(frames[-1])  # hold the last frame half a second
+    plot = plot_trajectory(
+        table.grid,
+        np.array(path),
+        args.out / "trajectory.png",
+        collisions,
+        title=f"{table.grid.name}: greedy flight, {steps} actions, "
+        + ("exit reached" if terminated else "exit not reached"),
+    )
+    outputs = {"plot": str(plot)}
+    if not args.no_animation:
+        outputs["animation"] = str(
+            write_animation(frames, args.out / f"fly.{args.format}", args.fps)
+        )
+    summary = {
+        "scenario": table.grid.name,
+        "policy": source,
+        "actions": actions,
+        "reached_exit": bool(terminated),
+        "collisions": len(collisions),
+        "sim_seconds": float(info["pose"]["time"]),
+        "wall_seconds": wall,
+        "final_pose": info["pose"],
+        **outputs,
+    }
+    (args.out / "flight.json").write_text(
+        json.dumps(summary, indent=2, default=lambda v: None if math.isinf(v) else v)
+    )
+    print(
+        f"{table.grid.name}: {steps} actions, "
+        f"{'reached the exit' if terminated else 'did not reach the exit'}, "
+        f"{len(collisions)} collisions; wrote {', '.join(outputs.values())}"
+    )
+    return 0
