@@ -55,13 +55,13 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import mujoco
 
-import dronecoach.physics  # noqa: F401 - sets the MUJOCO_GL default before mujoco loads
 from dronecoach.core.actions import OUTCOME_NAMES, Heading, Outcome
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS, TransitionTable, build_table, classify
+
+# Imports mujoco after `dronecoach.physics` has set the MUJOCO_GL default.
 from dronecoach.physics.executor import START_LEVEL, Executor
 
 DEFAULT_WIND = 0.02  # N, standard deviation per horizontal axis, drawn per action
@@ -99,7 +99,7 @@ class UAVPhysicsEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(self.table.n_actions)
         self.executor = Executor(self.grid)
         self._by_outcome = self.table.rewards.by_outcome()
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer = None  # a mujoco.Renderer, made on the first render()
         self.state = self.table.start_state
         self.steps = 0
         self._last: dict[str, Any] = {}
@@ -179,6 +179,8 @@ class UAVPhysicsEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
+            import mujoco
+
             self._renderer = mujoco.Renderer(self.executor.model, *self.render_size)
         self._renderer.update_scene(self.executor.data, camera=self.camera)
         return self._renderer.render()
