@@ -90,6 +90,7 @@ class Executor:
         self.hook: Callable[[], None] | None = None  # called every `hook_every` steps
         self.hook_every = 20
         self.sim_steps = 0  # total since construction
+        self.last_contact: tuple[str, str] | None = None  # geom names of the last contact
         self.place(*grid.start, heading=Heading.N, level=START_LEVEL)
 
     # -- state -------------------------------------------------------------------------------
@@ -164,6 +165,8 @@ class Executor:
             n += 1
             if d.ncon:
                 contact = True
+                c = d.contact[0]
+                self.last_contact = (m.geom(c.geom1).name, m.geom(c.geom2).name)
                 break
             if hook is not None and n % every == 0:
                 hook()
