@@ -71,6 +71,12 @@ def fly(args: argparse.Namespace) -> int:
         )
         q = run.q
         source = f"trained now on the grid: {args.train_episodes} episodes, seed {args.seed}"
+    if not args.no_animation:
+        from dronecoach.physics.gl import renderer_error
+
+        problem = renderer_error()
+        if problem is not None:
+            raise UserError(f"cannot render the animation: {problem}; or pass --no-animation")
     args.out.mkdir(parents=True, exist_ok=True)
     env = UAVPhysicsEnv(
         table=table,

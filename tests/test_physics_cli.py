@@ -1,0 +1,66 @@
+"""`dronecoach fly`: writes an animation, a plot and a summary; clear errors for bad input."""
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from dronecoach.core.grid import load_scenario
+from dronecoach.core.transitions import build_table
+from dronecoach.engine import run_agent
+from dronecoach.errors import UserError
+from dronecoach.physics import cli
+from dronecoach.physics.gl import renderer_error
+from dronecoach.trainer import save_q
+
+RENDER_ERROR = renderer_error()
+
+
+def _run(*argv):
+    parser = argparse.ArgumentParser()
+    cli.add_commands(parser.add_subparsers())
+    args = parser.parse_args(["fly", *argv])
+    return args.func(args)
+
+
+@pytest.fixture(scope="module")
+def trainer_file(tmp_path_factory):
+    table = build_table(load_scenario("open"))
+    from dronecoach.agent import QLearningConfig
+
+    q = run_agent(table, np.random.default_rng(3), 300, 500, QLearningConfig()).q
+    path = tmp_path_factory.mktemp("trainer") / "open.npz"
+    save_q(path, q, table)
+    return path
+
+
+def test_fly_plot_only_with_a_trainer_reaches_the_exit(tmp_path, trainer_file):
+    out = tmp_path / "run"
+    assert _run("--scenario", "open", "--trainer", str(trainer_file), "--out", str(out),
+                "--no-animation") == 0  # fmt: skip
+    summary = json.loads((out / "flight.json").read_text())
+    assert summary["reached_exit"] and summary["collisions"] == 0
+    assert len(summary["actions"]) >= 18  # the shortest path has 18 moves
+    assert (out / "trajectory.png").stat().st_size > 10_000
+    assert not (out / "fly.gif").exists()
+
+
+@pytest.mark.skipif(RENDER_ERROR is not None, reason=RENDER_ERROR or "")
+def test_fly_trains_a_policy_and_writes_a_gif(tmp_path):
+    import imageio.v3 as iio
+
+    out = tmp_path / "run"
+    assert _run("--scenario", "pillars", "--out", str(out), "--max-steps", "3", "--fps", "5") == 0
+    frames = iio.imread(out / "fly.gif")
+    assert frames.ndim == 4 and frames.shape[0] > 3 and frames.shape[1:3] == (240, 320)
+
+
+def test_trainer_of_another_map_is_a_user_error(tmp_path, trainer_file):
+    with pytest.raises(UserError, match="differs"):
+        _run("--scenario", "pillars", "--trainer", str(trainer_file), "--out", str(tmp_path))
+
+
+def test_bad_numbers_are_a_user_error(tmp_path):
+    with pytest.raises(UserError):
+        _run("--max-steps", "0", "--out", str(tmp_path))
