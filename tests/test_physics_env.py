@@ -129,6 +129,21 @@ def test_reference_loop_runs_and_agrees_with_table(scenario):
         assert r == table.reward[s, a]
 
 
+def test_long_random_flight_in_wind_never_loses_the_drone():
+    # Stiff gains once made the rotors saturate and the drone tumble after some actions.
+    env = UAVPhysicsEnv("pillars", max_steps=10**6, wind=0.05)
+    env.reset(seed=4)
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        *_, terminated, _, info = env.step(int(rng.integers(9)))
+        assert not info["contact"], env.executor.last_contact
+        assert info["settled"] or info["blocked"]
+        pose = info["pose"]
+        assert abs(pose["position"][2] - (0.5, 1.5, 2.5)[env.executor.level]) < 0.05
+        if terminated:
+            env.reset()
+
+
 def test_stepping_at_the_exit_mirrors_the_table():
     env = UAVPhysicsEnv("open")
     env.reset(seed=0)

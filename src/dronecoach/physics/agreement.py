@@ -72,14 +72,21 @@ def sweep(
     pairs: Iterable[tuple[int, int]],
     level: int = START_LEVEL,
     executor: Executor | None = None,
+    wind: float = 0.0,
+    seed: int = 0,
 ) -> Agreement:
-    """Fly each (state, action) once from a settled hover and compare with the table."""
+    """Fly each (state, action) once from a settled hover and compare with the table.
+
+    `wind` > 0 adds a steady horizontal force per flight (normal, N per axis, seeded).
+    """
     ex = executor or Executor(table.grid)
+    rng = np.random.default_rng(seed)
     result = Agreement()
     for s, a in pairs:
         x, y, h = table.pose(s)
         ex.place(x, y, h, level)
-        flight = ex.execute(a)
+        gust = tuple(float(v) for v in rng.normal(0.0, wind, size=2)) if wind > 0 else (0.0, 0.0)
+        flight = ex.execute(a, gust)
         outcome = classify(table.grid, (x, y), flight.cell, flight.collided)
         ex_x, ex_y, ex_h = table.pose(int(table.next_state[s, a]))
         expected = (ex_x, ex_y, ex_h, OUTCOME_NAMES[table.outcome[s, a]])

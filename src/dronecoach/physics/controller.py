@@ -43,15 +43,22 @@ class Tolerances:
 
 @dataclass(frozen=True)
 class Gains:
-    """Feedback gains; position gains are per unit mass, attitude gains per unit inertia."""
+    """Feedback gains; position gains are per unit mass, attitude gains per unit inertia.
 
-    position: float = 16.0  # (rad/s)^2: 4 rad/s natural frequency
-    position_z: float = 25.0
-    velocity: float = 7.2  # 1/s: damping ratio 0.9
-    velocity_z: float = 9.0
-    attitude: float = 400.0  # (rad/s)^2: 20 rad/s
+    Chosen by a small scan (docs/physics.md): fast settling of a 1 m move with about 2 cm
+    overshoot, and no loss of control in long random flights with wind. Position: 5 rad/s
+    natural frequency, damping 1.3; roll/pitch 25 rad/s, yaw 10 rad/s, damping 0.9. Stiffer
+    attitude gains (30 rad/s, or 20 rad/s in yaw) drive the rotors into saturation through
+    the 20 ms motor lag and can lose the drone; see docs/physics.md.
+    """
+
+    position: float = 25.0  # (rad/s)^2
+    position_z: float = 36.0
+    velocity: float = 13.0  # 1/s: 2 * 1.3 * 5
+    velocity_z: float = 15.6
+    attitude: float = 625.0  # (rad/s)^2
     attitude_z: float = 100.0
-    rate: float = 36.0  # 1/s
+    rate: float = 45.0  # 1/s: 2 * 0.9 * 25
     rate_z: float = 18.0
 
 
