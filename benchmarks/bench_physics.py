@@ -84,7 +84,7 @@ def per_action(table) -> None:
         )
 
 
-def experiment(table, agents: int = 2, episodes: int = 3, max_steps: int = 500) -> None:
+def experiment(table, agents: int = 2, episodes: int = 3, max_steps: int = 500) -> float:
     """2 agents x 3 episodes per condition on the physics env through `run_episode`."""
     teacher = run_agent(table, np.random.default_rng(99), 1000, max_steps, QLearningConfig()).q
     trainer = Trainer(teacher, availability=0.47, accuracy=0.95)
@@ -94,7 +94,8 @@ def experiment(table, agents: int = 2, episodes: int = 3, max_steps: int = 500) 
         "reward shaping (L_rho=0.3)": {"l_rho": 0.3},
     }
     env = UAVPhysicsEnv(table=table, max_steps=max_steps)
-    total_wall = 0.0
+    total_wall = total_cpu = 0.0
+    total_steps = 0
     for name, kw in conditions.items():
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         steps = reached = 0
@@ -111,12 +112,33 @@ def experiment(table, agents: int = 2, episodes: int = 3, max_steps: int = 500) 
                 reached += st.reached
         wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
         total_wall += wall
+        total_cpu += cpu
+        total_steps += steps
         print(
             f"    {name:28s} {wall:6.1f} s wall, {cpu:6.1f} s CPU, {steps} steps "
             f"({cpu / steps * 1e3:.2f} ms/step), {reached}/{agents * episodes} reached the exit"
         )
     print(f"  experiment total: {total_wall:.1f} s wall ({agents} agents x {episodes} episodes x "
           f"{len(conditions)} conditions, max {max_steps} steps)")  # fmt: skip
+    return total_cpu / total_steps * 1e3
+
+
+def paper_estimate(table, ms_per_step: float, agents: int = 20, episodes: int = 20) -> None:
+    """Steps of the paper's autonomous condition (20 x 20, grid engine) x physics ms per step.
+
+    The physics backend reproduces the table exactly, so the same draws give the same episode
+    lengths on either backend; advice conditions end episodes sooner, so 4 x this is an upper
+    bound for the preset's four conditions.
+    """
+    steps = 0
+    for agent in range(agents):
+        run = run_agent(table, np.random.default_rng(agent), episodes, 500, QLearningConfig())
+        steps += sum(e.steps for e in run.episodes)
+    cpu = steps * ms_per_step / 1e3
+    print(
+        f"  paper preset estimate: autonomous {agents}x{episodes} = {steps} steps -> "
+        f"{cpu / 60:.1f} min CPU at {ms_per_step:.2f} ms/step; 4 conditions <= {4 * cpu / 60:.1f} min"
+    )
 
 
 def full_sweep(table) -> None:
@@ -146,7 +168,7 @@ def main() -> None:
         print(f"scenario {scenario}:")
         per_action(table)
         if not args.no_experiment:
-            experiment(table)
+            paper_estimate(table, experiment(table))
         if args.sweep:
             full_sweep(table)
 
