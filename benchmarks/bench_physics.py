@@ -21,7 +21,6 @@ import numpy as np
 from dronecoach.agent import QLearningConfig, run_episode
 from dronecoach.channels import DirectChannel
 from dronecoach.core.actions import Action
-from dronecoach.core.draws import episode_draws
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
 from dronecoach.engine import run_agent
@@ -105,7 +104,7 @@ def experiment(table, agents: int = 2, episodes: int = 3, max_steps: int = 500) 
             env.reset(seed=agent)
             for _ in range(episodes):
                 st = run_episode(
-                    env, q, episode_draws(rng, max_steps), QLearningConfig(),
+                    env, q, rng, max_steps, QLearningConfig(),
                     trainer, DirectChannel(), **kw,
                 )  # fmt: skip
                 steps += st.steps

@@ -64,3 +64,10 @@ def test_trainer_of_another_map_is_a_user_error(tmp_path, trainer_file):
 def test_bad_numbers_are_a_user_error(tmp_path):
     with pytest.raises(UserError):
         _run("--max-steps", "0", "--out", str(tmp_path))
+
+
+def test_fly_is_a_dronecoach_command_and_errors_exit_2(tmp_path, capsys):
+    from dronecoach.cli import main
+
+    assert main(["fly", "--max-steps", "0", "--out", str(tmp_path)]) == 2
+    assert "--max-steps" in capsys.readouterr().err

@@ -10,7 +10,6 @@ from gymnasium.utils.env_checker import check_env
 
 from dronecoach.agent import QLearningConfig, run_episode
 from dronecoach.core.actions import OUTCOME_NAMES, Action
-from dronecoach.core.draws import episode_draws
 from dronecoach.envs import BACKENDS, PHYSICS_ID, make_env
 from dronecoach.envs.uav_grid import UAVGridEnv
 from dronecoach.envs.uav_physics import UAVPhysicsEnv
@@ -89,6 +88,15 @@ def test_other_seed_other_trajectory_but_same_cells():
     assert [t[:2] for t in a] == [t[:2] for t in b]
 
 
+def test_unseeded_env_repeats_exactly():
+    def run():
+        env = UAVPhysicsEnv("open")
+        env.reset()
+        return [env.step(a)[4]["pose"] for a in ACTIONS]
+
+    assert run() == run()
+
+
 def test_without_noise_the_seed_does_not_matter():
     quiet = {"wind": 0.0, "start_jitter": 0.0}
     assert _fly(1, ACTIONS, **quiet) == _fly(2, ACTIONS, **quiet)
@@ -119,7 +127,7 @@ def test_reference_loop_runs_and_agrees_with_table(scenario):
     q = np.zeros((table.n_states, table.n_actions))
     rng = np.random.default_rng(11)
     for _ in range(2):
-        stats = run_episode(env, q, episode_draws(rng, 80), QLearningConfig(epsilon=0.3))
+        stats = run_episode(env, q, rng, 80, QLearningConfig(epsilon=0.3))
         assert 0 < stats.steps <= 80
     assert len(env.steps) > 80
     assert np.any(q != 0)

@@ -34,7 +34,8 @@ Terminated on reaching the exit cell; truncated after `max_steps` steps.
 `reset(seed=...)` seeds a small start offset (up to `start_jitter` m in x and y, up to 1 degree
 of yaw) and a steady horizontal wind force per action (normal, `wind` N per axis). The same
 seed gives the same trajectory bit for bit on one machine and MuJoCo version; set both to 0
-for a deterministic world whatever the seed.
+for a deterministic world whatever the seed. A new env that is never given a seed behaves as
+if seeded with 0 (not from OS entropy), so unseeded experiments repeat exactly too.
 
 ## Info
 As UAVGrid-v0: `x`, `y`, `heading` ("N"/"E"/"S"/"W"), `altitude` (measured, m), `sensors`
@@ -98,6 +99,9 @@ class UAVPhysicsEnv(gym.Env):
         self.observation_space = gym.spaces.Discrete(self.table.n_states)
         self.action_space = gym.spaces.Discrete(self.table.n_actions)
         self.executor = Executor(self.grid)
+        # Deterministic even if reset() is never given a seed (Gymnasium would seed from OS
+        # entropy): an unseeded run repeats exactly; reset(seed=...) still reseeds.
+        self._np_random, self._np_random_seed = gym.utils.seeding.np_random(0)
         self._by_outcome = self.table.rewards.by_outcome()
         self._renderer = None  # a mujoco.Renderer, made on the first render()
         self.state = self.table.start_state
