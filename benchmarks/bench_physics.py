@@ -6,8 +6,10 @@ Prints, per scenario:
 - the wall time of a short physics experiment: 2 agents x 3 episodes per condition through
   the reference loop `dronecoach.agent.run_episode` on UAVPhysics-v0.
 With --sweep also the full agreement sweep at all three altitudes, with and without wind.
+With --paper the whole paper preset through the experiment runner on both backends (2 workers),
+checking that every agent's per-episode steps, returns and collisions are identical.
 
-Run: .venv/bin/python benchmarks/bench_physics.py [--sweep] [--scenario pillars]
+Run: .venv/bin/python benchmarks/bench_physics.py [--sweep] [--paper] [--scenario pillars]
 """
 
 from __future__ import annotations
@@ -155,11 +157,37 @@ def full_sweep(table) -> None:
                 print("    ", m)
 
 
+def paper_both_backends(workers: int = 2) -> None:
+    """The paper preset on grid and physics through `run_experiment`; compare every episode."""
+    from dronecoach.config import load_config
+    from dronecoach.executors import ProcessExecutor
+    from dronecoach.experiment import run_experiment
+
+    config = load_config("paper")
+    episodes = {}
+    for backend in ("grid", "physics"):
+        # model_copy skips validation, in case the config schema does not list "physics" yet.
+        cfg = config.model_copy(update={"backend": backend})
+        t_wall = time.perf_counter()
+        res = run_experiment(cfg, ProcessExecutor(workers))
+        wall = time.perf_counter() - t_wall
+        steps = sum(e.steps for a in res.agents for e in a.episodes)
+        episodes[backend] = {
+            (a.scenario, a.condition, a.agent): [(e.steps, e.env_return, e.collisions)
+                                                 for e in a.episodes]
+            for a in res.agents
+        }  # fmt: skip
+        print(f"  paper preset, {backend}: {wall:.1f} s wall ({workers} workers), {steps} actions")
+    differ = [k for k in episodes["grid"] if episodes["grid"][k] != episodes["physics"].get(k)]
+    print(f"  agents whose episodes differ between backends: {len(differ)} {differ[:5]}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", action="append", help="default: open and pillars")
     parser.add_argument("--sweep", action="store_true", help="full agreement sweep too")
     parser.add_argument("--no-experiment", action="store_true")
+    parser.add_argument("--paper", action="store_true", help="paper preset on both backends")
     args = parser.parse_args()
     print(f"mujoco {mujoco.__version__}")
     for scenario in args.scenario or ["open", "pillars"]:
@@ -170,6 +198,8 @@ def main() -> None:
             paper_estimate(table, experiment(table))
         if args.sweep:
             full_sweep(table)
+    if args.paper:
+        paper_both_backends()
 
 
 if __name__ == "__main__":
