@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dronecoach.core.actions import ACTION_NAMES, OUTCOME_NAMES, Outcome
+from dronecoach.core.actions import ACTION_NAMES, OUTCOME_NAMES
 from dronecoach.core.transitions import TransitionTable, classify
 from dronecoach.physics.executor import START_LEVEL, Executor
 
@@ -97,6 +97,3 @@ def sweep(
         if got != expected:
             result.mismatches.append(Mismatch(s, a, expected, got, flight.settled, flight.contact))
     return result
-
-
-__all__ = ["Agreement", "Mismatch", "Outcome", "all_pairs", "sample_pairs", "sweep"]

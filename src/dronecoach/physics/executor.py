@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from dronecoach.core.actions import MOVE_OFFSETS, Action, Heading
+from dronecoach.core.actions import MOVE_OFFSETS, SENSOR_NAMES, Action, Heading
 from dronecoach.core.grid import CELL_SIZE, GridMap
 from dronecoach.physics import controller as ctl
 from dronecoach.physics.model import GRAVITY, SENSOR_CUTOFF, TIMESTEP, Quadrotor, build_mjcf
@@ -123,7 +123,7 @@ class Executor:
     def sensors(self) -> dict[str, float]:
         """Rangefinder readings front/right/back/left in metres, `math.inf` beyond 1 m."""
         out = {}
-        for name in ("front", "right", "back", "left"):
+        for name in SENSOR_NAMES:
             v = float(self.data.sensor(name).data[0])
             out[name] = v if 0.0 <= v < SENSOR_CUTOFF else math.inf
         return out
@@ -184,7 +184,7 @@ class Executor:
         new_level = level
         if action in MOVE_OFFSETS:
             offset = MOVE_OFFSETS[action]
-            reading = float(self.data.sensor(("front", "right", "back", "left")[offset]).data[0])
+            reading = float(self.data.sensor(SENSOR_NAMES[offset]).data[0])
             if 0.0 <= reading <= BLOCK_DISTANCE:
                 return Flight((x, y), h, level, True, True, False, False, 0)
             dx, dy = Heading((h + offset) % 4).vector

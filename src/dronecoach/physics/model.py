@@ -51,6 +51,7 @@ class Quadrotor:
         return (1, -1, 1, -1)
 
 
+# Body-frame ray direction of each proximity sensor (x forward, y left, z up).
 SENSOR_AXES = {"front": "1 0 0", "right": "0 -1 0", "back": "-1 0 0", "left": "0 1 0"}
 
 
