@@ -114,7 +114,7 @@ class ExperimentConfig(_Strict):
     agents: int = Field(20, ge=1)
     episodes: int = Field(20, ge=1)
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
-    backend: Literal["grid"] = "grid"
+    backend: Literal["grid", "physics"] = "grid"
     agent: AgentConfig = AgentConfig()
     trainer: TrainerConfig = TrainerConfig()
     channel: ChannelConfig = DirectChannelConfig()
