@@ -166,7 +166,6 @@ def paper_both_backends(workers: int = 2) -> None:
     config = load_config("paper")
     episodes = {}
     for backend in ("grid", "physics"):
-        # model_copy skips validation, in case the config schema does not list "physics" yet.
         cfg = config.model_copy(update={"backend": backend})
         t_wall = time.perf_counter()
         res = run_experiment(cfg, ProcessExecutor(workers))

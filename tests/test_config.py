@@ -47,6 +47,7 @@ def test_paper_preset_is_the_paper_protocol():
         ),
         ({"trainer": {"source": "files"}}, "[trainer.files] has no entry for open, pillars"),
         ({"conditions": [{"name": "a"}, {"name": "a"}]}, "condition names must be unique"),
+        ({"backend": "coppelia"}, "backend: Input should be 'grid' or 'physics'"),
     ],
 )
 def test_config_errors_name_the_field(data, message):

@@ -8,10 +8,8 @@ from dronecoach.experiment import run_experiment
 def _episodes(backend: str):
     config = parse_config(
         {"name": "tiny", "seed": 3, "scenarios": ["pillars"], "agents": 2, "episodes": 2,
-         "max_steps": 60}
+         "max_steps": 60, "backend": backend}
     )  # fmt: skip
-    # model_copy: the config schema may not list "physics" yet; the runner takes any backend.
-    config = config.model_copy(update={"backend": backend})
     result = run_experiment(config, SerialExecutor())
     return {
         (a.scenario, a.condition, a.agent): [
