@@ -65,3 +65,16 @@ def test_user_errors_exit_2_without_traceback(tmp_path, capsys):
     assert main(["run", "no-such.toml"]) == 2
     assert "no such experiment file" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_backend_override_runs_the_physics_backend(tmp_path):
+    exp = tmp_path / "tiny.toml"
+    exp.write_text('scenarios = ["open"]\nagents = 1\nepisodes = 1\nmax_steps = 15\n'
+                   '[[conditions]]\nname = "autonomous"\n')  # fmt: skip
+    for backend in ("grid", "physics"):
+        out = tmp_path / backend
+        assert main(["run", str(exp), "--backend", backend, "--out", str(out), "--quiet"]) == 0
+        assert f'backend = "{backend}"' in (out / "config.toml").read_text()
+        assert f"Backend **{backend}**" in (out / "report.md").read_text()
+    strip = lambda p: [r.rsplit(",", 1)[0] for r in p.read_text().splitlines()]  # noqa: E731
+    assert strip(tmp_path / "grid" / "episodes.csv") == strip(tmp_path / "physics" / "episodes.csv")

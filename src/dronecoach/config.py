@@ -20,6 +20,8 @@ from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
 
 PRESETS = ("paper",)
+Backend = Literal["grid", "physics"]
+BACKEND_NAMES: tuple[str, ...] = Backend.__args__
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]
 
 
@@ -114,7 +116,7 @@ class ExperimentConfig(_Strict):
     agents: int = Field(20, ge=1)
     episodes: int = Field(20, ge=1)
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
-    backend: Literal["grid", "physics"] = "grid"
+    backend: Backend = "grid"
     agent: AgentConfig = AgentConfig()
     trainer: TrainerConfig = TrainerConfig()
     channel: ChannelConfig = DirectChannelConfig()

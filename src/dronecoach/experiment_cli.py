@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from dronecoach.config import PRESETS, load_config
+from dronecoach.config import BACKEND_NAMES, PRESETS, load_config
 from dronecoach.errors import UserError
 from dronecoach.executors import EXECUTORS
 
@@ -33,6 +33,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     p.add_argument("--seed", type=int, default=None, help="override the config's root seed")
+    p.add_argument(
+        "--backend", choices=BACKEND_NAMES, default=None, help="override the config's backend"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 
@@ -48,6 +51,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.seed < 0:
             raise UserError(f"--seed must be >= 0, got {args.seed}")
         config = config.model_copy(update={"seed": args.seed})
+    if args.backend is not None:
+        config = config.model_copy(update={"backend": args.backend})
     if args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
     out = args.out or Path("runs") / config.name
