@@ -1,0 +1,148 @@
+"""Offline speech recognition with pocketsphinx 5 (US-English acoustic model from the wheel).
+
+Modes:
+- "grammar": a JSGF grammar of the dictionary's phrases of the expected kind (the recogniser
+  can only say a domain phrase; fast and accurate). Spanish uses the generated lexicon.
+- "free": the wheel's general English language model and full CMU dictionary (the paper's
+  setting: the recogniser knows nothing of the domain; matching does the work). For Spanish
+  the hypothesis comes out in English words, which the phoneme matcher reads as English.
+
+Determinism: `reinit_feat()` before every utterance (NOTES pitfall 2), so a clip's hypothesis
+does not depend on what was decoded before it. Leading/trailing background is trimmed to a
+short margin by an energy detector before decoding (cuts CPU, and cepstral mean normalisation
+sees mostly speech).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tempfile
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from dronecoach.speech import lexicon
+from dronecoach.speech.dictionary import KINDS, Dictionary
+
+Mode = Literal["grammar", "free"]
+MODES: tuple[str, ...] = ("grammar", "free")
+FRAME = 160  # 10 ms at 16 kHz
+MARGIN_FRAMES = 25
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """What the recogniser heard: best text, the n-best texts, and their words' language."""
+
+    text: str
+    nbest: tuple[str, ...]
+    text_lang: str
+
+
+def trim(samples: np.ndarray, margin: int = MARGIN_FRAMES) -> np.ndarray:
+    """Cut leading/trailing background to `margin` frames around the loud part."""
+    n = len(samples) // FRAME
+    if n < 3:
+        return samples
+    e = (samples[: n * FRAME].astype(np.float64).reshape(n, FRAME) ** 2).mean(axis=1)
+    e = 10 * np.log10(e + 1e-9)
+    floor, peak = np.percentile(e, 10), e.max()
+    if peak - floor < 6:  # no clear speech: leave it to the recogniser
+        return samples
+    loud = np.flatnonzero(e > floor + 0.35 * (peak - floor))
+    lo, hi = max(0, loud[0] - margin), min(n, loud[-1] + 1 + margin)
+    return samples[lo * FRAME : hi * FRAME]
+
+
+def model_dir() -> Path:
+    import pocketsphinx
+
+    return Path(pocketsphinx.get_model_path()) / "en-us"
+
+
+def jsgf(phrases: list[str]) -> str:
+    """A JSGF grammar accepting exactly one of the phrases."""
+    body = " | ".join(sorted(set(phrases)))
+    return f"#JSGF V1.0;\ngrammar commands;\npublic <command> = {body} ;\n"
+
+
+class Recognizer:
+    """One decoder for one language and mode; `decode` is deterministic per clip."""
+
+    def __init__(self, dictionary: Dictionary, lang: str, mode: str = "grammar", trim: bool = True):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}")
+        dictionary.require(lang)
+        self.dictionary, self.lang, self.mode, self.use_trim = dictionary, lang, mode, trim
+        self.text_lang = lang if mode == "grammar" else "en"
+
+    @cached_property
+    def _decoder(self):
+        import pocketsphinx as ps
+
+        if self.mode == "free":
+            return ps.Decoder(
+                hmm=str(model_dir() / "en-us"),
+                lm=str(model_dir() / "en-us.lm.bin"),
+                dict=str(lexicon.cmudict_path()),
+                loglevel="FATAL",
+            )
+        d = self.dictionary
+        prons = lexicon.pronunciations(d.words(self.lang), self.lang, d.voices[self.lang])
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "domain.dict"
+            path.write_text(lexicon.format_lexicon(prons), encoding="utf-8")
+            dec = ps.Decoder(hmm=str(model_dir() / "en-us"), dict=str(path), lm=None, loglevel="FATAL")
+        for kind in (*KINDS, "any"):
+            entries = d.entries(self.lang, None if kind == "any" else kind)
+            dec.add_jsgf_string(kind, jsgf([p for _, p in entries]))
+        return dec
+
+    @cached_property
+    def fingerprint(self) -> str:
+        """Identifies everything that decides a hypothesis except the audio (cache keys)."""
+        import pocketsphinx
+
+        h = hashlib.sha256()
+        h.update(f"pocketsphinx {pocketsphinx.__version__ if hasattr(pocketsphinx, '__version__') else ''}".encode())
+        h.update(f"{self.mode} {self.lang} trim={self.use_trim} margin={MARGIN_FRAMES}".encode())
+        for name in ("en-us/mdef", "en-us/means", "en-us.lm.bin"):
+            p = model_dir() / name
+            h.update(f"{name}:{p.stat().st_size if p.exists() else 0}".encode())
+        if self.mode == "grammar":
+            h.update(self.dictionary.digest().encode())
+            d = self.dictionary
+            prons = lexicon.pronunciations(d.words(self.lang), self.lang, d.voices[self.lang])
+            h.update(lexicon.format_lexicon(prons).encode())
+        return h.hexdigest()[:24]
+
+    def decode(self, samples: np.ndarray, kind: str | None = None, nbest: int = 0) -> Hypothesis:
+        """Hypothesis for 16 kHz mono int16 samples; grammar mode restricts to `kind`."""
+        dec = self._decoder
+        if self.mode == "grammar":
+            dec.activate_search(kind or "any")
+        x = trim(samples) if self.use_trim else samples
+        dec.reinit_feat()
+        dec.start_utt()
+        dec.process_raw(np.ascontiguousarray(x, dtype=np.int16).tobytes(), full_utt=True)
+        dec.end_utt()
+        hyp = dec.hyp()
+        text = hyp.hypstr if hyp is not None else ""
+        alts: list[str] = []
+        if nbest > 0:
+            for i, nb in enumerate(dec.nbest()):
+                if i >= nbest:
+                    break
+                t = getattr(nb, "hypstr", "") or ""
+                if t not in alts:
+                    alts.append(t)
+        return Hypothesis(_clean(text), tuple(_clean(a) for a in alts), self.text_lang)
+
+
+def _clean(text: str) -> str:
+    """Drop filler/noise tokens and pronunciation-variant suffixes."""
+    words = [w.split("(")[0] for w in text.split() if not w.startswith(("<", "[", "++"))]
+    return " ".join(words)
