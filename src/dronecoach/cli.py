@@ -15,13 +15,14 @@ console = Console(stderr=True)
 
 def build_parser() -> argparse.ArgumentParser:
     from dronecoach import experiment_cli
+    from dronecoach.speech import cli as speech_cli
 
     parser = argparse.ArgumentParser(
         prog="dronecoach",
         description="Interactive reinforcement learning of drone control, advised by voice.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (experiment_cli,):
+    for module in (experiment_cli, speech_cli):
         module.add_commands(sub)
     return parser
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import tempfile
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Literal
 
@@ -84,12 +84,7 @@ class Recognizer:
         import pocketsphinx as ps
 
         if self.mode == "free":
-            return ps.Decoder(
-                hmm=str(model_dir() / "en-us"),
-                lm=str(model_dir() / "en-us.lm.bin"),
-                dict=str(lexicon.cmudict_path()),
-                loglevel="FATAL",
-            )
+            return _free_decoder()
         d = self.dictionary
         prons = lexicon.pronunciations(d.words(self.lang), self.lang, d.voices[self.lang])
         with tempfile.TemporaryDirectory() as tmp:
@@ -107,16 +102,19 @@ class Recognizer:
         import pocketsphinx
 
         h = hashlib.sha256()
-        h.update(f"pocketsphinx {pocketsphinx.__version__ if hasattr(pocketsphinx, '__version__') else ''}".encode())
-        h.update(f"{self.mode} {self.lang} trim={self.use_trim} margin={MARGIN_FRAMES}".encode())
-        for name in ("en-us/mdef", "en-us/means", "en-us.lm.bin"):
+        version = getattr(pocketsphinx, "__version__", "")
+        h.update(f"pocketsphinx {version} {self.mode} trim={self.use_trim} {MARGIN_FRAMES}".encode())
+        files = ["en-us/mdef", "en-us/means", "en-us/variances", "en-us/transition_matrices"]
+        files += ["en-us.lm.bin", "cmudict-en-us.dict"] if self.mode == "free" else []
+        for name in files:
             p = model_dir() / name
             h.update(f"{name}:{p.stat().st_size if p.exists() else 0}".encode())
         if self.mode == "grammar":
-            h.update(self.dictionary.digest().encode())
-            d = self.dictionary
-            prons = lexicon.pronunciations(d.words(self.lang), self.lang, d.voices[self.lang])
-            h.update(lexicon.format_lexicon(prons).encode())
+            h.update(f"{self.lang} {self.dictionary.digest()}".encode())
+            if self.lang == "en":
+                h.update(str(lexicon.cmudict_path().stat().st_size).encode())
+            elif (p := lexicon.lexicon_path(self.lang)) is not None:
+                h.update(p.read_bytes())
         return h.hexdigest()[:24]
 
     def decode(self, samples: np.ndarray, kind: str | None = None, nbest: int = 0) -> Hypothesis:
@@ -140,6 +138,19 @@ class Recognizer:
                 if t not in alts:
                     alts.append(t)
         return Hypothesis(_clean(text), tuple(_clean(a) for a in alts), self.text_lang)
+
+
+@lru_cache(maxsize=1)
+def _free_decoder():
+    """The general-LM decoder (loads the 130k-word dictionary: seconds), shared by languages."""
+    import pocketsphinx as ps
+
+    return ps.Decoder(
+        hmm=str(model_dir() / "en-us"),
+        lm=str(model_dir() / "en-us.lm.bin"),
+        dict=str(lexicon.cmudict_path()),
+        loglevel="FATAL",
+    )
 
 
 def _clean(text: str) -> str:

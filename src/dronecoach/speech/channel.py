@@ -1,0 +1,241 @@
+"""The voice channel: every clip of the configured corpus decoded once, compiled to a table.
+
+For each intended command the table holds one entry per clip of that command (in the
+configured language(s) and noise level): the index the recogniser + matcher made of it, or
+NOTHING (-1) when rejected. The engine's uniform draw then picks a recording at random.
+Recognition results persist in a cache keyed by clip content hash, recogniser fingerprint
+(model files, mode, lexicon, dictionary, trimming) and expected kind; matching is re-run on
+every build (about 0.1 ms per clip) so threshold or matcher changes need no decoding.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from dronecoach.channels import NOTHING, ChannelTable, TableChannel
+from dronecoach.core.actions import Action, Evaluation
+from dronecoach.errors import UserError
+from dronecoach.speech.config import VoiceChannelConfig
+from dronecoach.speech.corpus import BASE_SNR, Clip, build_corpus, load_clip_set, snr_dir
+from dronecoach.speech.dictionary import Dictionary, index_of, kind_of, load_dictionary
+from dronecoach.speech.matcher import Match, make_matcher
+from dronecoach.speech.recognizer import Hypothesis, Recognizer
+
+Progress = Callable[[str, int, int], None]
+
+
+def default_cache_dir() -> Path:
+    """$DRONECOACH_CACHE, else $XDG_CACHE_HOME/dronecoach, else ~/.cache/dronecoach."""
+    if env := os.environ.get("DRONECOACH_CACHE"):
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "dronecoach"
+
+
+class RecognitionCache:
+    """Hypotheses on disk, one JSON file per recogniser fingerprint."""
+
+    def __init__(self, root: Path | None, fingerprint: str):
+        self.path = None if root is None else Path(root) / "recognition" / f"{fingerprint}.json"
+        self.data: dict[str, list] = {}
+        self.dirty = False
+        if self.path is not None and self.path.is_file():
+            try:
+                self.data = json.loads(self.path.read_text("utf-8"))
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                self.data = {}  # a damaged cache is only lost time
+
+    def get(self, key: str) -> Hypothesis | None:
+        v = self.data.get(key)
+        return None if v is None else Hypothesis(v[0], tuple(v[1]), v[2])
+
+    def put(self, key: str, hyp: Hypothesis) -> None:
+        self.data[key] = [hyp.text, list(hyp.nbest), hyp.text_lang]
+        self.dirty = True
+
+    def save(self) -> None:
+        if self.path is None or not self.dirty:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(self.data, ensure_ascii=False), "utf-8")
+        os.replace(tmp, self.path)
+        self.dirty = False
+
+
+@dataclass(frozen=True)
+class ClipResult:
+    """One clip through the pipeline."""
+
+    clip: Clip
+    hypothesis: Hypothesis
+    match: Match
+    seconds: float  # CPU seconds decoding took (0.0 when it came from the cache)
+
+    @property
+    def correct(self) -> bool:
+        return self.match.command == self.clip.command
+
+
+_RECOGNIZERS: dict[tuple, Recognizer] = {}
+
+
+def recognizer_for(dictionary: Dictionary, lang: str, mode: str) -> Recognizer:
+    """One Recognizer per (dictionary, language, mode) per process (decoders are costly)."""
+    key = (dictionary.digest(), lang, mode)
+    if key not in _RECOGNIZERS:
+        _RECOGNIZERS[key] = Recognizer(dictionary, lang, mode)
+    return _RECOGNIZERS[key]
+
+
+def recognize_clips(
+    clips: list[Clip],
+    dictionary: Dictionary,
+    mode: str,
+    cache_dir: Path | None,
+    progress: Progress | None = None,
+) -> list[tuple[Hypothesis, float]]:
+    """(hypothesis, decode CPU seconds) per clip, decoding only what the cache lacks."""
+    import time
+
+    out: list[tuple[Hypothesis, float] | None] = [None] * len(clips)
+    caches: dict[str, RecognitionCache] = {}
+    todo = []
+    for i, clip in enumerate(clips):
+        rec = recognizer_for(dictionary, clip.lang, mode)
+        cache = caches.get(clip.lang) or caches.setdefault(
+            clip.lang, RecognitionCache(cache_dir, rec.fingerprint)
+        )
+        hit = cache.get(f"{clip.digest}:{kind_of(clip.command)}")
+        if hit is not None:
+            out[i] = (hit, 0.0)
+        else:
+            todo.append(i)
+    for n, i in enumerate(todo):
+        clip = clips[i]
+        rec = recognizer_for(dictionary, clip.lang, mode)
+        t0 = time.process_time()
+        hyp = rec.decode(clip.samples, kind_of(clip.command))
+        out[i] = (hyp, time.process_time() - t0)
+        caches[clip.lang].put(f"{clip.digest}:{kind_of(clip.command)}", hyp)
+        if progress:
+            progress(f"decoding {mode}", n + 1, len(todo))
+        if (n + 1) % 200 == 0:
+            for c in caches.values():
+                c.save()
+    for c in caches.values():
+        c.save()
+    return [o for o in out if o is not None]
+
+
+def evaluate_clips(
+    clips: list[Clip],
+    dictionary: Dictionary,
+    mode: str = "grammar",
+    matcher: str = "phoneme",
+    threshold: float = 0.5,
+    cache_dir: Path | None = None,
+    progress: Progress | None = None,
+) -> list[ClipResult]:
+    """Every clip through recogniser and matcher (restricted to the clip's kind)."""
+    hyps = recognize_clips(clips, dictionary, mode, cache_dir, progress)
+    matchers = {}
+    results = []
+    for clip, (hyp, secs) in zip(clips, hyps, strict=True):
+        m = matchers.get(clip.lang) or matchers.setdefault(
+            clip.lang, make_matcher(matcher, dictionary, clip.lang, threshold)
+        )
+        results.append(
+            ClipResult(clip, hyp, m.match(hyp.text, kind_of(clip.command), hyp.text_lang), secs)
+        )
+    return results
+
+
+def channel_table(results: Iterable[ClipResult]) -> ChannelTable:
+    """Deliveries per intended command: one entry per clip (NOTHING when rejected)."""
+    actions: list[list[int]] = [[] for _ in Action]
+    evaluations: list[list[int]] = [[] for _ in Evaluation]
+    for r in results:
+        got = NOTHING if r.match.command is None else index_of(r.match.command)
+        rows = actions if kind_of(r.clip.command) == "action" else evaluations
+        rows[index_of(r.clip.command)].append(got)
+    missing = [Action(i).name.lower() for i, r in enumerate(actions) if not r] + [
+        Evaluation(i).name.lower() for i, r in enumerate(evaluations) if not r
+    ]
+    if missing:
+        raise UserError(f"the corpus has no usable recording of: {', '.join(missing)}")
+    return ChannelTable.from_lists(actions, evaluations)
+
+
+def _resolve(path: Path | None, base_dir: Path) -> Path | None:
+    return None if path is None else (path if path.is_absolute() else base_dir / path)
+
+
+def channel_languages(cfg: VoiceChannelConfig, dictionary: Dictionary) -> list[str]:
+    if cfg.language == "mix":
+        return list(dictionary.languages)
+    dictionary.require(cfg.language)
+    return [cfg.language]
+
+
+def load_clips(
+    cfg: VoiceChannelConfig,
+    base_dir: Path,
+    dictionary: Dictionary,
+    progress: Progress | None = None,
+) -> list[Clip]:
+    """The clips the channel draws from (building the default corpus if it is missing)."""
+    langs = channel_languages(cfg, dictionary)
+    cache_dir = _resolve(cfg.cache_dir, base_dir) or default_cache_dir()
+    corpus = _resolve(cfg.corpus, base_dir)
+    snr = cfg.snr_db
+    if corpus is None:
+        root = cache_dir / f"corpus-{dictionary.digest()}-seed{cfg.seed}"
+        level = BASE_SNR if snr is None else snr
+        need = [lang for lang in langs if not (root / snr_dir(level) / lang).is_dir()]
+        if need:
+
+            def tick(done: int, total: int) -> None:
+                if progress:
+                    progress("synthesising corpus", done, total)
+
+            tmp = root / f".build-{os.getpid()}"
+            build_corpus(tmp, dictionary, need, (level,), cfg.seed, tick)
+            for lang in need:
+                dest = root / snr_dir(level) / lang
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(tmp / snr_dir(level) / lang, dest)
+        clipset, snr = load_clip_set(root / snr_dir(level), dictionary, langs), None
+    else:
+        if not corpus.is_dir():
+            raise UserError(f"corpus folder {corpus} does not exist")
+        if snr is not None and (corpus / snr_dir(snr)).is_dir():
+            corpus, snr = corpus / snr_dir(snr), None
+        elif snr is None and (corpus / snr_dir(BASE_SNR)).is_dir():
+            corpus = corpus / snr_dir(BASE_SNR)
+        clipset = load_clip_set(corpus, dictionary, langs, cfg.on_bad_audio, snr, cfg.seed)
+    if clipset.skipped and progress:
+        for msg in clipset.skipped:
+            progress(f"skipped: {msg}", 0, 0)
+    return clipset.clips
+
+
+def build_voice_channel(
+    cfg: VoiceChannelConfig, base_dir: Path, progress: Progress | None = None
+) -> TableChannel:
+    """The voice channel an experiment uses. `progress(description, done, total)` is called
+    while the corpus is synthesised or clips are decoded (cold start only)."""
+    dictionary = load_dictionary(_resolve(cfg.dictionary, base_dir))
+    clips = load_clips(cfg, base_dir, dictionary, progress)
+    cache_dir = _resolve(cfg.cache_dir, base_dir) or default_cache_dir()
+    results = evaluate_clips(
+        clips, dictionary, cfg.decoding, cfg.matcher, cfg.threshold, cache_dir, progress
+    )
+    name = f"voice-{cfg.language}-{cfg.decoding}-{cfg.matcher}"
+    if cfg.snr_db is not None:
+        name += f"-snr{cfg.snr_db:g}"
+    return TableChannel(channel_table(results), name)

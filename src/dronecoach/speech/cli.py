@@ -1,0 +1,168 @@
+"""Sub-commands of the voice channel: `corpus build`, `listen`, `speech-report`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+from dronecoach.errors import UserError
+
+
+@contextmanager
+def rich_progress():
+    """A `progress(description, done, total)` callback drawing rich progress bars."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    console = Console(stderr=True)
+    bars: dict[str, int] = {}
+    with Progress(
+        "[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+        TimeRemainingColumn(), console=console, transient=False,
+    ) as prog:  # fmt: skip
+
+        def update(description: str, done: int, total: int) -> None:
+            if total <= 0:
+                console.print(f"[yellow]{description}[/]", highlight=False)
+                return
+            if description not in bars:
+                bars[description] = prog.add_task(description, total=total)
+            prog.update(bars[description], completed=done, total=total)
+
+        yield update
+
+
+def _corpus_build(args: argparse.Namespace) -> int:
+    from dronecoach.speech.corpus import build_corpus
+    from dronecoach.speech.dictionary import load_dictionary
+
+    d = load_dictionary(args.dictionary)
+    with rich_progress() as progress:
+        sets = build_corpus(
+            Path(args.out), d, args.lang, args.snr, args.seed,
+            lambda done, total: progress("synthesising", done, total),
+        )  # fmt: skip
+    for s in sets:
+        print(f"wrote {s}")
+    return 0
+
+
+def _expand(paths: list[str]) -> list[Path]:
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(p.rglob("*.wav"))
+            if not found:
+                raise UserError(f"folder {p} holds no .wav files")
+            out.extend(found)
+        elif p.exists():
+            out.append(p)
+        else:
+            raise UserError(f"audio file {p} does not exist")
+    return out
+
+
+def _listen(args: argparse.Namespace) -> int:
+    from dronecoach.speech.corpus import read_audio
+    from dronecoach.speech.dictionary import load_dictionary
+    from dronecoach.speech.matcher import make_matcher
+    from dronecoach.speech.recognizer import Recognizer
+
+    d = load_dictionary(args.dictionary)
+    d.require(args.lang)
+    files = _expand(args.paths)
+    audio = [(p, read_audio(p)) for p in files]  # every file checked before decoding starts
+    rec = Recognizer(d, args.lang, args.mode)
+    matcher = make_matcher(args.matcher, d, args.lang, args.threshold)
+    for path, samples in audio:
+        hyp = rec.decode(samples, args.kind)
+        m = matcher.match(hyp.text, args.kind, hyp.text_lang)
+        dist = None if math.isinf(m.distance) else m.distance
+        if args.json:
+            row = {"path": str(path), "text": hyp.text, "command": m.command, "kind": m.kind,
+                   "distance": dist, "confidence": round(m.confidence, 4)}  # fmt: skip
+            print(json.dumps(row, ensure_ascii=False))
+        else:
+            cmd = m.command or "(rejected)"
+            print(f"{path}: heard {hyp.text!r} -> {cmd} (distance {dist}, confidence "
+                  f"{m.confidence:.2f})")  # fmt: skip
+    sys.stdout.flush()
+    return 0
+
+
+def _speech_report(args: argparse.Namespace) -> int:
+    from dronecoach.speech.channel import default_cache_dir, evaluate_clips
+    from dronecoach.speech.corpus import BASE_SNR, build_corpus, load_clip_set, snr_dir
+    from dronecoach.speech.dictionary import load_dictionary
+    from dronecoach.speech.report import write_report
+
+    d = load_dictionary(args.dictionary)
+    cache = Path(args.cache_dir) if args.cache_dir else default_cache_dir()
+    langs = args.lang or list(d.languages)
+    with rich_progress() as progress:
+        if args.corpus is None:
+            root = cache / f"corpus-{d.digest()}-seed0"
+            missing = [s for s in args.snr if not all((root / snr_dir(s) / lg).is_dir() for lg in langs)]
+            if missing:
+                build_corpus(root, d, langs, missing, 0, lambda a, b: progress("synthesising", a, b))
+            sets = {f"{s:g} dB": root / snr_dir(s) for s in args.snr}
+        else:
+            root = Path(args.corpus)
+            subs = sorted(p for p in root.glob("snr*") if p.is_dir()) if root.is_dir() else []
+            sets = {p.name.removeprefix("snr") + " dB": p for p in subs} or {"as recorded": root}
+        runs = {}
+        for noise, folder in sets.items():
+            clips = load_clip_set(folder, d, langs, args.on_bad_audio).clips
+            for mode in args.modes:
+                for matcher in ("text", "phoneme"):
+                    res = evaluate_clips(clips, d, mode, matcher, args.threshold, cache, progress)
+                    for lang in langs:
+                        runs[(lang, noise, mode, matcher)] = [r for r in res if r.clip.lang == lang]
+    cmd = "dronecoach speech-report " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
+    path = write_report(runs, d, Path(args.out), cmd.strip())
+    print(path.read_text("utf-8"))
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Register `corpus`, `listen` and `speech-report`."""
+    from dronecoach.speech.corpus import BASE_SNR
+
+    corpus = sub.add_parser("corpus", help="recordings of the commands")
+    csub = corpus.add_subparsers(dest="corpus_command", required=True, metavar="ACTION")
+    build = csub.add_parser("build", help="synthesise a corpus with espeak-ng (offline)")
+    build.add_argument("--out", default="corpus", help="output folder (default: ./corpus)")
+    build.add_argument("--snr", type=float, nargs="+", default=[BASE_SNR],
+                       help="noise levels in dB SNR, one snrN/ clip set each (default: 40)")  # fmt: skip
+    build.add_argument("--seed", type=int, default=0)
+    build.add_argument("--lang", nargs="+", default=None, help="languages (default: all)")
+    build.add_argument("--dictionary", default=None, help="extra dictionary TOML")
+    build.set_defaults(func=_corpus_build)
+
+    listen = sub.add_parser("listen", help="what the recogniser hears in recordings")
+    listen.add_argument("paths", nargs="+", metavar="PATH", help=".wav files or folders")
+    listen.add_argument("--lang", default="en")
+    listen.add_argument("--kind", choices=("action", "evaluation"), default=None)
+    listen.add_argument("--mode", choices=("grammar", "free"), default="grammar")
+    listen.add_argument("--matcher", choices=("phoneme", "text"), default="phoneme")
+    listen.add_argument("--threshold", type=float, default=0.5)
+    listen.add_argument("--dictionary", default=None)
+    listen.add_argument("--json", action="store_true", help="one JSON object per line")
+    listen.set_defaults(func=_listen)
+
+    rep = sub.add_parser("speech-report", help="accuracy of the voice pipeline on a corpus")
+    rep.add_argument("--corpus", default=None, help="corpus root or clip set (default: synth)")
+    rep.add_argument("--out", required=True)
+    rep.add_argument("--snr", type=float, nargs="+", default=[40.0, 20.0, 10.0],
+                     help="noise levels of the synthesised corpus (default: 40 20 10)")  # fmt: skip
+    rep.add_argument("--modes", nargs="+", choices=("grammar", "free"), default=["grammar", "free"])
+    rep.add_argument("--lang", nargs="+", default=None)
+    rep.add_argument("--threshold", type=float, default=0.5)
+    rep.add_argument("--dictionary", default=None)
+    rep.add_argument("--cache-dir", default=None)
+    rep.add_argument("--on-bad-audio", choices=("skip", "error"), default="skip")
+    rep.set_defaults(func=_speech_report)

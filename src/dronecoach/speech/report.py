@@ -1,0 +1,145 @@
+"""speech-report: how well the pipeline hears the corpus, beside the published reference.
+
+Accuracy = share of clips whose matched command is the intended one (a rejection counts as
+wrong). "recogniser alone" = the hypothesis is literally one of the command's phrasings.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
+from dronecoach.speech.channel import ClipResult
+from dronecoach.speech.dictionary import Dictionary, index_of, kind_of
+
+# Contreras, Ayala & Cruz 2020 (Computers 9(3):75), cloud recogniser, human speakers.
+REFERENCE = {"en": (74.8, 93.3), "es": (97.0, 100.0)}
+
+
+def plot_confusion(
+    matrix: np.ndarray,
+    row_labels: Sequence[str],
+    col_labels: Sequence[str],
+    path: str | Path,
+    title: str,
+) -> Path:
+    """Save a confusion matrix (counts or rates; rows = intended) as a PNG heat map."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    m = np.asarray(matrix, dtype=float)
+    if m.shape != (len(row_labels), len(col_labels)):
+        raise ValueError(f"matrix {m.shape} does not fit {len(row_labels)}x{len(col_labels)}")
+    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(col_labels), 1.0 + 0.5 * len(row_labels)))
+    rates = m / np.maximum(m.sum(axis=1, keepdims=True), 1e-12)
+    ax.imshow(rates, cmap="Blues", vmin=0, vmax=1)
+    ax.set_xticks(range(len(col_labels)), col_labels, rotation=45, ha="right")
+    ax.set_yticks(range(len(row_labels)), row_labels)
+    ax.set_xlabel("delivered")
+    ax.set_ylabel("intended")
+    ax.set_title(title)
+    integral = np.allclose(m, np.round(m))
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            if m[i, j]:
+                text = f"{int(round(m[i, j]))}" if integral else f"{m[i, j]:.2f}"
+                ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                        color="white" if rates[i, j] > 0.5 else "black")  # fmt: skip
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def confusion_counts(results: Sequence[ClipResult], kind: str) -> np.ndarray:
+    """Counts intended x delivered of one kind; last column = rejected."""
+    n = len(ACTION_NAMES) if kind == "action" else len(EVALUATION_NAMES)
+    m = np.zeros((n, n + 1), np.int64)
+    for r in results:
+        if kind_of(r.clip.command) != kind:
+            continue
+        got = n if r.match.command is None else index_of(r.match.command)
+        m[index_of(r.clip.command), got] += 1
+    return m
+
+
+def accuracy(results: Sequence[ClipResult]) -> float:
+    return 100.0 * sum(r.correct for r in results) / max(1, len(results))
+
+
+def recogniser_alone(results: Sequence[ClipResult], dictionary: Dictionary) -> float:
+    ok = sum(r.hypothesis.text in dictionary.phrases[r.clip.lang][r.clip.command] for r in results)
+    return 100.0 * ok / max(1, len(results))
+
+
+def write_report(
+    runs: dict[tuple[str, str, str, str], list[ClipResult]],
+    dictionary: Dictionary,
+    out: Path,
+    command_line: str,
+) -> Path:
+    """runs[(lang, noise, mode, matcher)] = results; writes report.md, results.json, figures."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows, speakers, latency = [], defaultdict(list), defaultdict(list)
+    for (lang, noise, mode, matcher), res in sorted(runs.items()):
+        rows.append({
+            "language": lang, "noise": noise, "mode": mode, "matcher": matcher,
+            "clips": len(res), "recogniser_alone": recogniser_alone(res, dictionary),
+            "accuracy": accuracy(res),
+            "rejected": 100.0 * sum(r.match.command is None for r in res) / max(1, len(res)),
+        })  # fmt: skip
+        for spk in sorted({r.clip.speaker for r in res}):
+            sub = [r for r in res if r.clip.speaker == spk]
+            speakers[(lang, noise, mode, matcher)].append((spk, accuracy(sub), len(sub)))
+        secs = [r.seconds for r in res if r.seconds > 0]
+        if secs:
+            latency[(lang, mode)].extend(secs)
+        for kind, labels in (("action", ACTION_NAMES), ("evaluation", EVALUATION_NAMES)):
+            plot_confusion(
+                confusion_counts(res, kind), labels, [*labels, "rejected"],
+                out / f"confusion-{lang}-{noise}-{mode}-{matcher}-{kind}.png",
+                f"{lang} {noise} {mode}+{matcher} ({kind}s)",
+            )  # fmt: skip
+    lines = [
+        "# Speech report", "", f"Measured with `{command_line}`.", "",
+        "| language | noise | decoding | matcher | clips | recogniser alone % | command accuracy % | rejected % |",
+        "|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for r in rows:
+        lines.append(
+            f"| {r['language']} | {r['noise']} | {r['mode']} | {r['matcher']} | {r['clips']} | "
+            f"{r['recogniser_alone']:.1f} | {r['accuracy']:.1f} | {r['rejected']:.1f} |"
+        )
+    for lang, (alone, matched) in REFERENCE.items():
+        lines.append(
+            f"| {lang} | human speech | Google Cloud Speech | phoneme (Contreras et al. 2020) "
+            f"| - | {alone:.1f} | {matched:.1f} | - |"
+        )
+    lines += ["", "## Per speaker (command accuracy %)", ""]
+    for key, items in sorted(speakers.items()):
+        lines.append(f"- {' / '.join(key)}: " + ", ".join(f"{s} {a:.0f} ({n})" for s, a, n in items))
+    lines += ["", "## Decoding CPU time per clip (clips decoded in this run)", ""]
+    lines.append("| language | decoding | clips | median ms | mean ms | max ms |")
+    lines.append("|---|---|---|---|---|---|")
+    for (lang, mode), secs in sorted(latency.items()):
+        ms = [1000 * s for s in secs]
+        lines.append(
+            f"| {lang} | {mode} | {len(ms)} | {statistics.median(ms):.1f} | "
+            f"{statistics.fmean(ms):.1f} | {max(ms):.1f} |"
+        )
+    if not latency:
+        lines.append("| (all results came from the cache) | | | | | |")
+    lines += ["", "Confusion figures: `confusion-LANG-NOISE-MODE-MATCHER-KIND.png`.", ""]
+    (out / "report.md").write_text("\n".join(lines), "utf-8")
+    (out / "results.json").write_text(json.dumps({"rows": rows, "reference": REFERENCE}, indent=1))
+    return out / "report.md"
