@@ -44,7 +44,7 @@ def _corpus_build(args: argparse.Namespace) -> int:
     with rich_progress() as progress:
         sets = build_corpus(
             Path(args.out), d, args.lang, args.snr, args.seed,
-            lambda done, total: progress("synthesising", done, total),
+            lambda done, total: progress("synthesising", done, total), args.speakers,
         )  # fmt: skip
     for s in sets:
         print(f"wrote {s}")
@@ -141,6 +141,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--seed", type=int, default=0)
     build.add_argument("--lang", nargs="+", default=None, help="languages (default: all)")
     build.add_argument("--dictionary", default=None, help="extra dictionary TOML")
+    build.add_argument("--speakers", type=int, default=None, help="first N speakers only")
     build.set_defaults(func=_corpus_build)
 
     listen = sub.add_parser("listen", help="what the recogniser hears in recordings")

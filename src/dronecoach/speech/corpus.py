@@ -173,11 +173,13 @@ def build_corpus(
     snrs: Iterable[float] = (BASE_SNR,),
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    speakers: int | None = None,
 ) -> list[Path]:
     """Synthesise `out/snrN/LANG/COMMAND/SPEAKER-tK.wav`; same inputs, same bytes.
 
     Take k of speaker s says phrasing (s + k) mod n of the command, so every phrasing is
-    heard from several speakers. Returns the clip-set folders written.
+    heard from several speakers. `speakers` keeps only the first N speakers per language
+    (small corpora for tests). Returns the clip-set folders written.
     """
     langs = list(languages or dictionary.languages)
     for lang in langs:
@@ -187,7 +189,7 @@ def build_corpus(
         for lang in langs:
             for cmd in COMMANDS:
                 phrases = dictionary.phrases[lang][cmd]
-                for si, spk in enumerate(speakers_for(lang, dictionary)):
+                for si, spk in enumerate(speakers_for(lang, dictionary)[:speakers]):
                     for t in range(TAKES):
                         jobs.append((snr, lang, cmd, phrases[(si + t) % len(phrases)], spk, t))
     sets = []

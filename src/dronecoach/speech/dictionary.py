@@ -119,7 +119,10 @@ def _merge(base: dict, extra: dict) -> dict:
     return out
 
 
-def _validate(raw: dict, source: str) -> Dictionary:
+def _validate(raw: dict, source: str, known: dict | None = None) -> Dictionary:
+    """Check every entry; `known` (languages of a base file) marks a partial, merged-on file
+    whose entries are checked where they are written, completeness later."""
+
     def bad(where: str, what: str) -> UserError:
         return UserError(f"{source}: entry {where}: {what}")
 
@@ -127,6 +130,8 @@ def _validate(raw: dict, source: str) -> Dictionary:
         if key not in ("languages", "commands"):
             raise bad(key, "unknown top-level key; expected [languages.*] and [commands.*]")
     languages = raw.get("languages", {})
+    if known is not None and isinstance(languages, dict):
+        languages = {**known, **languages}
     if not isinstance(languages, dict) or not languages:
         raise bad("languages", "needs at least one [languages.LANG] table with espeak = VOICE")
     voices: dict[str, str] = {}
@@ -160,6 +165,8 @@ def _validate(raw: dict, source: str) -> Dictionary:
                     raise bad(f"{where}[{i}]", f"phrasing {item!r} is not a non-empty text")
                 cleaned.append(normalize_text(item))
             phrases[lang][name] = tuple(dict.fromkeys(cleaned))
+    if known is not None:
+        return Dictionary(phrases, voices, source)
     for lang in voices:
         missing = [c for c in COMMANDS if c not in phrases[lang]]
         if missing:
@@ -187,5 +194,7 @@ def load_dictionary(path: str | Path | None = None) -> Dictionary:
     base, source = _read_toml(None)
     if path is not None:
         extra, source = _read_toml(Path(path))
+        if not extra.get("replace", False):
+            _validate(extra, source, known=base["languages"])
         base = _merge(base, extra)
     return _validate(base, source)
