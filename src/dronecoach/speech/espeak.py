@@ -9,6 +9,7 @@ and sets the voice it needs.
 from __future__ import annotations
 
 import ctypes
+import os
 import threading
 from functools import lru_cache
 
@@ -46,6 +47,7 @@ class _Espeak:
             ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p,
         ]  # fmt: skip
         lib.espeak_SetSynthCallback.argtypes = [_CALLBACK]
+        lib.espeak_ng_SetRandSeed.argtypes = [ctypes.c_long]
         lib.espeak_Synchronize.restype = ctypes.c_int
         data = espeakng_loader.get_data_path().encode()
         self.sample_rate = lib.espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, data, 0)
@@ -78,17 +80,20 @@ class _Espeak:
                     parts.append(out.decode("utf-8"))
             return " ".join(p.strip() for p in parts if p.strip())
 
-    def synth(self, text: str, voice: str, rate: int, pitch: int, pitch_range: int = 50) -> np.ndarray:
-        with _LOCK:
-            self.set_voice(voice)
-            self.lib.espeak_SetParameter(RATE, rate, 0)
-            self.lib.espeak_SetParameter(PITCH, pitch, 0)
-            self.lib.espeak_SetParameter(RANGE, pitch_range, 0)
-            self._chunks = []
-            data = text.encode("utf-8") + b"\0"
-            self.lib.espeak_Synth(data, len(data), 0, 0, 0, CHARS_UTF8, None, None)
-            self.lib.espeak_Synchronize()
-            chunks, self._chunks = self._chunks, []
+    def _synth_unlocked(
+        self, text: str, voice: str, rate: int, pitch: int, pitch_range: int, seed: int
+    ) -> np.ndarray:
+        """Synthesise in this process (callers hold _LOCK; see `synthesize` for why a fork)."""
+        self.set_voice(voice)
+        self.lib.espeak_SetParameter(RATE, rate, 0)
+        self.lib.espeak_SetParameter(PITCH, pitch, 0)
+        self.lib.espeak_SetParameter(RANGE, pitch_range, 0)
+        self._chunks = []
+        self.lib.espeak_ng_SetRandSeed(seed)
+        data = text.encode("utf-8") + b"\0"
+        self.lib.espeak_Synth(data, len(data), 0, 0, 0, CHARS_UTF8, None, None)
+        self.lib.espeak_Synchronize()
+        chunks, self._chunks = self._chunks, []
         return np.concatenate(chunks) if chunks else np.zeros(0, np.int16)
 
 
@@ -103,7 +108,38 @@ def phonemize(text: str, voice: str) -> str:
     return engine().phonemes(text, voice)
 
 
-def synthesize(text: str, voice: str, rate: int = 160, pitch: int = 50, pitch_range: int = 50):
-    """(int16 samples, sample rate) of `text` spoken by `voice` (e.g. 'en-us+f3')."""
+def synthesize(
+    text: str, voice: str, rate: int = 160, pitch: int = 50, pitch_range: int = 50, seed: int = 1
+) -> tuple[np.ndarray, int]:
+    """(int16 samples, sample rate) of `text` spoken by `voice` (e.g. 'en-us+f3').
+
+    libespeak-ng keeps waveform state from one utterance to the next that no API resets (a
+    function-static pitch-flutter index in wavegen.c), so the same call gives slightly
+    different samples depending on what was said before. Each utterance is therefore
+    synthesised in a forked child of a process that never synthesises itself: every clip
+    starts from the same state, and a rebuilt corpus is byte-identical whatever its order.
+    """
     e = engine()
-    return e.synth(text, voice, rate, pitch, pitch_range), e.sample_rate
+    if not hasattr(os, "fork"):  # pragma: no cover - Windows: order-dependent samples
+        with _LOCK:
+            return e._synth_unlocked(text, voice, rate, pitch, pitch_range, seed), e.sample_rate
+    with _LOCK:
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # child: synthesise, send, exit without running parent's cleanup
+            code = 1
+            try:
+                os.close(r)
+                x = e._synth_unlocked(text, voice, rate, pitch, pitch_range, seed)
+                with os.fdopen(w, "wb") as f:
+                    f.write(x.astype("<i2").tobytes())
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(w)
+        with os.fdopen(r, "rb") as f:
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"espeak-ng failed to synthesise {text!r} with voice {voice!r}")
+    return np.frombuffer(data, dtype="<i2").astype(np.int16), e.sample_rate
