@@ -95,7 +95,7 @@ def test_user_recordings_are_converted_and_bad_files_skipped_by_name(tmp_path):
 
 
 def test_user_recordings_refused_on_request(tmp_path):
-    with pytest.raises(UserError, match="ana-2.wav"):
+    with pytest.raises(UserError, match=r"ana-2\.wav"):
         load_clip_set(_user_set(tmp_path), D, ["en"], on_error="error")
 
 

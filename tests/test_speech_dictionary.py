@@ -84,6 +84,6 @@ def test_cli_reports_bad_dictionary_entry(tmp_path, capsys):
     wav = tmp_path / "x.wav"
     wav.write_bytes(b"")
     assert run_cli(["listen", str(wav), "--dictionary", str(f)]) == 2
-    err = capsys.readouterr().err
-    assert "commands.hover" in err and "unknown command" in err
+    err = "".join(capsys.readouterr().err.split())  # rich wraps long lines
+    assert "commands.hover" in err and "unknowncommand" in err
     assert "Traceback" not in err

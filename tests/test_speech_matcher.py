@@ -11,7 +11,9 @@ from dronecoach.speech.matcher import PhonemeMatcher, TextMatcher
 
 D = load_dictionary()
 MATCHERS = {
-    (cls.__name__, lang): cls(D, lang) for cls in (PhonemeMatcher, TextMatcher) for lang in D.languages
+    (cls.__name__, lang): cls(D, lang)
+    for cls in (PhonemeMatcher, TextMatcher)
+    for lang in D.languages
 }
 
 

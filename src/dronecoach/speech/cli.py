@@ -96,7 +96,7 @@ def _listen(args: argparse.Namespace) -> int:
 
 def _speech_report(args: argparse.Namespace) -> int:
     from dronecoach.speech.channel import default_cache_dir, evaluate_clips
-    from dronecoach.speech.corpus import BASE_SNR, build_corpus, load_clip_set, snr_dir
+    from dronecoach.speech.corpus import build_corpus, load_clip_set, snr_dir
     from dronecoach.speech.dictionary import load_dictionary
     from dronecoach.speech.report import write_report
 
@@ -106,9 +106,13 @@ def _speech_report(args: argparse.Namespace) -> int:
     with rich_progress() as progress:
         if args.corpus is None:
             root = cache / f"corpus-{d.digest()}-seed0"
-            missing = [s for s in args.snr if not all((root / snr_dir(s) / lg).is_dir() for lg in langs)]
+            missing = [
+                s for s in args.snr if not all((root / snr_dir(s) / lg).is_dir() for lg in langs)
+            ]
             if missing:
-                build_corpus(root, d, langs, missing, 0, lambda a, b: progress("synthesising", a, b))
+                build_corpus(
+                    root, d, langs, missing, 0, lambda a, b: progress("synthesising", a, b)
+                )
             sets = {f"{s:g} dB": root / snr_dir(s) for s in args.snr}
         else:
             root = Path(args.corpus)

@@ -148,7 +148,9 @@ def synthesize_clip(
     rng = np.random.default_rng(_seed(seed, lang, speaker.name, phrase, take, snr_db))
     rate = speaker.rate + int(rng.integers(-12, 13))
     pitch = int(np.clip(speaker.pitch + rng.integers(-6, 7), 0, 99))
-    raw, sr = espeak.synthesize(phrase, speaker.voice, rate, pitch, seed=int(rng.integers(1, 2**31)))
+    raw, sr = espeak.synthesize(
+        phrase, speaker.voice, rate, pitch, seed=int(rng.integers(1, 2**31))
+    )
     x = resample(raw.astype(np.float64), sr)
     x *= 10 ** (rng.uniform(-6, 0) / 20)  # speakers are not equally loud
     lead = int(SAMPLE_RATE * (PAD_SECONDS[0] + rng.uniform(0, 0.15)))

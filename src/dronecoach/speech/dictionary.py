@@ -139,7 +139,7 @@ def _validate(raw: dict, source: str, known: dict | None = None) -> Dictionary:
         if not _LANG_RE.match(lang):
             raise bad(f"languages.{lang}", "language codes look like 'en' or 'es'")
         if not isinstance(spec, dict) or not isinstance(spec.get("espeak"), str):
-            raise bad(f"languages.{lang}", "needs espeak = \"VOICE\" (e.g. \"en-us\", \"es\")")
+            raise bad(f"languages.{lang}", 'needs espeak = "VOICE" (e.g. "en-us", "es")')
         extra = set(spec) - {"espeak"}
         if extra:
             raise bad(f"languages.{lang}", f"unknown key(s) {', '.join(sorted(extra))}")

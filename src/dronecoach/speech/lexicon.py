@@ -43,7 +43,7 @@ def generate_entries(word: str, voice: str) -> list[str]:
     prons: list[list[str]] = [[]]
     for ph in base:
         alts = VARIANTS.get(ph, (ph,))
-        prons = [p + [a] for p in prons for a in alts][:MAX_VARIANTS]
+        prons = [[*p, a] for p in prons for a in alts][:MAX_VARIANTS]
     return [" ".join(p) for p in prons if p]
 
 

@@ -90,7 +90,9 @@ class Recognizer:
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "domain.dict"
             path.write_text(lexicon.format_lexicon(prons), encoding="utf-8")
-            dec = ps.Decoder(hmm=str(model_dir() / "en-us"), dict=str(path), lm=None, loglevel="FATAL")
+            dec = ps.Decoder(
+                hmm=str(model_dir() / "en-us"), dict=str(path), lm=None, loglevel="FATAL"
+            )
         for kind in (*KINDS, "any"):
             entries = d.entries(self.lang, None if kind == "any" else kind)
             dec.add_jsgf_string(kind, jsgf([p for _, p in entries]))
@@ -103,7 +105,9 @@ class Recognizer:
 
         h = hashlib.sha256()
         version = getattr(pocketsphinx, "__version__", "")
-        h.update(f"pocketsphinx {version} {self.mode} trim={self.use_trim} {MARGIN_FRAMES}".encode())
+        h.update(
+            f"pocketsphinx {version} {self.mode} trim={self.use_trim} {MARGIN_FRAMES}".encode()
+        )
         files = ["en-us/mdef", "en-us/means", "en-us/variances", "en-us/transition_matrices"]
         files += ["en-us.lm.bin", "cmudict-en-us.dict"] if self.mode == "free" else []
         for name in files:

@@ -50,7 +50,7 @@ def plot_confusion(
     for i in range(m.shape[0]):
         for j in range(m.shape[1]):
             if m[i, j]:
-                text = f"{int(round(m[i, j]))}" if integral else f"{m[i, j]:.2f}"
+                text = f"{round(m[i, j]):.0f}" if integral else f"{m[i, j]:.2f}"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7,
                         color="white" if rates[i, j] > 0.5 else "black")  # fmt: skip
     fig.tight_layout()
@@ -127,7 +127,9 @@ def write_report(
         )
     lines += ["", "## Per speaker (command accuracy %)", ""]
     for key, items in sorted(speakers.items()):
-        lines.append(f"- {' / '.join(key)}: " + ", ".join(f"{s} {a:.0f} ({n})" for s, a, n in items))
+        lines.append(
+            f"- {' / '.join(key)}: " + ", ".join(f"{s} {a:.0f} ({n})" for s, a, n in items)
+        )
     lines += ["", "## Decoding CPU time per clip (clips decoded in this run)", ""]
     lines.append("| language | decoding | clips | median ms | mean ms | max ms |")
     lines.append("|---|---|---|---|---|---|")

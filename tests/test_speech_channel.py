@@ -1,0 +1,120 @@
+"""The voice channel: its table, its cache, and its effect inside a tiny experiment."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from speech_helpers import small_corpus
+
+from dronecoach.agent import QLearningConfig
+from dronecoach.channels import NOTHING
+from dronecoach.core.grid import load_scenario
+from dronecoach.core.transitions import build_table
+from dronecoach.engine import run_agent
+from dronecoach.errors import UserError
+from dronecoach.speech import channel as voice
+from dronecoach.speech.config import VoiceChannelConfig
+from dronecoach.speech.recognizer import Recognizer
+from dronecoach.trainer import Trainer
+
+
+def _cfg(tmp_path, **kw):
+    return VoiceChannelConfig(corpus=small_corpus(), cache_dir=tmp_path / "cache", **kw)
+
+
+def test_table_has_one_entry_per_clip_of_each_command(tmp_path):
+    ch = voice.build_voice_channel(_cfg(tmp_path, language="es"), tmp_path)
+    t = ch.table()
+    assert ch.name == "voice-es-grammar-phoneme"
+    assert list(t.action_counts) == [6] * 9 and list(t.evaluation_counts) == [6] * 4
+    mix = voice.build_voice_channel(_cfg(tmp_path, language="mix"), tmp_path).table()
+    assert list(mix.action_counts) == [12] * 9
+    a, e = t.confusion()
+    assert np.allclose(a.sum(axis=1), 1) and np.allclose(e.sum(axis=1), 1)
+    assert np.trace(a[:, :9]) / 9 > 0.7  # mostly heard right, not an identity either
+    assert (t.actions[t.actions != NOTHING] >= 0).all()
+
+
+def test_warm_build_decodes_nothing_and_gives_the_same_table(tmp_path, monkeypatch):
+    cold = voice.build_voice_channel(_cfg(tmp_path), tmp_path).table()
+
+    def refuse(*a, **k):
+        raise AssertionError("decoded although every clip was cached")
+
+    monkeypatch.setattr(Recognizer, "decode", refuse)
+    warm = voice.build_voice_channel(_cfg(tmp_path), tmp_path).table()
+    assert np.array_equal(cold.actions, warm.actions)
+    assert np.array_equal(cold.evaluations, warm.evaluations)
+    # a stricter threshold needs no decoding either (matching is re-run), and rejects more
+    strict = voice.build_voice_channel(_cfg(tmp_path, threshold=1.0), tmp_path).table()
+    assert (strict.actions == NOTHING).sum() >= (warm.actions == NOTHING).sum()
+
+
+def test_cache_is_invalidated_when_the_dictionary_changes(tmp_path):
+    voice.build_voice_channel(_cfg(tmp_path), tmp_path)
+    extra = tmp_path / "extra.toml"
+    extra.write_text('[commands.stop]\nen = ["freeze"]\n', "utf-8")
+    calls = []
+    orig = Recognizer.decode
+
+    def counting(self, *a, **k):
+        calls.append(1)
+        return orig(self, *a, **k)
+
+    Recognizer.decode = counting
+    try:
+        voice.build_voice_channel(_cfg(tmp_path, dictionary=extra), tmp_path)
+    finally:
+        Recognizer.decode = orig
+    assert len(calls) == 78  # every English clip decoded again with the new grammar
+
+
+def test_relative_paths_resolve_against_the_experiment_folder(tmp_path):
+    cfg = VoiceChannelConfig(corpus="clips", cache_dir="cache")
+    with pytest.raises(UserError, match=str(tmp_path / "clips")):
+        voice.build_voice_channel(cfg, tmp_path)
+
+
+def test_config_rejects_bad_values_clearly():
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="threshold"):
+        VoiceChannelConfig(threshold=2)
+    with pytest.raises(ValidationError, match="language"):
+        VoiceChannelConfig(language="English!")
+    with pytest.raises(ValidationError, match="extra"):
+        VoiceChannelConfig(noise=3)
+    assert VoiceChannelConfig.model_validate({"kind": "voice", "snr_db": 20}).snr_db == 20
+
+
+def test_misheard_and_rejected_advice_arrive_at_the_predicted_rates(tmp_path):
+    """Driven through the engine, the channel mishears as often as its table says."""
+    table = voice.build_voice_channel(_cfg(tmp_path, language="mix"), tmp_path).table()
+    probs, _ = table.confusion()
+    transitions = build_table(load_scenario("open"))
+    rng = np.random.default_rng(11)
+    q = rng.standard_normal((transitions.n_states, transitions.n_actions))
+    run = run_agent(
+        transitions, rng, 150, 200, QLearningConfig(),
+        trainer=Trainer(q), channel=table, l_a=0.5, l_rho=0.0,
+    )  # fmt: skip
+    conf = sum(ep.action_confusion for ep in run.episodes)
+    intended = conf.sum(axis=1)
+    assert intended.sum() == sum(ep.ps_intended for ep in run.episodes) > 2000
+    n = len(probs)
+    p_wrong = np.array([1 - probs[c, c] - probs[c, n] for c in range(n)])
+    p_none = probs[:, n]
+    observed_wrong = sum(ep.ps_different for ep in run.episodes)
+    observed_none = intended.sum() - sum(ep.ps_delivered for ep in run.episodes)
+    for observed, p in ((observed_wrong, p_wrong), (observed_none, p_none)):
+        expected = float(intended @ p)
+        sd = float(np.sqrt(intended @ (p * (1 - p))))
+        assert abs(observed - expected) <= 4 * sd + 1, (observed, expected, sd)
+    assert observed_wrong > 0  # the small corpus does mishear: the test compares real rates
+    # per intended action, deliveries follow the table's rows (chi-square, generous bound)
+    for c in np.flatnonzero(intended > 100):
+        exp = intended[c] * probs[c]
+        mask = exp > 0
+        chi2 = float((((conf[c] - exp)[mask]) ** 2 / exp[mask]).sum())
+        assert chi2 < 40, (c, conf[c], exp)
+        assert conf[c][~mask].sum() == 0  # never a delivery the table cannot give

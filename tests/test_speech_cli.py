@@ -1,0 +1,79 @@
+"""`listen`, `corpus build` and `speech-report` from the command line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import soundfile as sf
+from speech_helpers import run_cli, small_corpus
+
+
+def test_listen_json_one_object_per_file(capsys):
+    root = small_corpus()
+    files = [root / "en" / "turn_left" / "en1-t1.wav", root / "en" / "perfect" / "en2-t2.wav"]
+    assert run_cli(["listen", *map(str, files), "--json"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["path"] for r in rows] == [str(f) for f in files]
+    for r in rows:
+        assert list(r) == ["path", "text", "command", "kind", "distance", "confidence"]
+    assert rows[0]["command"] == "turn_left" and rows[0]["kind"] == "action"
+    assert rows[1]["command"] == "perfect" and rows[1]["kind"] == "evaluation"
+    assert rows[0]["text"] in ("turn left", "rotate left", "spin left")
+    assert rows[0]["distance"] == 0.0 and rows[0]["confidence"] == 1.0
+
+
+def test_listen_kind_and_language(capsys):
+    f = small_corpus() / "es" / "very_bad" / "es1-t1.wav"
+    assert run_cli(["listen", str(f), "--lang", "es", "--kind", "evaluation", "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)
+    assert row["command"] == "very_bad" and row["text"] == "muy mal"
+
+
+def test_listen_rejected_noise_prints_null(tmp_path, capsys):
+    f = tmp_path / "hum.wav"
+    sf.write(f, np.random.default_rng(0).standard_normal(16000) * 0.001, 16000)
+    assert run_cli(["listen", str(f), "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)
+    assert row["command"] is None and row["kind"] is None
+    assert row["confidence"] < 0.5
+
+
+def test_listen_bad_audio_files_exit_2_naming_the_file(tmp_path, capsys):
+    garbage = tmp_path / "garbage.wav"
+    garbage.write_bytes(b"RIFF1234WAVEnot really")
+    empty = tmp_path / "empty.wav"
+    sf.write(empty, np.zeros(0), 16000)
+    for path, what in ((garbage, "cannot read"), (empty, "empty"), (tmp_path / "nope.wav", "does not exist")):  # fmt: skip
+        assert run_cli(["listen", str(path)]) == 2
+        err = "".join(capsys.readouterr().err.split())  # rich wraps long lines
+        assert str(path).replace(" ", "") in err and what.replace(" ", "") in err
+        assert "Traceback" not in err
+
+
+def test_listen_unknown_language(capsys):
+    f = small_corpus() / "en" / "up" / "en1-t1.wav"
+    assert run_cli(["listen", str(f), "--lang", "fr"]) == 2
+    assert "unknownlanguage'fr'" in "".join(capsys.readouterr().err.split())
+
+
+def test_corpus_build_and_speech_report(tmp_path, capsys):
+    out = tmp_path / "corpus"
+    argv = ["corpus", "build", "--out", str(out), "--snr", "40", "10", "--lang", "es"]
+    assert run_cli([*argv, "--speakers", "1"]) == 0
+    assert len(list((out / "snr10" / "es").rglob("*.wav"))) == 13 * 3
+    capsys.readouterr()
+    rep = tmp_path / "report"
+    argv = ["speech-report", "--corpus", str(out), "--out", str(rep), "--modes", "grammar",
+            "--lang", "es", "--cache-dir", str(tmp_path / "cache")]  # fmt: skip
+    assert run_cli(argv) == 0
+    text = (rep / "report.md").read_text()
+    rows = json.loads((rep / "results.json").read_text())["rows"]
+    assert {(r["noise"], r["matcher"]) for r in rows} == {
+        (n, m) for n in ("40 dB", "10 dB") for m in ("text", "phoneme")
+    }
+    assert all(r["clips"] == 39 for r in rows)
+    acc = {(r["noise"], r["matcher"]): r["accuracy"] for r in rows}
+    assert acc[("40 dB", "phoneme")] > acc[("10 dB", "phoneme")]
+    assert "Contreras et al. 2020" in text and "97.0" in text
+    assert (rep / "confusion-es-40 dB-grammar-phoneme-action.png").stat().st_size > 1000
