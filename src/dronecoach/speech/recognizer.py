@@ -31,6 +31,13 @@ Mode = Literal["grammar", "free"]
 MODES: tuple[str, ...] = ("grammar", "free")
 FRAME = 160  # 10 ms at 16 kHz
 MARGIN_FRAMES = 25
+# Decoder settings of grammar mode (see docs/voice.md for how they were chosen).
+# topn 8 (Gaussians scored per frame, default 4) gained 2-3 points at 20 dB for ~1 ms per clip;
+# wider beams, insertion penalties, noise removal and VTLN warps did not help (docs/voice.md).
+DECODER_OPTIONS: dict = {"topn": 8}
+# When the grammar search ends outside a final state its best path is a phrase prefix ("go",
+# "move"); the n-best list often holds the complete phrase, which is then preferred.
+NBEST_RESCUE = 10
 
 
 @dataclass(frozen=True)
@@ -72,12 +79,20 @@ def jsgf(phrases: list[str]) -> str:
 class Recognizer:
     """One decoder for one language and mode; `decode` is deterministic per clip."""
 
-    def __init__(self, dictionary: Dictionary, lang: str, mode: str = "grammar", trim: bool = True):
+    def __init__(
+        self,
+        dictionary: Dictionary,
+        lang: str,
+        mode: str = "grammar",
+        trim: bool = True,
+        options: dict | None = None,
+    ):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}")
         dictionary.require(lang)
         self.dictionary, self.lang, self.mode, self.use_trim = dictionary, lang, mode, trim
         self.text_lang = lang if mode == "grammar" else "en"
+        self.options = dict(DECODER_OPTIONS if options is None else options)
 
     @cached_property
     def _decoder(self):
@@ -91,8 +106,9 @@ class Recognizer:
             path = Path(tmp) / "domain.dict"
             path.write_text(lexicon.format_lexicon(prons), encoding="utf-8")
             dec = ps.Decoder(
-                hmm=str(model_dir() / "en-us"), dict=str(path), lm=None, loglevel="FATAL"
-            )
+                hmm=str(model_dir() / "en-us"), dict=str(path), lm=None, loglevel="FATAL",
+                **self.options,
+            )  # fmt: skip
         for kind in (*KINDS, "any"):
             entries = d.entries(self.lang, None if kind == "any" else kind)
             dec.add_jsgf_string(kind, jsgf([p for _, p in entries]))
@@ -122,7 +138,10 @@ class Recognizer:
         return h.hexdigest()[:24]
 
     def decode(self, samples: np.ndarray, kind: str | None = None, nbest: int = 0) -> Hypothesis:
-        """Hypothesis for 16 kHz mono int16 samples; grammar mode restricts to `kind`."""
+        """Hypothesis for 16 kHz mono int16 samples; grammar mode restricts to `kind`.
+
+        In grammar mode a prefix-only best path is replaced by the first complete phrase of
+        the n-best list (`NBEST_RESCUE` entries), if any."""
         dec = self._decoder
         if self.mode == "grammar":
             dec.activate_search(kind or "any")
@@ -132,16 +151,27 @@ class Recognizer:
         dec.process_raw(np.ascontiguousarray(x, dtype=np.int16).tobytes(), full_utt=True)
         dec.end_utt()
         hyp = dec.hyp()
-        text = hyp.hypstr if hyp is not None else ""
+        text = _clean(hyp.hypstr if hyp is not None else "")
+        phrases = self._phrases.get(kind or "any", set()) if self.mode == "grammar" else set()
+        want = max(nbest, NBEST_RESCUE if phrases and text not in phrases else 0)
         alts: list[str] = []
-        if nbest > 0:
+        if want > 0:
             for i, nb in enumerate(dec.nbest()):
-                if i >= nbest:
+                if i >= want:
                     break
-                t = getattr(nb, "hypstr", "") or ""
+                t = _clean(getattr(nb, "hypstr", "") or "")
                 if t not in alts:
                     alts.append(t)
-        return Hypothesis(_clean(text), tuple(_clean(a) for a in alts), self.text_lang)
+        if phrases and text not in phrases:
+            text = next((a for a in alts if a in phrases), text)
+        return Hypothesis(text, tuple(alts[:nbest]), self.text_lang)
+
+    @cached_property
+    def _phrases(self) -> dict[str, set[str]]:
+        d = self.dictionary
+        out = {k: {p for _, p in d.entries(self.lang, k)} for k in KINDS}
+        out["any"] = {p for _, p in d.entries(self.lang)}
+        return out
 
 
 @lru_cache(maxsize=1)
