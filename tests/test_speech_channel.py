@@ -53,7 +53,7 @@ def test_warm_build_decodes_nothing_and_gives_the_same_table(tmp_path, monkeypat
 def test_cache_is_invalidated_when_the_dictionary_changes(tmp_path):
     voice.build_voice_channel(_cfg(tmp_path), tmp_path)
     extra = tmp_path / "extra.toml"
-    extra.write_text('[commands.stop]\nen = ["freeze"]\n', "utf-8")
+    extra.write_text('[commands.stop]\nen = ["hold it"]\n', "utf-8")
     calls = []
     orig = Recognizer.decode
 

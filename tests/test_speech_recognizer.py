@@ -79,4 +79,4 @@ def test_accuracy_floors_on_pinned_clips(clips):
     assert acc["es"] >= FLOORS["es"], acc
 
 
-FLOORS = {"en": 0.89, "es": 0.85}  # measured: en 0.910, es 0.872
+FLOORS = {"en": 0.93, "es": 0.95}  # measured: en 0.949 (74/78), es 0.974 (76/78)

@@ -61,6 +61,11 @@ class RecognitionCache:
         if self.path is None or not self.dirty:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:  # another process may have added results meanwhile: keep them too
+            on_disk = json.loads(self.path.read_text("utf-8"))
+            self.data = {**on_disk, **self.data}
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+            pass
         tmp = self.path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(json.dumps(self.data, ensure_ascii=False), "utf-8")
         os.replace(tmp, self.path)

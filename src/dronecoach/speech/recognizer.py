@@ -38,6 +38,7 @@ DECODER_OPTIONS: dict = {"topn": 8}
 # When the grammar search ends outside a final state its best path is a phrase prefix ("go",
 # "move"); the n-best list often holds the complete phrase, which is then preferred.
 NBEST_RESCUE = 10
+RESCUE_VERSION = 2  # bump when the choice among hypotheses changes (invalidates caches)
 
 
 @dataclass(frozen=True)
@@ -130,7 +131,7 @@ class Recognizer:
             p = model_dir() / name
             h.update(f"{name}:{p.stat().st_size if p.exists() else 0}".encode())
         if self.mode == "grammar":
-            h.update(f"{self.lang} {self.dictionary.digest()}".encode())
+            h.update(f"{self.lang} {self.dictionary.digest()} rescue-v{RESCUE_VERSION}".encode())
             if self.lang == "en":
                 h.update(str(lexicon.cmudict_path().stat().st_size).encode())
             elif (p := lexicon.lexicon_path(self.lang)) is not None:
@@ -140,8 +141,9 @@ class Recognizer:
     def decode(self, samples: np.ndarray, kind: str | None = None, nbest: int = 0) -> Hypothesis:
         """Hypothesis for 16 kHz mono int16 samples; grammar mode restricts to `kind`.
 
-        In grammar mode a prefix-only best path is replaced by the first complete phrase of
-        the n-best list (`NBEST_RESCUE` entries), if any."""
+        In grammar mode a prefix-only best path ("go", "move") is replaced by the first
+        complete phrase of the n-best list (`NBEST_RESCUE` entries), if any; an empty best
+        path stays empty (background noise must not become advice)."""
         dec = self._decoder
         if self.mode == "grammar":
             dec.activate_search(kind or "any")
@@ -152,7 +154,9 @@ class Recognizer:
         dec.end_utt()
         hyp = dec.hyp()
         text = _clean(hyp.hypstr if hyp is not None else "")
-        phrases = self._phrases.get(kind or "any", set()) if self.mode == "grammar" else set()
+        phrases = set()
+        if self.mode == "grammar" and text:  # empty: nothing heard, nothing to rescue
+            phrases = self._phrases[kind or "any"]
         want = max(nbest, NBEST_RESCUE if phrases and text not in phrases else 0)
         alts: list[str] = []
         if want > 0:
