@@ -145,7 +145,7 @@ def synthesize_clip(
     """One synthetic take: espeak-ng speech, 16 kHz, padded, with noise at `snr_db`."""
     from dronecoach.speech import espeak
 
-    rng = np.random.default_rng(_seed(seed, lang, speaker.name, phrase, take, snr_db))
+    rng = np.random.default_rng(_seed(seed, lang, speaker.name, phrase, take, float(snr_db)))
     rate = speaker.rate + int(rng.integers(-12, 13))
     pitch = int(np.clip(speaker.pitch + rng.integers(-6, 7), 0, 99))
     raw, sr = espeak.synthesize(
