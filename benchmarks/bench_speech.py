@@ -68,6 +68,7 @@ def main() -> None:
                   f"{ours['phoneme']:.1f} | {ours['phoneme'] / max(base['phoneme'], 1e-9):.2f} | "
                   f"{base_ms:.1f} | {ms:.1f} | {ms / base_ms:.2f} |")  # fmt: skip
     print(f"\n## Free-form decoding ({args.free_speakers} speakers): text vs phoneme matching %")
+    print("(threshold 0.5 as in the channel; in brackets threshold 0: never reject)")
     print("| language | SNR dB | clips | text matching | phoneme matching | ratio | CPU ms/clip |")
     print("|---|---|---|---|---|---|---|")
     all_hyps = []
@@ -75,11 +76,13 @@ def main() -> None:
         for lang in ("en", "es"):
             clips = load_clip_set(tmp / "corpus" / f"snr{snr:g}", d, [lang]).clips
             clips = [c for c in clips if int(c.speaker[len(lang) :]) <= args.free_speakers]
-            ms_ = {"text": TextMatcher(d, lang), "phoneme": PhonemeMatcher(d, lang)}
+            ms_ = {"text": TextMatcher(d, lang), "phoneme": PhonemeMatcher(d, lang),
+                   "text0": TextMatcher(d, lang, 0.0), "phoneme0": PhonemeMatcher(d, lang, 0.0)}  # fmt: skip
             acc, ms, hyps = run(clips, Recognizer(d, lang, "free"), ms_)
             all_hyps += [(lang, h) for h in hyps]
-            print(f"| {lang} | {snr:g} | {len(clips)} | {acc['text']:.1f} | {acc['phoneme']:.1f}"
-                  f" | {acc['phoneme'] / max(acc['text'], 1e-9):.2f} | {ms:.0f} |")  # fmt: skip
+            ratio = f"{acc['phoneme'] / acc['text']:.2f}" if acc["text"] else "inf"
+            print(f"| {lang} | {snr:g} | {len(clips)} | {acc['text']:.1f} ({acc['text0']:.1f}) | "
+                  f"{acc['phoneme']:.1f} ({acc['phoneme0']:.1f}) | {ratio} | {ms:.0f} |")  # fmt: skip
     print("\n## Matching cost per hypothesis (free-form hypotheses, distinct texts)")
     for name, cls in (("text", TextMatcher), ("phoneme", PhonemeMatcher)):
         ms = {lang: cls(d, lang) for lang in ("en", "es")}
@@ -96,7 +99,7 @@ def main() -> None:
         warm = (time.perf_counter() - t0) / max(1, 5 * len(all_hyps)) * 1000
         print(f"- {name}: {cold:.3f} ms first time (espeak-ng phonemisation), {warm:.3f} ms "
               f"repeated (baseline: text matching)")  # fmt: skip
-    print("\n## Voice channel build (default synthesised corpus, grammar, en)")
+    print("\n## Voice channel build (default synthesised corpus, grammar, language mix)")
     cache = Path(tempfile.mkdtemp(prefix="bench-speech-cache-"))
     cfg = VoiceChannelConfig(language="mix", cache_dir=cache)
     t0 = time.perf_counter()

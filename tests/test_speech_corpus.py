@@ -107,3 +107,10 @@ def test_unknown_command_folder_and_missing_language_are_user_errors(tmp_path):
         load_clip_set(tmp_path, D, ["es"])
     with pytest.raises(UserError, match="unknown language 'xx'"):
         load_clip_set(tmp_path, D, ["xx"])
+
+
+def test_integer_and_float_snr_give_the_same_clip():
+    spk = SPEAKERS["es"][1]
+    a = synthesize_clip("alto", spk, 2, 20, 5, "es")
+    b = synthesize_clip("alto", spk, 2, 20.0, 5, "es")
+    assert np.array_equal(a, b)

@@ -10,8 +10,10 @@ every build (about 0.1 ms per clip) so threshold or matcher changes need no deco
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -209,11 +211,15 @@ def load_clips(
                     progress("synthesising corpus", done, total)
 
             tmp = root / f".build-{os.getpid()}"
-            build_corpus(tmp, dictionary, need, (level,), cfg.seed, tick)
-            for lang in need:
-                dest = root / snr_dir(level) / lang
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(tmp / snr_dir(level) / lang, dest)
+            try:
+                build_corpus(tmp, dictionary, need, (level,), cfg.seed, tick)
+                for lang in need:
+                    dest = root / snr_dir(level) / lang
+                    dest.parent.mkdir(parents=True, exist_ok=True)
+                    with contextlib.suppress(OSError):  # another process finished it first
+                        os.replace(tmp / snr_dir(level) / lang, dest)
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
         clipset, snr = load_clip_set(root / snr_dir(level), dictionary, langs), None
     else:
         if not corpus.is_dir():
