@@ -73,6 +73,8 @@ def test_corpus_build_and_speech_report(tmp_path, capsys):
         (n, m) for n in ("40 dB", "10 dB") for m in ("text", "phoneme")
     }
     assert all(r["clips"] == 39 for r in rows)
+    # never rejecting can only turn rejections into hits or misses, never lose a hit
+    assert all(r["accuracy_no_rejection"] >= r["accuracy"] for r in rows)
     acc = {(r["noise"], r["matcher"]): r["accuracy"] for r in rows}
     assert acc[("40 dB", "phoneme")] > acc[("10 dB", "phoneme")]
     assert "Contreras et al. 2020" in text and "97.0" in text

@@ -118,16 +118,19 @@ def _speech_report(args: argparse.Namespace) -> int:
             root = Path(args.corpus)
             subs = sorted(p for p in root.glob("snr*") if p.is_dir()) if root.is_dir() else []
             sets = {p.name.removeprefix("snr") + " dB": p for p in subs} or {"as recorded": root}
-        runs = {}
+        runs, open_runs = {}, {}
         for noise, folder in sets.items():
             clips = load_clip_set(folder, d, langs, args.on_bad_audio).clips
             for mode in args.modes:
                 for matcher in ("text", "phoneme"):
                     res = evaluate_clips(clips, d, mode, matcher, args.threshold, cache, progress)
+                    res0 = evaluate_clips(clips, d, mode, matcher, 0.0, cache)  # from the cache
                     for lang in langs:
-                        runs[(lang, noise, mode, matcher)] = [r for r in res if r.clip.lang == lang]
+                        key = (lang, noise, mode, matcher)
+                        runs[key] = [r for r in res if r.clip.lang == lang]
+                        open_runs[key] = [r for r in res0 if r.clip.lang == lang]
     cmd = "dronecoach speech-report " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
-    path = write_report(runs, d, Path(args.out), cmd.strip())
+    path = write_report(runs, d, Path(args.out), cmd.strip(), open_runs)
     print(path.read_text("utf-8"))
     return 0
 

@@ -87,15 +87,20 @@ def write_report(
     dictionary: Dictionary,
     out: Path,
     command_line: str,
+    open_runs: dict[tuple[str, str, str, str], list[ClipResult]] | None = None,
 ) -> Path:
-    """runs[(lang, noise, mode, matcher)] = results; writes report.md, results.json, figures."""
+    """runs[(lang, noise, mode, matcher)] = results; writes report.md, results.json, figures.
+    `open_runs`: the same clips matched with threshold 0 (never rejecting), for comparison."""
+    open_runs = open_runs or {}
     out.mkdir(parents=True, exist_ok=True)
     rows, speakers, latency = [], defaultdict(list), defaultdict(list)
-    for (lang, noise, mode, matcher), res in sorted(runs.items()):
+    for key, res in sorted(runs.items()):
+        lang, noise, mode, matcher = key
         rows.append({
             "language": lang, "noise": noise, "mode": mode, "matcher": matcher,
             "clips": len(res), "recogniser_alone": recogniser_alone(res, dictionary),
             "accuracy": accuracy(res),
+            "accuracy_no_rejection": accuracy(open_runs[key]) if key in open_runs else None,
             "rejected": 100.0 * sum(r.match.command is None for r in res) / max(1, len(res)),
         })  # fmt: skip
         for spk in sorted({r.clip.speaker for r in res}):
@@ -112,18 +117,20 @@ def write_report(
             )  # fmt: skip
     lines = [
         "# Speech report", "", f"Measured with `{command_line}`.", "",
-        "| language | noise | decoding | matcher | clips | recogniser alone % | command accuracy % | rejected % |",
-        "|---|---|---|---|---|---|---|---|",
+        "| language | noise | decoding | matcher | clips | recogniser alone % | command accuracy % | rejected % | accuracy, threshold 0 % |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     for r in rows:
         lines.append(
             f"| {r['language']} | {r['noise']} | {r['mode']} | {r['matcher']} | {r['clips']} | "
-            f"{r['recogniser_alone']:.1f} | {r['accuracy']:.1f} | {r['rejected']:.1f} |"
+            f"{r['recogniser_alone']:.1f} | {r['accuracy']:.1f} | {r['rejected']:.1f} | "
+            + ("-" if r["accuracy_no_rejection"] is None else f"{r['accuracy_no_rejection']:.1f}")
+            + " |"
         )
     for lang, (alone, matched) in REFERENCE.items():
         lines.append(
             f"| {lang} | human speech | Google Cloud Speech | phoneme (Contreras et al. 2020) "
-            f"| - | {alone:.1f} | {matched:.1f} | - |"
+            f"| - | {alone:.1f} | {matched:.1f} | - | - |"
         )
     lines += ["", "## Per speaker (command accuracy %)", ""]
     for key, items in sorted(speakers.items()):
