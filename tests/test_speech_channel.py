@@ -118,3 +118,17 @@ def test_misheard_and_rejected_advice_arrive_at_the_predicted_rates(tmp_path):
         chi2 = float((((conf[c] - exp)[mask]) ** 2 / exp[mask]).sum())
         assert chi2 < 40, (c, conf[c], exp)
         assert conf[c][~mask].sum() == 0  # never a delivery the table cannot give
+
+
+def test_loading_the_config_imports_nothing_heavy():
+    """The experiment runner validates configs without paying for the speech stack."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, dronecoach.speech.config as c; c.VoiceChannelConfig(language='es');"
+        "print(sorted(m for m in ('pocketsphinx', 'scipy', 'rapidfuzz', 'soundfile',"
+        " 'matplotlib', 'espeakng_loader', 'dronecoach.speech.channel') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

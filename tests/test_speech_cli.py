@@ -78,4 +78,5 @@ def test_corpus_build_and_speech_report(tmp_path, capsys):
     acc = {(r["noise"], r["matcher"]): r["accuracy"] for r in rows}
     assert acc[("40 dB", "phoneme")] > acc[("10 dB", "phoneme")]
     assert "Contreras et al. 2020" in text and "97.0" in text
+    assert "dronecoach speech-report --out" in text and "--modes grammar --lang es" in text
     assert (rep / "confusion-es-40 dB-grammar-phoneme-action.png").stat().st_size > 1000

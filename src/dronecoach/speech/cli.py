@@ -129,10 +129,24 @@ def _speech_report(args: argparse.Namespace) -> int:
                         key = (lang, noise, mode, matcher)
                         runs[key] = [r for r in res if r.clip.lang == lang]
                         open_runs[key] = [r for r in res0 if r.clip.lang == lang]
-    cmd = "dronecoach speech-report " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
-    path = write_report(runs, d, Path(args.out), cmd.strip(), open_runs)
+    path = write_report(runs, d, Path(args.out), _command_line(args), open_runs)
     print(path.read_text("utf-8"))
     return 0
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """The speech-report invocation, rebuilt from its arguments (for the report header)."""
+    parts = ["dronecoach speech-report", f"--out {args.out}"]
+    if args.corpus:
+        parts.append(f"--corpus {args.corpus}")
+    parts.append("--snr " + " ".join(f"{s:g}" for s in args.snr))
+    parts.append("--modes " + " ".join(args.modes))
+    if args.lang:
+        parts.append("--lang " + " ".join(args.lang))
+    parts.append(f"--threshold {args.threshold:g}")
+    if args.dictionary:
+        parts.append(f"--dictionary {args.dictionary}")
+    return " ".join(parts)
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
