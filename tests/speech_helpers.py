@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import importlib
+import shutil
 import sys
 import tempfile
 import types
@@ -20,6 +22,7 @@ PINNED = Path(__file__).resolve().parents[1] / "ci-constraints.txt"
 def small_corpus(snr: float = 40.0) -> Path:
     """First 2 speakers x 3 takes of every command in en and es (156 clips), built once."""
     root = Path(tempfile.mkdtemp(prefix="dronecoach-speech-test-"))
+    atexit.register(shutil.rmtree, root, ignore_errors=True)
     build_corpus(root, load_dictionary(), ["en", "es"], (snr,), seed=7, speakers=2)
     return root / f"snr{snr:g}"
 
