@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -78,6 +79,14 @@ def _listen(args: argparse.Namespace) -> int:
     audio = [(p, read_audio(p)) for p in files]  # every file checked before decoding starts
     rec = Recognizer(d, args.lang, args.mode)
     matcher = make_matcher(args.matcher, d, args.lang, args.threshold)
+    try:
+        _print_matches(audio, rec, matcher, args)
+    except BrokenPipeError:  # `listen ... | head`: the reader left, not an error
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keeps interpreter exit quiet
+    return 0
+
+
+def _print_matches(audio, rec, matcher, args: argparse.Namespace) -> None:
     for path, samples in audio:
         hyp = rec.decode(samples, args.kind)
         m = matcher.match(hyp.text, args.kind, hyp.text_lang)
@@ -90,8 +99,7 @@ def _listen(args: argparse.Namespace) -> int:
             cmd = m.command or "(rejected)"
             print(f"{path}: heard {hyp.text!r} -> {cmd} (distance {dist}, confidence "
                   f"{m.confidence:.2f})")  # fmt: skip
-    sys.stdout.flush()
-    return 0
+        sys.stdout.flush()
 
 
 def _speech_report(args: argparse.Namespace) -> int:
