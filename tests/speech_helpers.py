@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import atexit
-import importlib
 import shutil
-import sys
 import tempfile
-import types
 from functools import cache
 from pathlib import Path
 
@@ -28,14 +25,7 @@ def small_corpus(snr: float = 40.0) -> Path:
 
 
 def run_cli(argv: list[str]) -> int:
-    """dronecoach.cli.main, with a stand-in for the experiment commands if this branch lacks
-    them (the lead's `experiment_cli` is merged separately)."""
-    try:
-        importlib.import_module("dronecoach.experiment_cli")
-    except ImportError:
-        stub = types.ModuleType("dronecoach.experiment_cli")
-        stub.add_commands = lambda sub: None
-        sys.modules["dronecoach.experiment_cli"] = stub
+    """dronecoach.cli.main."""
     from dronecoach.cli import main
 
     return main(argv)

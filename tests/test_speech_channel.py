@@ -132,3 +132,33 @@ def test_loading_the_config_imports_nothing_heavy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_voice_experiment_end_to_end(tmp_path):
+    """`dronecoach run` with the voice channel: real recordings, recogniser and matcher; the
+    per-episode misheard/rejected counts add up to the run's confusion, and the report sets the
+    run beside a direct-channel baseline with the same seeds."""
+    import csv
+
+    from dronecoach.cli import main
+
+    exp = tmp_path / "voice.toml"
+    exp.write_text(
+        'name = "v"\nseed = 4\nscenarios = ["open"]\nagents = 3\nepisodes = 4\n'
+        f'[channel]\nkind = "voice"\nlanguage = "mix"\ncorpus = "{small_corpus()}"\n'
+        f'cache_dir = "{tmp_path / "cache"}"\n'
+    )
+    out = tmp_path / "run"
+    assert main(["run", str(exp), "--out", str(out), "--quiet"]) == 0
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    advised = [r for r in rows if r["condition"] != "autonomous"]
+    intended = sum(int(r["advice_intended"]) for r in advised)
+    misheard = sum(int(r["advice_misheard"]) for r in advised)
+    rejected = sum(int(r["advice_rejected"]) for r in advised)
+    assert intended > 100 and 0 < misheard < intended / 2 and rejected < intended / 2
+    assert all(int(r["advice_intended"]) == 0 for r in rows if r["condition"] == "autonomous")
+    report = (out / "report.md").read_text()
+    assert "## The advice channel: voice-mix-grammar-phoneme" in report
+    assert "against the direct channel" in report
+    assert (out / "channel_action.png").exists() and (out / "channel_vs_direct.png").exists()
+    assert 'kind = "voice"' in (out / "config.toml").read_text()

@@ -130,8 +130,7 @@ def test_folder_with_another_sweep_is_refused(tmp_path):
 
 
 def test_dronecoach_cli_has_sweep(tmp_path):
-    """`dronecoach sweep` through the main CLI (needs the lead's experiment_cli, merged)."""
-    pytest.importorskip("dronecoach.experiment_cli", reason="main CLI not merged on this branch")
+    """`dronecoach sweep` through the main CLI."""
     from dronecoach.cli import main
 
     sweep = write_sweep(tmp_path)

@@ -18,6 +18,7 @@ from dronecoach.core.grid import SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
+from dronecoach.speech.config import VoiceChannelConfig
 
 PRESETS = ("paper",)
 Backend = Literal["grid", "physics"]
@@ -104,7 +105,7 @@ def paper_conditions(p: float = 0.15) -> list[ConditionConfig]:
     ]
 
 
-ChannelConfig = Annotated[DirectChannelConfig, Field(discriminator="kind")]
+ChannelConfig = Annotated[DirectChannelConfig | VoiceChannelConfig, Field(discriminator="kind")]
 
 
 class ExperimentConfig(_Strict):
@@ -160,8 +161,8 @@ class ExperimentConfig(_Strict):
         return self
 
     def to_toml(self) -> str:
-        """The fully resolved config, loadable again with `parse_config`."""
-        return tomli_w.dumps(self.model_dump(mode="json"))
+        """The fully resolved config, loadable again with `parse_config` (unset options left out)."""
+        return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))
 
 
 def _describe(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str] | None:

@@ -31,6 +31,8 @@ from dronecoach.core.transitions import TransitionTable, build_table
 from dronecoach.executors import Executor, SerialExecutor, chunked
 from dronecoach.trainer import Trainer, load_q
 
+Progress = Callable[[str, int, int], None]
+
 
 @dataclass(frozen=True)
 class AgentTask:
@@ -84,6 +86,8 @@ class ExperimentResult:
     tables: dict[str, TransitionTable] = field(default_factory=dict)
     channel: ChannelTable | None = None
     wall_seconds: float = 0.0
+    channel_name: str = "direct"
+    channel_seconds: float = 0.0
 
 
 def agent_seed(root: int, scenario: str, condition: str, agent: int) -> np.random.SeedSequence:
@@ -161,10 +165,17 @@ def pick_trainer(results: list[AgentResult]) -> AgentResult:
     return min(results, key=lambda r: (-r.mean_return, r.std_return, r.agent))
 
 
-def make_channel(config: ExperimentConfig, base_dir: Path | None = None) -> AdviceChannel:
-    """The advice channel the config asks for, built in this process."""
+def make_channel(
+    config: ExperimentConfig, base_dir: Path | None = None, progress: Progress | None = None
+) -> AdviceChannel:
+    """The advice channel the config asks for, built once in this process (the voice channel
+    decodes its clips here, cached on disk, and ships to workers as a table)."""
     if config.channel.kind == "direct":
         return DirectChannel()
+    if config.channel.kind == "voice":
+        from dronecoach.speech.channel import build_voice_channel
+
+        return build_voice_channel(config.channel, base_dir or Path.cwd(), progress)
     raise ValueError(f"unknown channel kind {config.channel.kind!r}")
 
 
@@ -204,13 +215,20 @@ def run_experiment(
     executor: Executor | None = None,
     on_agent: Callable[[AgentResult], None] | None = None,
     base_dir: Path | None = None,
+    channel: AdviceChannel | None = None,
+    channel_progress: Progress | None = None,
 ) -> ExperimentResult:
-    """Run every phase of the experiment; `on_agent` is called as each agent finishes."""
+    """Run every phase of the experiment; `on_agent` is called as each agent finishes.
+
+    `channel` overrides the config's (e.g. one already built); `channel_progress(description,
+    done, total)` reports a cold voice channel's corpus synthesis and decoding.
+    """
     executor = executor or SerialExecutor()
     if config.backend == "grid":
         engine.warm_up()
+    t_channel = time.perf_counter()
+    channel = channel or make_channel(config, base_dir, channel_progress)
     t0 = time.perf_counter()
-    channel = make_channel(config, base_dir)
     channel_table = channel.table()
     if channel_table is None and executor.workers > 1:
         raise ValueError("a channel without a table can only run with the serial executor")
@@ -247,5 +265,6 @@ def run_experiment(
     scen = {scenario_label(s): i for i, s in enumerate(config.scenarios)}
     results.sort(key=lambda r: (scen[r.scenario], order[r.condition], r.agent))
     return ExperimentResult(
-        config, results, trainer_q, tables, channel_table, time.perf_counter() - t0
-    )
+        config, results, trainer_q, tables, channel_table, time.perf_counter() - t0,
+        channel.name, t0 - t_channel,
+    )  # fmt: skip

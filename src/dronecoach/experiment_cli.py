@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from dronecoach.config import BACKEND_NAMES, PRESETS, load_config
+from dronecoach.config import BACKEND_NAMES, PRESETS, DirectChannelConfig, load_config
 from dronecoach.errors import UserError
 from dronecoach.executors import EXECUTORS
 
@@ -37,6 +38,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--backend", choices=BACKEND_NAMES, default=None, help="override the config's backend"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-baseline", action="store_true",
+        help="with a lossy channel (voice), skip the comparison run through the direct channel",
+    )  # fmt: skip
     p.set_defaults(func=cmd_run)
 
 
@@ -62,14 +67,42 @@ def cmd_run(args: argparse.Namespace) -> int:
         TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
         TextColumn("agents"), TimeElapsedColumn(), console=console, disable=args.quiet,
     )  # fmt: skip
+    channel, channel_seconds = None, 0.0
+    if config.channel.kind != "direct":
+        t0 = time.perf_counter()
+        from dronecoach.experiment import make_channel
+        from dronecoach.speech.cli import rich_progress
+
+        if args.quiet:
+            channel = make_channel(config, base_dir)
+        else:
+            console.print(
+                f"building the {config.channel.kind} channel (cached after the first run)"
+            )
+            with rich_progress() as channel_progress:
+                channel = make_channel(config, base_dir, channel_progress)
+        channel_seconds = time.perf_counter() - t0
+    # A lossy channel's cost in learning: the same seeds through the lossless channel (cheap on
+    # the grid; on the physics backend it would double the run, so it is skipped there).
+    baseline_config = None
+    if channel is not None and not args.no_baseline and config.backend == "grid":
+        baseline_config = config.model_copy(update={"channel": DirectChannelConfig()})
     with progress, make_executor(args.workers, args.executor, args.address) as executor:
         bar = progress.add_task(f"{config.name}", total=total)
         result = run_experiment(
-            config, executor, on_agent=lambda r: progress.advance(bar), base_dir=base_dir
-        )
+            config, executor, on_agent=lambda r: progress.advance(bar), base_dir=base_dir,
+            channel=channel,
+        )  # fmt: skip
+        baseline = None
+        if baseline_config is not None:
+            bar = progress.add_task("direct-channel baseline", total=total)
+            baseline = run_experiment(
+                baseline_config, executor, on_agent=lambda r: progress.advance(bar)
+            )
+    result.channel_seconds = channel_seconds
     paths = write_results(result, out)
-    report = write_report(result, out)
-    table = Table(title=f"{config.name} ({config.backend}, {config.channel.kind} channel)")
+    report = write_report(result, out, baseline)
+    table = Table(title=f"{config.name} ({config.backend}, {result.channel_name} channel)")
     for col in ("scenario", "condition", "mean return", "std", "95 % CI", "steps/ep", "wall s"):
         table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
     for r in summary_rows(result.agents):
@@ -80,7 +113,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     console.print(table)
     console.print(
-        f"{total} agents in {result.wall_seconds:.2f} s. Wrote {out}/: "
+        f"{total} agents in {result.wall_seconds:.2f} s"
+        + (f" (channel built in {result.channel_seconds:.1f} s)" if channel is not None else "")
+        + f". Wrote {out}/: "
         f"{', '.join(p.name for p in paths.values())}, {report.name}"
     )
     return 0

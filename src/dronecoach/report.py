@@ -113,26 +113,126 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def plot_confusion(matrix: np.ndarray, rows: Sequence[str], cols: Sequence[str], path: Path,
-                   title: str) -> None:  # fmt: skip
-    """Row-normalised confusion matrix with counts."""
+def plot_confusion(
+    matrix: np.ndarray,
+    row_labels: Sequence[str],
+    col_labels: Sequence[str],
+    path: str | Path,
+    title: str,
+) -> Path:
+    """Save a confusion matrix (counts or rates; rows = intended) as a PNG heat map."""
     m = np.asarray(matrix, dtype=float)
-    norm = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
-    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(cols), 1.0 + 0.5 * len(rows)))
-    ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
+    if m.shape != (len(row_labels), len(col_labels)):
+        raise ValueError(f"matrix {m.shape} does not fit {len(row_labels)}x{len(col_labels)}")
+    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(col_labels), 1.0 + 0.5 * len(row_labels)))
+    rates = m / np.maximum(m.sum(axis=1, keepdims=True), 1e-12)
+    ax.imshow(rates, cmap="Blues", vmin=0, vmax=1)
+    ax.set_xticks(range(len(col_labels)), col_labels, rotation=45, ha="right")
+    ax.set_yticks(range(len(row_labels)), row_labels)
+    ax.set_xlabel("delivered")
+    ax.set_ylabel("intended")
+    ax.set_title(title)
+    integral = np.allclose(m, np.round(m))
     for i in range(m.shape[0]):
         for j in range(m.shape[1]):
             if m[i, j]:
-                ax.text(j, i, f"{int(m[i, j])}", ha="center", va="center", fontsize=7,
-                        color="white" if norm[i, j] > 0.6 else "black")  # fmt: skip
-    ax.set_xticks(range(len(cols)), cols, rotation=45, ha="right", fontsize=8)
-    ax.set_yticks(range(len(rows)), rows, fontsize=8)
-    ax.set_xlabel("delivered")
-    ax.set_ylabel("intended")
-    ax.set_title(title, fontsize=10)
+                text = f"{round(m[i, j]):.0f}" if integral else f"{m[i, j]:.2f}"
+                ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                        color="white" if rates[i, j] > 0.5 else "black")  # fmt: skip
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_channel_comparison(
+    voice: Sequence[AgentResult], direct: Sequence[AgentResult], path: Path, channel: str
+) -> None:
+    """Learning curves of the advised conditions through this channel (solid) and through the
+    lossless direct channel with the same seeds (dashed)."""
+    groups_v, groups_d = _groups(voice), _groups(direct)
+    fig, axes = plt.subplots(1, len(groups_v), figsize=(5.5 * len(groups_v), 3.8), squeeze=False)
+    for ax, (scenario, conds) in zip(axes[0], groups_v.items(), strict=True):
+        for i, (cond, group) in enumerate(conds.items()):
+            if not any(e.ps_intended + e.rs_intended for a in group for e in a.episodes):
+                continue
+            for agents, style, label in (
+                (group, "-", channel),
+                (groups_d[scenario][cond], "--", "direct"),
+            ):
+                values = np.array([[e.env_return for e in a.episodes] for a in agents])
+                x = np.arange(1, values.shape[1] + 1)
+                ax.plot(x, values.mean(axis=0), style, color=_color(cond, i), lw=1.6,
+                        label=f"{cond.replace('_', ' ')} ({label})")  # fmt: skip
+        ax.set_title(scenario, fontsize=10)
+        ax.set_xlabel("episode")
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        ax.set_ylabel("mean environment return")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def channel_sections(
+    result: ExperimentResult, out: Path, baseline: ExperimentResult | None = None
+) -> list[str]:
+    """The channel's observed confusion, its expected delivery rates, and (with a baseline run
+    through the direct channel) how much learning the channel's errors cost."""
+    from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
+
+    name = result.channel_name
+    episodes = [e for a in result.agents for e in a.episodes]
+    act = sum((e.action_confusion for e in episodes), np.zeros((9, 10), np.int64))
+    ev = sum((e.evaluation_confusion for e in episodes), np.zeros((4, 5), np.int64))
+    expected = result.channel.confusion() if result.channel is not None else None
+    rows = []
+    for kind, m, labels, exp in (
+        ("action advice", act, ACTION_NAMES, None if expected is None else expected[0]),
+        ("evaluations", ev, EVALUATION_NAMES, None if expected is None else expected[1]),
+    ):
+        n = int(m.sum())
+        right = int(np.trace(m[:, : len(labels)]))
+        rejected = int(m[:, -1].sum())
+        exp_right = "–" if exp is None else f"{100 * np.mean(np.diag(exp[:, : len(labels)])):.1f} %"
+        rows.append([kind, n, f"{100 * right / max(n, 1):.1f} %",
+                     f"{100 * (n - right - rejected) / max(n, 1):.1f} %",
+                     f"{100 * rejected / max(n, 1):.1f} %", exp_right])  # fmt: skip
+        if n:
+            fname = f"channel_{kind.split()[0]}.png"
+            plot_confusion(m, labels, [*labels, "nothing"], out / fname,
+                           f"{name}: {kind} (counts over the run)")  # fmt: skip
+    sections = [
+        f"## The advice channel: {name}",
+        "What the agents received against what the trainer meant, counted over every piece of "
+        "advice in this run; *expected* is the channel's own rate of delivering the intended "
+        "command, averaged over commands (each recording equally likely).",
+        _md_table(["advice", "given", "as intended", "misheard", "rejected", "expected"], rows),
+    ]
+    sections += [f"![{k}](channel_{k}.png)" for k in ("action", "evaluations")
+                 if (out / f"channel_{k}.png").exists()]  # fmt: skip
+    if baseline is not None:
+        plot_channel_comparison(result.agents, baseline.agents, out / "channel_vs_direct.png", name)
+        ours = {(r["scenario"], r["condition"]): r for r in summary_rows(result.agents)}
+        base = {(r["scenario"], r["condition"]): r for r in summary_rows(baseline.agents)}
+        cmp_rows = [
+            [s, c.replace("_", " "), f"{base[(s, c)]['mean_return']:.1f}",
+             f"{ours[(s, c)]['mean_return']:.1f}",
+             f"{ours[(s, c)]['mean_return'] - base[(s, c)]['mean_return']:+.1f}",
+             f"[{ours[(s, c)]['ci95_low']:.1f}, {ours[(s, c)]['ci95_high']:.1f}]"]
+            for (s, c) in ours if (s, c) in base
+        ]  # fmt: skip
+        sections += [
+            "### Learning through this channel against the direct channel",
+            "The same config and seeds with the lossless direct channel (the autonomous "
+            "condition is identical by construction).",
+            _md_table(["scenario", "condition", "direct", name, "difference", "95 % CI"], cmp_rows),
+            "![channel vs direct](channel_vs_direct.png)",
+        ]
+    return sections
 
 
 def _md_table(header: Sequence[str], rows: list[Sequence]) -> str:
@@ -202,7 +302,9 @@ def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
     return out
 
 
-def write_report(result: ExperimentResult, out: Path, extra_sections: Sequence[str] = ()) -> Path:
+def write_report(
+    result: ExperimentResult, out: Path, baseline: ExperimentResult | None = None
+) -> Path:
     """Figures and report.md in the run folder; returns the report's path."""
     out.mkdir(parents=True, exist_ok=True)
     cfg = result.config
@@ -229,12 +331,17 @@ def write_report(result: ExperimentResult, out: Path, extra_sections: Sequence[s
     trainers = ", ".join(result.trainers) or "none (no advised condition)"
     sections = [
         f"# {cfg.name}: results",
-        f"Backend **{cfg.backend}**, channel **{cfg.channel.kind}**, seed {cfg.seed}; "
+        f"Backend **{cfg.backend}**, channel **{result.channel_name}**, seed {cfg.seed}; "
         f"{len(cfg.scenarios)} scenario(s) x {len(cfg.conditions)} condition(s) x {cfg.agents} "
         f"agents x {cfg.episodes} episodes, step limit {cfg.max_steps}. Trainer: "
         f"{cfg.trainer.source} (judge {cfg.trainer.judge}, availability "
         f"{cfg.trainer.availability}, accuracy {cfg.trainer.accuracy}); trainers for {trainers}. "
-        f"Whole run: {result.wall_seconds:.2f} s.",
+        f"Whole run: {result.wall_seconds:.2f} s"
+        + (
+            f", after {result.channel_seconds:.1f} s building the channel."
+            if result.channel_seconds > 0.05
+            else "."
+        ),
         "## Average reward: ours beside the paper's",
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
         "paper's Table); *received* is the return after reward shaping replaced rewards.",
@@ -269,7 +376,7 @@ def write_report(result: ExperimentResult, out: Path, extra_sections: Sequence[s
         "The grid model is deterministic and much easier than a simulated quadrotor: every agent "
         "reaches the exit within a few hundred steps even in its first episode, so returns sit "
         "close to 1000 and the spread between conditions is small.",
-        *extra_sections,
+        *(channel_sections(result, out, baseline) if cfg.channel.kind != "direct" else []),
     ]
     path = out / "report.md"
     path.write_text("\n\n".join(sections) + "\n")

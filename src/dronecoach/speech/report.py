@@ -15,50 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
+from dronecoach.report import plot_confusion
 from dronecoach.speech.channel import ClipResult
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of
 
 # Contreras, Ayala & Cruz 2020 (Computers 9(3):75), cloud recogniser, human speakers.
 REFERENCE = {"en": (74.8, 93.3), "es": (97.0, 100.0)}
-
-
-def plot_confusion(
-    matrix: np.ndarray,
-    row_labels: Sequence[str],
-    col_labels: Sequence[str],
-    path: str | Path,
-    title: str,
-) -> Path:
-    """Save a confusion matrix (counts or rates; rows = intended) as a PNG heat map."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    m = np.asarray(matrix, dtype=float)
-    if m.shape != (len(row_labels), len(col_labels)):
-        raise ValueError(f"matrix {m.shape} does not fit {len(row_labels)}x{len(col_labels)}")
-    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(col_labels), 1.0 + 0.5 * len(row_labels)))
-    rates = m / np.maximum(m.sum(axis=1, keepdims=True), 1e-12)
-    ax.imshow(rates, cmap="Blues", vmin=0, vmax=1)
-    ax.set_xticks(range(len(col_labels)), col_labels, rotation=45, ha="right")
-    ax.set_yticks(range(len(row_labels)), row_labels)
-    ax.set_xlabel("delivered")
-    ax.set_ylabel("intended")
-    ax.set_title(title)
-    integral = np.allclose(m, np.round(m))
-    for i in range(m.shape[0]):
-        for j in range(m.shape[1]):
-            if m[i, j]:
-                text = f"{round(m[i, j]):.0f}" if integral else f"{m[i, j]:.2f}"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7,
-                        color="white" if rates[i, j] > 0.5 else "black")  # fmt: skip
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def confusion_counts(results: Sequence[ClipResult], kind: str) -> np.ndarray:
