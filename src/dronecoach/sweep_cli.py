@@ -49,7 +49,7 @@ def fingerprint(plan: Plan) -> str:
 def resolved_toml(plan: Plan) -> str:
     """A self-contained sweep file: base inlined, axes as value lists."""
     data = plan.spec.model_dump(mode="json", exclude_none=True)
-    data["base"] = plan.base.model_dump(mode="json")
+    data["base"] = plan.base.model_dump(mode="json", exclude_none=True)
     data["axes"] = {k: list(v) for k, v in plan.axes.items()}
     return f"# fingerprint = {fingerprint(plan)}\n" + tomli_w.dumps(data)
 
@@ -94,6 +94,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         f"{plan.spec.seeds} seeds), {len(plan.pools)} trainer pools -> {args.out}",
         highlight=False,
     )
+    if len(plan.base.conditions) > 1 and not {
+        "condition",
+        "policy_shaping",
+        "reward_shaping",
+    } & set(plan.axes):
+        console.print(
+            f"[yellow]note:[/] the base has {len(plan.base.conditions)} conditions but no "
+            f"condition axis, so every run uses the first, {plan.base.conditions[0].name!r}; "
+            "add e.g. condition = \\[...] under \\[axes]",
+            highlight=False,
+        )
     with make_executor(workers, args.executor, args.address) as executor:
         summary = run_sweep(
             plan,
