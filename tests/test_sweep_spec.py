@@ -198,3 +198,20 @@ def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
     assert summary.failed == 0
     runs = (tmp_path / "out2" / "runs.csv").read_text()
     assert ",mine,0.5," in runs  # reported under the map's name
+
+
+def test_resolved_sweep_file_round_trips_a_voice_base():
+    """The sweep folder's self-contained sweep.toml must load again, unset options included."""
+    import tomllib
+
+    from dronecoach.sweep_cli import resolved_toml
+
+    plan = parse_sweep(
+        {"name": "v", "seeds": 2,
+         "base": {"scenarios": ["open"], "channel": {"kind": "voice", "language": "es"},
+                  "conditions": [{"name": "ps", "policy_shaping": 0.2}, {"name": "a"}]},
+         "axes": {"channel.snr_db": [40, 20]}}
+    )  # fmt: skip
+    again = parse_sweep(tomllib.loads(resolved_toml(plan)))
+    assert again.base.channel == plan.base.channel
+    assert [r.key for r in again.runs] == [r.key for r in plan.runs]
