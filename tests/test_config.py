@@ -82,3 +82,13 @@ def test_trainer_files_keys_resolve_like_scenarios(tmp_path):
     )
     cfg = load_config(tmp_path / "exp.toml")
     assert cfg.trainer.files == {str(tmp_path / "tiny.txt"): tmp_path / "t.npz"}
+
+
+def test_voice_channel_paths_resolve_against_the_file(tmp_path):
+    (tmp_path / "exp.toml").write_text(
+        '[channel]\nkind = "voice"\ncorpus = "clips"\ndictionary = "words.toml"\n'
+    )
+    cfg = load_config(tmp_path / "exp.toml")
+    assert cfg.channel.corpus == tmp_path / "clips"
+    assert cfg.channel.dictionary == tmp_path / "words.toml"
+    assert cfg.channel.cache_dir is None

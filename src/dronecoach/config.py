@@ -205,7 +205,8 @@ def _format(exc: ValidationError, source: str) -> str:
 def parse_config(
     data: dict[str, Any], source: str = "<config>", base_dir: Path | None = None
 ) -> ExperimentConfig:
-    """Validate a config mapping; relative map and trainer paths resolve against base_dir."""
+    """Validate a config mapping; relative paths (maps, trainer files, the voice channel's
+    corpus, dictionary and cache) resolve against base_dir, the experiment file's folder."""
     if base_dir is not None:
         data = dict(data)
 
@@ -222,6 +223,13 @@ def parse_config(
             # Keys name scenarios (resolved like `scenarios`); values are trainer files.
             trainer["files"] = {resolve(k): resolve(v) for k, v in trainer["files"].items()}
             data["trainer"] = trainer
+        channel = data.get("channel")
+        if isinstance(channel, dict):
+            channel = dict(channel)
+            for key in ("corpus", "dictionary", "cache_dir"):  # the voice channel's paths
+                if key in channel:
+                    channel[key] = resolve(channel[key])
+            data["channel"] = channel
     try:
         return ExperimentConfig.model_validate(data)
     except ValidationError as exc:
