@@ -30,6 +30,16 @@ def test_listen_kind_and_language(capsys):
     assert row["command"] == "very_bad" and row["text"] == "muy mal"
 
 
+def test_listen_takes_the_language_from_the_corpus_layout(capsys):
+    """Without --lang, a clip under es/COMMAND/ is heard as Spanish, one under en/ as English."""
+    root = small_corpus()
+    es, en = root / "es" / "very_bad" / "es1-t1.wav", root / "en" / "turn_left" / "en1-t1.wav"
+    assert run_cli(["listen", str(es), str(en), "--json"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert (rows[0]["text"], rows[0]["command"]) == ("muy mal", "very_bad")
+    assert rows[1]["command"] == "turn_left"
+
+
 def test_listen_rejected_noise_prints_null(tmp_path, capsys):
     f = tmp_path / "hum.wav"
     sf.write(f, np.random.default_rng(0).standard_normal(16000) * 0.001, 16000)

@@ -74,20 +74,36 @@ def _listen(args: argparse.Namespace) -> int:
     from dronecoach.speech.recognizer import Recognizer
 
     d = load_dictionary(args.dictionary)
-    d.require(args.lang)
+    if args.lang is not None:
+        d.require(args.lang)
     files = _expand(args.paths)
     audio = [(p, read_audio(p)) for p in files]  # every file checked before decoding starts
-    rec = Recognizer(d, args.lang, args.mode)
-    matcher = make_matcher(args.matcher, d, args.lang, args.threshold)
+    pipelines: dict[str, tuple] = {}
+
+    def pipeline(path: Path) -> tuple:
+        lang = args.lang or _lang_of(path, d.languages)
+        if lang not in pipelines:
+            pipelines[lang] = (
+                Recognizer(d, lang, args.mode),
+                make_matcher(args.matcher, d, lang, args.threshold),
+            )
+        return pipelines[lang]
+
     try:
-        _print_matches(audio, rec, matcher, args)
+        _print_matches(audio, pipeline, args)
     except BrokenPipeError:  # `listen ... | head`: the reader left, not an error
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keeps interpreter exit quiet
     return 0
 
 
-def _print_matches(audio, rec, matcher, args: argparse.Namespace) -> None:
+def _lang_of(path: Path, languages) -> str:
+    """The language of a clip laid out LANG/COMMAND/*.wav (nearest such folder), else "en"."""
+    return next((part for part in reversed(Path(path).parts[:-1]) if part in languages), "en")
+
+
+def _print_matches(audio, pipeline, args: argparse.Namespace) -> None:
     for path, samples in audio:
+        rec, matcher = pipeline(path)
         hyp = rec.decode(samples, args.kind)
         m = matcher.match(hyp.text, args.kind, hyp.text_lang)
         dist = None if math.isinf(m.distance) else m.distance
@@ -175,7 +191,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     listen = sub.add_parser("listen", help="what the recogniser hears in recordings")
     listen.add_argument("paths", nargs="+", metavar="PATH", help=".wav files or folders")
-    listen.add_argument("--lang", default="en")
+    listen.add_argument(
+        "--lang", default=None,
+        help="language of the clips (default: from a LANG/COMMAND/ folder in the path, else en)",
+    )  # fmt: skip
     listen.add_argument("--kind", choices=("action", "evaluation"), default=None)
     listen.add_argument("--mode", choices=("grammar", "free"), default="grammar")
     listen.add_argument("--matcher", choices=("phoneme", "text"), default="phoneme")
