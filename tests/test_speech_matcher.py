@@ -41,7 +41,10 @@ def test_out_of_domain_text_is_rejected(key, text):
 def test_kind_restriction_changes_the_answer():
     m = MATCHERS[("PhonemeMatcher", "en")]
     assert m.match("bad", "evaluation").command == "bad"
-    assert m.match("bad", "action").command == "back"  # closest action to "bad"
+    assert m.match("bad", "action").command is None  # no action is close to "bad"
+    # one text, two kinds, two answers: "gone" is nearest "bad" / "go up"
+    assert m.match("gone", "evaluation").command == "bad"
+    assert m.match("gone", "action").command == "up"
 
 
 def test_phoneme_matching_reads_english_words_as_spanish_sounds():

@@ -79,4 +79,15 @@ def test_accuracy_floors_on_pinned_clips(clips):
     assert acc["es"] >= FLOORS["es"], acc
 
 
-FLOORS = {"en": 0.93, "es": 0.95}  # measured: en 0.949 (74/78), es 0.974 (76/78)
+# measured: en 0.987 (77/78; 0.949 before the English trim and "back"/"down" phrasings),
+# es 0.974 (76/78); floors = measured minus one clip, never lowered
+FLOORS = {"en": 0.97, "es": 0.95}
+
+
+def test_fingerprint_covers_trimming_and_decoder_options(monkeypatch):
+    import dronecoach.speech.recognizer as r
+
+    base = Recognizer(D, "en").fingerprint
+    assert Recognizer(D, "en", options={"topn": 4}).fingerprint != base
+    monkeypatch.setitem(r.TRIM, "en", (25, 0.35))
+    assert Recognizer(D, "en").fingerprint != base

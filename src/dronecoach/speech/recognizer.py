@@ -31,6 +31,11 @@ Mode = Literal["grammar", "free"]
 MODES: tuple[str, ...] = ("grammar", "free")
 FRAME = 160  # 10 ms at 16 kHz
 MARGIN_FRAMES = 25
+LEVEL = 0.35  # share of the clip's energy range (dB) above its floor that counts as speech
+# Per-language trimming (margin frames, level). English: a tighter speech region with a wider
+# margin, chosen on 4 corpus seeds x 40/20 dB (+1 point at 40 dB, +3 at 20 dB on average);
+# Spanish keeps the defaults (the English setting left its mean unchanged: no reason to move).
+TRIM: dict[str, tuple[int, float]] = {"en": (35, 0.5)}
 # Decoder settings of grammar mode (see docs/voice.md for how they were chosen).
 # topn 8 (Gaussians scored per frame, default 4) gained 2-3 points at 20 dB for ~1 ms per clip;
 # wider beams, insertion penalties, noise removal and VTLN warps did not help (docs/voice.md).
@@ -50,8 +55,9 @@ class Hypothesis:
     text_lang: str
 
 
-def trim(samples: np.ndarray, margin: int = MARGIN_FRAMES) -> np.ndarray:
-    """Cut leading/trailing background to `margin` frames around the loud part."""
+def trim(samples: np.ndarray, margin: int = MARGIN_FRAMES, level: float = LEVEL) -> np.ndarray:
+    """Cut leading/trailing background to `margin` frames around the loud part (frames more
+    than `level` of the way from the energy floor to the peak, in dB)."""
     n = len(samples) // FRAME
     if n < 3:
         return samples
@@ -60,7 +66,7 @@ def trim(samples: np.ndarray, margin: int = MARGIN_FRAMES) -> np.ndarray:
     floor, peak = np.percentile(e, 10), e.max()
     if peak - floor < 6:  # no clear speech: leave it to the recogniser
         return samples
-    loud = np.flatnonzero(e > floor + 0.35 * (peak - floor))
+    loud = np.flatnonzero(e > floor + level * (peak - floor))
     lo, hi = max(0, loud[0] - margin), min(n, loud[-1] + 1 + margin)
     return samples[lo * FRAME : hi * FRAME]
 
@@ -94,6 +100,7 @@ class Recognizer:
         self.dictionary, self.lang, self.mode, self.use_trim = dictionary, lang, mode, trim
         self.text_lang = lang if mode == "grammar" else "en"
         self.options = dict(DECODER_OPTIONS if options is None else options)
+        self.trim_params = TRIM.get(lang, (MARGIN_FRAMES, LEVEL))
 
     @cached_property
     def _decoder(self):
@@ -123,7 +130,8 @@ class Recognizer:
         h = hashlib.sha256()
         version = getattr(pocketsphinx, "__version__", "")
         h.update(
-            f"pocketsphinx {version} {self.mode} trim={self.use_trim} {MARGIN_FRAMES}".encode()
+            f"pocketsphinx {version} {self.mode} trim={self.use_trim} {self.trim_params} "
+            f"{sorted(self.options.items())}".encode()
         )
         files = ["en-us/mdef", "en-us/means", "en-us/variances", "en-us/transition_matrices"]
         files += ["en-us.lm.bin", "cmudict-en-us.dict"] if self.mode == "free" else []
@@ -147,7 +155,7 @@ class Recognizer:
         dec = self._decoder
         if self.mode == "grammar":
             dec.activate_search(kind or "any")
-        x = trim(samples) if self.use_trim else samples
+        x = trim(samples, *self.trim_params) if self.use_trim else samples
         dec.reinit_feat()
         dec.start_utt()
         dec.process_raw(np.ascontiguousarray(x, dtype=np.int16).tobytes(), full_utt=True)
