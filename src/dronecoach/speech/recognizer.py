@@ -33,7 +33,7 @@ FRAME = 160  # 10 ms at 16 kHz
 MARGIN_FRAMES = 25
 LEVEL = 0.35  # share of the clip's energy range (dB) above its floor that counts as speech
 # Per-language trimming (margin frames, level). English: a tighter speech region with a wider
-# margin, chosen on 4 corpus seeds x 40/20 dB (+1 point at 40 dB, +3 at 20 dB on average);
+# margin, chosen on 4 corpus seeds x 40/20 dB (+0.5-1 point at 40 dB, +3 at 20 dB on average);
 # Spanish keeps the defaults (the English setting left its mean unchanged: no reason to move).
 TRIM: dict[str, tuple[int, float]] = {"en": (35, 0.5)}
 # Decoder settings of grammar mode (see docs/voice.md for how they were chosen).
