@@ -92,3 +92,13 @@ def test_voice_channel_paths_resolve_against_the_file(tmp_path):
     assert cfg.channel.corpus == tmp_path / "clips"
     assert cfg.channel.dictionary == tmp_path / "words.toml"
     assert cfg.channel.cache_dir is None
+
+
+def test_two_maps_with_one_name_are_refused(tmp_path):
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "arena.txt").write_text("S.T\n")
+    with pytest.raises(ConfigError, match="names repeat: \\['arena', 'arena'\\]"):
+        parse_config(
+            {"scenarios": [str(tmp_path / "a" / "arena.txt"), str(tmp_path / "b" / "arena.txt")]}
+        )

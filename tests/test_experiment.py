@@ -125,3 +125,16 @@ def test_progress_callback_sees_every_agent(tiny_config, workers):
     with executor:
         run_experiment(tiny_config, executor, on_agent=lambda r: seen.append(r.agent))
     assert len(seen) == 24
+
+
+def test_map_file_results_do_not_depend_on_its_path(tmp_path):
+    """Seeds are keyed by the map's name, so a moved or re-pathed map gives the same numbers."""
+    for d in ("here", "there"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "corridor.txt").write_text("....T\nS....\n")
+    runs = [
+        run_experiment(parse_config({"scenarios": [str(tmp_path / d / "corridor.txt")], "agents": 2,
+                                     "episodes": 3, "conditions": [{"name": "autonomous"}]}))
+        for d in ("here", "there")
+    ]  # fmt: skip
+    assert fingerprint(runs[0]) == fingerprint(runs[1])

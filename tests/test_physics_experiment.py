@@ -24,3 +24,27 @@ def test_physics_backend_reproduces_grid_results_through_the_runner():
     assert len(grid) == 8  # 4 paper conditions x 2 agents
     assert physics == grid
     assert sum(steps for eps in physics.values() for steps, *_ in eps) > 100
+
+
+def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
+    """The physics env is reused within a process; its noise (wind, start jitter) is reseeded
+    from each task, so a task's flights are the same whatever ran before it."""
+    from dronecoach import experiment
+    from dronecoach.experiment import make_tasks, run_tasks
+
+    config = parse_config(
+        {"scenarios": ["open"], "agents": 2, "episodes": 1, "max_steps": 8, "backend": "physics",
+         "conditions": [{"name": "autonomous"}]}
+    )  # fmt: skip
+    first, second = make_tasks(config, config.conditions)
+    env = experiment._env("physics", "open", 8, second.rewards)
+
+    def noise_state_after(tasks):
+        result = run_tasks(tasks)[-1]
+        return result, env.np_random.bit_generator.state["state"], env.executor.data.qpos.tobytes()
+
+    alone, state_alone, pose_alone = noise_state_after([second])
+    after, state_after, pose_after = noise_state_after([first, second])
+    assert state_alone == state_after and pose_alone == pose_after
+    assert alone.q.tobytes() == after.q.tobytes()
+    assert [e.env_return for e in alone.episodes] == [e.env_return for e in after.episodes]

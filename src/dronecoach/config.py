@@ -128,13 +128,17 @@ class ExperimentConfig(_Strict):
     @field_validator("scenarios")
     @classmethod
     def _known_scenarios(cls, value: list[str]) -> list[str]:
+        labels = []
         for scenario in value:
             try:
-                load_scenario(scenario)
+                labels.append(load_scenario(scenario).name)
             except UserError as exc:
                 raise ValueError(str(exc)) from None
-        if len(set(value)) != len(value):
-            raise ValueError("a scenario is listed twice")
+        if len(set(labels)) != len(labels):
+            raise ValueError(
+                f"scenarios are reported and seeded by name and these names repeat: {labels}; "
+                "rename a map file"
+            )
         return value
 
     @model_validator(mode="after")

@@ -53,7 +53,9 @@ class AgentTask:
 
     @property
     def seed_sequence(self) -> np.random.SeedSequence:
-        return agent_seed(self.seed, self.scenario, self.condition.name, self.agent)
+        # Keyed by the scenario's label (built-in name or map file stem), never its path, so
+        # moving a project or naming a map by another path keeps the numbers.
+        return agent_seed(self.seed, scenario_label(self.scenario), self.condition.name, self.agent)
 
 
 @dataclass
@@ -130,6 +132,9 @@ def run_task(task: AgentTask) -> AgentResult:
         )  # fmt: skip
         return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
     env = _env(task.backend, task.scenario, task.max_steps, task.rewards)
+    # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)
+    # from the task's seed so results never depend on which tasks ran before in that worker.
+    env.reset(seed=int(task.seed_sequence.spawn(1)[0].generate_state(1)[0]))
     q = np.full((env.observation_space.n, env.action_space.n), task.learning.q_init)
     channel = TableChannel(task.channel) if task.channel is not None else DirectChannel()
     episodes, walls = [], []
