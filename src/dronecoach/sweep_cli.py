@@ -65,7 +65,7 @@ def prepare(file: Path | None, out: Path, resume: bool) -> Plan:
         return parse_sweep(tomllib.loads(saved.read_text()), source=str(saved), base_dir=out)
     plan = load_sweep(file)
     if saved.exists():
-        first = saved.read_text().splitlines()[0]
+        first = next(iter(saved.read_text().splitlines()), "")
         if first != f"# fingerprint = {fingerprint(plan)}" and not resume:
             raise UserError(
                 f"{out} holds a different sweep; choose another --out, or pass --resume to add "

@@ -111,7 +111,8 @@ def fly(args: argparse.Namespace) -> int:
         if info["collided"]:
             collisions.append(info["pose"]["position"][:2])
     wall = time.perf_counter() - t0
-    for _ in range(args.fps // 2 if not args.no_animation else 0):
+    env.close()
+    for _ in range(args.fps // 2 if frames else 0):
         frames.append(frames[-1])  # hold the last frame half a second
     plot = plot_trajectory(
         table.grid,
