@@ -117,7 +117,7 @@ class Store:
                         "INSERT OR REPLACE INTO runs VALUES (?, 'ok', NULL, ?, ?, ?, ?)",
                         (
                             o.key,
-                            encode_episodes(o.episodes or []),
+                            o.episodes_json if o.episodes_json is not None else "[]",
                             _q_bytes(o.q),
                             o.wall_seconds,
                             now,

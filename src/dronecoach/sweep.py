@@ -28,7 +28,6 @@ import math
 import tomllib
 import typing
 from dataclasses import dataclass, replace
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -445,14 +444,9 @@ def agent_task(
     return replace(task, agent=agent)
 
 
-@lru_cache(maxsize=256)
-def _label(scenario: str) -> str:
-    return scenario_label(scenario)  # parses the map: worth caching per process
-
-
 def cell_label(cell: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
     """Axis values of a cell as a dict; the scenario shown under its reported name."""
-    return {k: _label(v) if k == "scenario" else v for k, v in cell}
+    return {k: scenario_label(v) if k == "scenario" else v for k, v in cell}
 
 
 __all__ = [
