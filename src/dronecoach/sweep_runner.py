@@ -304,21 +304,29 @@ def _job(
     return Job(run.key, task, fault=faults.get(run.index))
 
 
+def _pool_agents(pool, store: Store) -> list[AgentResult] | None:
+    """A pool's stored agents, or None while any of them is missing or failed."""
+    stored = store.get(pool.members)
+    if any(m not in stored or not stored[m].ok for m in pool.members):
+        return None
+    label = scenario_label(pool.config.scenarios[0])
+    return [
+        AgentResult(label, pool.condition.name, i, stored[m].episodes, [], stored[m].q)
+        for i, m in enumerate(pool.members)
+    ]
+
+
 def _pool_trainers(plan: Plan, store: Store) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """Each pool's trainer Q-table (best autonomous agent), or why there is none."""
     trainers: dict[str, np.ndarray] = {}
     errors: dict[str, str] = {}
     for key, pool in plan.pools.items():
-        stored = store.get(pool.members)
-        bad = [m for m in pool.members if m not in stored or not stored[m].ok]
-        if bad:
-            errors[key] = f"trainer pool {key}: {len(bad)} of {len(pool.members)} agents failed"
+        agents = _pool_agents(pool, store)
+        if agents is None:
+            stored = store.get(pool.members)
+            bad = sum(m not in stored or not stored[m].ok for m in pool.members)
+            errors[key] = f"trainer pool {key}: {bad} of {len(pool.members)} agents failed"
             continue
-        label = scenario_label(pool.config.scenarios[0])
-        agents = [
-            AgentResult(label, pool.condition.name, i, stored[m].episodes, [], stored[m].q)
-            for i, m in enumerate(pool.members)
-        ]
         trainers[key] = pick_trainer(agents).q
     return trainers, errors
 
@@ -327,19 +335,16 @@ def pool_choices(plan: Plan, store: Store) -> list[dict]:
     """One row per trainer pool: which agent became the trainer and how it did."""
     rows = []
     for key, pool in plan.pools.items():
-        stored = store.get(pool.members)
-        if any(m not in stored or not stored[m].ok for m in pool.members):
-            rows.append({"pool": key, "scenario": scenario_label(pool.config.scenarios[0])})
+        scenario = scenario_label(pool.config.scenarios[0])
+        agents = _pool_agents(pool, store)
+        if agents is None:
+            rows.append({"pool": key, "scenario": scenario})
             continue
-        agents = [
-            AgentResult("", pool.condition.name, i, stored[m].episodes, [], stored[m].q)
-            for i, m in enumerate(pool.members)
-        ]
         best = pick_trainer(agents)
         rows.append(
             {
                 "pool": key,
-                "scenario": scenario_label(pool.config.scenarios[0]),
+                "scenario": scenario,
                 "episodes": pool.config.episodes,
                 "agents": len(agents),
                 "trainer_agent": best.agent,
