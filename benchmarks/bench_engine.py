@@ -13,18 +13,18 @@ import gymnasium as gym
 import numpy as np
 
 import dronecoach  # noqa: F401
-from dronecoach import engine
-from dronecoach.agent import QLearningConfig, run_episode
-from dronecoach.config import load_config
 from dronecoach.core import build_table, load_scenario
-from dronecoach.executors import make_executor
-from dronecoach.experiment import run_experiment
+from dronecoach.experiment.config import load_config
+from dronecoach.experiment.protocol import run_experiment
+from dronecoach.learning import kernel as engine
+from dronecoach.learning.qlearning import QLearningConfig, run_episode
+from dronecoach.parallel.local import make_executor
 
 CFG = QLearningConfig()
 
 
 def python_loop(scenario: str, agents: int, episodes: int, max_steps: int) -> tuple[int, float]:
-    """Scalar Q-learner (dronecoach.agent) stepping the Gymnasium env through gym.make."""
+    """Scalar Q-learner (dronecoach.learning.qlearning) stepping the Gymnasium env through gym.make."""
     env = gym.make("dronecoach/UAVGrid-v0", scenario=scenario, max_steps=max_steps)
     steps, t0 = 0, time.perf_counter()
     for seed in range(agents):

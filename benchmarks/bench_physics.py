@@ -4,7 +4,7 @@ Prints, per scenario:
 - CPU ms per discrete action (flying the whole table once from a settled hover, and by kind),
 - the physics-only floor: measured mj_step cost x physics steps per action, and the ratio,
 - the wall time of a short physics experiment: 2 agents x 3 episodes per condition through
-  the reference loop `dronecoach.agent.run_episode` on UAVPhysics-v0.
+  the reference loop `dronecoach.learning.qlearning.run_episode` on UAVPhysics-v0.
 With --sweep also the full agreement sweep at all three altitudes, with and without wind.
 With --paper the whole paper preset through the experiment runner on both backends (2 workers),
 checking that every agent's per-episode steps, returns and collisions are identical.
@@ -20,16 +20,16 @@ import time
 import mujoco
 import numpy as np
 
-from dronecoach.agent import QLearningConfig, run_episode
 from dronecoach.channels import DirectChannel
 from dronecoach.core.actions import Action
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
-from dronecoach.engine import run_agent
 from dronecoach.envs.uav_physics import UAVPhysicsEnv
+from dronecoach.learning.kernel import run_agent
+from dronecoach.learning.qlearning import QLearningConfig, run_episode
+from dronecoach.learning.trainer import Trainer
 from dronecoach.physics.agreement import all_pairs, sweep
 from dronecoach.physics.executor import Executor
-from dronecoach.trainer import Trainer
 
 KINDS = {
     "move": (Action.FORWARD, Action.BACK, Action.LEFT, Action.RIGHT),
@@ -159,9 +159,9 @@ def full_sweep(table) -> None:
 
 def paper_both_backends(workers: int = 2) -> None:
     """The paper preset on grid and physics through `run_experiment`; compare every episode."""
-    from dronecoach.config import load_config
-    from dronecoach.executors import ProcessExecutor
-    from dronecoach.experiment import run_experiment
+    from dronecoach.experiment.config import load_config
+    from dronecoach.experiment.protocol import run_experiment
+    from dronecoach.parallel.local import ProcessExecutor
 
     config = load_config("paper")
     episodes = {}

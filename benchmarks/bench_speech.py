@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dronecoach.channels.voice import build_voice_channel
 from dronecoach.speech import phonemes
-from dronecoach.speech.channel import build_voice_channel
 from dronecoach.speech.config import VoiceChannelConfig
 from dronecoach.speech.corpus import build_corpus, load_clip_set
 from dronecoach.speech.dictionary import kind_of, load_dictionary

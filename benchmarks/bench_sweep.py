@@ -19,9 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from dronecoach.executors import make_executor
-from dronecoach.sweep import parse_sweep
-from dronecoach.sweep_runner import run_sweep
+from dronecoach.parallel.local import make_executor
+from dronecoach.sweep.runner import run_sweep
+from dronecoach.sweep.spec import parse_sweep
 
 
 def bench_plan(seeds: int):

@@ -2,8 +2,8 @@
 
 import pytest
 
-from dronecoach.config import parse_config
 from dronecoach.core import build_table, load_scenario
+from dronecoach.experiment.config import parse_config
 
 
 @pytest.fixture(scope="session")

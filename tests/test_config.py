@@ -2,7 +2,7 @@
 
 import pytest
 
-from dronecoach.config import ConfigError, load_config, parse_config
+from dronecoach.experiment.config import ConfigError, load_config, parse_config
 
 
 def test_paper_preset_is_the_paper_protocol():

@@ -5,12 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dronecoach import engine
-from dronecoach.agent import QLearningConfig, run_episode
 from dronecoach.channels import NOTHING, ChannelTable, DirectChannel, TableChannel
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.envs.uav_grid import UAVGridEnv
-from dronecoach.trainer import Trainer
+from dronecoach.learning import kernel as engine
+from dronecoach.learning.qlearning import QLearningConfig, run_episode
+from dronecoach.learning.trainer import Trainer
 
 CFG = QLearningConfig()
 

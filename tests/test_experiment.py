@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from dronecoach.config import parse_config
-from dronecoach.executors import ProcessExecutor, SerialExecutor, chunked
-from dronecoach.experiment import agent_seed, pick_trainer, run_experiment
-from dronecoach.results import summary_rows, write_results
-from dronecoach.trainer import save_q
+from dronecoach.experiment.config import parse_config
+from dronecoach.experiment.protocol import agent_seed, pick_trainer, run_experiment
+from dronecoach.experiment.results import summary_rows, write_results
+from dronecoach.learning.trainer import save_q
+from dronecoach.parallel.local import ProcessExecutor, SerialExecutor, chunked
 
 
 def fingerprint(result):

@@ -8,11 +8,11 @@ import pytest
 
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
-from dronecoach.engine import run_agent
 from dronecoach.errors import UserError
-from dronecoach.physics import cli
+from dronecoach.learning.kernel import run_agent
+from dronecoach.learning.trainer import save_q
+from dronecoach.cli import physics as cli
 from dronecoach.physics.gl import renderer_error
-from dronecoach.trainer import save_q
 
 RENDER_ERROR = renderer_error()
 
@@ -27,7 +27,7 @@ def _run(*argv):
 @pytest.fixture(scope="module")
 def trainer_file(tmp_path_factory):
     table = build_table(load_scenario("open"))
-    from dronecoach.agent import QLearningConfig
+    from dronecoach.learning.qlearning import QLearningConfig
 
     q = run_agent(table, np.random.default_rng(3), 300, 500, QLearningConfig()).q
     path = tmp_path_factory.mktemp("trainer") / "open.npz"

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from dronecoach.agent import QLearningConfig, run_episode
 from dronecoach.core.actions import OUTCOME_NAMES, Action
 from dronecoach.envs import BACKENDS, PHYSICS_ID, make_env
 from dronecoach.envs.uav_grid import UAVGridEnv
 from dronecoach.envs.uav_physics import UAVPhysicsEnv
+from dronecoach.learning.qlearning import QLearningConfig, run_episode
 from dronecoach.physics.gl import renderer_error
 
 RENDER_ERROR = renderer_error()

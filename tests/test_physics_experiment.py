@@ -1,8 +1,8 @@
 """The experiment runner on the physics backend gives the grid backend's results exactly."""
 
-from dronecoach.config import parse_config
-from dronecoach.executors import SerialExecutor
-from dronecoach.experiment import run_experiment
+from dronecoach.experiment.config import parse_config
+from dronecoach.experiment.protocol import run_experiment
+from dronecoach.parallel.local import SerialExecutor
 
 
 def _episodes(backend: str):
@@ -29,8 +29,8 @@ def test_physics_backend_reproduces_grid_results_through_the_runner():
 def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
     """The physics env is reused within a process; its noise (wind, start jitter) is reseeded
     from each task, so a task's flights are the same whatever ran before it."""
-    from dronecoach import experiment
-    from dronecoach.experiment import make_tasks, run_tasks
+    from dronecoach.experiment import protocol as experiment
+    from dronecoach.experiment.protocol import make_tasks, run_tasks
 
     config = parse_config(
         {"scenarios": ["open"], "agents": 2, "episodes": 1, "max_steps": 8, "backend": "physics",

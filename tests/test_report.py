@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from dronecoach.report import PAPER_TABLE, claims
+from dronecoach.experiment.report import PAPER_TABLE, claims
 
 SEED = Path(__file__).resolve().parents[2] / "shared" / "seed" / "000_94342873eb72d253.txt"
 

@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 from speech_helpers import small_corpus
 
-from dronecoach.agent import QLearningConfig
 from dronecoach.channels import NOTHING
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
-from dronecoach.engine import run_agent
 from dronecoach.errors import UserError
-from dronecoach.speech import channel as voice
+from dronecoach.learning.kernel import run_agent
+from dronecoach.learning.qlearning import QLearningConfig
+from dronecoach.learning.trainer import Trainer
+from dronecoach.channels import voice
 from dronecoach.speech.config import VoiceChannelConfig
 from dronecoach.speech.recognizer import Recognizer
-from dronecoach.trainer import Trainer
 
 
 def _cfg(tmp_path, **kw):
@@ -128,7 +128,7 @@ def test_loading_the_config_imports_nothing_heavy():
     code = (
         "import sys, dronecoach.speech.config as c; c.VoiceChannelConfig(language='es');"
         "print(sorted(m for m in ('pocketsphinx', 'scipy', 'rapidfuzz', 'soundfile',"
-        " 'matplotlib', 'espeakng_loader', 'dronecoach.speech.channel') if m in sys.modules))"
+        " 'matplotlib', 'espeakng_loader', 'dronecoach.channels.voice') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -16,11 +16,11 @@ from pathlib import Path
 import pytest
 from sweep_helpers import write_sweep
 
+from dronecoach.cli.sweep import main as sweep_main
 from dronecoach.errors import UserError
-from dronecoach.executors import ProcessExecutor, SerialExecutor, make_executor
-from dronecoach.sweep import load_sweep
-from dronecoach.sweep_cli import main as sweep_main
-from dronecoach.sweep_runner import run_sweep
+from dronecoach.parallel.local import ProcessExecutor, SerialExecutor, make_executor
+from dronecoach.sweep.runner import run_sweep
+from dronecoach.sweep.spec import load_sweep
 
 OUTPUTS = ("runs.csv", "cells.csv", "trainers.csv")
 RAY_ENABLED = os.environ.get("DRONECOACH_RAY_TESTS") == "1"

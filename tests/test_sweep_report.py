@@ -9,10 +9,10 @@ import pytest
 from rich.console import Console
 from sweep_helpers import write_sweep
 
-from dronecoach.executors import SerialExecutor
-from dronecoach.results import mean_ci
-from dronecoach.sweep import load_sweep
-from dronecoach.sweep_runner import run_sweep
+from dronecoach.experiment.results import mean_ci
+from dronecoach.parallel.local import SerialExecutor
+from dronecoach.sweep.runner import run_sweep
+from dronecoach.sweep.spec import load_sweep
 
 
 @pytest.fixture(scope="module")

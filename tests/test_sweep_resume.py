@@ -11,12 +11,12 @@ import sys
 import pytest
 from sweep_helpers import write_sweep
 
+from dronecoach.cli.sweep import main as sweep_main
 from dronecoach.errors import UserError
-from dronecoach.executors import ProcessExecutor, SerialExecutor
-from dronecoach.store import Outcome, Store, encode_episodes
-from dronecoach.sweep import load_sweep
-from dronecoach.sweep_cli import main as sweep_main
-from dronecoach.sweep_runner import FAULTS_ENV, run_sweep
+from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
+from dronecoach.sweep.runner import FAULTS_ENV, run_sweep
+from dronecoach.sweep.spec import load_sweep
+from dronecoach.sweep.store import Outcome, Store, encode_episodes
 
 OUTPUTS = ("runs.csv", "cells.csv", "trainers.csv")
 
@@ -39,7 +39,7 @@ def test_driver_killed_midway_then_resumed(tmp_path, reference):
     sweep = write_sweep(tmp_path)
     out = tmp_path / "out"
     env = {**os.environ, FAULTS_ENV: "kill_after:4"}
-    cmd = [sys.executable, "-m", "dronecoach.sweep_cli", str(sweep), "--out", str(out)]
+    cmd = [sys.executable, "-m", "dronecoach.cli.sweep", str(sweep), "--out", str(out)]
     cmd += ["--executor", "serial", "--chunk-size", "2", "--no-progress"]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
@@ -98,7 +98,7 @@ def test_rerun_skips_everything(tmp_path, reference):
 
 
 def test_failure_never_overwrites_success(tmp_path):
-    from dronecoach.agent import EpisodeStats
+    from dronecoach.learning.qlearning import EpisodeStats
 
     with Store(tmp_path / "s.sqlite") as store:
         store.put([Outcome("k", encode_episodes([EpisodeStats(env_return=1.5, steps=3)]))])

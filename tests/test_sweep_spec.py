@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 from sweep_helpers import TINY, write_sweep
 
-from dronecoach.config import load_config
-from dronecoach.executors import SerialExecutor
-from dronecoach.experiment import run_experiment
-from dronecoach.store import Store
-from dronecoach.sweep import SweepError, load_sweep, parse_sweep
-from dronecoach.sweep_runner import run_sweep
+from dronecoach.experiment.config import load_config
+from dronecoach.experiment.protocol import run_experiment
+from dronecoach.parallel.local import SerialExecutor
+from dronecoach.sweep.runner import run_sweep
+from dronecoach.sweep.spec import SweepError, load_sweep, parse_sweep
+from dronecoach.sweep.store import Store
 
 
 def plan_of(axes: str, extra: str = "", base: str = 'base = "paper"') -> object:
@@ -166,8 +166,8 @@ def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
 
     import numpy as np
 
-    from dronecoach.experiment import transition_table
-    from dronecoach.trainer import save_q
+    from dronecoach.experiment.protocol import transition_table
+    from dronecoach.learning.trainer import save_q
 
     table = transition_table("open", load_config("paper").rewards.scheme())
     save_q(tmp_path / "open.npz", np.zeros((table.n_states, table.n_actions)), table)
@@ -204,7 +204,7 @@ def test_resolved_sweep_file_round_trips_a_voice_base():
     """The sweep folder's self-contained sweep.toml must load again, unset options included."""
     import tomllib
 
-    from dronecoach.sweep_cli import resolved_toml
+    from dronecoach.cli.sweep import resolved_toml
 
     plan = parse_sweep(
         {"name": "v", "seeds": 2,

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from dronecoach import engine
-from dronecoach.agent import QLearningConfig
 from dronecoach.channels import DirectChannel
 from dronecoach.core import Evaluation, Outcome, build_table, draws, load_scenario
 from dronecoach.errors import UserError
-from dronecoach.trainer import Trainer, greedy, load_q, save_q
+from dronecoach.learning import kernel as engine
+from dronecoach.learning.qlearning import QLearningConfig
+from dronecoach.learning.trainer import Trainer, greedy, load_q, save_q
 
 N = 20_000
 

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from dronecoach.channels.voice import ClipResult
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
-from dronecoach.report import plot_confusion
-from dronecoach.speech.channel import ClipResult
+from dronecoach.experiment.report import plot_confusion
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of
 
 # Contreras, Ayala & Cruz 2020 (Computers 9(3):75), cloud recogniser, human speakers.

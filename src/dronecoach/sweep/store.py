@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach.agent import EpisodeStats
+from dronecoach.learning.qlearning import EpisodeStats
 
 EPISODE_FIELDS = (
     "env_return", "received_return", "steps", "collisions", "reached", "ps_intended",

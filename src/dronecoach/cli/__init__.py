@@ -15,16 +15,14 @@ console = Console(stderr=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dronecoach import experiment_cli, sweep_cli
-    from dronecoach.physics import cli as physics_cli
-    from dronecoach.speech import cli as speech_cli
+    from dronecoach.cli import physics, run, speech, sweep
 
     parser = argparse.ArgumentParser(
         prog="dronecoach",
         description="Interactive reinforcement learning of drone control, advised by voice.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (experiment_cli, speech_cli, sweep_cli, physics_cli):
+    for module in (run, speech, sweep, physics):
         module.add_commands(sub)
     return parser
 

@@ -24,7 +24,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "fly",
         help="fly a greedy policy on the MuJoCo physics backend; write an animation and a plot",
         description=(
-            "Fly the greedy policy of a trainer Q-table (.npz written by dronecoach.trainer.save_q) "
+            "Fly the greedy policy of a trainer Q-table (.npz written by dronecoach.learning.trainer.save_q) "
             "with the simulated quadrotor, or first train one quickly on the grid. Writes "
             "fly.gif (or .mp4), trajectory.png and flight.json into --out."
         ),
@@ -52,9 +52,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 def fly(args: argparse.Namespace) -> int:
     from dronecoach.envs.uav_physics import UAVPhysicsEnv
+    from dronecoach.learning.trainer import greedy, load_q
     from dronecoach.physics.media import plot_trajectory, write_animation
     from dronecoach.physics.model import TIMESTEP
-    from dronecoach.trainer import greedy, load_q
 
     if args.max_steps < 1 or args.fps < 1 or args.speed <= 0 or args.train_episodes < 1:
         raise UserError("--max-steps, --fps, --train-episodes must be >= 1 and --speed > 0")
@@ -63,8 +63,8 @@ def fly(args: argparse.Namespace) -> int:
         q = load_q(args.trainer, table)
         source = str(args.trainer)
     else:
-        from dronecoach.agent import QLearningConfig
-        from dronecoach.engine import run_agent
+        from dronecoach.learning.kernel import run_agent
+        from dronecoach.learning.qlearning import QLearningConfig
 
         run = run_agent(
             table, np.random.default_rng(args.seed), args.train_episodes, 500, QLearningConfig()

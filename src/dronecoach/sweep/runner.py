@@ -36,11 +36,10 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from dronecoach.config import ExperimentConfig
 from dronecoach.core.rewards import EnvRewards
 from dronecoach.errors import UserError
-from dronecoach.executors import Executor, SerialExecutor
-from dronecoach.experiment import (
+from dronecoach.experiment.config import ExperimentConfig
+from dronecoach.experiment.protocol import (
     AgentResult,
     AgentTask,
     make_channel,
@@ -49,9 +48,10 @@ from dronecoach.experiment import (
     scenario_label,
     transition_table,
 )
-from dronecoach.store import Outcome, Store, encode_episodes
-from dronecoach.sweep import Plan, Run, agent_task
-from dronecoach.trainer import Trainer, load_q
+from dronecoach.learning.trainer import Trainer, load_q
+from dronecoach.parallel.local import Executor, SerialExecutor
+from dronecoach.sweep.spec import Plan, Run, agent_task
+from dronecoach.sweep.store import Outcome, Store, encode_episodes
 
 FAULTS_ENV = "DRONECOACH_SWEEP_FAULTS"
 MAX_CHUNK = 64
@@ -195,7 +195,7 @@ def run_sweep(
 
     plots=False writes the tables and report.md without figures (benchmarks, quick checks).
     """
-    from dronecoach.sweep_report import write_outputs
+    from dronecoach.sweep.report import write_outputs
 
     executor = executor or SerialExecutor()
     out = Path(out)

@@ -97,7 +97,7 @@ def make_executor(
     if kind == "process":
         return ProcessExecutor(workers)
     if kind == "ray":
-        from dronecoach.executors_ray import RayExecutor
+        from dronecoach.parallel.ray import RayExecutor
 
         return RayExecutor(address=address, workers=workers)
     raise ValueError(f"unknown executor {kind!r}; known: {', '.join(EXECUTORS)}")

@@ -1,7 +1,7 @@
 """Tabular Q-learning with two sources of advice (the paper's Algorithm 1), read top to bottom.
 
 This is the reference learner: it drives any Gymnasium environment of ours (grid or physics)
-one step at a time. `dronecoach.engine` runs the same algorithm compiled, many agents at once,
+one step at a time. `dronecoach.learning.kernel` runs the same algorithm compiled, many agents at once,
 on the transition table; tests hold the two to identical results on identical draws.
 
 Per step: pick a_t epsilon-greedily (random tie-breaking); with probability L_a the trainer's
@@ -19,7 +19,7 @@ from dronecoach.channels import AdviceChannel
 from dronecoach.core import draws
 from dronecoach.core.actions import OUTCOME_NAMES, Outcome
 from dronecoach.core.rewards import ShapingRewards
-from dronecoach.trainer import Trainer, greedy
+from dronecoach.learning.trainer import Trainer, greedy
 
 OUTCOME_BY_NAME = {name: i for i, name in enumerate(OUTCOME_NAMES)}
 

@@ -35,7 +35,7 @@ class _Strict(BaseModel):
 
 
 class AgentConfig(_Strict):
-    """Q-learning hyper-parameters (see `dronecoach.agent.QLearningConfig`)."""
+    """Q-learning hyper-parameters (see `dronecoach.learning.qlearning.QLearningConfig`)."""
 
     alpha: float = Field(0.1, gt=0.0, le=1.0)
     gamma: float = Field(0.95, ge=0.0, le=1.0)

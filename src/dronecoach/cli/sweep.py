@@ -17,8 +17,8 @@ import tomli_w
 from rich.console import Console
 
 from dronecoach.errors import UserError
-from dronecoach.executors import EXECUTORS, make_executor
-from dronecoach.sweep import Plan, load_sweep, parse_sweep
+from dronecoach.parallel.local import EXECUTORS, make_executor
+from dronecoach.sweep.spec import Plan, load_sweep, parse_sweep
 
 console = Console(stderr=True, soft_wrap=True)
 
@@ -79,7 +79,7 @@ def prepare(file: Path | None, out: Path, resume: bool) -> Plan:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from dronecoach.sweep_runner import run_sweep
+    from dronecoach.sweep.runner import run_sweep
 
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be at least 1")
@@ -125,7 +125,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m dronecoach.sweep_cli ...`: the sweep command alone."""
+    """`python -m dronecoach.cli.sweep ...`: the sweep command alone."""
     import sys
 
     from rich.markup import escape

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from dronecoach.experiment import AgentResult, ExperimentResult
-from dronecoach.trainer import save_q
+from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.learning.trainer import save_q
 
 EPISODE_COLUMNS = (
     "scenario", "condition", "agent", "episode", "return", "received_return", "steps",

@@ -1,7 +1,7 @@
 """The fast engine: Algorithm 1 compiled with Numba, over the transition table.
 
 Same algorithm, same draw layout (`dronecoach.core.draws`) and same channel semantics as the
-reference loop in `dronecoach.agent`; the table (`dronecoach.core.transitions`) replaces the
+reference loop in `dronecoach.learning.qlearning`; the table (`dronecoach.core.transitions`) replaces the
 Gymnasium environment. One call runs one episode of one agent; `run_agent` loops over episodes.
 """
 
@@ -14,12 +14,12 @@ from functools import cache
 import numpy as np
 from numba import njit
 
-from dronecoach.agent import EpisodeStats, QLearningConfig
 from dronecoach.channels import ChannelTable
 from dronecoach.core.draws import N_DRAWS
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.core.transitions import TransitionTable
-from dronecoach.trainer import GREEDY_TOL, JUDGES, Trainer
+from dronecoach.learning.qlearning import EpisodeStats, QLearningConfig
+from dronecoach.learning.trainer import GREEDY_TOL, JUDGES, Trainer
 
 # Slots of the per-episode statistics vector.
 RET, RECV, STEPS, COLL, REACHED, PS_I, PS_D, PS_X, RS_I, RS_D, RS_X = range(11)

@@ -34,7 +34,8 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from dronecoach.channels import ChannelTable
-from dronecoach.config import (
+from dronecoach.core.grid import SCENARIOS
+from dronecoach.experiment.config import (
     PRESETS,
     ConditionConfig,
     ConfigError,
@@ -42,9 +43,8 @@ from dronecoach.config import (
     load_config,
     parse_config,
 )
-from dronecoach.core.grid import SCENARIOS
-from dronecoach.experiment import AgentTask, make_tasks, scenario_label
-from dronecoach.trainer import Trainer
+from dronecoach.experiment.protocol import AgentTask, make_tasks, scenario_label
+from dronecoach.learning.trainer import Trainer
 
 STORE_VERSION = 1
 SPECIAL_AXES = ("scenario", "condition", "policy_shaping", "reward_shaping")

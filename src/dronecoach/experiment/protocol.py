@@ -21,15 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach import engine
-from dronecoach.agent import EpisodeStats, QLearningConfig, run_episode
 from dronecoach.channels import AdviceChannel, ChannelTable, DirectChannel, TableChannel
-from dronecoach.config import ConditionConfig, ExperimentConfig
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import TransitionTable, build_table
-from dronecoach.executors import Executor, SerialExecutor, chunked
-from dronecoach.trainer import Trainer, load_q
+from dronecoach.experiment.config import ConditionConfig, ExperimentConfig
+from dronecoach.learning import kernel as engine
+from dronecoach.learning.qlearning import EpisodeStats, QLearningConfig, run_episode
+from dronecoach.learning.trainer import Trainer, load_q
+from dronecoach.parallel.local import Executor, SerialExecutor, chunked
 
 Progress = Callable[[str, int, int], None]
 
@@ -178,7 +178,7 @@ def make_channel(
     if config.channel.kind == "direct":
         return DirectChannel()
     if config.channel.kind == "voice":
-        from dronecoach.speech.channel import build_voice_channel
+        from dronecoach.channels.voice import build_voice_channel
 
         return build_voice_channel(config.channel, base_dir or Path.cwd(), progress)
     raise ValueError(f"unknown channel kind {config.channel.kind!r}")

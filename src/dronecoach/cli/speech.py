@@ -119,7 +119,7 @@ def _print_matches(audio, pipeline, args: argparse.Namespace) -> None:
 
 
 def _speech_report(args: argparse.Namespace) -> int:
-    from dronecoach.speech.channel import default_cache_dir, evaluate_clips
+    from dronecoach.channels.voice import default_cache_dir, evaluate_clips
     from dronecoach.speech.corpus import build_corpus, load_clip_set, snr_dir
     from dronecoach.speech.dictionary import load_dictionary
     from dronecoach.speech.report import write_report

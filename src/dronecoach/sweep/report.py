@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach.results import mean_ci, write_csv
-from dronecoach.store import Store
-from dronecoach.sweep import Plan, cell_label
+from dronecoach.experiment.results import mean_ci, write_csv
+from dronecoach.sweep.spec import Plan, cell_label
+from dronecoach.sweep.store import Store
 
 RUN_METRICS = (
     "mean_return", "final_return", "mean_steps", "final_steps", "reached_rate",
@@ -209,7 +209,7 @@ def _md_table(rows: Sequence[dict], columns: Sequence[str]) -> list[str]:
 
 def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> dict[str, Path]:
     """All sweep outputs from what the store holds now; returns the paths by role."""
-    from dronecoach.sweep_runner import pool_choices
+    from dronecoach.sweep.runner import pool_choices
 
     axis_cols = list(plan.axes)
     rows = run_rows(plan, store)

@@ -10,9 +10,9 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from dronecoach.config import BACKEND_NAMES, PRESETS, DirectChannelConfig, load_config
 from dronecoach.errors import UserError
-from dronecoach.executors import EXECUTORS
+from dronecoach.experiment.config import BACKEND_NAMES, PRESETS, DirectChannelConfig, load_config
+from dronecoach.parallel.local import EXECUTORS
 
 console = Console()
 if not console.is_terminal:
@@ -46,10 +46,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from dronecoach.executors import make_executor
-    from dronecoach.experiment import run_experiment
-    from dronecoach.report import write_report
-    from dronecoach.results import summary_rows, write_results
+    from dronecoach.experiment.protocol import run_experiment
+    from dronecoach.experiment.report import write_report
+    from dronecoach.experiment.results import summary_rows, write_results
+    from dronecoach.parallel.local import make_executor
 
     config = load_config(args.experiment)
     if args.seed is not None:
@@ -70,8 +70,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     channel, channel_seconds = None, 0.0
     if config.channel.kind != "direct":
         t0 = time.perf_counter()
-        from dronecoach.experiment import make_channel
-        from dronecoach.speech.cli import rich_progress
+        from dronecoach.cli.speech import rich_progress
+        from dronecoach.experiment.protocol import make_channel
 
         if args.quiet:
             channel = make_channel(config, base_dir)

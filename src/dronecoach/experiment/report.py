@@ -13,8 +13,8 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
-from dronecoach.experiment import AgentResult, ExperimentResult
-from dronecoach.results import summary_rows
+from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.experiment.results import summary_rows
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
 # by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
