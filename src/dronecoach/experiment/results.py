@@ -13,7 +13,6 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from dronecoach.experiment.protocol import AgentResult, ExperimentResult
 from dronecoach.learning.trainer import save_q
@@ -75,7 +74,9 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float,
     if len(x) < 2:
         return mean, 0.0, mean, mean
     std = float(x.std(ddof=1))
-    half = float(stats.t.ppf(0.5 + level / 2, len(x) - 1)) * std / np.sqrt(len(x))
+    from scipy.special import stdtrit  # the Student-t quantile; scipy.stats costs 1.4 s to import
+
+    half = float(stdtrit(len(x) - 1, 0.5 + level / 2)) * std / np.sqrt(len(x))
     return mean, std, mean - half, mean + half
 
 
