@@ -14,6 +14,14 @@ import matplotlib.ticker
 import numpy as np
 
 from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.experiment.readings import (
+    PAPER_CLAIMS,
+    READINGS,
+    CellStatistics,
+    reading_fits,
+    statistics_by_cell,
+    verdicts,
+)
 from dronecoach.experiment.results import summary_rows
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
@@ -241,6 +249,102 @@ def _md_table(header: Sequence[str], rows: list[Sequence]) -> str:
     return "\n".join(lines)
 
 
+def _ci(cell: CellStatistics, col: str) -> str:
+    lo, hi = cell.interval(col)
+    return f"{cell.point[col]:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
+def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]:
+    """The paper's Table under every reading, which reading fits its pattern, and each claim's
+    verdict under each reading (bootstrap 95 % intervals over agents)."""
+    keys = [k for k in cells if k in PAPER_TABLE] or list(cells)
+    mean_rows = [
+        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][0]:.1f}" if (s, c) in PAPER_TABLE
+         else "–", _ci(cells[(s, c)], "mean_return"), _ci(cells[(s, c)], "mean_received")]
+        for s, c in keys
+    ]  # fmt: skip
+    spread_rows = [
+        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][1]:.1f}" if (s, c) in PAPER_TABLE else "–",
+         *(_ci(cells[(s, c)], r.std_column) for r in READINGS)]
+        for s, c in keys
+    ]  # fmt: skip
+    sections = [
+        "## The paper's Table under each reading",
+        "The paper does not say which return it averages nor which standard deviation it gives. "
+        "*env* is the environment's return, *received* the return after reward shaping replaced "
+        "rewards; the spread is over *agents* (each agent's mean return), over the episodes of "
+        "the mean learning *curve*, or over all *episodes*. Brackets: bootstrap 95 % interval "
+        "over agents (2000 resamples of whole learning histories).",
+        _md_table(["scenario", "condition", "paper mean", "env mean", "received mean"], mean_rows),
+        _md_table(
+            ["scenario", "condition", "paper std", *(r.short for r in READINGS)], spread_rows
+        ),
+    ]
+    fits = reading_fits(cells, PAPER_TABLE)
+    if not any(f.claims_tested for f in fits):
+        return sections
+    fit_rows = [
+        [f.reading.short, f.reading.label, f"{f.claims_held} / {f.claims_tested}",
+         f"{f.rank_mean:+.2f}", f"{f.rank_spread:+.2f}", f"{f.spread_ratio:.2f}"]
+        for f in fits
+    ]  # fmt: skip
+    best = fits[0]
+    runner = fits[1] if len(fits) > 1 else None
+    why = (
+        f"**{best.reading.label}** ({best.reading.short}) matches the paper's pattern best "
+        f"here: {best.claims_held} of its {best.claims_tested} scenario x claim cases hold as "
+        f"the paper states them; rank correlation with the paper's cells {best.rank_spread:+.2f} "
+        f"for spreads, {best.rank_mean:+.2f} for means"
+    )
+    if runner is not None:
+        why += (
+            f" (next: {runner.reading.short}, {runner.claims_held} cases, spread rank "
+            f"correlation {runner.rank_spread:+.2f})"
+        )
+    today = next(f for f in fits if f.reading.short == "env/agents")
+    why += (
+        f". Today's reading (env/agents) holds {today.claims_held}; its spreads are "
+        f"{today.spread_ratio:.2f}x the paper's (median over cells). Why the curve and the "
+        "received return: the spread of per-agent means shrinks as episodes are averaged, "
+        "whereas the paper's autonomous 264.6 against 40.5 with both kinds of advice is what a "
+        "learning curve gives that rises from a low start (autonomous) or is held flat by "
+        "advice; and only the received return puts reward shaping below the others, as the "
+        "paper explains it (perfect = 800 < 1000)."
+    )
+    sections += [
+        "### Which reading matches the paper",
+        "Per reading: how many of the paper's claims (x scenarios) hold here, and the rank "
+        "correlation of our eight cells' means and spreads with the paper's; *ratio* is the "
+        "median of our spread over the paper's.",
+        _md_table(
+            ["reading", "meaning", "claims held", "rank corr means", "rank corr spreads", "ratio"],
+            fit_rows,
+        ),
+        why,
+    ]
+    all_v = verdicts(cells)
+    scenarios = list(dict.fromkeys(v.scenario for v in all_v))
+    rows = []
+    for claim in PAPER_CLAIMS:
+        for scenario in scenarios:
+            row = [claim.text, scenario]
+            for r in READINGS:
+                v = next(x for x in all_v if x.claim == claim and x.scenario == scenario
+                         and x.reading == r)  # fmt: skip
+                extra = "" if v.holds else f"; {v.extreme.replace('_', ' ')} is"
+                row.append(f"{v.verdict} ({v.margin:+.1f}{extra})")
+            rows.append(row)
+    sections += [
+        "### The paper's claims under each reading",
+        "*holds*: the claimed condition is extreme and the bootstrap 95 % interval of its "
+        "difference to every other condition excludes 0; *within noise*: the point estimates "
+        "agree (or disagree) but an interval crosses 0. In brackets the margin to the runner-up "
+        "(positive: in the claim's favour).",
+        _md_table(["claim", "scenario", *(r.short for r in READINGS)], rows),
+    ]
+    return sections
+
+
 def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
     """The paper's main claims, each with whether our numbers agree and the evidence."""
     by = {(r["scenario"], r["condition"]): r for r in summary}
@@ -361,6 +465,7 @@ def write_report(
             ],
             ours,
         ),
+        *readings_sections(statistics_by_cell(result.agents)),
         "## Learning curves (paper Fig. 5)",
         "![learning curves](learning_curves.png)",
         "## Execution time (paper Fig. 7)",
@@ -368,7 +473,7 @@ def write_report(
         "policy + reward shaping 21.6 h / 13.1 h). Here the same comparison as wall time of the "
         "agents' training and as total agent steps, the machine-independent measure.",
         "![execution time](execution_time.png)",
-        "## Which of the paper's claims hold here",
+        "## Which of the paper's claims hold here (point estimates, environment return)",
         _md_table(["claim", "here", "evidence"], claim_rows)
         if claim_rows
         else "The paper's four conditions are not all in this run; no claim to check.",

@@ -1,9 +1,12 @@
 """Result tables: one row per episode, one summary row per scenario x condition, and files.
 
-Summary statistics follow the paper's Table: each agent's mean episode return, then the mean
-and sample standard deviation of those over the agents; ci95 is the Student-t interval of that
-mean. `return` is the environment's reward summed over the episode (the task's measure);
-`received_return` is what the agent was actually given after reward shaping.
+Summary statistics: each agent's mean episode return, then the mean and sample standard
+deviation of those over the agents; ci95 is the Student-t interval of that mean. `return` is
+the environment's reward summed over the episode (the task's measure); `received_return` is
+what the agent was actually given after reward shaping. The paper's Table can be read several
+ways (`dronecoach.experiment.readings`): the summary also gives the received mean and the
+spread of the mean learning curve and over all episodes, for both returns, each with a
+bootstrap 95 % interval (`<column>_low`, `<column>_high`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.experiment.readings import READINGS, statistics_by_cell
 from dronecoach.learning.trainer import save_q
 
 EPISODE_COLUMNS = (
@@ -29,6 +33,15 @@ SUMMARY_COLUMNS = (
     "ci95_high", "mean_received_return", "mean_steps", "reached_rate", "total_steps",
     "advice_intended", "advice_delivered", "advice_different", "wall_seconds",
 )  # fmt: skip
+# Every reading of the paper's Table (`mean_received` equals `mean_received_return`, kept under
+# its old name): the spreads, then their bootstrap intervals.
+SPREAD_COLUMNS = tuple(r.std_column for r in READINGS)
+READING_COLUMNS = (
+    "mean_received", "ci95_received_low", "ci95_received_high",
+    *(c for c in SPREAD_COLUMNS if c != "std_return"),
+    *(f"{c}_{end}" for c in SPREAD_COLUMNS for end in ("low", "high")),
+)  # fmt: skip
+SUMMARY_COLUMNS = SUMMARY_COLUMNS + READING_COLUMNS
 
 
 def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
@@ -85,32 +98,40 @@ def summary_rows(agents: Sequence[AgentResult]) -> list[dict]:
     groups: dict[tuple[str, str], list[AgentResult]] = {}
     for a in agents:
         groups.setdefault((a.scenario, a.condition), []).append(a)
+    stats = statistics_by_cell(agents)
     rows = []
     for (scenario, condition), group in groups.items():
         mean, std, lo, hi = mean_ci([a.mean_return for a in group])
+        received = [float(np.mean([e.received_return for e in a.episodes])) for a in group]
+        _, _, rlo, rhi = mean_ci(received)
         eps = [e for a in group for e in a.episodes]
-        rows.append(
-            {
-                "scenario": scenario,
-                "condition": condition,
-                "agents": len(group),
-                "episodes": len(group[0].episodes),
-                "mean_return": mean,
-                "std_return": std,
-                "ci95_low": lo,
-                "ci95_high": hi,
-                "mean_received_return": float(
-                    np.mean([np.mean([e.received_return for e in a.episodes]) for a in group])
-                ),
-                "mean_steps": float(np.mean([e.steps for e in eps])),
-                "reached_rate": float(np.mean([e.reached for e in eps])),
-                "total_steps": int(sum(e.steps for e in eps)),
-                "advice_intended": sum(e.ps_intended + e.rs_intended for e in eps),
-                "advice_delivered": sum(e.ps_delivered + e.rs_delivered for e in eps),
-                "advice_different": sum(e.ps_different + e.rs_different for e in eps),
-                "wall_seconds": float(sum(sum(a.wall_seconds) for a in group)),
-            }
-        )
+        cell = stats[(scenario, condition)]
+        row = {
+            "scenario": scenario,
+            "condition": condition,
+            "agents": len(group),
+            "episodes": len(group[0].episodes),
+            "mean_return": mean,
+            "std_return": std,
+            "ci95_low": lo,
+            "ci95_high": hi,
+            "mean_received_return": float(np.mean(received)),
+            "mean_steps": float(np.mean([e.steps for e in eps])),
+            "reached_rate": float(np.mean([e.reached for e in eps])),
+            "total_steps": int(sum(e.steps for e in eps)),
+            "advice_intended": sum(e.ps_intended + e.rs_intended for e in eps),
+            "advice_delivered": sum(e.ps_delivered + e.rs_delivered for e in eps),
+            "advice_different": sum(e.ps_different + e.rs_different for e in eps),
+            "wall_seconds": float(sum(sum(a.wall_seconds) for a in group)),
+            "mean_received": float(np.mean(received)),
+            "ci95_received_low": rlo,
+            "ci95_received_high": rhi,
+        }
+        for col in SPREAD_COLUMNS:
+            if col != "std_return":  # today's value stays the one mean_ci gives
+                row[col] = cell.point[col]
+            row[f"{col}_low"], row[f"{col}_high"] = cell.interval(col)
+        rows.append(row)
     return rows
 
 

@@ -1,0 +1,131 @@
+"""Every reading of the paper's Table: the new spreads recomputed independently from
+episodes.csv, the bootstrap's determinism, and the claim verdicts under a reading."""
+
+import csv
+import statistics
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from dronecoach.experiment.protocol import run_experiment
+from dronecoach.experiment.readings import (
+    FAILS,
+    HOLDS,
+    HOLDS_NOISY,
+    PAPER_CLAIMS,
+    Reading,
+    cell_statistics,
+    judge_claim,
+    reading_fits,
+)
+from dronecoach.experiment.report import PAPER_TABLE
+from dronecoach.experiment.results import write_results
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    from dronecoach.experiment.config import parse_config
+
+    cfg = parse_config({"name": "tiny", "seed": 5, "agents": 4, "episodes": 6})
+    out = tmp_path_factory.mktemp("run")
+    write_results(run_experiment(cfg), out)
+    return out
+
+
+def test_summary_spreads_recomputed_from_episodes_csv(run_folder):
+    """Plain-Python statistics over episodes.csv give every spread the summary reports."""
+    returns = defaultdict(lambda: defaultdict(dict))
+    with (run_folder / "episodes.csv").open() as f:
+        for r in csv.DictReader(f):
+            cell = returns[(r["scenario"], r["condition"])]
+            cell[int(r["agent"])][int(r["episode"])] = (
+                float(r["return"]),
+                float(r["received_return"]),
+            )
+    with (run_folder / "summary.csv").open() as f:
+        summary = {(r["scenario"], r["condition"]): r for r in csv.DictReader(f)}
+    assert summary.keys() == returns.keys()
+    for key, agents in returns.items():
+        row = summary[key]
+        for i, suffix in ((0, ""), (1, "_received")):
+            per_agent = [[agents[a][e][i] for e in sorted(agents[a])] for a in sorted(agents)]
+            curve = [statistics.fmean(col) for col in zip(*per_agent, strict=True)]
+            flat = [v for history in per_agent for v in history]
+            expected = {
+                f"std_curve{suffix}": statistics.stdev(curve),
+                f"std_episodes{suffix}": statistics.stdev(flat),
+                "std_received" if suffix else "std_return": statistics.stdev(
+                    [statistics.fmean(h) for h in per_agent]
+                ),
+                "mean_received" if suffix else "mean_return": statistics.fmean(flat),
+            }
+            for col, value in expected.items():
+                assert float(row[col]) == pytest.approx(value, rel=1e-9, abs=1e-9), (key, col)
+            lo, hi = float(row[f"std_curve{suffix}_low"]), float(row[f"std_curve{suffix}_high"])
+            assert lo <= hi and lo >= 0
+        assert float(row["mean_received"]) == float(row["mean_received_return"])
+
+
+def test_bootstrap_is_seeded_by_names_and_matches_a_plain_loop():
+    rng = np.random.default_rng(1)
+    env = rng.normal(900, 50, size=(5, 7))
+    received = env - 10
+    a = cell_statistics("open", "autonomous", env, received, samples=300)
+    b = cell_statistics("open", "autonomous", env, received, samples=300)
+    c = cell_statistics("open", "policy_shaping", env, received, samples=300)
+    np.testing.assert_array_equal(a.replicates["std_curve"], b.replicates["std_curve"])
+    assert not np.array_equal(a.replicates["std_curve"], c.replicates["std_curve"])
+    # The same resampled agents, one resample at a time, in plain Python.
+    from dronecoach.experiment.readings import bootstrap_rng
+
+    idx = bootstrap_rng("open", "autonomous").integers(0, 5, size=(300, 5))
+    for k in (0, 17, 299):
+        sample = [env[i] for i in idx[k]]
+        curve = [statistics.fmean(col) for col in zip(*sample, strict=True)]
+        assert a.replicates["std_curve"][k] == pytest.approx(statistics.stdev(curve))
+
+
+def _cells(pattern, spread_of=None, noise=1.0, agents=20, episodes=20, seed=0):
+    """Cells whose received mean is pattern[k][0] and whose mean curve rises linearly with
+    standard deviation pattern[k][1]; agent noise is small. The environment's return of
+    reward-shaped cells is 250 higher (no 800-for-1000 loss), so only `received` has the
+    paper's order of means."""
+    rng = np.random.default_rng(seed)
+    cells = {}
+    t = np.arange(episodes) - (episodes - 1) / 2
+    for key, (mean, std) in pattern.items():
+        curve = mean + t * std / np.std(t, ddof=1)
+        x = curve + rng.normal(0, noise, size=(agents, episodes))
+        cells[key] = cell_statistics(*key, x + (250 if "reward" in key[1] else 0), x)
+    return cells
+
+
+def test_a_world_with_the_papers_pattern_passes_every_claim_under_its_reading():
+    cells = _cells(PAPER_TABLE)
+    reading = Reading("received", "curve")
+    for claim in PAPER_CLAIMS:
+        for scenario in ("open", "pillars"):
+            assert judge_claim(claim, scenario, reading, cells).verdict == HOLDS
+    fits = reading_fits(cells, PAPER_TABLE)
+    assert fits[0].reading == reading
+    assert fits[0].claims_held == fits[0].claims_tested == 8
+    assert fits[0].rank_spread == pytest.approx(1.0)
+
+
+def test_claim_verdicts_follow_margins_and_noise():
+    swapped = dict(PAPER_TABLE)
+    # Open: reward shaping's spread far below policy + reward shaping's: the claim fails clearly.
+    swapped[("open", "reward_shaping")] = (738.6, 10.0)
+    cells = _cells(swapped)
+    spread_claim = PAPER_CLAIMS[2]
+    reading = Reading("received", "curve")
+    v = judge_claim(spread_claim, "open", reading, cells)
+    assert v.verdict == FAILS and v.extreme == "reward_shaping" and v.margin < 0
+    # Nearly equal means under heavy agent noise: the order holds but only within noise.
+    close = dict(PAPER_TABLE)
+    close[("pillars", "autonomous")] = (979.0, 200.0)
+    noisy = _cells(close, noise=60.0, agents=8)
+    v = judge_claim(PAPER_CLAIMS[0], "pillars", Reading("received", "agents"), noisy)
+    assert v.verdict in (HOLDS_NOISY, "fails (within noise)")
+    assert v.margin_low < 0 < v.margin_high
