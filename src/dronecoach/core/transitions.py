@@ -9,12 +9,20 @@ numbered 0..C-1, and state = cell_rank * 4 + heading (N=0, E=1, S=2, W=3). The o
 Altitude is not part of the state (as in the paper): up/down never change (x, y, heading) and,
 like turns and stop, never bring the drone closer, so they score "further" whether or not the
 altitude limit let them run. The environment tracks altitude on the side.
+
+The table is a distribution: each (state, action) has up to K outcomes (`next_states`,
+`outcomes`, `rewards`, cumulative probabilities `cdf`, all (S, A, K)). A step draws one uniform
+u from the world's own generator and takes the first k with u < cdf[s, a, k]. The paper's world
+is deterministic (K = 1, cdf = 1: no draw at all); `with_noise` adds actuation noise to moves
+and `with_distribution` installs a measured one (a `dronecoach calibrate` file). `next_state`,
+`reward` and `outcome` (S, A) are the nominal outcome: the intended move (noise model) or the
+most probable one (measured).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -72,6 +80,43 @@ class TransitionTable:
     outcome: np.ndarray  # (S, A) int64, values of Outcome
     terminal: np.ndarray  # (S,) bool: the target cell, any heading
     start_state: int
+    # The distribution (S, A, K); None: deterministic, built from the nominal arrays.
+    next_states: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    outcomes: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    cdf: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    source: str = "deterministic"
+
+    def __post_init__(self) -> None:
+        if self.next_states is None:
+            object.__setattr__(self, "next_states", self.next_state[:, :, None].copy())
+            object.__setattr__(self, "outcomes", self.outcome[:, :, None].copy())
+            object.__setattr__(self, "cdf", np.ones((*self.next_state.shape, 1)))
+
+    @cached_property
+    def rewards_k(self) -> np.ndarray:
+        """Reward of every outcome (S, A, K), from the table's reward scheme."""
+        by_outcome = np.array(self.rewards.by_outcome(), dtype=np.float64)
+        r = by_outcome[self.outcomes]
+        r[self.terminal] = 0.0
+        return r
+
+    @property
+    def probs(self) -> np.ndarray:
+        """Probability of every outcome (S, A, K)."""
+        return np.diff(self.cdf, axis=2, prepend=0.0)
+
+    @property
+    def stochastic(self) -> bool:
+        """True when some (state, action) has more than one outcome: steps then draw."""
+        return bool((self.cdf[:, :, 0] < 1.0).any())
+
+    def sample(self, s: int, a: int, u: float) -> int:
+        """Which outcome k of (s, a) the world's uniform u picks (0 in a deterministic row)."""
+        row = self.cdf[s, a]
+        for k in range(len(row) - 1):
+            if u < row[k]:
+                return k
+        return len(row) - 1
 
     @property
     def n_states(self) -> int:
@@ -130,3 +175,126 @@ def build_table(grid: GridMap, rewards: EnvRewards | None = None) -> TransitionT
         terminal=terminal,
         start_state=start,
     )
+
+
+def _distribution(
+    table: TransitionTable,
+    next_states: np.ndarray,
+    outcomes: np.ndarray,
+    probs: np.ndarray,
+    source: str,
+) -> TransitionTable:
+    """`table` with outcomes (S, A, K) of these probabilities; nominal = the most probable."""
+    order = np.argsort(-probs, axis=2, kind="stable")
+    next_states = np.take_along_axis(next_states, order, axis=2)
+    outcomes = np.take_along_axis(outcomes, order, axis=2)
+    probs = np.take_along_axis(probs, order, axis=2)
+    keep = int((probs > 0).sum(axis=2).max())
+    next_states, outcomes, probs = next_states[..., :keep], outcomes[..., :keep], probs[..., :keep]
+    cdf = np.cumsum(probs, axis=2)
+    cdf[..., -1] = 1.0  # the last outcome takes any rounding left over
+    # Padding (probability 0) repeats the last real outcome so nothing can pick a stray state.
+    for k in range(1, keep):
+        pad = probs[..., k] <= 0
+        next_states[..., k][pad] = next_states[..., k - 1][pad]
+        outcomes[..., k][pad] = outcomes[..., k - 1][pad]
+    by_outcome = np.array(table.rewards.by_outcome(), dtype=np.float64)
+    reward = by_outcome[outcomes[..., 0]]
+    reward[table.terminal] = 0.0
+    return replace(
+        table,
+        next_state=next_states[..., 0].copy(),
+        outcome=outcomes[..., 0].copy(),
+        reward=reward,
+        next_states=next_states,
+        outcomes=outcomes,
+        cdf=cdf,
+        source=source,
+    )
+
+
+def move_outcomes(
+    grid: GridMap,
+    x: int,
+    y: int,
+    heading: int,
+    action: int,
+    slip: float,
+    stall: float,
+    overshoot: float,
+) -> list[tuple[float, int, int, int, Outcome]]:
+    """(probability, x, y, heading, outcome) of one action under actuation noise.
+
+    Only moves are noisy: with probability `slip` the drone moves to the cell beside it on
+    the left or right of the commanded direction instead (half each), `stall` it stays put
+    ("further"), `overshoot` it flies two cells (stopping after one where the second is
+    blocked, as its proximity sensor sees it, or at the target). A slip into an obstacle is a
+    collision. Turns, altitude changes and stop are exact.
+    """  # fmt: skip
+    nx, ny, nh, collided = move_cell(grid, x, y, heading, action)
+    nominal = (nx, ny, nh, classify(grid, (x, y), (nx, ny), collided))
+    if Action(action) not in MOVE_OFFSETS or not (slip or stall or overshoot):
+        return [(1.0, *nominal)]
+    direction = (heading + MOVE_OFFSETS[Action(action)]) % N_HEADINGS
+    out = [(1.0 - slip - stall - overshoot, *nominal)]
+    for side in (1, -1):
+        dx, dy = Heading((direction + side) % N_HEADINGS).vector
+        if grid.is_free(x + dx, y + dy):
+            cell = (x + dx, y + dy)
+            out.append((slip / 2, *cell, heading, classify(grid, (x, y), cell, False)))
+        else:
+            out.append((slip / 2, x, y, heading, Outcome.COLLISION))
+    out.append((stall, x, y, heading, classify(grid, (x, y), (x, y), False)))
+    if collided or (nx, ny) == grid.target:
+        out.append((overshoot, *nominal))
+    else:
+        dx, dy = Heading(direction).vector
+        far = (nx + dx, ny + dy)
+        end = far if grid.is_free(*far) else (nx, ny)
+        out.append((overshoot, *end, heading, classify(grid, (x, y), end, False)))
+    return [o for o in out if o[0] > 0]
+
+
+def with_noise(
+    table: TransitionTable, slip: float = 0.0, stall: float = 0.0, overshoot: float = 0.0
+) -> TransitionTable:
+    """`table` under actuation noise (`move_outcomes`); the same table when all are 0."""
+    if not (slip or stall or overshoot):
+        return table
+    if min(slip, stall, overshoot) < 0 or slip + stall + overshoot > 1:
+        raise ValueError("slip, stall and overshoot are probabilities summing to at most 1")
+    grid, rank = table.grid, table._cell_rank
+    n_states, n_actions = table.next_state.shape
+    k_max = 5
+    next_states = np.repeat(table.next_state[:, :, None], k_max, axis=2)
+    outcomes = np.repeat(table.outcome[:, :, None], k_max, axis=2)
+    probs = np.zeros((n_states, n_actions, k_max))
+    probs[:, :, 0] = 1.0
+    for s in range(n_states):
+        if table.terminal[s]:
+            continue
+        x, y, h = table.pose(s)
+        for a in range(n_actions):
+            merged: dict[tuple[int, int], float] = {}
+            for p, ox, oy, oh, o in move_outcomes(grid, x, y, h, a, slip, stall, overshoot):
+                key = (rank[(ox, oy)] * N_HEADINGS + oh, int(o))
+                merged[key] = merged.get(key, 0.0) + p
+            for k, ((ns, o), p) in enumerate(merged.items()):
+                next_states[s, a, k], outcomes[s, a, k], probs[s, a, k] = ns, o, p
+            probs[s, a, len(merged) :] = 0.0
+    source = f"noise slip={slip:g} stall={stall:g} overshoot={overshoot:g}"
+    return _distribution(table, next_states, outcomes, probs, source)
+
+
+def with_distribution(
+    table: TransitionTable,
+    next_states: np.ndarray,
+    outcomes: np.ndarray,
+    probs: np.ndarray,
+    source: str = "measured",
+) -> TransitionTable:
+    """`table` with a measured outcome distribution (checked by `core.transition_file`)."""  # fmt: skip
+    return _distribution(
+        table, np.asarray(next_states, np.int64).copy(), np.asarray(outcomes, np.int64).copy(),
+        np.asarray(probs, np.float64), source,
+    )  # fmt: skip

@@ -6,13 +6,23 @@ is allowed. `load_config("paper")` gives the built-in preset of the paper.
 
 from __future__ import annotations
 
+import itertools
 import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from dronecoach.core.grid import SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
@@ -53,16 +63,117 @@ class TrainerConfig(_Strict):
     accuracy: Probability = 1.0
 
 
+class RampSchedule(_Strict):
+    """Advice probability changing linearly from `start` to `end`: over the episodes (first to
+    last) or, with `steps`, over the agent's first `steps` steps (then `end`)."""
+
+    start: Probability
+    end: Probability
+    steps: int | None = Field(None, ge=1)
+
+
+class SchedulePart(_Strict):
+    """A constant advice probability over episodes [from, to] (0-based, both included)."""
+
+    episodes: tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(ge=0)]]
+    value: Probability
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SchedulePart:
+        if self.episodes[0] > self.episodes[1]:
+            raise ValueError(f"episodes = {list(self.episodes)}: from must not exceed to")
+        return self
+
+
+def _schedule_kind(value: Any) -> str:
+    if isinstance(value, dict | RampSchedule):
+        return "ramp"
+    return "parts" if isinstance(value, list) else "constant"
+
+
+# A constant (the paper), a linear ramp, or piecewise parts (episodes no part covers get 0).
+Schedule = Annotated[
+    Annotated[float, Field(ge=0.0, le=1.0), Tag("constant")]
+    | Annotated[RampSchedule, Tag("ramp")]
+    | Annotated[list[SchedulePart], Tag("parts")],
+    Discriminator(_schedule_kind),
+]
+
+
+def schedule_peak(schedule: Schedule) -> float:
+    """The largest advice probability a schedule ever gives."""
+    if isinstance(schedule, RampSchedule):
+        return max(schedule.start, schedule.end)
+    if isinstance(schedule, list):
+        return max((p.value for p in schedule), default=0.0)
+    return float(schedule)
+
+
+def schedule_last_episode(schedule: Schedule) -> int:
+    """The last episode a schedule names (-1 when it names none)."""
+    return max((p.episodes[1] for p in schedule), default=-1) if isinstance(schedule, list) else -1
+
+
 class ConditionConfig(_Strict):
-    """One experimental condition: advice probabilities L_a (policy) and L_rho (reward)."""
+    """One experimental condition: advice probabilities L_a (policy) and L_rho (reward), each a
+    constant or a schedule over the stages of learning."""
 
     name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$")
-    policy_shaping: Probability = 0.0
-    reward_shaping: Probability = 0.0
+    policy_shaping: Schedule = 0.0
+    reward_shaping: Schedule = 0.0
+
+    @field_validator("policy_shaping", "reward_shaping")
+    @classmethod
+    def _parts_apart(cls, value: Schedule) -> Schedule:
+        if isinstance(value, list):
+            spans = sorted(p.episodes for p in value)
+            for (a0, a1), (b0, b1) in itertools.pairwise(spans):
+                if b0 <= a1:
+                    raise ValueError(f"parts {[a0, a1]} and {[b0, b1]} overlap")
+        return value
 
     @property
     def advised(self) -> bool:
-        return self.policy_shaping > 0 or self.reward_shaping > 0
+        return schedule_peak(self.policy_shaping) > 0 or schedule_peak(self.reward_shaping) > 0
+
+
+class WorldConfig(_Strict):
+    """The grid world's dynamics: the paper's exact moves (all 0), actuation noise of moves,
+    or a measured outcome distribution (`dronecoach calibrate`), one per scenario or one file
+    for every scenario. See `dronecoach.core.transitions.with_noise`."""
+
+    slip: Probability = 0.0
+    stall: Probability = 0.0
+    overshoot: Probability = 0.0
+    transitions: Path | dict[str, Path] | None = None
+
+    @model_validator(mode="after")
+    def _one_model(self) -> WorldConfig:
+        if self.slip + self.stall + self.overshoot > 1:
+            raise ValueError(
+                f"slip + stall + overshoot = {self.slip + self.stall + self.overshoot:g} is a "
+                "probability and must not exceed 1"
+            )
+        if self.transitions is not None and self.noisy:
+            raise ValueError(
+                "give either a measured distribution (transitions) or the noise model "
+                "(slip, stall, overshoot), not both"
+            )
+        return self
+
+    @property
+    def noisy(self) -> bool:
+        return bool(self.slip or self.stall or self.overshoot)
+
+    @property
+    def stochastic(self) -> bool:
+        return self.noisy or self.transitions is not None
+
+    def file_for(self, scenario: str) -> Path | None:
+        """The transition file of a scenario (as named in `scenarios`), if any."""
+        if isinstance(self.transitions, dict):
+            return self.transitions.get(scenario)
+        return self.transitions
 
 
 class DirectChannelConfig(_Strict):
@@ -123,6 +234,7 @@ class ExperimentConfig(_Strict):
     channel: ChannelConfig = DirectChannelConfig()
     rewards: RewardsConfig = RewardsConfig()
     shaping: ShapingConfig = ShapingConfig()
+    world: WorldConfig = WorldConfig()
     conditions: list[ConditionConfig] = Field(default_factory=paper_conditions, min_length=1)
 
     @field_validator("scenarios")
@@ -146,6 +258,20 @@ class ExperimentConfig(_Strict):
         names = [c.name for c in self.conditions]
         if len(set(names)) != len(names):
             raise ValueError(f"condition names must be unique, got {names}")
+        for c in self.conditions:
+            for kind in ("policy_shaping", "reward_shaping"):
+                last = schedule_last_episode(getattr(c, kind))
+                if last >= self.episodes:
+                    raise ValueError(
+                        f"condition {c.name!r}: {kind} names episode {last}, but episodes run "
+                        f"0..{self.episodes - 1}"
+                    )
+        if self.world.transitions is not None and self.backend != "grid":
+            raise ValueError("[world] transitions is a grid-world distribution; use backend 'grid'")
+        if isinstance(self.world.transitions, dict):
+            missing = [s for s in self.scenarios if s not in self.world.transitions]
+            if missing:
+                raise ValueError(f"[world.transitions] has no file for {', '.join(missing)}")
         if any(c.advised for c in self.conditions):
             if self.trainer.source == "best_autonomous" and not any(
                 not c.advised for c in self.conditions
@@ -227,6 +353,16 @@ def parse_config(
             # Keys name scenarios (resolved like `scenarios`); values are trainer files.
             trainer["files"] = {resolve(k): resolve(v) for k, v in trainer["files"].items()}
             data["trainer"] = trainer
+        world = data.get("world")
+        if isinstance(world, dict) and world.get("transitions") is not None:
+            world = dict(world)
+            files = world["transitions"]
+            world["transitions"] = (
+                {resolve(k): resolve(v) for k, v in files.items()}
+                if isinstance(files, dict)
+                else resolve(files)
+            )
+            data["world"] = world
         channel = data.get("channel")
         if isinstance(channel, dict):
             channel = dict(channel)

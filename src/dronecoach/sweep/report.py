@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.experiment.results import mean_ci, write_csv
-from dronecoach.sweep.spec import Plan, cell_label
+from dronecoach.sweep.spec import SCHEDULE_AXES, Plan, axis_value_label, cell_label
 from dronecoach.sweep.store import Store
 
 RUN_METRICS = (
@@ -111,11 +111,8 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
     facets = (
         sorted({r[facet] for r in rows}, key=[r[facet] for r in rows].index) if facet else [None]
     )
-    pair = (
-        ("policy_shaping", "reward_shaping")
-        if {"policy_shaping", "reward_shaping"} <= set(numeric)
-        else tuple(numeric[:2])
-    )
+    # Both advice axes make the heat map even when their values are schedules (shown by label).
+    pair = SCHEDULE_AXES if set(SCHEDULE_AXES) <= set(axes) else tuple(numeric[:2])
     others = lambda shown: [a for a in axes if a not in shown]  # noqa: E731
     if len(pair) == 2:
         x, y = pair
@@ -133,15 +130,15 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
             for panel, f in zip(panels[0], facets, strict=True):
                 sub = [r for r in rows if facet is None or r[facet] == f]
                 cells = {(c[x], c[y]): c for c in group_rows(sub, (x, y))}
+                xs = [axis_value_label(x, v) for v in axes[x]]
+                ys = [axis_value_label(y, v) for v in axes[y]]
                 grid = np.array(
-                    [
-                        [cells.get((xv, yv), {}).get(metric, np.nan) for xv in axes[x]]
-                        for yv in axes[y]
-                    ]
+                    [[cells.get((xv, yv), {}).get(metric, np.nan) for xv in xs] for yv in ys]
                 )
                 im = panel.imshow(grid, origin="lower", cmap=cmap, aspect="auto")
-                panel.set_xticks(range(len(axes[x])), [f"{v:g}" for v in axes[x]])
-                panel.set_yticks(range(len(axes[y])), [f"{v:g}" for v in axes[y]])
+                tick = lambda v: f"{v:g}" if isinstance(v, int | float) else str(v)  # noqa: E731
+                panel.set_xticks(range(len(xs)), [tick(v) for v in xs], rotation=30, ha="right")
+                panel.set_yticks(range(len(ys)), [tick(v) for v in ys])
                 panel.set_xlabel("L_a (policy shaping)" if x == "policy_shaping" else x)
                 panel.set_ylabel("L_rho (reward shaping)" if y == "reward_shaping" else y)
                 panel.set_title(f if f is not None else plan.spec.name)

@@ -8,7 +8,9 @@ what is done no matter which sweep (or which order) produced it.
 Axes are dotted paths into the experiment config (`trainer.accuracy`, `agent.alpha`,
 `episodes`, `backend`, `channel.<field>`, ...) plus four special names: `scenario` (one
 scenario per run), `condition` (a condition name of the base), and `policy_shaping` /
-`reward_shaping` (L_a / L_rho of the run's condition). Values are lists or ranges
+`reward_shaping` (L_a / L_rho of the run's condition: numbers or whole schedules, e.g.
+`{start = 0.3, end = 0.0}`; `policy_shaping.start`, `.end`, `.steps` vary one field of the
+condition's ramp). Values are lists or ranges
 `{start, stop, step}` (stop included when it falls on the grid) or `{start, stop, num}`.
 
 Advised runs with `trainer.source = "best_autonomous"` get their trainer from a *trainer
@@ -40,6 +42,7 @@ from dronecoach.experiment.config import (
     ConditionConfig,
     ConfigError,
     ExperimentConfig,
+    WorldConfig,
     load_config,
     parse_config,
 )
@@ -48,6 +51,8 @@ from dronecoach.learning.trainer import Trainer
 
 STORE_VERSION = 1
 SPECIAL_AXES = ("scenario", "condition", "policy_shaping", "reward_shaping")
+SCHEDULE_AXES = ("policy_shaping", "reward_shaping")
+SCHEDULE_FIELDS = ("start", "end", "steps")
 # Config fields a sweep sets itself; varying them directly would be ambiguous.
 RESERVED_PATHS = {
     "scenarios": "use the axis 'scenario'",
@@ -128,7 +133,14 @@ def _flatten_axes(axes: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for name, value in axes.items():
         path = f"{prefix}{name}"
-        if isinstance(value, dict) and value and not set(value) <= RANGE_KEYS | {"values"}:
+        scalars = isinstance(value, dict) and all(
+            not isinstance(v, dict | list) for k, v in value.items() if k != "values"
+        )
+        if (
+            isinstance(value, dict)
+            and value
+            and not (set(value) <= RANGE_KEYS | {"values"} and scalars)
+        ):
             flat.update(_flatten_axes(value, f"{path}."))
         else:
             flat[path] = value
@@ -203,6 +215,13 @@ def _check_path(path: str) -> None:
     if path in SPECIAL_AXES:
         return
     parts = path.split(".")
+    if parts[0] in SCHEDULE_AXES:
+        if len(parts) != 2 or parts[1] not in SCHEDULE_FIELDS:
+            raise ValueError(
+                f"axes.{path}: a schedule axis is '{parts[0]}' (whole values) or "
+                f"'{parts[0]}.<{'|'.join(SCHEDULE_FIELDS)}>' (one field of its ramp)"
+            )
+        return
     if parts[0] in RESERVED_PATHS:
         raise ValueError(f"axes.{path}: not an axis; {RESERVED_PATHS[parts[0]]}")
     for depth in range(len(parts)):
@@ -283,24 +302,37 @@ def _resolve(
     conditions = {c["name"]: c for c in data["conditions"]}
     if "condition" in cell:
         cond = dict(conditions.get(cell["condition"], {"name": cell["condition"]}))
-    elif "policy_shaping" in cell or "reward_shaping" in cell:
+    elif any(p.partition(".")[0] in SCHEDULE_AXES for p in cell):
         cond = {"name": SWEEP_CONDITION, "policy_shaping": 0.0, "reward_shaping": 0.0}
     else:
         cond = dict(data["conditions"][0])
-    for k in ("policy_shaping", "reward_shaping"):
+    for k in SCHEDULE_AXES:
         if k in cell:
             cond[k] = cell[k]
     for path, value in cell.items():
+        kind, _, part = path.partition(".")
+        if kind in SCHEDULE_AXES and part:
+            current = cond.get(kind, 0.0)
+            # A constant becomes the flat ramp it is, so one field of it can move.
+            ramp = (
+                dict(current) if isinstance(current, dict) else {"start": current, "end": current}
+            )
+            ramp[part] = value
+            cond[kind] = ramp
+    for path, value in cell.items():
         if path == "scenario":
             data["scenarios"] = [value]
-        elif path not in SPECIAL_AXES:
+        elif path not in SPECIAL_AXES and path.partition(".")[0] not in SCHEDULE_AXES:
             _set_path(data, path, value)
     data["agents"] = pool_size
     plain = [
         c for c in base["conditions"] if not c.get("policy_shaping") and not c.get("reward_shaping")
     ]
     pool_cond = plain[0] if plain else {"name": "autonomous"}
-    advised = bool(cond.get("policy_shaping")) or bool(cond.get("reward_shaping"))
+    try:
+        advised = ConditionConfig.model_validate(cond).advised
+    except ValidationError:  # reported with the axis value by _validate
+        advised = bool(cond.get("policy_shaping")) or bool(cond.get("reward_shaping"))
     data["conditions"] = (
         [pool_cond, cond] if advised and cond["name"] != pool_cond["name"] else [cond]
     )
@@ -377,6 +409,8 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             pool_key = _pool(config, pools)
         resolved = config.model_dump(mode="json")
         resolved.pop("name")
+        if config.world == WorldConfig():
+            resolved.pop("world")  # the paper's world keeps the store keys it always had
         if not condition.advised:
             # Nothing about advice reaches an unadvised run: such runs of cells that differ
             # only in advice settings are the same run (one key, trained once).
@@ -418,6 +452,8 @@ def _pool(config: ExperimentConfig, pools: dict[str, Pool]) -> str:
             "rewards",
         },
     )
+    if config.world != WorldConfig():
+        relevant["world"] = config.world.model_dump(mode="json")
     key = _hash({"v": STORE_VERSION, "pool": relevant, "condition": cond.name})
     if key not in pools:
         members = tuple(
@@ -445,8 +481,20 @@ def agent_task(
 
 
 def cell_label(cell: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
-    """Axis values of a cell as a dict; the scenario shown under its reported name."""
-    return {k: scenario_label(v) if k == "scenario" else v for k, v in cell}
+    """Axis values of a cell as a dict; the scenario shown under its reported name, a
+    schedule under its short label (see `axis_value_label`)."""
+    return {k: axis_value_label(k, v) for k, v in cell}
+
+
+def axis_value_label(axis: str, value: Any) -> Any:
+    """How an axis value appears in tables and plots (hashable)."""
+    if axis == "scenario":
+        return scenario_label(value)
+    if isinstance(value, dict | list):
+        from dronecoach.learning.schedule import schedule_label
+
+        return schedule_label(value)
+    return value
 
 
 __all__ = [
