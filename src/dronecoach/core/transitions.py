@@ -105,7 +105,7 @@ class TransitionTable:
         """Probability of every outcome (S, A, K)."""
         return np.diff(self.cdf, axis=2, prepend=0.0)
 
-    @property
+    @cached_property
     def stochastic(self) -> bool:
         """True when some (state, action) has more than one outcome: steps then draw."""
         return bool((self.cdf[:, :, 0] < 1.0).any())

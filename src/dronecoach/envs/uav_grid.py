@@ -21,6 +21,12 @@ A move into a wall or pillar is not executed: -20 ("collision"). Reaching the ex
 Otherwise +1.5 if the cell centre got closer to the exit (Euclidean), else -1 ("further";
 turns, stop and altitude changes included). Values live in `dronecoach.core.rewards`.
 
+## Dynamics
+The transition table (`dronecoach.core.transitions`) is a distribution. In a stochastic world
+(`TransitionTable.stochastic`: actuation noise or a measured distribution) every step takes
+one uniform from the env's own `np_random` (seeded by `reset(seed=...)`) and picks the outcome
+the table's `cdf` gives it; a deterministic world draws nothing.
+
 ## Episode end
 Terminated on reaching the exit; truncated after `max_steps` steps (default
 `DEFAULT_MAX_STEPS`, see docs/world.md for the choice).
@@ -105,10 +111,11 @@ class UAVGridEnv(gym.Env):
         a = int(action)
         if not self.action_space.contains(a):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
-        s = self.state
-        outcome = Outcome(self.table.outcome[s, a])
-        reward = float(self.table.reward[s, a])
-        self.state = int(self.table.next_state[s, a])
+        s, table = self.state, self.table
+        k = table.sample(s, a, self.np_random.random()) if table.stochastic else 0
+        outcome = Outcome(table.outcomes[s, a, k])
+        reward = float(table.rewards_k[s, a, k])
+        self.state = int(table.next_states[s, a, k])
         if a == Action.UP:
             self.altitude = min(ALTITUDE_MAX, self.altitude + ALTITUDE_STEP)
         elif a == Action.DOWN:
