@@ -9,7 +9,7 @@ from dronecoach.channels import NOTHING, ChannelTable, DirectChannel, TableChann
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.envs.uav_grid import UAVGridEnv
 from dronecoach.learning import kernel as engine
-from dronecoach.learning.qlearning import QLearningConfig, run_episode
+from dronecoach.learning.qlearning import RETURN, STATS, STEPS, QLearningConfig, run_episode
 from dronecoach.learning.trainer import Trainer
 
 CFG = QLearningConfig()
@@ -119,17 +119,19 @@ def test_single_update_is_the_q_learning_rule(open_table):
     q[s2, :] = 1.0
     q[s2, 3] = 3.0
     expected = 2.0 + 0.5 * (table.reward[s, 4] + 0.9 * 3.0 - 2.0)
-    stats = np.zeros((1, engine.N_STATS))
+    world = engine.World(table.next_state, table.reward, table.outcome, table.terminal, s)
+    learner = engine.Learner(cfg.alpha, cfg.gamma, cfg.epsilon)
+    advice = engine.Advising(0.0, 0.0, 1.0, 1.0, q, 0, np.array(ShapingRewards().by_class()))
     ident = DirectChannel().table()
-    engine.episode(
-        q, table.next_state, table.reward, table.outcome, table.terminal, s, rng, 1,
-        cfg.alpha, cfg.gamma, cfg.epsilon, 0.0, 0.0, 1.0, 1.0, q, 0,
-        np.array(ShapingRewards().by_class()), ident.actions, ident.action_counts,
-        ident.evaluations, ident.evaluation_counts, stats, np.zeros((1, 9, 10), np.int64),
-        np.zeros((1, 4, 5), np.int64), 0,
-    )  # fmt: skip
+    wires = engine.Channel(
+        ident.actions, ident.action_counts, ident.evaluations, ident.evaluation_counts
+    )
+    out = engine.Record(
+        np.zeros((1, len(STATS))), np.zeros((1, 9, 10), np.int64), np.zeros((1, 4, 5), np.int64)
+    )
+    engine.episode(q, world, learner, advice, wires, out, rng, 1, 0)
     assert q[s, 4] == pytest.approx(expected)
-    assert stats[0, engine.STEPS] == 1 and stats[0, engine.RET] == table.reward[s, 4]
+    assert out.stats[0, STEPS] == 1 and out.stats[0, RETURN] == table.reward[s, 4]
 
 
 def test_greedy_ties_are_broken_at_random(open_table):

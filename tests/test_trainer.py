@@ -7,8 +7,9 @@ from dronecoach.channels import DirectChannel
 from dronecoach.core import Evaluation, Outcome, build_table, draws, load_scenario
 from dronecoach.errors import UserError
 from dronecoach.learning import kernel as engine
+from dronecoach.learning.algorithm import greedy
 from dronecoach.learning.qlearning import QLearningConfig
-from dronecoach.learning.trainer import Trainer, greedy, load_q, save_q
+from dronecoach.learning.trainer import Trainer, load_q, save_q
 
 N = 20_000
 
@@ -49,7 +50,7 @@ def test_reward_advice_rate_is_lrho_times_availability(rows, trainer_q, l_rho, a
 def test_accuracy_sets_how_often_the_intended_advice_is_right(rows, trainer_q, accuracy):
     t = Trainer(trainer_q, accuracy=accuracy)
     s = 0  # the start state: visited in every episode, one clear greedy action
-    right = greedy(trainer_q[s], 0.0)
+    right = greedy(trainer_q, s, 0.0)
     assert len(np.flatnonzero(trainer_q[s] >= trainer_q[s].max() - 1e-9)) == 1
     advice = [t.advise_action(s, r, 1.0, DirectChannel()) for r in rows]
     correct = sum(a.intended == right for a in advice)

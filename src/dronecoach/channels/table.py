@@ -17,10 +17,16 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numba import njit
 
 from dronecoach.core.actions import Action, Evaluation
+from dronecoach.core.draws import NOTHING, pick
 
-NOTHING = -1
+
+@njit(cache=True)
+def deliver(rows, counts, intended, u):
+    """One of the equally likely deliveries `rows[intended, :counts[intended]]`, picked by u."""
+    return rows[intended, pick(u, counts[intended])]
 
 
 @dataclass(frozen=True)
@@ -55,16 +61,11 @@ class ChannelTable:
         e, ec = pad(evaluations)
         return cls(a, ac, e, ec)
 
-    @staticmethod
-    def _pick(rows: np.ndarray, counts: np.ndarray, intended: int, u: float) -> int | None:
-        delivered = int(rows[intended, int(u * counts[intended])])
-        return None if delivered == NOTHING else delivered
-
     def deliver_action(self, intended: int, u: float) -> int | None:
-        return self._pick(self.actions, self.action_counts, intended, u)
+        return _or_none(deliver(self.actions, self.action_counts, intended, u))
 
     def deliver_evaluation(self, intended: int, u: float) -> int | None:
-        return self._pick(self.evaluations, self.evaluation_counts, intended, u)
+        return _or_none(deliver(self.evaluations, self.evaluation_counts, intended, u))
 
     def confusion(self) -> tuple[np.ndarray, np.ndarray]:
         """Expected delivery probabilities: (9 x 10) and (4 x 5), last column = nothing."""
@@ -80,6 +81,10 @@ class ChannelTable:
             probs(self.actions, self.action_counts, len(Action)),
             probs(self.evaluations, self.evaluation_counts, len(Evaluation)),
         )
+
+
+def _or_none(delivered: int) -> int | None:
+    return None if delivered == NOTHING else int(delivered)
 
 
 @runtime_checkable

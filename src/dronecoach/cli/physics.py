@@ -52,7 +52,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 def fly(args: argparse.Namespace) -> int:
     from dronecoach.envs.uav_physics import UAVPhysicsEnv
-    from dronecoach.learning.trainer import greedy, load_q
+    from dronecoach.learning.algorithm import greedy
+    from dronecoach.learning.trainer import load_q
     from dronecoach.physics.media import plot_trajectory, write_animation
     from dronecoach.physics.model import TIMESTEP
 
@@ -103,7 +104,7 @@ def fly(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     terminated = truncated = False
     while not (terminated or truncated):
-        a = greedy(q[s], 0.0)
+        a = greedy(q, s, 0.0)
         s, _, terminated, truncated, info = env.step(a)
         sample()
         steps += 1

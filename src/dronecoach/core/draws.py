@@ -1,28 +1,29 @@
-"""The fixed layout of uniform random numbers one agent step consumes.
+"""The fixed layout of uniform random numbers one agent step consumes, and how a uniform picks.
 
 Every step takes the next `N_DRAWS` uniforms in [0, 1) from the agent's own generator, used or
 not, in this order. Each agent has its own stream, so results never depend on how agents are
-batched or spread over workers, and the fast engine (which draws from the same generator inside
-compiled code) and the Python loop see the same numbers.
+batched or spread over workers, and the fast kernel (which draws from the same generator inside
+compiled code) and the reference loop see the same numbers. Both read the row by these names.
+
+The two kinds of advice use the same five slots, at offsets `POLICY` and `REWARD`:
+`kind + DUE` (< L_a or L_rho: advice is due), `+ AVAILABLE` (< availability: the trainer is
+there), `+ ACCURATE` (< accuracy: the trainer means the right advice), `+ WRONG` (which other
+advice otherwise), `+ CHANNEL` (the channel's pick, e.g. which recording).
 """
 
 import numpy as np
+from numba import njit
 
 EXPLORE = 0  # < epsilon: explore
 RANDOM_ACTION = 1  # which action when exploring
 TIE_BREAK = 2  # which of the agent's tied greedy actions
-PS_DUE = 3  # < L_a: policy-shaping advice is due
-PS_AVAILABLE = 4  # < availability: the trainer is there
-PS_ACCURATE = 5  # < accuracy: the trainer means the right action
-PS_WRONG = 6  # which other action otherwise
-PS_CHANNEL = 7  # the channel's pick (e.g. which recording)
-RS_DUE = 8  # < L_rho: reward-shaping advice is due
-RS_AVAILABLE = 9
-RS_ACCURATE = 10
-RS_WRONG = 11
-RS_CHANNEL = 12
+POLICY = 3  # first slot of policy-shaping advice
+REWARD = 8  # first slot of reward-shaping advice
+DUE, AVAILABLE, ACCURATE, WRONG, CHANNEL = range(5)
 TRAINER_TIE = 13  # which of the trainer's tied greedy actions
 N_DRAWS = 14
+
+NOTHING = -1  # an index meaning "no advice": not given, or nothing arrived
 
 
 def step_draws(rng: np.random.Generator) -> np.ndarray:
@@ -30,12 +31,15 @@ def step_draws(rng: np.random.Generator) -> np.ndarray:
     return rng.random(N_DRAWS)
 
 
-def pick(u: float, n: int) -> int:
+@njit(cache=True, inline="always")
+def pick(u, n):
     """Index in range(n) from a uniform u in [0, 1)."""
-    return min(int(u * n), n - 1)
+    k = int(u * n)
+    return n - 1 if k >= n else k
 
 
-def pick_other(u: float, n: int, excluded: int) -> int:
+@njit(cache=True, inline="always")
+def pick_other(u, n, excluded):
     """Uniform index in range(n) other than `excluded`."""
     k = pick(u, n - 1)
     return k if k < excluded else k + 1

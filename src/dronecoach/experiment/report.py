@@ -15,6 +15,7 @@ import numpy as np
 
 from dronecoach.experiment.protocol import AgentResult, ExperimentResult
 from dronecoach.experiment.results import summary_rows
+from dronecoach.learning.qlearning import EpisodeStats
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
 # by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
@@ -186,8 +187,9 @@ def channel_sections(
 
     name = result.channel_name
     episodes = [e for a in result.agents for e in a.episodes]
-    act = sum((e.action_confusion for e in episodes), np.zeros((9, 10), np.int64))
-    ev = sum((e.evaluation_confusion for e in episodes), np.zeros((4, 5), np.int64))
+    empty = EpisodeStats()
+    act = sum((e.action_confusion for e in episodes), empty.action_confusion)
+    ev = sum((e.evaluation_confusion for e in episodes), empty.evaluation_confusion)
     expected = result.channel.confusion() if result.channel is not None else None
     rows = []
     for kind, m, labels, exp in (

@@ -1,8 +1,11 @@
-"""The fast engine: Algorithm 1 compiled with Numba, over the transition table.
+"""The fast learner: Algorithm 1 compiled with Numba, over the transition table.
 
-Same algorithm, same draw layout (`dronecoach.core.draws`) and same channel semantics as the
-reference loop in `dronecoach.learning.qlearning`; the table (`dronecoach.core.transitions`) replaces the
-Gymnasium environment. One call runs one episode of one agent; `run_agent` loops over episodes.
+Same step pieces (`learning.algorithm`), same draw layout (`core.draws`) and same channel
+semantics as the reference loop in `learning.qlearning`; the table (`core.transitions`)
+replaces the Gymnasium environment and a `ChannelTable` the channel object. One compiled call
+runs every episode of one agent. Its arguments come in named groups, built once by
+`run_agent`: the world, the learner's hyper-parameters, the advice settings, the channel and
+the per-episode record.
 """
 
 from __future__ import annotations
@@ -10,155 +13,125 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from functools import cache
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from dronecoach.channels import ChannelTable
-from dronecoach.core.draws import N_DRAWS
+from dronecoach.channels import ChannelTable, DirectChannel
+from dronecoach.channels.table import deliver
+from dronecoach.core import draws
+from dronecoach.core.actions import Outcome
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.core.transitions import TransitionTable
-from dronecoach.learning.qlearning import EpisodeStats, QLearningConfig
-from dronecoach.learning.trainer import GREEDY_TOL, JUDGES, Trainer
+from dronecoach.learning.algorithm import choose_action, garble, greedy, judge, record, speaks
+from dronecoach.learning.algorithm import update as q_update
+from dronecoach.learning.qlearning import (
+    ACTION_CONFUSION,
+    COLLISIONS,
+    EVALUATION_CONFUSION,
+    PS_ADVICE,
+    REACHED,
+    RECEIVED,
+    RETURN,
+    RS_ADVICE,
+    STATS,
+    STEPS,
+    EpisodeStats,
+    QLearningConfig,
+)
+from dronecoach.learning.trainer import Trainer
 
-# Slots of the per-episode statistics vector.
-RET, RECV, STEPS, COLL, REACHED, PS_I, PS_D, PS_X, RS_I, RS_D, RS_X = range(11)
-N_STATS = 11
+COLLISION = int(Outcome.COLLISION)
 
 
-@njit(cache=True, inline="always")
-def _pick(u, n):
-    k = int(u * n)
-    return n - 1 if k >= n else k
+class World(NamedTuple):
+    next_state: np.ndarray
+    reward: np.ndarray
+    outcome: np.ndarray
+    terminal: np.ndarray
+    start: int
+
+
+class Learner(NamedTuple):
+    alpha: float
+    gamma: float
+    epsilon: float
+
+
+class Advising(NamedTuple):
+    policy_rate: float  # L_a
+    reward_rate: float  # L_rho
+    availability: float
+    accuracy: float
+    trainer_q: np.ndarray
+    judge: int
+    shaping: np.ndarray  # reward per evaluative class
+
+
+class Channel(NamedTuple):
+    actions: np.ndarray
+    action_counts: np.ndarray
+    evaluations: np.ndarray
+    evaluation_counts: np.ndarray
+
+
+class Record(NamedTuple):
+    stats: np.ndarray  # (episodes, len(STATS))
+    action_confusion: np.ndarray  # (episodes, 9, 10)
+    evaluation_confusion: np.ndarray  # (episodes, 4, 5)
 
 
 @njit(cache=True)
-def _greedy(q, s, u):
-    n = q.shape[1]
-    best = q[s, 0]
-    for a in range(1, n):
-        if q[s, a] > best:
-            best = q[s, a]
-    ties = 0
-    for a in range(n):
-        if q[s, a] >= best - GREEDY_TOL:
-            ties += 1
-    k = _pick(u, ties)
-    for a in range(n):
-        if q[s, a] >= best - GREEDY_TOL:
-            if k == 0:
-                return a
-            k -= 1
-    return n - 1
-
-
-@njit(cache=True)
-def _other(u, n, excluded):
-    k = _pick(u, n - 1)
-    return k if k < excluded else k + 1
-
-
-@njit(cache=True)
-def _judge(trainer_q, s, a, outcome, judge):
-    if judge == 0 or outcome == 3:
-        return outcome
-    n = trainer_q.shape[1]
-    best = trainer_q[s, 0]
-    total = 0.0
-    for b in range(n):
-        best = max(best, trainer_q[s, b])
-        total += trainer_q[s, b]
-    if trainer_q[s, a] >= best - GREEDY_TOL:
-        return 2
-    return 1 if trainer_q[s, a] >= total / n else 0
-
-
-@njit(cache=True)
-def episode(
-    q, next_state, reward, outcome, terminal, start, rng, max_steps,
-    alpha, gamma, epsilon, l_a, l_rho, availability, accuracy,
-    trainer_q, judge, shaping, act_tab, act_cnt, eval_tab, eval_cnt,
-    stats, act_conf, eval_conf, e,
-):  # fmt: skip
-    """Episode e; q, stats[e] and the confusion counts [e] are updated in place."""
+def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
+    """Episode e of Algorithm 1; q and out[e] are updated in place."""
     n_actions = q.shape[1]
-    n_classes = eval_cnt.shape[0]
-    advised = l_a > 0.0 or l_rho > 0.0
-    s = start
-    row = np.empty(N_DRAWS)
+    n_classes = channel.evaluation_counts.shape[0]
+    advised = advice.policy_rate > 0.0 or advice.reward_rate > 0.0
+    stats = out.stats[e]
+    s = world.start
+    row = np.empty(draws.N_DRAWS)
     for t in range(max_steps):
-        for k in range(N_DRAWS):
+        for k in range(draws.N_DRAWS):
             row[k] = rng.random()
-        if row[0] < epsilon:
-            a = _pick(row[1], n_actions)
-        else:
-            a = _greedy(q, s, row[2])
-        if advised and row[3] < l_a and row[4] < availability:
-            intended = _greedy(trainer_q, s, row[13])
-            if row[5] >= accuracy:
-                intended = _other(row[6], n_actions, intended)
-            got = act_tab[intended, _pick(row[7], act_cnt[intended])]
-            stats[e, PS_I] += 1
-            if got < 0:
-                act_conf[e, intended, n_actions] += 1
-            else:
-                act_conf[e, intended, got] += 1
-                stats[e, PS_D] += 1
-                if got != intended:
-                    stats[e, PS_X] += 1
+        a = choose_action(q, s, row, learner.epsilon)
+        if advised and speaks(row, draws.POLICY, advice.policy_rate, advice.availability):
+            meant = greedy(advice.trainer_q, s, row[draws.TRAINER_TIE])
+            said = garble(row, draws.POLICY, advice.accuracy, meant, n_actions)
+            u = row[draws.POLICY + draws.CHANNEL]
+            got = deliver(channel.actions, channel.action_counts, said, u)
+            record(stats, PS_ADVICE, out.action_confusion[e], said, got)
+            if got != draws.NOTHING:
                 a = got
-        s2 = next_state[s, a]
-        r = reward[s, a]
-        o = outcome[s, a]
-        stats[e, RET] += r
-        if o == 0:
-            stats[e, COLL] += 1
-        if advised and row[8] < l_rho and row[9] < availability:
-            intended = _judge(trainer_q, s, a, o, judge)
-            if row[10] >= accuracy:
-                intended = _other(row[11], n_classes, intended)
-            got = eval_tab[intended, _pick(row[12], eval_cnt[intended])]
-            stats[e, RS_I] += 1
-            if got < 0:
-                eval_conf[e, intended, n_classes] += 1
-            else:
-                eval_conf[e, intended, got] += 1
-                stats[e, RS_D] += 1
-                if got != intended:
-                    stats[e, RS_X] += 1
-                r = shaping[got]
-        stats[e, RECV] += r
-        done = terminal[s2]
-        if done:
-            target = r
-        else:
-            best = q[s2, 0]
-            for b in range(1, n_actions):
-                best = max(best, q[s2, b])
-            target = r + gamma * best
-        q[s, a] += alpha * (target - q[s, a])
+        s2 = world.next_state[s, a]
+        r = world.reward[s, a]
+        o = world.outcome[s, a]
+        stats[RETURN] += r
+        if o == COLLISION:
+            stats[COLLISIONS] += 1
+        if advised and speaks(row, draws.REWARD, advice.reward_rate, advice.availability):
+            meant = judge(advice.trainer_q, s, a, o, advice.judge)
+            said = garble(row, draws.REWARD, advice.accuracy, meant, n_classes)
+            u = row[draws.REWARD + draws.CHANNEL]
+            got = deliver(channel.evaluations, channel.evaluation_counts, said, u)
+            record(stats, RS_ADVICE, out.evaluation_confusion[e], said, got)
+            if got != draws.NOTHING:
+                r = advice.shaping[got]
+        stats[RECEIVED] += r
+        done = world.terminal[s2]
+        q_update(q, s, a, r, s2, done, learner.alpha, learner.gamma)
         s = s2
-        stats[e, STEPS] = t + 1
+        stats[STEPS] = t + 1
         if done:
-            stats[e, REACHED] = 1
+            stats[REACHED] = 1
             break
 
 
 @njit(cache=True)
-def run_episodes(
-    q, next_state, reward, outcome, terminal, start, rng, max_steps,
-    alpha, gamma, epsilon, l_a, l_rho, availability, accuracy,
-    trainer_q, judge, shaping, act_tab, act_cnt, eval_tab, eval_cnt,
-    stats, act_conf, eval_conf,
-):  # fmt: skip
+def run_episodes(q, world, learner, advice, channel, out, rng, max_steps):
     """All episodes of one agent in one compiled call (a call costs ~12 us to dispatch)."""
-    for e in range(stats.shape[0]):
-        episode(
-            q, next_state, reward, outcome, terminal, start, rng, max_steps,
-            alpha, gamma, epsilon, l_a, l_rho, availability, accuracy,
-            trainer_q, judge, shaping, act_tab, act_cnt, eval_tab, eval_cnt,
-            stats, act_conf, eval_conf, e,
-        )  # fmt: skip
+    for e in range(out.stats.shape[0]):
+        episode(q, world, learner, advice, channel, out, rng, max_steps, e)
 
 
 @dataclass
@@ -186,45 +159,39 @@ def run_agent(
     if (l_a > 0 or l_rho > 0) and (trainer is None or channel is None):
         raise ValueError("advice needs a trainer and a channel table")
     q = np.full((table.n_states, table.n_actions), config.q_init, dtype=np.float64)
-    trainer_q = trainer.q if trainer is not None else q
-    judge = JUDGES.index(trainer.judge) if trainer is not None else 0
-    availability = trainer.availability if trainer is not None else 1.0
-    accuracy = trainer.accuracy if trainer is not None else 1.0
-    tab = channel or _IDENTITY
+    world = World(table.next_state, table.reward, table.outcome, table.terminal, table.start_state)
+    learner = Learner(config.alpha, config.gamma, config.epsilon)
     shaping_values = np.array((shaping or ShapingRewards()).by_class(), dtype=np.float64)
-    stats = np.zeros((episodes, N_STATS))
-    act_conf = np.zeros((episodes, 9, 10), np.int64)
-    eval_conf = np.zeros((episodes, 4, 5), np.int64)
+    if trainer is None:
+        advice = Advising(0.0, 0.0, 1.0, 1.0, q, 0, shaping_values)
+    else:
+        advice = Advising(
+            l_a, l_rho, trainer.availability, trainer.accuracy, trainer.q, trainer.judge_code,
+            shaping_values,
+        )  # fmt: skip
+    tab = channel or _direct_table()
+    wires = Channel(tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts)
+    out = Record(
+        np.zeros((episodes, len(STATS))),
+        np.zeros((episodes, *ACTION_CONFUSION), np.int64),
+        np.zeros((episodes, *EVALUATION_CONFUSION), np.int64),
+    )
     t0 = time.perf_counter()
-    run_episodes(
-        q, table.next_state, table.reward, table.outcome, table.terminal,
-        table.start_state, rng, max_steps, config.alpha, config.gamma, config.epsilon, l_a, l_rho,
-        availability, accuracy, trainer_q, judge, shaping_values,
-        tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts,
-        stats, act_conf, eval_conf,
-    )  # fmt: skip
+    run_episodes(q, world, learner, advice, wires, out, rng, max_steps)
     wall = time.perf_counter() - t0
     # One call runs every episode: split its wall time over episodes by their steps.
-    walls = list(wall * stats[:, STEPS] / max(stats[:, STEPS].sum(), 1))
-    out = [
-        EpisodeStats(
-            env_return=float(st[RET]),
-            received_return=float(st[RECV]),
-            steps=int(st[STEPS]),
-            collisions=int(st[COLL]),
-            reached=bool(st[REACHED]),
-            ps_intended=int(st[PS_I]),
-            ps_delivered=int(st[PS_D]),
-            ps_different=int(st[PS_X]),
-            rs_intended=int(st[RS_I]),
-            rs_delivered=int(st[RS_D]),
-            rs_different=int(st[RS_X]),
-            action_confusion=act_conf[e],
-            evaluation_confusion=eval_conf[e],
-        )
-        for e, st in enumerate(stats)
+    steps = out.stats[:, STEPS]
+    walls = list(wall * steps / max(steps.sum(), 1))
+    result = [
+        EpisodeStats.from_record(*parts)
+        for parts in zip(out.stats, out.action_confusion, out.evaluation_confusion, strict=True)
     ]
-    return AgentRun(out, walls, q)
+    return AgentRun(result, walls, q)
+
+
+@cache
+def _direct_table() -> ChannelTable:
+    return DirectChannel().table()
 
 
 @cache
@@ -235,12 +202,3 @@ def warm_up() -> None:
 
     tiny = build_table(GridMap(2, 1, (0, 0), (1, 0)))
     run_agent(tiny, np.random.default_rng(0), 1, 1, QLearningConfig())
-
-
-def _identity_table() -> ChannelTable:
-    from dronecoach.channels import DirectChannel
-
-    return DirectChannel().table()
-
-
-_IDENTITY = _identity_table()

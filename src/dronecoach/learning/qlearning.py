@@ -1,8 +1,9 @@
 """Tabular Q-learning with two sources of advice (the paper's Algorithm 1), read top to bottom.
 
 This is the reference learner: it drives any Gymnasium environment of ours (grid or physics)
-one step at a time. `dronecoach.learning.kernel` runs the same algorithm compiled, many agents at once,
-on the transition table; tests hold the two to identical results on identical draws.
+one step at a time, and any advice channel (a table, a live person). `learning.kernel` runs
+the same algorithm compiled on the transition table; both call the step pieces of
+`learning.algorithm`, and tests hold the two to identical results on identical draws.
 
 Per step: pick a_t epsilon-greedily (random tie-breaking); with probability L_a the trainer's
 advice replaces it; take a_t; with probability L_rho the trainer's evaluation replaces the
@@ -11,17 +12,20 @@ reward; update Q with the executed action and the delivered reward.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from dronecoach.channels import AdviceChannel
 from dronecoach.core import draws
-from dronecoach.core.actions import OUTCOME_NAMES, Outcome
+from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES, OUTCOME_NAMES, Outcome
 from dronecoach.core.rewards import ShapingRewards
-from dronecoach.learning.trainer import Trainer, greedy
+from dronecoach.learning.algorithm import choose_action, record, update
+from dronecoach.learning.trainer import Advice, Trainer
 
 OUTCOME_BY_NAME = {name: i for i, name in enumerate(OUTCOME_NAMES)}
+N_ACTIONS, N_EVALUATIONS = len(ACTION_NAMES), len(EVALUATION_NAMES)
 
 
 @dataclass(frozen=True)
@@ -34,9 +38,26 @@ class QLearningConfig:
     q_init: float = 0.0
 
 
+# Confusion matrices: intended advice (rows) x delivered advice, last column "nothing arrived".
+ACTION_CONFUSION = (N_ACTIONS, N_ACTIONS + 1)
+EVALUATION_CONFUSION = (N_EVALUATIONS, N_EVALUATIONS + 1)
+
+
+def _action_confusion() -> np.ndarray:
+    return np.zeros(ACTION_CONFUSION, np.int64)
+
+
+def _evaluation_confusion() -> np.ndarray:
+    return np.zeros(EVALUATION_CONFUSION, np.int64)
+
+
 @dataclass
 class EpisodeStats:
-    """What one episode did; advice counts are per kind (ps: actions, rs: evaluations)."""
+    """What one episode did; advice counts are per kind (ps: actions, rs: evaluations).
+
+    The confusion matrices count intended (rows) against delivered advice (columns; the last
+    column: nothing arrived).
+    """
 
     env_return: float = 0.0
     received_return: float = 0.0
@@ -49,15 +70,43 @@ class EpisodeStats:
     rs_intended: int = 0
     rs_delivered: int = 0
     rs_different: int = 0
-    action_confusion: np.ndarray = field(default_factory=lambda: np.zeros((9, 10), np.int64))
-    evaluation_confusion: np.ndarray = field(default_factory=lambda: np.zeros((4, 5), np.int64))
+    action_confusion: np.ndarray = field(default_factory=_action_confusion)
+    evaluation_confusion: np.ndarray = field(default_factory=_evaluation_confusion)
+
+    @classmethod
+    def from_record(
+        cls,
+        scalars: Sequence[float],
+        actions: np.ndarray | None = None,
+        evaluations: np.ndarray | None = None,
+    ) -> EpisodeStats:
+        """Build from the scalar fields in `STATS` order (a learner's stats vector or a stored
+        row) and, if known, the two confusion matrices (they follow the scalars)."""
+        if isinstance(scalars, np.ndarray):
+            scalars = scalars.tolist()
+        values = [cast(v) for cast, v in zip(_CASTS, scalars, strict=True)]
+        if actions is None:
+            return cls(*values)
+        return cls(*values, actions, evaluations)
 
 
-def select_action(q_row: np.ndarray, u: np.ndarray, epsilon: float) -> int:
-    """Epsilon-greedy with random tie-breaking, reading the step's draw row."""
-    if u[draws.EXPLORE] < epsilon:
-        return draws.pick(u[draws.RANDOM_ACTION], len(q_row))
-    return greedy(q_row, u[draws.TIE_BREAK])
+# The scalar fields of EpisodeStats, as slots of the stats vector both learners fill.
+STATS: tuple[str, ...] = tuple(
+    f.name for f in fields(EpisodeStats) if not f.name.endswith("_confusion")
+)
+RETURN, RECEIVED, STEPS, COLLISIONS, REACHED = (
+    STATS.index(n) for n in ("env_return", "received_return", "steps", "collisions", "reached")
+)
+PS_ADVICE, RS_ADVICE = STATS.index("ps_intended"), STATS.index("rs_intended")
+_CASTS = tuple(
+    {"float": float, "int": int, "bool": bool}[f.type]
+    for f in fields(EpisodeStats)
+    if f.name in STATS
+)
+
+
+def _received(advice: Advice | None) -> int:
+    return draws.NOTHING if advice is None or advice.delivered is None else advice.delivered
 
 
 def run_episode(
@@ -74,43 +123,35 @@ def run_episode(
 ) -> EpisodeStats:
     """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng."""
     shaping_values = (shaping or ShapingRewards()).by_class()
-    stats = EpisodeStats()
+    stats = np.zeros(len(STATS))
+    act_conf, eval_conf = _action_confusion(), _evaluation_confusion()
     s, _ = env.reset()
     for t in range(max_steps):
         row = draws.step_draws(rng)
-        a = select_action(q[s], row, config.epsilon)
+        a = choose_action(q, s, row, config.epsilon)
         if trainer is not None:
             advice = trainer.advise_action(s, row, l_a, channel)
             if advice is not None:
-                stats.ps_intended += 1
-                got = advice.delivered
-                stats.action_confusion[advice.intended, 9 if got is None else got] += 1
-                if got is not None:
-                    stats.ps_delivered += 1
-                    stats.ps_different += got != advice.intended
-                    a = got
+                record(stats, PS_ADVICE, act_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    a = advice.delivered
         s2, r, terminated, truncated, info = env.step(a)
         outcome = OUTCOME_BY_NAME[info["outcome"]]
-        stats.env_return += r
-        stats.collisions += outcome == Outcome.COLLISION
+        stats[RETURN] += r
+        stats[COLLISIONS] += outcome == Outcome.COLLISION
         if trainer is not None:
             advice = trainer.advise_evaluation(s, a, outcome, row, l_rho, channel)
             if advice is not None:
-                stats.rs_intended += 1
-                got = advice.delivered
-                stats.evaluation_confusion[advice.intended, 4 if got is None else got] += 1
-                if got is not None:
-                    stats.rs_delivered += 1
-                    stats.rs_different += got != advice.intended
-                    r = shaping_values[got]
-        stats.received_return += r
-        target = r if terminated else r + config.gamma * q[s2].max()
-        q[s, a] += config.alpha * (target - q[s, a])
+                record(stats, RS_ADVICE, eval_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    r = shaping_values[advice.delivered]
+        stats[RECEIVED] += r
+        update(q, s, a, r, s2, terminated, config.alpha, config.gamma)
         s = s2
-        stats.steps = t + 1
+        stats[STEPS] = t + 1
         if terminated:
-            stats.reached = True
+            stats[REACHED] = 1
             break
         if truncated:
             break
-    return stats
+    return EpisodeStats.from_record(stats, act_conf, eval_conf)

@@ -16,24 +16,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
 from dronecoach.core import draws
-from dronecoach.core.actions import Evaluation, Outcome
+from dronecoach.core.actions import Action, Evaluation
 from dronecoach.core.transitions import TransitionTable
 from dronecoach.errors import UserError
-
-Judge = Literal["outcome", "q_values"]
-JUDGES: tuple[str, ...] = ("outcome", "q_values")
-GREEDY_TOL = 1e-9
-
-
-def greedy(q_row: np.ndarray, u: float) -> int:
-    """Greedy action of one Q-table row, ties broken by the uniform u."""
-    best = np.flatnonzero(q_row >= q_row.max() - GREEDY_TOL)
-    return int(best[draws.pick(u, len(best))])
+from dronecoach.learning import algorithm
+from dronecoach.learning.judges import JUDGES, Judge
 
 
 @dataclass(frozen=True)
@@ -53,34 +44,36 @@ class Trainer:
     availability: float = 1.0
     accuracy: float = 1.0
 
+    @property
+    def judge_code(self) -> int:
+        """The judge as the compiled functions take it."""
+        return JUDGES.index(self.judge)
+
+    def greedy(self, s: int, u: float) -> int:
+        """The trainer's greedy action in state s, ties broken by the uniform u."""
+        return int(algorithm.greedy(self.q, s, u))
+
     def evaluate(self, s: int, a: int, outcome: int) -> int:
         """The evaluative class this trainer gives action a in state s."""
-        if self.judge == "outcome" or outcome == Outcome.TARGET:
-            return int(outcome)
-        row = self.q[s]
-        if row[a] >= row.max() - GREEDY_TOL:
-            return int(Evaluation.WELL)
-        return int(Evaluation.BAD if row[a] >= row.mean() else Evaluation.VERY_BAD)
+        return int(algorithm.judge(self.q, s, a, int(outcome), self.judge_code))
 
     def advise_action(self, s: int, u: np.ndarray, l_a: float, channel) -> Advice | None:
         """Policy shaping: maybe advise an action for state s (u is the step's draw row)."""
-        if not (u[draws.PS_DUE] < l_a and u[draws.PS_AVAILABLE] < self.availability):
+        if not algorithm.speaks(u, draws.POLICY, l_a, self.availability):
             return None
-        intended = greedy(self.q[s], u[draws.TRAINER_TIE])
-        if u[draws.PS_ACCURATE] >= self.accuracy:
-            intended = draws.pick_other(u[draws.PS_WRONG], self.q.shape[1], intended)
-        return Advice(intended, channel.deliver_action(intended, u[draws.PS_CHANNEL]))
+        meant = self.greedy(s, u[draws.TRAINER_TIE])
+        said = int(algorithm.garble(u, draws.POLICY, self.accuracy, meant, len(Action)))
+        return Advice(said, channel.deliver_action(said, u[draws.POLICY + draws.CHANNEL]))
 
     def advise_evaluation(
         self, s: int, a: int, outcome: int, u: np.ndarray, l_rho: float, channel
     ) -> Advice | None:
         """Reward shaping: maybe evaluate the step (s, a) that had this outcome."""
-        if not (u[draws.RS_DUE] < l_rho and u[draws.RS_AVAILABLE] < self.availability):
+        if not algorithm.speaks(u, draws.REWARD, l_rho, self.availability):
             return None
-        intended = self.evaluate(s, a, outcome)
-        if u[draws.RS_ACCURATE] >= self.accuracy:
-            intended = draws.pick_other(u[draws.RS_WRONG], len(Evaluation), intended)
-        return Advice(intended, channel.deliver_evaluation(intended, u[draws.RS_CHANNEL]))
+        meant = self.evaluate(s, a, outcome)
+        said = int(algorithm.garble(u, draws.REWARD, self.accuracy, meant, len(Evaluation)))
+        return Advice(said, channel.deliver_evaluation(said, u[draws.REWARD + draws.CHANNEL]))
 
 
 def save_q(path: str | Path, q: np.ndarray, table: TransitionTable) -> None:

@@ -19,12 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach.learning.qlearning import EpisodeStats
+from dronecoach.learning.qlearning import STATS, EpisodeStats
 
-EPISODE_FIELDS = (
-    "env_return", "received_return", "steps", "collisions", "reached", "ps_intended",
-    "ps_delivered", "ps_different", "rs_intended", "rs_delivered", "rs_different",
-)  # fmt: skip
+EPISODE_FIELDS = STATS  # the scalar fields of EpisodeStats, in their declared order
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -66,16 +63,7 @@ def encode_episodes(episodes: Iterable[EpisodeStats]) -> str:
 
 
 def decode_episodes(text: str) -> list[EpisodeStats]:
-    rows = json.loads(text)
-    return [
-        EpisodeStats(
-            **{
-                f: (bool(v) if f == "reached" else v)
-                for f, v in zip(EPISODE_FIELDS, r, strict=True)
-            }
-        )
-        for r in rows
-    ]
+    return [EpisodeStats.from_record(r) for r in json.loads(text)]
 
 
 def _q_bytes(q: np.ndarray | None) -> bytes | None:
