@@ -119,9 +119,9 @@ def test_single_update_is_the_q_learning_rule(open_table):
     q[s2, :] = 1.0
     q[s2, 3] = 3.0
     expected = 2.0 + 0.5 * (table.reward[s, 4] + 0.9 * 3.0 - 2.0)
-    world = engine.World(table.next_state, table.reward, table.outcome, table.terminal, s)
+    world = engine.world_of(table, start=s)
     learner = engine.Learner(cfg.alpha, cfg.gamma, cfg.epsilon)
-    advice = engine.Advising(0.0, 0.0, 1.0, 1.0, q, 0, np.array(ShapingRewards().by_class()))
+    advice = engine.no_advice(q, 1, np.array(ShapingRewards().by_class()))
     ident = DirectChannel().table()
     wires = engine.Channel(
         ident.actions, ident.action_counts, ident.evaluations, ident.evaluation_counts
@@ -129,7 +129,7 @@ def test_single_update_is_the_q_learning_rule(open_table):
     out = engine.Record(
         np.zeros((1, len(STATS))), np.zeros((1, 9, 10), np.int64), np.zeros((1, 4, 5), np.int64)
     )
-    engine.episode(q, world, learner, advice, wires, out, rng, 1, 0)
+    engine.episode(q, world, learner, advice, wires, out, rng, rng, 1, 0, 0)
     assert q[s, 4] == pytest.approx(expected)
     assert out.stats[0, STEPS] == 1 and out.stats[0, RETURN] == table.reward[s, 4]
 

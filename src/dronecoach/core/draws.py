@@ -9,6 +9,12 @@ The two kinds of advice use the same five slots, at offsets `POLICY` and `REWARD
 `kind + DUE` (< L_a or L_rho: advice is due), `+ AVAILABLE` (< availability: the trainer is
 there), `+ ACCURATE` (< accuracy: the trainer means the right advice), `+ WRONG` (which other
 advice otherwise), `+ CHANNEL` (the channel's pick, e.g. which recording).
+
+The world's noise (slip, stall, overshoot, or a measured distribution) draws from a *separate*
+generator, `world_rng`, spawned from the agent's seed: one uniform per step in a stochastic
+world, none in a deterministic one. So the agent's own stream is the same with or without
+noise (existing runs keep their numbers; a noisy world changes only what the world does), and
+the Gymnasium env, seeded with `world_seed`, draws exactly the kernel's world numbers.
 """
 
 import numpy as np
@@ -24,6 +30,18 @@ TRAINER_TIE = 13  # which of the trainer's tied greedy actions
 N_DRAWS = 14
 
 NOTHING = -1  # an index meaning "no advice": not given, or nothing arrived
+WORLD_STREAM = 0x776F726C  # "worl": the spawn-key element of the world's generator
+
+
+def world_seed(agent: np.random.SeedSequence) -> int:
+    """The integer seed of an agent's world generator (also what its env is reset with)."""
+    child = np.random.SeedSequence(agent.entropy, spawn_key=(*agent.spawn_key, WORLD_STREAM))
+    return int(child.generate_state(1)[0])
+
+
+def world_rng(agent: np.random.SeedSequence) -> np.random.Generator:
+    """The agent's world generator: `default_rng(world_seed)`, as gymnasium seeds `np_random`."""
+    return np.random.default_rng(world_seed(agent))
 
 
 def step_draws(rng: np.random.Generator) -> np.ndarray:

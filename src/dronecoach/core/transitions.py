@@ -80,25 +80,20 @@ class TransitionTable:
     outcome: np.ndarray  # (S, A) int64, values of Outcome
     terminal: np.ndarray  # (S,) bool: the target cell, any heading
     start_state: int
-    # The distribution (S, A, K); None: deterministic, built from the nominal arrays.
+    # The distribution (S, A, K). A deterministic table (K = 1) derives it from the nominal
+    # arrays above, so editing those (e.g. with dataclasses.replace) edits the world.
     next_states: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     outcomes: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    rewards_k: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     cdf: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     source: str = "deterministic"
 
     def __post_init__(self) -> None:
-        if self.next_states is None:
-            object.__setattr__(self, "next_states", self.next_state[:, :, None].copy())
-            object.__setattr__(self, "outcomes", self.outcome[:, :, None].copy())
+        if self.cdf is None or self.cdf.shape[2] == 1:
+            object.__setattr__(self, "next_states", self.next_state[:, :, None])
+            object.__setattr__(self, "outcomes", self.outcome[:, :, None])
+            object.__setattr__(self, "rewards_k", self.reward[:, :, None])
             object.__setattr__(self, "cdf", np.ones((*self.next_state.shape, 1)))
-
-    @cached_property
-    def rewards_k(self) -> np.ndarray:
-        """Reward of every outcome (S, A, K), from the table's reward scheme."""
-        by_outcome = np.array(self.rewards.by_outcome(), dtype=np.float64)
-        r = by_outcome[self.outcomes]
-        r[self.terminal] = 0.0
-        return r
 
     @property
     def probs(self) -> np.ndarray:
@@ -199,15 +194,16 @@ def _distribution(
         next_states[..., k][pad] = next_states[..., k - 1][pad]
         outcomes[..., k][pad] = outcomes[..., k - 1][pad]
     by_outcome = np.array(table.rewards.by_outcome(), dtype=np.float64)
-    reward = by_outcome[outcomes[..., 0]]
-    reward[table.terminal] = 0.0
+    rewards = by_outcome[outcomes]
+    rewards[table.terminal] = 0.0
     return replace(
         table,
         next_state=next_states[..., 0].copy(),
         outcome=outcomes[..., 0].copy(),
-        reward=reward,
+        reward=rewards[..., 0].copy(),
         next_states=next_states,
         outcomes=outcomes,
+        rewards_k=rewards,
         cdf=cdf,
         source=source,
     )

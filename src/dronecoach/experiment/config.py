@@ -266,8 +266,11 @@ class ExperimentConfig(_Strict):
                         f"condition {c.name!r}: {kind} names episode {last}, but episodes run "
                         f"0..{self.episodes - 1}"
                     )
-        if self.world.transitions is not None and self.backend != "grid":
-            raise ValueError("[world] transitions is a grid-world distribution; use backend 'grid'")
+        if self.world.stochastic and self.backend != "grid":
+            raise ValueError(
+                "[world] noise and transitions shape the grid world; the physics backend has "
+                "its own disturbances (use backend 'grid', or drop [world])"
+            )
         if isinstance(self.world.transitions, dict):
             missing = [s for s in self.scenarios if s not in self.world.transitions]
             if missing:

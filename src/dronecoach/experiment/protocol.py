@@ -24,10 +24,17 @@ import numpy as np
 from dronecoach.channels import AdviceChannel, ChannelTable, DirectChannel, TableChannel
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
-from dronecoach.core.transitions import TransitionTable, build_table
-from dronecoach.experiment.config import ConditionConfig, ExperimentConfig
+from dronecoach.core import draws
+from dronecoach.core.transitions import (
+    TransitionTable,
+    build_table,
+    with_distribution,
+    with_noise,
+)
+from dronecoach.experiment.config import ConditionConfig, ExperimentConfig, WorldConfig
 from dronecoach.learning import kernel as engine
 from dronecoach.learning.qlearning import EpisodeStats, QLearningConfig, run_episode
+from dronecoach.learning.schedule import advice_rate
 from dronecoach.learning.trainer import Trainer, load_q
 from dronecoach.parallel.local import Executor, SerialExecutor, chunked
 
@@ -50,6 +57,7 @@ class AgentTask:
     shaping: ShapingRewards
     trainer: Trainer | None = None
     channel: ChannelTable | None = None
+    world: WorldConfig = WorldConfig()
 
     @property
     def seed_sequence(self) -> np.random.SeedSequence:
@@ -104,10 +112,31 @@ def scenario_label(scenario: str) -> str:
     return load_scenario(scenario).name
 
 
+def transition_table(
+    scenario: str, rewards: EnvRewards, world: WorldConfig | None = None
+) -> TransitionTable:
+    """The scenario's table under the config's world (noise or a measured distribution),
+    built once per process."""
+    if world is None or not world.stochastic:
+        return _table(scenario, rewards, 0.0, 0.0, 0.0, None)
+    path = world.file_for(scenario)
+    return _table(
+        scenario, rewards, world.slip, world.stall, world.overshoot,
+        None if path is None else str(path),
+    )  # fmt: skip
+
+
 @lru_cache(maxsize=32)
-def transition_table(scenario: str, rewards: EnvRewards) -> TransitionTable:
-    """The scenario's table, built once per process."""
-    return build_table(load_scenario(scenario), rewards)
+def _table(
+    scenario: str, rewards: EnvRewards, slip: float, stall: float, overshoot: float,
+    path: str | None,
+) -> TransitionTable:  # fmt: skip
+    table = build_table(load_scenario(scenario), rewards)
+    if path is not None:
+        from dronecoach.core.transition_file import load_distribution
+
+        return with_distribution(table, *load_distribution(path, table), source=path)
+    return with_noise(table, slip, stall, overshoot)
 
 
 @lru_cache(maxsize=8)
@@ -123,12 +152,14 @@ def run_task(task: AgentTask) -> AgentResult:
     cond = task.condition
     trainer = task.trainer if cond.advised else None
     label = scenario_label(task.scenario)
+    l_a = advice_rate(cond.policy_shaping, task.episodes)
+    l_rho = advice_rate(cond.reward_shaping, task.episodes)
     if task.backend == "grid":
-        table = transition_table(task.scenario, task.rewards)
+        table = transition_table(task.scenario, task.rewards, task.world)
+        world_rng = draws.world_rng(task.seed_sequence) if table.stochastic else None
         run = engine.run_agent(
             table, rng, task.episodes, task.max_steps, task.learning, trainer,
-            task.channel if trainer is not None else None,
-            cond.policy_shaping, cond.reward_shaping, task.shaping,
+            task.channel if trainer is not None else None, l_a, l_rho, task.shaping, world_rng,
         )  # fmt: skip
         return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
     env = _env(task.backend, task.scenario, task.max_steps, task.rewards)
@@ -138,22 +169,15 @@ def run_task(task: AgentTask) -> AgentResult:
     q = np.full((env.observation_space.n, env.action_space.n), task.learning.q_init)
     channel = TableChannel(task.channel) if task.channel is not None else DirectChannel()
     episodes, walls = [], []
-    for _ in range(task.episodes):
+    steps = 0
+    for e in range(task.episodes):
         t0 = time.perf_counter()
-        episodes.append(
-            run_episode(
-                env,
-                q,
-                rng,
-                task.max_steps,
-                task.learning,
-                trainer,
-                channel,
-                cond.policy_shaping,
-                cond.reward_shaping,
-                task.shaping,
-            )
-        )
+        stats = run_episode(
+            env, q, rng, task.max_steps, task.learning, trainer, channel, l_a, l_rho,
+            task.shaping, episode=e, steps_before=steps,
+        )  # fmt: skip
+        episodes.append(stats)
+        steps += stats.steps
         walls.append(time.perf_counter() - t0)
     return AgentResult(label, cond.name, task.agent, episodes, walls, q)
 
@@ -210,6 +234,7 @@ def make_tasks(
                         shaping=config.shaping.scheme(),
                         trainer=(trainers or {}).get(scenario) if cond.advised else None,
                         channel=channel if cond.advised else None,
+                        world=config.world,
                     )
                 )
     return tasks
@@ -238,7 +263,9 @@ def run_experiment(
     if channel_table is None and executor.workers > 1:
         raise ValueError("a channel without a table can only run with the serial executor")
     rewards = config.rewards.scheme()
-    tables = {scenario_label(s): transition_table(s, rewards) for s in config.scenarios}
+    tables = {
+        scenario_label(s): transition_table(s, rewards, config.world) for s in config.scenarios
+    }
 
     def execute(tasks: list[AgentTask]) -> list[AgentResult]:
         chunks = chunked(tasks, executor.workers * 4)

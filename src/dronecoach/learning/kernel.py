@@ -6,6 +6,12 @@ replaces the Gymnasium environment and a `ChannelTable` the channel object. One 
 runs every episode of one agent. Its arguments come in named groups, built once by
 `run_agent`: the world, the learner's hyper-parameters, the advice settings, the channel and
 the per-episode record.
+
+The world is the table's distribution: in a stochastic world each step takes one uniform from
+the world's own generator (`core.draws.world_rng`) to pick the outcome, exactly as the
+Gymnasium env does with its `np_random`; a deterministic world draws nothing from it. The
+advice rates follow their schedules (`learning.schedule`): a value per episode, or a ramp over
+the agent's steps counted across episodes.
 """
 
 from __future__ import annotations
@@ -40,15 +46,18 @@ from dronecoach.learning.qlearning import (
     EpisodeStats,
     QLearningConfig,
 )
+from dronecoach.learning.schedule import AdviceRate, advice_rate
 from dronecoach.learning.trainer import Trainer
 
 COLLISION = int(Outcome.COLLISION)
 
 
 class World(NamedTuple):
-    next_state: np.ndarray
-    reward: np.ndarray
-    outcome: np.ndarray
+    next_states: np.ndarray  # (S, A, K)
+    rewards: np.ndarray  # (S, A, K)
+    outcomes: np.ndarray  # (S, A, K)
+    cdf: np.ndarray  # (S, A, K) cumulative probabilities, last = 1
+    stochastic: bool
     terminal: np.ndarray
     start: int
 
@@ -60,8 +69,11 @@ class Learner(NamedTuple):
 
 
 class Advising(NamedTuple):
-    policy_rate: float  # L_a
-    reward_rate: float  # L_rho
+    advised: bool
+    policy_rates: np.ndarray  # L_a per episode
+    policy_ramp: np.ndarray  # (steps, start, end); steps 0: use policy_rates
+    reward_rates: np.ndarray  # L_rho per episode
+    reward_ramp: np.ndarray
     availability: float
     accuracy: float
     trainer_q: np.ndarray
@@ -82,12 +94,31 @@ class Record(NamedTuple):
     evaluation_confusion: np.ndarray  # (episodes, 4, 5)
 
 
+@njit(cache=True, inline="always")
+def rate_at(rates, ramp, e, t):
+    """The scheduled probability in episode e at the agent's step t (see learning.schedule)."""
+    if ramp[0] > 0:
+        return ramp[1] + (ramp[2] - ramp[1]) * min(t, ramp[0]) / ramp[0]
+    return rates[e]
+
+
+@njit(cache=True, inline="always")
+def sample(cdf, s, a, u):
+    """The outcome k of (s, a) that the world's uniform u picks."""
+    last = cdf.shape[2] - 1
+    for k in range(last):
+        if u < cdf[s, a, k]:
+            return k
+    return last
+
+
 @njit(cache=True)
-def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
-    """Episode e of Algorithm 1; q and out[e] are updated in place."""
+def episode(q, world, learner, advice, channel, out, rng, world_rng, max_steps, e, t0):
+    """Episode e of Algorithm 1 (the agent has made t0 steps before it); q and out[e] are
+    updated in place. Returns the steps taken."""
     n_actions = q.shape[1]
     n_classes = channel.evaluation_counts.shape[0]
-    advised = advice.policy_rate > 0.0 or advice.reward_rate > 0.0
+    advised = advice.advised
     stats = out.stats[e]
     s = world.start
     row = np.empty(draws.N_DRAWS)
@@ -95,7 +126,8 @@ def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
         for k in range(draws.N_DRAWS):
             row[k] = rng.random()
         a = choose_action(q, s, row, learner.epsilon)
-        if advised and speaks(row, draws.POLICY, advice.policy_rate, advice.availability):
+        policy_rate = rate_at(advice.policy_rates, advice.policy_ramp, e, t0 + t)
+        if advised and speaks(row, draws.POLICY, policy_rate, advice.availability):
             meant = greedy(advice.trainer_q, s, row[draws.TRAINER_TIE])
             said = garble(row, draws.POLICY, advice.accuracy, meant, n_actions)
             u = row[draws.POLICY + draws.CHANNEL]
@@ -103,13 +135,15 @@ def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
             record(stats, PS_ADVICE, out.action_confusion[e], said, got)
             if got != draws.NOTHING:
                 a = got
-        s2 = world.next_state[s, a]
-        r = world.reward[s, a]
-        o = world.outcome[s, a]
+        k = sample(world.cdf, s, a, world_rng.random()) if world.stochastic else 0
+        s2 = world.next_states[s, a, k]
+        r = world.rewards[s, a, k]
+        o = world.outcomes[s, a, k]
         stats[RETURN] += r
         if o == COLLISION:
             stats[COLLISIONS] += 1
-        if advised and speaks(row, draws.REWARD, advice.reward_rate, advice.availability):
+        reward_rate = rate_at(advice.reward_rates, advice.reward_ramp, e, t0 + t)
+        if advised and speaks(row, draws.REWARD, reward_rate, advice.availability):
             meant = judge(advice.trainer_q, s, a, o, advice.judge)
             said = garble(row, draws.REWARD, advice.accuracy, meant, n_classes)
             u = row[draws.REWARD + draws.CHANNEL]
@@ -125,13 +159,15 @@ def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
         if done:
             stats[REACHED] = 1
             break
+    return int(stats[STEPS])
 
 
 @njit(cache=True)
-def run_episodes(q, world, learner, advice, channel, out, rng, max_steps):
+def run_episodes(q, world, learner, advice, channel, out, rng, world_rng, max_steps):
     """All episodes of one agent in one compiled call (a call costs ~12 us to dispatch)."""
+    t = 0
     for e in range(out.stats.shape[0]):
-        episode(q, world, learner, advice, channel, out, rng, max_steps, e)
+        t += episode(q, world, learner, advice, channel, out, rng, world_rng, max_steps, e, t)
 
 
 @dataclass
@@ -151,23 +187,32 @@ def run_agent(
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: ChannelTable | None = None,
-    l_a: float = 0.0,
-    l_rho: float = 0.0,
+    l_a: float | AdviceRate = 0.0,
+    l_rho: float | AdviceRate = 0.0,
     shaping: ShapingRewards | None = None,
+    world_rng: np.random.Generator | None = None,
 ) -> AgentRun:
-    """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws)."""
-    if (l_a > 0 or l_rho > 0) and (trainer is None or channel is None):
+    """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws),
+    and in a stochastic world one uniform from `world_rng`. L_a and L_rho are constants or
+    `AdviceRate`s of a schedule."""
+    policy = l_a if isinstance(l_a, AdviceRate) else advice_rate(float(l_a), episodes)
+    reward = l_rho if isinstance(l_rho, AdviceRate) else advice_rate(float(l_rho), episodes)
+    advised = policy.peak > 0 or reward.peak > 0
+    if advised and (trainer is None or channel is None):
         raise ValueError("advice needs a trainer and a channel table")
+    if table.stochastic and world_rng is None:
+        raise ValueError("a stochastic world needs its own generator (world_rng)")
     q = np.full((table.n_states, table.n_actions), config.q_init, dtype=np.float64)
-    world = World(table.next_state, table.reward, table.outcome, table.terminal, table.start_state)
+    world = world_of(table)
     learner = Learner(config.alpha, config.gamma, config.epsilon)
     shaping_values = np.array((shaping or ShapingRewards()).by_class(), dtype=np.float64)
     if trainer is None:
-        advice = Advising(0.0, 0.0, 1.0, 1.0, q, 0, shaping_values)
+        advice = no_advice(q, episodes, shaping_values)
     else:
         advice = Advising(
-            l_a, l_rho, trainer.availability, trainer.accuracy, trainer.q, trainer.judge_code,
-            shaping_values,
+            advised, _rates(policy, episodes), _ramp(policy), _rates(reward, episodes),
+            _ramp(reward), trainer.availability, trainer.accuracy, trainer.q,
+            trainer.judge_code, shaping_values,
         )  # fmt: skip
     tab = channel or _direct_table()
     wires = Channel(tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts)
@@ -177,7 +222,7 @@ def run_agent(
         np.zeros((episodes, *EVALUATION_CONFUSION), np.int64),
     )
     t0 = time.perf_counter()
-    run_episodes(q, world, learner, advice, wires, out, rng, max_steps)
+    run_episodes(q, world, learner, advice, wires, out, rng, world_rng or _NO_WORLD_RNG, max_steps)
     wall = time.perf_counter() - t0
     # One call runs every episode: split its wall time over episodes by their steps.
     steps = out.stats[:, STEPS]
@@ -187,6 +232,34 @@ def run_agent(
         for parts in zip(out.stats, out.action_confusion, out.evaluation_confusion, strict=True)
     ]
     return AgentRun(result, walls, q)
+
+
+def world_of(table: TransitionTable, start: int | None = None) -> World:
+    """The kernel's view of a transition table (optionally from another start state)."""
+    return World(
+        table.next_states, table.rewards_k, table.outcomes, table.cdf, table.stochastic,
+        table.terminal, table.start_state if start is None else start,
+    )  # fmt: skip
+
+
+def no_advice(q: np.ndarray, episodes: int, shaping: np.ndarray) -> Advising:
+    """Advice settings of an unadvised agent."""
+    none, flat = np.zeros(episodes), np.zeros(3)
+    return Advising(False, none, flat, none, flat, 1.0, 1.0, q, 0, shaping)
+
+
+def _rates(rate: AdviceRate, episodes: int) -> np.ndarray:
+    if len(rate.per_episode) != episodes:
+        raise ValueError(f"schedule has {len(rate.per_episode)} episodes, the run {episodes}")
+    return np.asarray(rate.per_episode, dtype=np.float64)
+
+
+def _ramp(rate: AdviceRate) -> np.ndarray:
+    return np.array([rate.ramp_steps, rate.ramp_start, rate.ramp_end], dtype=np.float64)
+
+
+# Passed (never drawn from) where the world is deterministic: compiled code needs a Generator.
+_NO_WORLD_RNG = np.random.default_rng(0)
 
 
 @cache

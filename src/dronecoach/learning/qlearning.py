@@ -22,6 +22,7 @@ from dronecoach.core import draws
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES, OUTCOME_NAMES, Outcome
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.learning.algorithm import choose_action, record, update
+from dronecoach.learning.schedule import AdviceRate
 from dronecoach.learning.trainer import Advice, Trainer
 
 OUTCOME_BY_NAME = {name: i for i, name in enumerate(OUTCOME_NAMES)}
@@ -117,11 +118,17 @@ def run_episode(
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: AdviceChannel | None = None,
-    l_a: float = 0.0,
-    l_rho: float = 0.0,
+    l_a: float | AdviceRate = 0.0,
+    l_rho: float | AdviceRate = 0.0,
     shaping: ShapingRewards | None = None,
+    episode: int = 0,
+    steps_before: int = 0,
 ) -> EpisodeStats:
-    """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng."""
+    """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng.
+
+    L_a and L_rho are constants or `AdviceRate`s of a schedule, read at `episode` and at the
+    agent's step count (`steps_before` this episode plus the steps so far). The env draws its
+    own world noise (its `np_random`)."""
     shaping_values = (shaping or ShapingRewards()).by_class()
     stats = np.zeros(len(STATS))
     act_conf, eval_conf = _action_confusion(), _evaluation_confusion()
@@ -130,7 +137,8 @@ def run_episode(
         row = draws.step_draws(rng)
         a = choose_action(q, s, row, config.epsilon)
         if trainer is not None:
-            advice = trainer.advise_action(s, row, l_a, channel)
+            rate = l_a.at(episode, steps_before + t) if isinstance(l_a, AdviceRate) else l_a
+            advice = trainer.advise_action(s, row, rate, channel)
             if advice is not None:
                 record(stats, PS_ADVICE, act_conf, advice.intended, _received(advice))
                 if advice.delivered is not None:
@@ -140,7 +148,8 @@ def run_episode(
         stats[RETURN] += r
         stats[COLLISIONS] += outcome == Outcome.COLLISION
         if trainer is not None:
-            advice = trainer.advise_evaluation(s, a, outcome, row, l_rho, channel)
+            rate = l_rho.at(episode, steps_before + t) if isinstance(l_rho, AdviceRate) else l_rho
+            advice = trainer.advise_evaluation(s, a, outcome, row, rate, channel)
             if advice is not None:
                 record(stats, RS_ADVICE, eval_conf, advice.intended, _received(advice))
                 if advice.delivered is not None:
