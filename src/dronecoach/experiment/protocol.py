@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.channels import AdviceChannel, ChannelTable, DirectChannel, TableChannel
+from dronecoach.core import draws
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
-from dronecoach.core import draws
 from dronecoach.core.transitions import (
     TransitionTable,
     build_table,
@@ -57,7 +57,7 @@ class AgentTask:
     shaping: ShapingRewards
     trainer: Trainer | None = None
     channel: ChannelTable | None = None
-    world: WorldConfig = WorldConfig()
+    world: WorldConfig = field(default_factory=WorldConfig)
 
     @property
     def seed_sequence(self) -> np.random.SeedSequence:
