@@ -30,7 +30,7 @@ from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
 from dronecoach.speech.config import VoiceChannelConfig
 
-PRESETS = ("paper",)
+PRESETS = ("paper", "paper-fitted")
 Backend = Literal["grid", "physics"]
 BACKEND_NAMES: tuple[str, ...] = Backend.__args__
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]

@@ -115,9 +115,14 @@ def fitted_axes(plan: Plan) -> list[str]:
     return [a for a in plan.axes if a not in FIT_EXCLUDED]
 
 
-def collect(plan: Plan, store: Store, spec: FitSpec) -> list[Setting]:
-    """Every setting's statistics and score from the store (settings with a missing or failed
-    run are left out)."""
+def collect(
+    plan: Plan,
+    store: Store,
+    spec: FitSpec,
+    target: dict[tuple[str, str], tuple[float, float]] | None = None,
+) -> list[Setting]:
+    """Every setting's statistics and score from the store, best first (settings with a
+    missing or failed run are left out). `target` replaces the paper's Table (tests)."""
     from dronecoach.experiment.report import PAPER_TABLE
 
     reading = parse_reading(spec.reading)
@@ -148,7 +153,7 @@ def collect(plan: Plan, store: Store, spec: FitSpec) -> list[Setting]:
             received = np.array([[e.received_return for e in eps] for _, eps in runs])
             stats[key] = cell_statistics(*key, env, received)
             steps[key] = np.array([[e.steps for e in eps] for _, eps in runs])
-        score = score_setting(stats, steps, PAPER_TABLE, reading, spec.time_weight)
+        score = score_setting(stats, steps, target or PAPER_TABLE, reading, spec.time_weight)
         settings.append(Setting(values[sid], stats, steps, score))
     settings.sort(key=lambda s: s.score.score)
     return settings
@@ -164,7 +169,12 @@ def fitted_config(plan: Plan, setting: Setting, name: str = "paper-fitted") -> d
 
 
 def run_fit(
-    spec: FitSpec, plan: Plan, out: Path, executor: Executor | None = None, progress: bool = True
+    spec: FitSpec,
+    plan: Plan,
+    out: Path,
+    executor: Executor | None = None,
+    progress: bool = True,
+    target: dict[tuple[str, str], tuple[float, float]] | None = None,
 ) -> tuple[list[Setting], dict[str, Path]]:
     """Run (or resume) the fit's sweep in out/sweep, score the settings, write the report."""
     from dronecoach.sweep.runner import run_sweep
@@ -172,7 +182,7 @@ def run_fit(
     out = Path(out)
     run_sweep(plan, out / "sweep", executor, progress=progress, plots=False)
     with Store(out / "sweep" / "store.sqlite") as store:
-        settings = collect(plan, store, spec)
+        settings = collect(plan, store, spec, target)
     if not settings:
         raise UserError(f"no setting of the fit finished; see {out / 'sweep' / 'report.md'}")
     from dronecoach.fit.report import write_fit_report

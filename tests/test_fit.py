@@ -1,0 +1,31 @@
+"""`dronecoach fit`: a planted setting's own numbers as the target rank it first."""
+
+from pathlib import Path
+
+from dronecoach.experiment.config import parse_config
+from dronecoach.experiment.protocol import run_experiment
+from dronecoach.experiment.readings import statistics_by_cell
+from dronecoach.fit.runner import parse_fit, parse_reading, run_fit
+
+BASE = {"name": "tiny", "seed": 3, "scenarios": ["open"], "agents": 4, "episodes": 4,
+        "max_steps": 60}  # fmt: skip
+
+
+def test_fit_ranks_a_planted_setting_first(tmp_path: Path):
+    planted = parse_config({**BASE, "max_steps": 20, "world": {"stall": 0.3}})
+    reading = parse_reading("received/curve")
+    cells = statistics_by_cell(run_experiment(planted).agents)
+    target = {k: (c.point[reading.mean_column], c.point[reading.std_column])
+              for k, c in cells.items()}  # fmt: skip
+    spec, plan = parse_fit(
+        {"name": "t", "base": BASE, "time_weight": 0.0,
+         "axes": {"max_steps": [20, 60], "world.stall": [0.0, 0.3]}},
+        "test", tmp_path,
+    )  # fmt: skip
+    settings, paths = run_fit(spec, plan, tmp_path / "fit", progress=False, target=target)
+    assert settings[0].values == {"max_steps": 20, "world.stall": 0.3}
+    assert settings[0].score.score == 0.0 and settings[0].score.inside == 8
+    assert all(s.score.score > 0 for s in settings[1:])
+    preset = paths["preset"].read_text()
+    assert "max_steps = 20" in preset and "stall = 0.3" in preset
+    assert "Residual per cell" in paths["report"].read_text()
