@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from dronecoach.experiment.config import parse_config
-from dronecoach.experiment.protocol import agent_seed, pick_trainer, run_experiment
+from dronecoach.experiment.protocol import pick_trainer, run_experiment
 from dronecoach.experiment.results import summary_rows, write_results
+from dronecoach.experiment.tasks import agent_seed
 from dronecoach.learning.trainer import save_q
 from dronecoach.parallel.local import ProcessExecutor, SerialExecutor, chunked
 

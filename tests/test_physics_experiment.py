@@ -30,7 +30,7 @@ def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
     """The physics env is reused within a process; its noise (wind, start jitter) is reseeded
     from each task, so a task's flights are the same whatever ran before it."""
     from dronecoach.experiment import protocol as experiment
-    from dronecoach.experiment.protocol import make_tasks, run_tasks
+    from dronecoach.experiment.tasks import make_tasks, run_tasks
 
     config = parse_config(
         {"scenarios": ["open"], "agents": 2, "episodes": 1, "max_steps": 8, "backend": "physics",

@@ -166,7 +166,7 @@ def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
 
     import numpy as np
 
-    from dronecoach.experiment.protocol import transition_table
+    from dronecoach.experiment.tasks import transition_table
     from dronecoach.learning.trainer import save_q
 
     table = transition_table("open", load_config("paper").rewards.scheme())

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 from rich.console import Console
@@ -67,21 +66,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
         TextColumn("agents"), TimeElapsedColumn(), console=console, disable=args.quiet,
     )  # fmt: skip
-    channel, channel_seconds = None, 0.0
+    channel = None
     if config.channel.kind != "direct":
-        t0 = time.perf_counter()
-        from dronecoach.cli.speech import rich_progress
-        from dronecoach.experiment.protocol import make_channel
+        from dronecoach.cli.progress import rich_progress
+        from dronecoach.experiment.protocol import build_channel
 
         if args.quiet:
-            channel = make_channel(config, base_dir)
+            channel = build_channel(config, base_dir)
         else:
             console.print(
                 f"building the {config.channel.kind} channel (cached after the first run)"
             )
             with rich_progress() as channel_progress:
-                channel = make_channel(config, base_dir, channel_progress)
-        channel_seconds = time.perf_counter() - t0
+                channel = build_channel(config, base_dir, channel_progress)
     # A lossy channel's cost in learning: the same seeds through the lossless channel (cheap on
     # the grid; on the physics backend it would double the run, so it is skipped there).
     baseline_config = None
@@ -99,7 +96,6 @@ def cmd_run(args: argparse.Namespace) -> int:
             baseline = run_experiment(
                 baseline_config, executor, on_agent=lambda r: progress.advance(bar)
             )
-    result.channel_seconds = channel_seconds
     paths = write_results(result, out)
     report = write_report(result, out, baseline)
     table = Table(title=f"{config.name} ({config.backend}, {result.channel_name} channel)")

@@ -7,34 +7,10 @@ import json
 import math
 import os
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
+from dronecoach.cli.progress import rich_progress
 from dronecoach.errors import UserError
-
-
-@contextmanager
-def rich_progress():
-    """A `progress(description, done, total)` callback drawing rich progress bars."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-    console = Console(stderr=True)
-    bars: dict[str, int] = {}
-    with Progress(
-        "[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-        TimeRemainingColumn(), console=console, transient=False,
-    ) as prog:  # fmt: skip
-
-        def update(description: str, done: int, total: int) -> None:
-            if total <= 0:
-                console.print(f"[yellow]{description}[/]", highlight=False)
-                return
-            if description not in bars:
-                bars[description] = prog.add_task(description, total=total)
-            prog.update(bars[description], completed=done, total=total)
-
-        yield update
 
 
 def _corpus_build(args: argparse.Namespace) -> int:

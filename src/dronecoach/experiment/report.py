@@ -13,8 +13,9 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
-from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.experiment.protocol import ExperimentResult
 from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.experiment.protocol import ExperimentResult
+from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.trainer import save_q
 
 EPISODE_COLUMNS = (

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.experiment.results import mean_ci, write_csv
+from dronecoach.sweep.pools import pool_choices
 from dronecoach.sweep.spec import Plan, cell_label
 from dronecoach.sweep.store import Store
 
@@ -209,7 +210,6 @@ def _md_table(rows: Sequence[dict], columns: Sequence[str]) -> list[str]:
 
 def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> dict[str, Path]:
     """All sweep outputs from what the store holds now; returns the paths by role."""
-    from dronecoach.sweep.runner import pool_choices
 
     axis_cols = list(plan.axes)
     rows = run_rows(plan, store)

@@ -22,7 +22,6 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -36,21 +35,12 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from dronecoach.core.rewards import EnvRewards
 from dronecoach.errors import UserError
-from dronecoach.experiment.config import ExperimentConfig
-from dronecoach.experiment.protocol import (
-    AgentResult,
-    AgentTask,
-    make_channel,
-    pick_trainer,
-    run_task,
-    scenario_label,
-    transition_table,
-)
-from dronecoach.learning.trainer import Trainer, load_q
+from dronecoach.experiment.protocol import build_channel, make_trainer, trainer_q
+from dronecoach.experiment.tasks import AgentTask, agent_task, run_task
 from dronecoach.parallel.local import Executor, SerialExecutor
-from dronecoach.sweep.spec import Plan, Run, agent_task
+from dronecoach.sweep.pools import pool_trainers
+from dronecoach.sweep.spec import Plan, Run
 from dronecoach.sweep.store import Outcome, Store, encode_episodes
 
 FAULTS_ENV = "DRONECOACH_SWEEP_FAULTS"
@@ -175,11 +165,6 @@ class _Progress:
         self._bar.update(self._task, advance=len(outcomes), rate=rate, failed=self.failed)
 
 
-def _trainer_for(config: ExperimentConfig, q: np.ndarray) -> Trainer:
-    t = config.trainer
-    return Trainer(q, t.judge, t.availability, t.accuracy)
-
-
 def run_sweep(
     plan: Plan,
     out: Path,
@@ -207,7 +192,12 @@ def run_sweep(
     with Store(out / "store.sqlite") as store:
         done = store.done()
         pool_jobs = [
-            Job(member, agent_task(pool.config, pool.condition, i), True, faults.get(-1 - i))
+            Job(
+                member,
+                agent_task(pool.config, pool.scenario, pool.condition, i),
+                True,
+                faults.get(-1 - i),
+            )
             for pool in plan.pools.values()
             for i, member in enumerate(pool.members)
             if member not in done
@@ -247,7 +237,7 @@ def run_sweep(
 
             execute(pool_jobs)
 
-            trainers, pool_errors = _pool_trainers(plan, store)
+            trainers, pool_errors = pool_trainers(plan, store)
             channels: dict[str, object] = {}
             jobs: list[Job] = []
             blocked: list[Outcome] = []
@@ -290,78 +280,17 @@ def _job(
     """The job of one run: its trainer (from its pool or a file) and channel table."""
     trainer = channel = None
     if run.condition.advised:
-        if run.pool is not None:
-            if run.pool in pool_errors:
-                raise _Blocked(pool_errors[run.pool])
-            trainer = _trainer_for(run.config, trainers[run.pool])
-        else:
-            trainer = _file_trainer(run.config)
+        if run.pool is not None and run.pool in pool_errors:
+            raise _Blocked(pool_errors[run.pool])
+        q = (
+            trainers[run.pool]
+            if run.pool is not None
+            else trainer_q(run.config, run.scenario, None)
+        )
+        trainer = make_trainer(run.config, q)
         ckey = json.dumps(run.config.channel.model_dump(mode="json"), sort_keys=True)
         if ckey not in channels:
-            channels[ckey] = make_channel(run.config).table()
+            channels[ckey] = build_channel(run.config).channel.table()
         channel = channels[ckey]
-    task = agent_task(run.config, run.condition, run.replicate, trainer, channel)
+    task = agent_task(run.config, run.scenario, run.condition, run.replicate, trainer, channel)
     return Job(run.key, task, fault=faults.get(run.index))
-
-
-def _pool_agents(pool, store: Store) -> list[AgentResult] | None:
-    """A pool's stored agents, or None while any of them is missing or failed."""
-    stored = store.get(pool.members)
-    if any(m not in stored or not stored[m].ok for m in pool.members):
-        return None
-    label = scenario_label(pool.config.scenarios[0])
-    return [
-        AgentResult(label, pool.condition.name, i, stored[m].episodes, [], stored[m].q)
-        for i, m in enumerate(pool.members)
-    ]
-
-
-def _pool_trainers(plan: Plan, store: Store) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    """Each pool's trainer Q-table (best autonomous agent), or why there is none."""
-    trainers: dict[str, np.ndarray] = {}
-    errors: dict[str, str] = {}
-    for key, pool in plan.pools.items():
-        agents = _pool_agents(pool, store)
-        if agents is None:
-            stored = store.get(pool.members)
-            bad = sum(m not in stored or not stored[m].ok for m in pool.members)
-            errors[key] = f"trainer pool {key}: {bad} of {len(pool.members)} agents failed"
-            continue
-        trainers[key] = pick_trainer(agents).q
-    return trainers, errors
-
-
-def pool_choices(plan: Plan, store: Store) -> list[dict]:
-    """One row per trainer pool: which agent became the trainer and how it did."""
-    rows = []
-    for key, pool in plan.pools.items():
-        scenario = scenario_label(pool.config.scenarios[0])
-        agents = _pool_agents(pool, store)
-        if agents is None:
-            rows.append({"pool": key, "scenario": scenario})
-            continue
-        best = pick_trainer(agents)
-        rows.append(
-            {
-                "pool": key,
-                "scenario": scenario,
-                "episodes": pool.config.episodes,
-                "agents": len(agents),
-                "trainer_agent": best.agent,
-                "trainer_mean_return": best.mean_return,
-                "pool_mean_return": float(np.mean([a.mean_return for a in agents])),
-            }
-        )
-    return rows
-
-
-@lru_cache(maxsize=64)
-def _file_q(path: str, scenario: str, rewards: EnvRewards) -> np.ndarray:
-    return load_q(Path(path), transition_table(scenario, rewards))
-
-
-def _file_trainer(config: ExperimentConfig) -> Trainer:
-    """The trainer of `trainer.source = "files"`: the scenario's Q-table file (read once)."""
-    scenario = config.scenarios[0]
-    q = _file_q(str(config.trainer.files[scenario]), scenario, config.rewards.scheme())
-    return _trainer_for(config, q)

@@ -27,13 +27,12 @@ import json
 import math
 import tomllib
 import typing
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from dronecoach.channels import ChannelTable
 from dronecoach.core.grid import SCENARIOS
 from dronecoach.experiment.config import (
     PRESETS,
@@ -43,8 +42,7 @@ from dronecoach.experiment.config import (
     load_config,
     parse_config,
 )
-from dronecoach.experiment.protocol import AgentTask, make_tasks, scenario_label
-from dronecoach.learning.trainer import Trainer
+from dronecoach.experiment.tasks import scenario_label
 
 STORE_VERSION = 1
 SPECIAL_AXES = ("scenario", "condition", "policy_shaping", "reward_shaping")
@@ -101,6 +99,10 @@ class Pool:
     config: ExperimentConfig
     condition: ConditionConfig
     members: tuple[str, ...]
+
+    @property
+    def scenario(self) -> str:
+        return self.config.scenarios[0]
 
 
 @dataclass(frozen=True)
@@ -429,21 +431,6 @@ def _pool(config: ExperimentConfig, pools: dict[str, Pool]) -> str:
     return key
 
 
-def agent_task(
-    config: ExperimentConfig,
-    condition: ConditionConfig,
-    agent: int,
-    trainer: Trainer | None = None,
-    channel: ChannelTable | None = None,
-) -> AgentTask:
-    """The task of agent `agent` under `condition`, built like `make_tasks` builds them."""
-    one = config.model_copy(update={"agents": 1})
-    task = make_tasks(
-        one, [condition], {config.scenarios[0]: trainer} if trainer else None, channel
-    )[0]
-    return replace(task, agent=agent)
-
-
 def cell_label(cell: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
     """Axis values of a cell as a dict; the scenario shown under its reported name."""
     return {k: scenario_label(v) if k == "scenario" else v for k, v in cell}
@@ -456,7 +443,6 @@ __all__ = [
     "Run",
     "SweepError",
     "SweepSpec",
-    "agent_task",
     "cell_label",
     "expand",
     "load_sweep",

@@ -1,0 +1,182 @@
+"""Agent tasks: one agent of one scenario and condition, a pure, picklable unit of work.
+
+`run_task` is a pure function of its task, so any executor can run tasks anywhere and the
+numbers stay the same. Each agent's random stream is
+`SeedSequence(seed, spawn_key=(crc32(scenario), crc32(condition), agent))`: it depends on
+names, never on order, batching or worker count.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from dronecoach.channels import ChannelTable, DirectChannel, TableChannel
+from dronecoach.core.grid import load_scenario
+from dronecoach.core.rewards import EnvRewards, ShapingRewards
+from dronecoach.core.transitions import TransitionTable, build_table
+from dronecoach.experiment.config import ConditionConfig, ExperimentConfig
+from dronecoach.learning import kernel
+from dronecoach.learning.qlearning import EpisodeStats, QLearningConfig, run_episode
+from dronecoach.learning.trainer import Trainer
+
+
+@dataclass(frozen=True)
+class AgentTask:
+    """Everything one agent's training needs; picklable."""
+
+    scenario: str
+    condition: ConditionConfig
+    agent: int
+    seed: int
+    episodes: int
+    max_steps: int
+    backend: str
+    learning: QLearningConfig
+    rewards: EnvRewards
+    shaping: ShapingRewards
+    trainer: Trainer | None = None
+    channel: ChannelTable | None = None
+
+    @property
+    def seed_sequence(self) -> np.random.SeedSequence:
+        # Keyed by the scenario's label (built-in name or map file stem), never its path, so
+        # moving a project or naming a map by another path keeps the numbers.
+        return agent_seed(self.seed, scenario_label(self.scenario), self.condition.name, self.agent)
+
+
+@dataclass
+class AgentResult:
+    """One trained agent: per-episode statistics, wall time per episode, final Q-table."""
+
+    scenario: str
+    condition: str
+    agent: int
+    episodes: list[EpisodeStats]
+    wall_seconds: list[float]
+    q: np.ndarray
+
+    @property
+    def mean_return(self) -> float:
+        return float(np.mean([e.env_return for e in self.episodes]))
+
+    @property
+    def std_return(self) -> float:
+        return float(np.std([e.env_return for e in self.episodes]))
+
+
+def agent_seed(root: int, scenario: str, condition: str, agent: int) -> np.random.SeedSequence:
+    """The agent's own seed, keyed by names so it never depends on run order."""
+    key = (zlib.crc32(scenario.encode()), zlib.crc32(condition.encode()), agent)
+    return np.random.SeedSequence(root, spawn_key=key)
+
+
+@lru_cache(maxsize=256)
+def scenario_label(scenario: str) -> str:
+    """The name a scenario is reported and seeded under (built-in name or map file stem)."""
+    return load_scenario(scenario).name
+
+
+@lru_cache(maxsize=32)
+def transition_table(scenario: str, rewards: EnvRewards) -> TransitionTable:
+    """The scenario's table, built once per process."""
+    return build_table(load_scenario(scenario), rewards)
+
+
+@lru_cache(maxsize=8)
+def _env(backend: str, scenario: str, max_steps: int, rewards: EnvRewards):
+    from dronecoach.envs import make_env
+
+    return make_env(backend, scenario, max_steps=max_steps, rewards=rewards)
+
+
+def run_task(task: AgentTask) -> AgentResult:
+    """Train one agent; pure function of the task."""
+    rng = np.random.default_rng(task.seed_sequence)
+    cond = task.condition
+    trainer = task.trainer if cond.advised else None
+    label = scenario_label(task.scenario)
+    if task.backend == "grid":
+        table = transition_table(task.scenario, task.rewards)
+        run = kernel.run_agent(
+            table, rng, task.episodes, task.max_steps, task.learning, trainer,
+            task.channel if trainer is not None else None,
+            cond.policy_shaping, cond.reward_shaping, task.shaping,
+        )  # fmt: skip
+        return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
+    env = _env(task.backend, task.scenario, task.max_steps, task.rewards)
+    # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)
+    # from the task's seed so results never depend on which tasks ran before in that worker.
+    env.reset(seed=int(task.seed_sequence.spawn(1)[0].generate_state(1)[0]))
+    q = np.full((env.observation_space.n, env.action_space.n), task.learning.q_init)
+    channel = TableChannel(task.channel) if task.channel is not None else DirectChannel()
+    episodes, walls = [], []
+    for _ in range(task.episodes):
+        t0 = time.perf_counter()
+        episodes.append(
+            run_episode(
+                env,
+                q,
+                rng,
+                task.max_steps,
+                task.learning,
+                trainer,
+                channel,
+                cond.policy_shaping,
+                cond.reward_shaping,
+                task.shaping,
+            )
+        )
+        walls.append(time.perf_counter() - t0)
+    return AgentResult(label, cond.name, task.agent, episodes, walls, q)
+
+
+def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
+    """A chunk of tasks (the unit shipped to a worker)."""
+    if any(t.backend == "grid" for t in tasks):
+        kernel.warm_up()
+    return [run_task(t) for t in tasks]
+
+
+def agent_task(
+    config: ExperimentConfig,
+    scenario: str,
+    condition: ConditionConfig,
+    agent: int,
+    trainer: Trainer | None = None,
+    channel: ChannelTable | None = None,
+) -> AgentTask:
+    """The task of one agent of `config` (advice only reaches advised conditions)."""
+    return AgentTask(
+        scenario=scenario,
+        condition=condition,
+        agent=agent,
+        seed=config.seed,
+        episodes=config.episodes,
+        max_steps=config.max_steps,
+        backend=config.backend,
+        learning=QLearningConfig(**config.agent.model_dump()),
+        rewards=config.rewards.scheme(),
+        shaping=config.shaping.scheme(),
+        trainer=trainer if condition.advised else None,
+        channel=channel if condition.advised else None,
+    )
+
+
+def make_tasks(
+    config: ExperimentConfig,
+    conditions: list[ConditionConfig],
+    trainers: dict[str, Trainer] | None = None,
+    channel: ChannelTable | None = None,
+) -> list[AgentTask]:
+    """One task per scenario x condition x agent, in that order."""
+    return [
+        agent_task(config, scenario, cond, agent, (trainers or {}).get(scenario), channel)
+        for scenario in config.scenarios
+        for cond in conditions
+        for agent in range(config.agents)
+    ]
