@@ -18,7 +18,7 @@ from dronecoach.experiment.config import load_config
 from dronecoach.experiment.protocol import run_experiment
 from dronecoach.learning import kernel as engine
 from dronecoach.learning.qlearning import QLearningConfig, run_episode
-from dronecoach.parallel.local import make_executor
+from dronecoach.parallel import make_executor
 
 CFG = QLearningConfig()
 

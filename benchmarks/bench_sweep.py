@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from dronecoach.parallel.local import make_executor
+from dronecoach.parallel import make_executor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import parse_sweep
 

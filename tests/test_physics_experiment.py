@@ -2,7 +2,7 @@
 
 from dronecoach.experiment.config import parse_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel.local import SerialExecutor
+from dronecoach.parallel import SerialExecutor
 
 
 def _episodes(backend: str):

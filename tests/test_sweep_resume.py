@@ -13,10 +13,10 @@ from sweep_helpers import write_sweep
 
 from dronecoach.cli.sweep import main as sweep_main
 from dronecoach.errors import UserError
-from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
+from dronecoach.parallel import ProcessExecutor, SerialExecutor
 from dronecoach.sweep.runner import FAULTS_ENV, run_sweep
 from dronecoach.sweep.spec import load_sweep
-from dronecoach.sweep.store import Outcome, Store, encode_episodes
+from dronecoach.sweep.store import RunOutcome, Store, encode_episodes
 
 OUTPUTS = ("runs.csv", "cells.csv", "trainers.csv")
 
@@ -101,9 +101,9 @@ def test_failure_never_overwrites_success(tmp_path):
     from dronecoach.learning.qlearning import EpisodeStats
 
     with Store(tmp_path / "s.sqlite") as store:
-        store.put([Outcome("k", encode_episodes([EpisodeStats(env_return=1.5, steps=3)]))])
-        store.put([Outcome("k", None, "boom"), Outcome("j", None, "first")])
-        store.put([Outcome("j", None, "second")])
+        store.put([RunOutcome("k", encode_episodes([EpisodeStats(env_return=1.5, steps=3)]))])
+        store.put([RunOutcome("k", None, "boom"), RunOutcome("j", None, "first")])
+        store.put([RunOutcome("j", None, "second")])
         got = store.get(["k", "j"])
     assert got["k"].ok and got["k"].episodes[0].env_return == 1.5
     assert got["j"].error == "second" and store_done_is(tmp_path, {"k"})

@@ -7,7 +7,7 @@ from sweep_helpers import TINY, write_sweep
 
 from dronecoach.experiment.config import load_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel.local import SerialExecutor
+from dronecoach.parallel import SerialExecutor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import SweepError, load_sweep, parse_sweep
 from dronecoach.sweep.store import Store

@@ -11,7 +11,7 @@ from rich.table import Table
 
 from dronecoach.errors import UserError
 from dronecoach.experiment.config import BACKEND_NAMES, PRESETS, DirectChannelConfig, load_config
-from dronecoach.parallel.local import EXECUTORS
+from dronecoach.parallel import EXECUTORS
 
 console = Console()
 if not console.is_terminal:
@@ -48,7 +48,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from dronecoach.experiment.protocol import run_experiment
     from dronecoach.experiment.report import write_report
     from dronecoach.experiment.results import summary_rows, write_results
-    from dronecoach.parallel.local import make_executor
+    from dronecoach.parallel import make_executor
 
     config = load_config(args.experiment)
     if args.seed is not None:

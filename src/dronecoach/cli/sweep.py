@@ -17,7 +17,7 @@ import tomli_w
 from rich.console import Console
 
 from dronecoach.errors import UserError
-from dronecoach.parallel.local import EXECUTORS, make_executor
+from dronecoach.parallel import EXECUTORS, make_executor
 from dronecoach.sweep.spec import Plan, load_sweep, parse_sweep
 
 console = Console(stderr=True, soft_wrap=True)

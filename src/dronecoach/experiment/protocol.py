@@ -32,7 +32,7 @@ from dronecoach.experiment.tasks import (
 )
 from dronecoach.learning import kernel
 from dronecoach.learning.trainer import Trainer, load_q
-from dronecoach.parallel.local import Executor, SerialExecutor, chunked
+from dronecoach.parallel import Executor, SerialExecutor, chunked
 
 Progress = Callable[[str, int, int], None]
 

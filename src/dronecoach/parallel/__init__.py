@@ -1,1 +1,32 @@
-"""parallel."""
+"""Parallel maps for agent tasks and sweep chunks: serial, local processes, or Ray."""
+
+from __future__ import annotations
+
+from dronecoach.parallel.base import Executor, chunked
+from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
+
+EXECUTORS = ("serial", "process", "ray")
+
+
+def make_executor(
+    workers: int | None = 1, kind: str | None = None, address: str | None = None
+) -> Executor:
+    """An executor by kind; without a kind, serial for one worker and a process pool otherwise.
+
+    kind "ray" runs on the Ray cluster at `address`, or on a private local one (127.0.0.1)
+    when there is none; it needs the optional extra `dronecoach[ray]`.
+    """
+    if kind is None:
+        kind = "serial" if (workers or 1) <= 1 else "process"
+    if kind == "serial":
+        return SerialExecutor()
+    if kind == "process":
+        return ProcessExecutor(workers)
+    if kind == "ray":
+        from dronecoach.parallel.ray import RayExecutor
+
+        return RayExecutor(address=address, workers=workers)
+    raise ValueError(f"unknown executor {kind!r}; known: {', '.join(EXECUTORS)}")
+
+
+__all__ = ["EXECUTORS", "Executor", "ProcessExecutor", "SerialExecutor", "chunked", "make_executor"]

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from dronecoach.errors import UserError
-from dronecoach.parallel.local import Executor, OnDone
+from dronecoach.parallel.base import Executor, OnDone
 
 LOOPBACK = "127.0.0.1"
 INSTALL_HINT = "pip install 'dronecoach[ray]'"

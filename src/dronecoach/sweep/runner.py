@@ -38,10 +38,10 @@ from rich.progress import (
 from dronecoach.errors import UserError
 from dronecoach.experiment.protocol import build_channel, make_trainer, trainer_q
 from dronecoach.experiment.tasks import AgentTask, agent_task, run_task
-from dronecoach.parallel.local import Executor, SerialExecutor
+from dronecoach.parallel import Executor, SerialExecutor
 from dronecoach.sweep.pools import pool_trainers
 from dronecoach.sweep.spec import Plan, Run
-from dronecoach.sweep.store import Outcome, Store, encode_episodes
+from dronecoach.sweep.store import RunOutcome, Store, encode_episodes
 
 FAULTS_ENV = "DRONECOACH_SWEEP_FAULTS"
 MAX_CHUNK = 64
@@ -57,7 +57,7 @@ class Job:
     fault: str | None = None
 
 
-def run_jobs(jobs: list[Job]) -> list[Outcome]:
+def run_jobs(jobs: list[Job]) -> list[RunOutcome]:
     """Worker side: run each job, turning its exception into a failed outcome."""
     out = []
     for job in jobs:
@@ -69,7 +69,7 @@ def run_jobs(jobs: list[Job]) -> list[Outcome]:
                 raise RuntimeError("injected failure")
             result = run_task(job.task)
             out.append(
-                Outcome(
+                RunOutcome(
                     job.key,
                     encode_episodes(result.episodes),
                     None,
@@ -81,7 +81,7 @@ def run_jobs(jobs: list[Job]) -> list[Outcome]:
             last = traceback.extract_tb(exc.__traceback__)[-1]
             where = f" ({Path(last.filename).name}:{last.lineno})" if last else ""
             out.append(
-                Outcome(
+                RunOutcome(
                     job.key,
                     None,
                     f"{type(exc).__name__}: {exc}{where}",
@@ -157,7 +157,7 @@ class _Progress:
     def __exit__(self, *exc: object) -> None:
         self._bar.__exit__(*exc)
 
-    def advance(self, outcomes: list[Outcome]) -> None:
+    def advance(self, outcomes: list[RunOutcome]) -> None:
         self._done += len(outcomes)
         self.failed += sum(not o.ok for o in outcomes)
         elapsed = time.perf_counter() - self.started
@@ -173,7 +173,7 @@ def run_sweep(
     progress: bool = True,
     console: Console | None = None,
     chunk: int | None = None,
-    on_chunk: Callable[[list[Outcome]], None] | None = None,
+    on_chunk: Callable[[list[RunOutcome]], None] | None = None,
     plots: bool = True,
 ) -> SweepSummary:
     """Do every run of the plan that the store in `out` lacks, then write the outputs.
@@ -208,7 +208,7 @@ def run_sweep(
 
         with _Progress(len(pool_jobs) + len(todo), progress, console) as bar:
 
-            def record(outcomes: list[Outcome]) -> None:
+            def record(outcomes: list[RunOutcome]) -> None:
                 nonlocal committed
                 store.put(outcomes)
                 bar.advance(outcomes)
@@ -240,13 +240,13 @@ def run_sweep(
             trainers, pool_errors = pool_trainers(plan, store)
             channels: dict[str, object] = {}
             jobs: list[Job] = []
-            blocked: list[Outcome] = []
+            blocked: list[RunOutcome] = []
             for run in todo:
                 try:
                     job = _job(run, trainers, pool_errors, channels, faults)
                 except Exception as exc:  # a run that cannot even be set up is a failed run
                     why = str(exc) if isinstance(exc, _Blocked) else f"{type(exc).__name__}: {exc}"
-                    blocked.append(Outcome(run.key, None, why))
+                    blocked.append(RunOutcome(run.key, None, why))
                     continue
                 jobs.append(job)
             if blocked:

@@ -38,7 +38,7 @@ CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT);
 
 
 @dataclass
-class Outcome:
+class RunOutcome:
     """What a worker sends back for one run: its episodes as compact JSON rows (or an error)
     and, for pool agents, the Q-table. Encoded in the worker, so the driver only stores it."""
 
@@ -95,7 +95,7 @@ class Store:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def put(self, outcomes: Iterable[Outcome]) -> None:
+    def put(self, outcomes: Iterable[RunOutcome]) -> None:
         """Record outcomes in one transaction; a failure never overwrites a success."""
         now = time.time()
         with self._db:
@@ -123,10 +123,10 @@ class Store:
         """Keys of runs finished successfully."""
         return {k for (k,) in self._db.execute("SELECT key FROM runs WHERE status = 'ok'")}
 
-    def get(self, keys: Iterable[str]) -> dict[str, Outcome]:
+    def get(self, keys: Iterable[str]) -> dict[str, RunOutcome]:
         """Stored outcomes of the keys that have one."""
         keys = list(keys)
-        out: dict[str, Outcome] = {}
+        out: dict[str, RunOutcome] = {}
         for i in range(0, len(keys), 500):
             part = keys[i : i + 500]
             marks = ",".join("?" * len(part))
@@ -134,7 +134,7 @@ class Store:
                 f"SELECT key, status, error, episodes, q, wall_seconds FROM runs WHERE key IN ({marks})",
                 part,
             ):
-                out[key] = Outcome(
+                out[key] = RunOutcome(
                     key,
                     episodes if status == "ok" else None,
                     error,
