@@ -91,8 +91,8 @@ def experiment(table, agents: int = 2, episodes: int = 3, max_steps: int = 500) 
     trainer = Trainer(teacher, availability=0.47, accuracy=0.95)
     conditions = {
         "autonomous": {},
-        "policy shaping (L_a=0.3)": {"l_a": 0.3},
-        "reward shaping (L_rho=0.3)": {"l_rho": 0.3},
+        "policy shaping (L_a=0.3)": {"policy_shaping": 0.3},
+        "reward shaping (L_rho=0.3)": {"reward_shaping": 0.3},
     }
     env = UAVPhysicsEnv(table=table, max_steps=max_steps)
     total_wall = total_cpu = 0.0

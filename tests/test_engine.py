@@ -16,13 +16,21 @@ CFG = QLearningConfig()
 
 
 def reference(
-    table, seed, episodes, max_steps, cfg, trainer=None, channel=None, l_a=0.0, l_rho=0.0
+    table,
+    seed,
+    episodes,
+    max_steps,
+    cfg,
+    trainer=None,
+    channel=None,
+    policy_shaping=0.0,
+    reward_shaping=0.0,
 ):
     env = UAVGridEnv(table=table, max_steps=max_steps)
     rng = np.random.default_rng(seed)
     q = np.full((table.n_states, table.n_actions), cfg.q_init)
     stats = [
-        run_episode(env, q, rng, max_steps, cfg, trainer, channel, l_a, l_rho)
+        run_episode(env, q, rng, max_steps, cfg, trainer, channel, policy_shaping, reward_shaping)
         for _ in range(episodes)
     ]
     return q, stats
@@ -72,15 +80,18 @@ def test_advised_engine_equals_reference(
     np.testing.assert_array_equal(run.q, q)
     for fast, ref in zip(run.episodes, stats, strict=True):
         assert fast.received_return == pytest.approx(ref.received_return, abs=1e-9)
-        assert (fast.ps_intended, fast.ps_delivered, fast.ps_different) == (
-            ref.ps_intended, ref.ps_delivered, ref.ps_different
+        assert (fast.action_advice_intended, fast.action_advice_delivered, fast.action_advice_different) == (
+            ref.action_advice_intended, ref.action_advice_delivered, ref.action_advice_different
         )  # fmt: skip
-        assert (fast.rs_intended, fast.rs_delivered, fast.rs_different) == (
-            ref.rs_intended, ref.rs_delivered, ref.rs_different
+        assert (fast.reward_advice_intended, fast.reward_advice_delivered, fast.reward_advice_different) == (
+            ref.reward_advice_intended, ref.reward_advice_delivered, ref.reward_advice_different
         )  # fmt: skip
         np.testing.assert_array_equal(fast.action_confusion, ref.action_confusion)
         np.testing.assert_array_equal(fast.evaluation_confusion, ref.evaluation_confusion)
-    assert sum(e.ps_intended for e in stats) > 0 and sum(e.rs_intended for e in stats) > 0
+    assert (
+        sum(e.action_advice_intended for e in stats) > 0
+        and sum(e.reward_advice_intended for e in stats) > 0
+    )
 
 
 def test_engine_and_env_read_the_same_table(open_table):

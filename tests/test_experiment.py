@@ -66,10 +66,13 @@ def test_protocol_structure_and_trainer_choice(tiny_config):
         assert best.mean_return == max(a.mean_return for a in pool)
         np.testing.assert_array_equal(result.trainers[scenario], best.q)
     advised = [a for a in result.agents if a.condition == "policy_shaping"]
-    assert all(sum(e.ps_intended for e in a.episodes) > 0 for a in advised)
-    assert all(sum(e.rs_intended for e in a.episodes) == 0 for a in advised)
+    assert all(sum(e.action_advice_intended for e in a.episodes) > 0 for a in advised)
+    assert all(sum(e.reward_advice_intended for e in a.episodes) == 0 for a in advised)
     auto = [a for a in result.agents if a.condition == "autonomous"]
-    assert all(sum(e.ps_intended + e.rs_intended for e in a.episodes) == 0 for a in auto)
+    assert all(
+        sum(e.action_advice_intended + e.reward_advice_intended for e in a.episodes) == 0
+        for a in auto
+    )
 
 
 def test_trainer_ties_go_to_the_lowest_spread():

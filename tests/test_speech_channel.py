@@ -95,16 +95,16 @@ def test_misheard_and_rejected_advice_arrive_at_the_predicted_rates(tmp_path):
     q = rng.standard_normal((transitions.n_states, transitions.n_actions))
     run = run_agent(
         transitions, rng, 150, 200, QLearningConfig(),
-        trainer=Trainer(q), channel=table, l_a=0.5, l_rho=0.0,
+        trainer=Trainer(q), channel=table, policy_shaping=0.5, reward_shaping=0.0,
     )  # fmt: skip
     conf = sum(ep.action_confusion for ep in run.episodes)
     intended = conf.sum(axis=1)
-    assert intended.sum() == sum(ep.ps_intended for ep in run.episodes) > 2000
+    assert intended.sum() == sum(ep.action_advice_intended for ep in run.episodes) > 2000
     n = len(probs)
     p_wrong = np.array([1 - probs[c, c] - probs[c, n] for c in range(n)])
     p_none = probs[:, n]
-    observed_wrong = sum(ep.ps_different for ep in run.episodes)
-    observed_none = intended.sum() - sum(ep.ps_delivered for ep in run.episodes)
+    observed_wrong = sum(ep.action_advice_different for ep in run.episodes)
+    observed_none = intended.sum() - sum(ep.action_advice_delivered for ep in run.episodes)
     for observed, p in ((observed_wrong, p_wrong), (observed_none, p_none)):
         expected = float(intended @ p)
         sd = float(np.sqrt(intended @ (p * (1 - p))))

@@ -156,7 +156,9 @@ def test_paper_sweep_equals_run_experiment(tmp_path):
         eps = got[run.key].episodes
         assert [e.env_return for e in eps] == [e.env_return for e in ref.episodes]
         assert [e.steps for e in eps] == [e.steps for e in ref.episodes]
-        assert [e.ps_delivered for e in eps] == [e.ps_delivered for e in ref.episodes]
+        assert [e.action_advice_delivered for e in eps] == [
+            e.action_advice_delivered for e in ref.episodes
+        ]
 
 
 def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):

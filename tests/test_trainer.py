@@ -71,9 +71,12 @@ def test_engine_advice_counts_match_probabilities(open_table, trainer_q):
         DirectChannel().table(), 0.2, 0.3,
     )  # fmt: skip
     steps = sum(e.steps for e in run.episodes)
-    assert within(sum(e.ps_intended for e in run.episodes), steps, 0.2 * 0.5)
-    assert within(sum(e.rs_intended for e in run.episodes), steps, 0.3 * 0.5)
-    assert all(e.ps_delivered == e.ps_intended and e.ps_different == 0 for e in run.episodes)
+    assert within(sum(e.action_advice_intended for e in run.episodes), steps, 0.2 * 0.5)
+    assert within(sum(e.reward_advice_intended for e in run.episodes), steps, 0.3 * 0.5)
+    assert all(
+        e.action_advice_delivered == e.action_advice_intended and e.action_advice_different == 0
+        for e in run.episodes
+    )
 
 
 def test_outcome_judge_maps_outcomes_to_classes(trainer_q):

@@ -158,7 +158,11 @@ def plot_channel_comparison(
     fig, axes = plt.subplots(1, len(groups_v), figsize=(5.5 * len(groups_v), 3.8), squeeze=False)
     for ax, (scenario, conds) in zip(axes[0], groups_v.items(), strict=True):
         for i, (cond, group) in enumerate(conds.items()):
-            if not any(e.ps_intended + e.rs_intended for a in group for e in a.episodes):
+            if not any(
+                e.action_advice_intended + e.reward_advice_intended
+                for a in group
+                for e in a.episodes
+            ):
                 continue
             for agents, style, label in (
                 (group, "-", channel),

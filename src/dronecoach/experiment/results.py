@@ -37,9 +37,9 @@ def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
     rows = []
     for a in agents:
         for i, (e, wall) in enumerate(zip(a.episodes, a.wall_seconds, strict=True)):
-            intended = e.ps_intended + e.rs_intended
-            delivered = e.ps_delivered + e.rs_delivered
-            different = e.ps_different + e.rs_different
+            intended = e.action_advice_intended + e.reward_advice_intended
+            delivered = e.action_advice_delivered + e.reward_advice_delivered
+            different = e.action_advice_different + e.reward_advice_different
             rows.append(
                 {
                     "scenario": a.scenario,
@@ -51,12 +51,12 @@ def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
                     "steps": e.steps,
                     "collisions": e.collisions,
                     "reached": int(e.reached),
-                    "action_advice_intended": e.ps_intended,
-                    "action_advice_delivered": e.ps_delivered,
-                    "action_advice_different": e.ps_different,
-                    "reward_advice_intended": e.rs_intended,
-                    "reward_advice_delivered": e.rs_delivered,
-                    "reward_advice_different": e.rs_different,
+                    "action_advice_intended": e.action_advice_intended,
+                    "action_advice_delivered": e.action_advice_delivered,
+                    "action_advice_different": e.action_advice_different,
+                    "reward_advice_intended": e.reward_advice_intended,
+                    "reward_advice_delivered": e.reward_advice_delivered,
+                    "reward_advice_different": e.reward_advice_different,
                     "advice_intended": intended,
                     "advice_delivered": delivered,
                     "advice_different": different,
@@ -106,9 +106,15 @@ def summary_rows(agents: Sequence[AgentResult]) -> list[dict]:
                 "mean_steps": float(np.mean([e.steps for e in eps])),
                 "reached_rate": float(np.mean([e.reached for e in eps])),
                 "total_steps": int(sum(e.steps for e in eps)),
-                "advice_intended": sum(e.ps_intended + e.rs_intended for e in eps),
-                "advice_delivered": sum(e.ps_delivered + e.rs_delivered for e in eps),
-                "advice_different": sum(e.ps_different + e.rs_different for e in eps),
+                "advice_intended": sum(
+                    e.action_advice_intended + e.reward_advice_intended for e in eps
+                ),
+                "advice_delivered": sum(
+                    e.action_advice_delivered + e.reward_advice_delivered for e in eps
+                ),
+                "advice_different": sum(
+                    e.action_advice_different + e.reward_advice_different for e in eps
+                ),
                 "wall_seconds": float(sum(sum(a.wall_seconds) for a in group)),
             }
         )

@@ -60,8 +60,8 @@ class Learner(NamedTuple):
 
 
 class Advising(NamedTuple):
-    policy_rate: float  # L_a
-    reward_rate: float  # L_rho
+    policy_shaping: float  # L_a
+    reward_shaping: float  # L_rho
     availability: float
     accuracy: float
     trainer_q: np.ndarray
@@ -87,7 +87,7 @@ def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
     """Episode e of Algorithm 1; q and out[e] are updated in place."""
     n_actions = q.shape[1]
     n_classes = channel.evaluation_counts.shape[0]
-    advised = advice.policy_rate > 0.0 or advice.reward_rate > 0.0
+    advised = advice.policy_shaping > 0.0 or advice.reward_shaping > 0.0
     stats = out.stats[e]
     s = world.start
     row = np.empty(draws.N_DRAWS)
@@ -95,7 +95,7 @@ def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
         for k in range(draws.N_DRAWS):
             row[k] = rng.random()
         a = choose_action(q, s, row, learner.epsilon)
-        if advised and speaks(row, draws.POLICY, advice.policy_rate, advice.availability):
+        if advised and speaks(row, draws.POLICY, advice.policy_shaping, advice.availability):
             meant = greedy(advice.trainer_q, s, row[draws.TRAINER_TIE])
             said = garble(row, draws.POLICY, advice.accuracy, meant, n_actions)
             u = row[draws.POLICY + draws.CHANNEL]
@@ -109,7 +109,7 @@ def episode(q, world, learner, advice, channel, out, rng, max_steps, e):
         stats[RETURN] += r
         if o == COLLISION:
             stats[COLLISIONS] += 1
-        if advised and speaks(row, draws.REWARD, advice.reward_rate, advice.availability):
+        if advised and speaks(row, draws.REWARD, advice.reward_shaping, advice.availability):
             meant = judge(advice.trainer_q, s, a, o, advice.judge)
             said = garble(row, draws.REWARD, advice.accuracy, meant, n_classes)
             u = row[draws.REWARD + draws.CHANNEL]
@@ -151,12 +151,12 @@ def run_agent(
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: ChannelTable | None = None,
-    l_a: float = 0.0,
-    l_rho: float = 0.0,
+    policy_shaping: float = 0.0,
+    reward_shaping: float = 0.0,
     shaping: ShapingRewards | None = None,
 ) -> AgentRun:
     """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws)."""
-    if (l_a > 0 or l_rho > 0) and (trainer is None or channel is None):
+    if (policy_shaping > 0 or reward_shaping > 0) and (trainer is None or channel is None):
         raise ValueError("advice needs a trainer and a channel table")
     q = np.full((table.n_states, table.n_actions), config.q_init, dtype=np.float64)
     world = World(table.next_state, table.reward, table.outcome, table.terminal, table.start_state)
@@ -166,7 +166,7 @@ def run_agent(
         advice = Advising(0.0, 0.0, 1.0, 1.0, q, 0, shaping_values)
     else:
         advice = Advising(
-            l_a, l_rho, trainer.availability, trainer.accuracy, trainer.q, trainer.judge_code,
+            policy_shaping, reward_shaping, trainer.availability, trainer.accuracy, trainer.q, trainer.judge_code,
             shaping_values,
         )  # fmt: skip
     tab = channel or _direct_table()

@@ -64,12 +64,12 @@ class EpisodeStats:
     steps: int = 0
     collisions: int = 0
     reached: bool = False
-    ps_intended: int = 0
-    ps_delivered: int = 0
-    ps_different: int = 0
-    rs_intended: int = 0
-    rs_delivered: int = 0
-    rs_different: int = 0
+    action_advice_intended: int = 0
+    action_advice_delivered: int = 0
+    action_advice_different: int = 0
+    reward_advice_intended: int = 0
+    reward_advice_delivered: int = 0
+    reward_advice_different: int = 0
     action_confusion: np.ndarray = field(default_factory=_action_confusion)
     evaluation_confusion: np.ndarray = field(default_factory=_evaluation_confusion)
 
@@ -97,7 +97,7 @@ STATS: tuple[str, ...] = tuple(
 RETURN, RECEIVED, STEPS, COLLISIONS, REACHED = (
     STATS.index(n) for n in ("env_return", "received_return", "steps", "collisions", "reached")
 )
-PS_ADVICE, RS_ADVICE = STATS.index("ps_intended"), STATS.index("rs_intended")
+PS_ADVICE, RS_ADVICE = STATS.index("action_advice_intended"), STATS.index("reward_advice_intended")
 _CASTS = tuple(
     {"float": float, "int": int, "bool": bool}[f.type]
     for f in fields(EpisodeStats)
@@ -117,8 +117,8 @@ def run_episode(
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: AdviceChannel | None = None,
-    l_a: float = 0.0,
-    l_rho: float = 0.0,
+    policy_shaping: float = 0.0,
+    reward_shaping: float = 0.0,
     shaping: ShapingRewards | None = None,
 ) -> EpisodeStats:
     """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng."""
@@ -130,7 +130,7 @@ def run_episode(
         row = draws.step_draws(rng)
         a = choose_action(q, s, row, config.epsilon)
         if trainer is not None:
-            advice = trainer.advise_action(s, row, l_a, channel)
+            advice = trainer.advise_action(s, row, policy_shaping, channel)
             if advice is not None:
                 record(stats, PS_ADVICE, act_conf, advice.intended, _received(advice))
                 if advice.delivered is not None:
@@ -140,7 +140,7 @@ def run_episode(
         stats[RETURN] += r
         stats[COLLISIONS] += outcome == Outcome.COLLISION
         if trainer is not None:
-            advice = trainer.advise_evaluation(s, a, outcome, row, l_rho, channel)
+            advice = trainer.advise_evaluation(s, a, outcome, row, reward_shaping, channel)
             if advice is not None:
                 record(stats, RS_ADVICE, eval_conf, advice.intended, _received(advice))
                 if advice.delivered is not None:

@@ -57,19 +57,19 @@ class Trainer:
         """The evaluative class this trainer gives action a in state s."""
         return int(algorithm.judge(self.q, s, a, int(outcome), self.judge_code))
 
-    def advise_action(self, s: int, u: np.ndarray, l_a: float, channel) -> Advice | None:
+    def advise_action(self, s: int, u: np.ndarray, policy_shaping: float, channel) -> Advice | None:
         """Policy shaping: maybe advise an action for state s (u is the step's draw row)."""
-        if not algorithm.speaks(u, draws.POLICY, l_a, self.availability):
+        if not algorithm.speaks(u, draws.POLICY, policy_shaping, self.availability):
             return None
         meant = self.greedy(s, u[draws.TRAINER_TIE])
         said = int(algorithm.garble(u, draws.POLICY, self.accuracy, meant, len(Action)))
         return Advice(said, channel.deliver_action(said, u[draws.POLICY + draws.CHANNEL]))
 
     def advise_evaluation(
-        self, s: int, a: int, outcome: int, u: np.ndarray, l_rho: float, channel
+        self, s: int, a: int, outcome: int, u: np.ndarray, reward_shaping: float, channel
     ) -> Advice | None:
         """Reward shaping: maybe evaluate the step (s, a) that had this outcome."""
-        if not algorithm.speaks(u, draws.REWARD, l_rho, self.availability):
+        if not algorithm.speaks(u, draws.REWARD, reward_shaping, self.availability):
             return None
         meant = self.evaluate(s, a, outcome)
         said = int(algorithm.garble(u, draws.REWARD, self.accuracy, meant, len(Evaluation)))

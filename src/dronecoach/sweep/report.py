@@ -59,9 +59,15 @@ def run_rows(plan: Plan, store: Store) -> list[dict]:
                 reached_rate=float(np.mean([e.reached for e in eps])),
                 mean_received_return=float(np.mean([e.received_return for e in eps])),
                 collisions=sum(e.collisions for e in eps),
-                advice_intended=sum(e.ps_intended + e.rs_intended for e in eps),
-                advice_delivered=sum(e.ps_delivered + e.rs_delivered for e in eps),
-                advice_different=sum(e.ps_different + e.rs_different for e in eps),
+                advice_intended=sum(
+                    e.action_advice_intended + e.reward_advice_intended for e in eps
+                ),
+                advice_delivered=sum(
+                    e.action_advice_delivered + e.reward_advice_delivered for e in eps
+                ),
+                advice_different=sum(
+                    e.action_advice_different + e.reward_advice_different for e in eps
+                ),
             )
         rows.append(row)
     return rows
