@@ -89,8 +89,8 @@ def test_kernel_and_reference_loop_agree_step_by_step_on_a_stochastic_world(open
         slow.append(stats)
     np.testing.assert_array_equal(fast.q, q)
     for a, b in zip(fast.episodes, slow, strict=True):
-        assert (a.env_return, a.steps, a.collisions, a.ps_intended, a.rs_intended) == (
-            b.env_return, b.steps, b.collisions, b.ps_intended, b.rs_intended,
+        assert (a.env_return, a.steps, a.collisions, a.action_advice_intended, a.reward_advice_intended) == (
+            b.env_return, b.steps, b.collisions, b.action_advice_intended, b.reward_advice_intended,
         )  # fmt: skip
     assert sum(e.collisions for e in slow) > 0
 
@@ -155,7 +155,9 @@ def test_piecewise_schedule_delivers_its_rate_per_part():
     agents = advice_counts([{"episodes": [0, 3], "value": 0.5}, {"episodes": [6, 9], "value": 0.1}])
     for first, last, p in ((0, 3, 0.5), (4, 5, 0.0), (6, 9, 0.1)):
         n = sum(a.episodes[e].steps for a in agents for e in range(first, last + 1))
-        k = sum(a.episodes[e].ps_intended for a in agents for e in range(first, last + 1))
+        k = sum(
+            a.episodes[e].action_advice_intended for a in agents for e in range(first, last + 1)
+        )
         assert within_binomial(k, n, p), (first, last, k, n)
 
 
@@ -175,7 +177,7 @@ def test_ramp_schedules_deliver_the_scheduled_rate(schedule):
         for e, ep in enumerate(a.episodes):
             ps = np.array([rate.at(e, t + i) for i in range(ep.steps)])
             mean, var = mean + ps.sum(), var + (ps * (1 - ps)).sum()
-            count += ep.rs_intended
+            count += ep.reward_advice_intended
             t += ep.steps
     assert abs(count - mean) <= 4.5 * np.sqrt(var) + 1, (count, mean)
     assert count > 50

@@ -10,7 +10,7 @@ from pathlib import Path
 from rich.console import Console
 
 from dronecoach.errors import UserError
-from dronecoach.parallel.local import EXECUTORS, make_executor
+from dronecoach.parallel import EXECUTORS, make_executor
 
 console = Console(stderr=True, soft_wrap=True)
 

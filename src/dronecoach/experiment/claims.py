@@ -11,7 +11,7 @@ from dronecoach.experiment.config import ExperimentConfig
 from dronecoach.experiment.protocol import run_experiment
 from dronecoach.experiment.readings import HOLDS, READINGS, statistics_by_cell, verdicts
 from dronecoach.experiment.results import write_csv
-from dronecoach.parallel.local import Executor
+from dronecoach.parallel.base import Executor
 
 COLUMNS = ("seed", "reading", "claim", "scenario", "verdict", "holds", "margin", "low", "high")
 

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
-from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.experiment.protocol import ExperimentResult
 from dronecoach.experiment.readings import (
     PAPER_CLAIMS,
     READINGS,
@@ -23,6 +23,7 @@ from dronecoach.experiment.readings import (
     verdicts,
 )
 from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
@@ -165,7 +166,11 @@ def plot_channel_comparison(
     fig, axes = plt.subplots(1, len(groups_v), figsize=(5.5 * len(groups_v), 3.8), squeeze=False)
     for ax, (scenario, conds) in zip(axes[0], groups_v.items(), strict=True):
         for i, (cond, group) in enumerate(conds.items()):
-            if not any(e.ps_intended + e.rs_intended for a in group for e in a.episodes):
+            if not any(
+                e.action_advice_intended + e.reward_advice_intended
+                for a in group
+                for e in a.episodes
+            ):
                 continue
             for agents, style, label in (
                 (group, "-", channel),

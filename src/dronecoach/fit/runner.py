@@ -33,7 +33,7 @@ from dronecoach.experiment.readings import (
     verdicts,
 )
 from dronecoach.fit.score import FitScore, score_setting
-from dronecoach.parallel.local import Executor
+from dronecoach.parallel.base import Executor
 from dronecoach.sweep.spec import Plan, SweepSpec, _set_path, axis_value_label, expand
 from dronecoach.sweep.store import Store
 

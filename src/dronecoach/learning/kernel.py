@@ -187,16 +187,24 @@ def run_agent(
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: ChannelTable | None = None,
-    l_a: float | AdviceRate = 0.0,
-    l_rho: float | AdviceRate = 0.0,
+    policy_shaping: float | AdviceRate = 0.0,
+    reward_shaping: float | AdviceRate = 0.0,
     shaping: ShapingRewards | None = None,
     world_rng: np.random.Generator | None = None,
 ) -> AgentRun:
     """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws),
-    and in a stochastic world one uniform from `world_rng`. L_a and L_rho are constants or
+    and in a stochastic world one uniform from `world_rng`. policy_shaping and reward_shaping are constants or
     `AdviceRate`s of a schedule."""
-    policy = l_a if isinstance(l_a, AdviceRate) else advice_rate(float(l_a), episodes)
-    reward = l_rho if isinstance(l_rho, AdviceRate) else advice_rate(float(l_rho), episodes)
+    policy = (
+        policy_shaping
+        if isinstance(policy_shaping, AdviceRate)
+        else advice_rate(float(policy_shaping), episodes)
+    )
+    reward = (
+        reward_shaping
+        if isinstance(reward_shaping, AdviceRate)
+        else advice_rate(float(reward_shaping), episodes)
+    )
     advised = policy.peak > 0 or reward.peak > 0
     if advised and (trainer is None or channel is None):
         raise ValueError("advice needs a trainer and a channel table")

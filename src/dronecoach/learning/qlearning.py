@@ -65,12 +65,12 @@ class EpisodeStats:
     steps: int = 0
     collisions: int = 0
     reached: bool = False
-    ps_intended: int = 0
-    ps_delivered: int = 0
-    ps_different: int = 0
-    rs_intended: int = 0
-    rs_delivered: int = 0
-    rs_different: int = 0
+    action_advice_intended: int = 0
+    action_advice_delivered: int = 0
+    action_advice_different: int = 0
+    reward_advice_intended: int = 0
+    reward_advice_delivered: int = 0
+    reward_advice_different: int = 0
     action_confusion: np.ndarray = field(default_factory=_action_confusion)
     evaluation_confusion: np.ndarray = field(default_factory=_evaluation_confusion)
 
@@ -98,7 +98,7 @@ STATS: tuple[str, ...] = tuple(
 RETURN, RECEIVED, STEPS, COLLISIONS, REACHED = (
     STATS.index(n) for n in ("env_return", "received_return", "steps", "collisions", "reached")
 )
-PS_ADVICE, RS_ADVICE = STATS.index("ps_intended"), STATS.index("rs_intended")
+PS_ADVICE, RS_ADVICE = STATS.index("action_advice_intended"), STATS.index("reward_advice_intended")
 _CASTS = tuple(
     {"float": float, "int": int, "bool": bool}[f.type]
     for f in fields(EpisodeStats)
@@ -118,8 +118,8 @@ def run_episode(
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: AdviceChannel | None = None,
-    l_a: float | AdviceRate = 0.0,
-    l_rho: float | AdviceRate = 0.0,
+    policy_shaping: float | AdviceRate = 0.0,
+    reward_shaping: float | AdviceRate = 0.0,
     shaping: ShapingRewards | None = None,
     episode: int = 0,
     steps_before: int = 0,
@@ -137,7 +137,11 @@ def run_episode(
         row = draws.step_draws(rng)
         a = choose_action(q, s, row, config.epsilon)
         if trainer is not None:
-            rate = l_a.at(episode, steps_before + t) if isinstance(l_a, AdviceRate) else l_a
+            rate = (
+                policy_shaping.at(episode, steps_before + t)
+                if isinstance(policy_shaping, AdviceRate)
+                else policy_shaping
+            )
             advice = trainer.advise_action(s, row, rate, channel)
             if advice is not None:
                 record(stats, PS_ADVICE, act_conf, advice.intended, _received(advice))
@@ -148,7 +152,11 @@ def run_episode(
         stats[RETURN] += r
         stats[COLLISIONS] += outcome == Outcome.COLLISION
         if trainer is not None:
-            rate = l_rho.at(episode, steps_before + t) if isinstance(l_rho, AdviceRate) else l_rho
+            rate = (
+                reward_shaping.at(episode, steps_before + t)
+                if isinstance(reward_shaping, AdviceRate)
+                else reward_shaping
+            )
             advice = trainer.advise_evaluation(s, a, outcome, row, rate, channel)
             if advice is not None:
                 record(stats, RS_ADVICE, eval_conf, advice.intended, _received(advice))

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.experiment.results import mean_ci, write_csv
+from dronecoach.sweep.pools import pool_choices
 from dronecoach.sweep.spec import SCHEDULE_AXES, Plan, axis_value_label, cell_label
 from dronecoach.sweep.store import Store
 
@@ -58,9 +59,15 @@ def run_rows(plan: Plan, store: Store) -> list[dict]:
                 reached_rate=float(np.mean([e.reached for e in eps])),
                 mean_received_return=float(np.mean([e.received_return for e in eps])),
                 collisions=sum(e.collisions for e in eps),
-                advice_intended=sum(e.ps_intended + e.rs_intended for e in eps),
-                advice_delivered=sum(e.ps_delivered + e.rs_delivered for e in eps),
-                advice_different=sum(e.ps_different + e.rs_different for e in eps),
+                advice_intended=sum(
+                    e.action_advice_intended + e.reward_advice_intended for e in eps
+                ),
+                advice_delivered=sum(
+                    e.action_advice_delivered + e.reward_advice_delivered for e in eps
+                ),
+                advice_different=sum(
+                    e.action_advice_different + e.reward_advice_different for e in eps
+                ),
             )
         rows.append(row)
     return rows
@@ -206,7 +213,6 @@ def _md_table(rows: Sequence[dict], columns: Sequence[str]) -> list[str]:
 
 def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> dict[str, Path]:
     """All sweep outputs from what the store holds now; returns the paths by role."""
-    from dronecoach.sweep.runner import pool_choices
 
     axis_cols = list(plan.axes)
     rows = run_rows(plan, store)
