@@ -308,15 +308,16 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
             f" (next: {runner.reading.short}, {runner.claims_held} cases, spread rank "
             f"correlation {runner.rank_spread:+.2f})"
         )
-    today = next(f for f in fits if f.reading.short == "env/agents")
+    ratios = {f.reading.short: f.spread_ratio for f in fits}
     why += (
-        f". Today's reading (env/agents) holds {today.claims_held}; its spreads are "
-        f"{today.spread_ratio:.2f}x the paper's (median over cells). Why the curve and the "
-        "received return: the spread of per-agent means shrinks as episodes are averaged, "
-        "whereas the paper's autonomous 264.6 against 40.5 with both kinds of advice is what a "
-        "learning curve gives that rises from a low start (autonomous) or is held flat by "
-        "advice; and only the received return puts reward shaping below the others, as the "
-        "paper explains it (perfect = 800 < 1000)."
+        ". Sizes: our spreads are "
+        + ", ".join(f"{ratios[r.short]:.2f}x ({r.short})" for r in READINGS if r.measure == "env")
+        + " the paper's (median over cells). The paper's text decides the measure, not these "
+        "numbers: it explains the reward-shaping rows by the trainer's 800 for the target, "
+        "which only the received return shows. The spread it leaves open; a learning curve "
+        "that rises (autonomous) or is held flat by advice gives its 264.6 against 40.5, while "
+        "the spread of per-agent means shrinks as episodes are averaged. Which spread wins "
+        "here depends on this world's curves: compare the readings' rows above."
     )
     sections += [
         "### Which reading matches the paper",
