@@ -12,7 +12,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import dronecoach  # noqa: F401
+import dronecoach.envs  # noqa: F401  (registers the environments)
 from dronecoach.core import build_table, load_scenario
 from dronecoach.experiment.config import load_config
 from dronecoach.experiment.protocol import run_experiment

@@ -161,7 +161,7 @@ def paper_both_backends(workers: int = 2) -> None:
     """The paper preset on grid and physics through `run_experiment`; compare every episode."""
     from dronecoach.experiment.config import load_config
     from dronecoach.experiment.protocol import run_experiment
-    from dronecoach.parallel import ProcessExecutor
+    from dronecoach.parallel.local import ProcessExecutor
 
     config = load_config("paper")
     episodes = {}

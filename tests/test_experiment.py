@@ -8,7 +8,8 @@ from dronecoach.experiment.protocol import pick_trainer, run_experiment
 from dronecoach.experiment.results import summary_rows, write_results
 from dronecoach.experiment.tasks import agent_seed
 from dronecoach.learning.trainer import save_q
-from dronecoach.parallel import ProcessExecutor, SerialExecutor, chunked
+from dronecoach.parallel import chunked
+from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
 
 
 def fingerprint(result):

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from dronecoach.backends import ENV_IDS
 from dronecoach.core.actions import OUTCOME_NAMES, Action
-from dronecoach.envs import BACKENDS, PHYSICS_ID, make_env
+from dronecoach.envs import PHYSICS_ID, make_env
 from dronecoach.envs.uav_grid import UAVGridEnv
 from dronecoach.envs.uav_physics import UAVPhysicsEnv
 from dronecoach.learning.qlearning import QLearningConfig, run_episode
@@ -25,7 +26,7 @@ def test_import_dronecoach_does_not_import_mujoco():
 
 
 def test_registered_as_the_physics_backend():
-    assert BACKENDS["physics"] == PHYSICS_ID
+    assert ENV_IDS["physics"] == PHYSICS_ID
     env = make_env("physics", "pillars", max_steps=7)
     assert isinstance(env, UAVPhysicsEnv) and env.max_steps == 7
 

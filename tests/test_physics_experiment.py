@@ -2,7 +2,7 @@
 
 from dronecoach.experiment.config import parse_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel import SerialExecutor
+from dronecoach.parallel.local import SerialExecutor
 
 
 def _episodes(backend: str):
@@ -29,7 +29,7 @@ def test_physics_backend_reproduces_grid_results_through_the_runner():
 def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
     """The physics env is reused within a process; its noise (wind, start jitter) is reseeded
     from each task, so a task's flights are the same whatever ran before it."""
-    from dronecoach.experiment import protocol as experiment
+    from dronecoach.experiment import tasks as experiment
     from dronecoach.experiment.tasks import make_tasks, run_tasks
 
     config = parse_config(

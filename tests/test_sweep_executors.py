@@ -18,7 +18,8 @@ from sweep_helpers import write_sweep
 
 from dronecoach.cli.sweep import main as sweep_main
 from dronecoach.errors import UserError
-from dronecoach.parallel import ProcessExecutor, SerialExecutor, make_executor
+from dronecoach.parallel import make_executor
+from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import load_sweep
 

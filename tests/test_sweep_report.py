@@ -10,7 +10,7 @@ from rich.console import Console
 from sweep_helpers import write_sweep
 
 from dronecoach.experiment.results import mean_ci
-from dronecoach.parallel import SerialExecutor
+from dronecoach.parallel.local import SerialExecutor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import load_sweep
 

@@ -13,7 +13,7 @@ from sweep_helpers import write_sweep
 
 from dronecoach.cli.sweep import main as sweep_main
 from dronecoach.errors import UserError
-from dronecoach.parallel import ProcessExecutor, SerialExecutor
+from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
 from dronecoach.sweep.runner import FAULTS_ENV, run_sweep
 from dronecoach.sweep.spec import load_sweep
 from dronecoach.sweep.store import RunOutcome, Store, encode_episodes

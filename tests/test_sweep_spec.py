@@ -7,7 +7,7 @@ from sweep_helpers import TINY, write_sweep
 
 from dronecoach.experiment.config import load_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel import SerialExecutor
+from dronecoach.parallel.local import SerialExecutor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import SweepError, load_sweep, parse_sweep
 from dronecoach.sweep.store import Store
@@ -206,7 +206,7 @@ def test_resolved_sweep_file_round_trips_a_voice_base():
     """The sweep folder's self-contained sweep.toml must load again, unset options included."""
     import tomllib
 
-    from dronecoach.cli.sweep import resolved_toml
+    from dronecoach.sweep.folder import resolved_toml
 
     plan = parse_sweep(
         {"name": "v", "seeds": 2,

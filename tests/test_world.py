@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import dronecoach  # noqa: F401  (registers the environments)
+import dronecoach.envs  # noqa: F401  (registers the environments)
 from dronecoach.core import Action, Heading, Outcome
 from dronecoach.core.grid import GridMap, load_scenario
 from dronecoach.envs.uav_grid import UAVGridEnv

@@ -6,12 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rich.console import Console
-from rich.markup import escape
-
 from dronecoach.errors import UserError
-
-console = Console(stderr=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,11 +28,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
-        console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+        from rich.markup import escape
+
+        _stderr().print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
         return 2
     except KeyboardInterrupt:
-        console.print("[yellow]interrupted[/]")
+        _stderr().print("[yellow]interrupted[/]")
         return 130
+
+
+def _stderr():
+    from rich.console import Console
+
+    return Console(stderr=True)
 
 
 if __name__ == "__main__":

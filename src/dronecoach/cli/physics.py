@@ -8,11 +8,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
-from dronecoach.core.actions import ACTION_NAMES
-from dronecoach.core.grid import load_scenario
-from dronecoach.core.transitions import build_table
 from dronecoach.errors import UserError
 
 DEFAULT_TRAIN_EPISODES = 300
@@ -51,6 +46,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def fly(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from dronecoach.core.actions import ACTION_NAMES
+    from dronecoach.core.grid import load_scenario
+    from dronecoach.core.transitions import DEFAULT_MAX_STEPS, build_table
     from dronecoach.envs.uav_physics import UAVPhysicsEnv
     from dronecoach.learning.algorithm import greedy
     from dronecoach.learning.trainer import load_q
@@ -68,7 +68,11 @@ def fly(args: argparse.Namespace) -> int:
         from dronecoach.learning.qlearning import QLearningConfig
 
         run = run_agent(
-            table, np.random.default_rng(args.seed), args.train_episodes, 500, QLearningConfig()
+            table,
+            np.random.default_rng(args.seed),
+            args.train_episodes,
+            DEFAULT_MAX_STEPS,
+            QLearningConfig(),
         )
         q = run.q
         source = f"trained now on the grid: {args.train_episodes} episodes, seed {args.seed}"

@@ -5,17 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
-
+from dronecoach.backends import BACKEND_NAMES
 from dronecoach.errors import UserError
-from dronecoach.experiment.config import BACKEND_NAMES, PRESETS, DirectChannelConfig, load_config
 from dronecoach.parallel import EXECUTORS
-
-console = Console()
-if not console.is_terminal:
-    console = Console(width=120)
+from dronecoach.presets import PRESETS
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -44,12 +37,24 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_run)
 
 
+def _console():
+    from rich.console import Console
+
+    console = Console()
+    return console if console.is_terminal else Console(width=120)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from dronecoach.experiment.config import DirectChannelConfig, load_config
     from dronecoach.experiment.protocol import run_experiment
     from dronecoach.experiment.report import write_report
     from dronecoach.experiment.results import summary_rows, write_results
     from dronecoach.parallel import make_executor
 
+    console = _console()
     config = load_config(args.experiment)
     if args.seed is not None:
         if args.seed < 0:

@@ -14,13 +14,13 @@ from dronecoach.errors import UserError
 
 
 def _corpus_build(args: argparse.Namespace) -> int:
-    from dronecoach.speech.corpus import build_corpus
+    from dronecoach.speech.corpus import BASE_SNR, build_corpus
     from dronecoach.speech.dictionary import load_dictionary
 
     d = load_dictionary(args.dictionary)
     with rich_progress() as progress:
         sets = build_corpus(
-            Path(args.out), d, args.lang, args.snr, args.seed,
+            Path(args.out), d, args.lang, args.snr or [BASE_SNR], args.seed,
             lambda done, total: progress("synthesising", done, total), args.speakers,
         )  # fmt: skip
     for s in sets:
@@ -151,13 +151,12 @@ def _command_line(args: argparse.Namespace) -> str:
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Register `corpus`, `listen` and `speech-report`."""
-    from dronecoach.speech.corpus import BASE_SNR
 
     corpus = sub.add_parser("corpus", help="recordings of the commands")
     csub = corpus.add_subparsers(dest="corpus_command", required=True, metavar="ACTION")
     build = csub.add_parser("build", help="synthesise a corpus with espeak-ng (offline)")
     build.add_argument("--out", default="corpus", help="output folder (default: ./corpus)")
-    build.add_argument("--snr", type=float, nargs="+", default=[BASE_SNR],
+    build.add_argument("--snr", type=float, nargs="+", default=None,
                        help="noise levels in dB SNR, one snrN/ clip set each (default: 40)")  # fmt: skip
     build.add_argument("--seed", type=int, default=0)
     build.add_argument("--lang", nargs="+", default=None, help="languages (default: all)")

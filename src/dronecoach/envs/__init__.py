@@ -1,7 +1,9 @@
-"""Gymnasium environments of dronecoach, registered on `import dronecoach`.
+"""Gymnasium environments of dronecoach, registered when this package is imported.
 
-Each *backend* is an environment id with the same observation and action spaces and `info`
-keys; experiments pick one by name (`backend = "grid"` in the config).
+Each *backend* (`dronecoach.backends`) is an environment id with the same observation and
+action spaces and `info` keys; experiments pick one by name (`backend = "grid"` in the
+config). `import dronecoach` alone does not import Gymnasium; `import dronecoach.envs` does, or
+let Gymnasium import it: `gym.make("dronecoach.envs:dronecoach/UAVGrid-v0")`.
 """
 
 from __future__ import annotations
@@ -10,27 +12,24 @@ from pathlib import Path
 
 import gymnasium as gym
 
-GRID_ID = "dronecoach/UAVGrid-v0"
-PHYSICS_ID = "dronecoach/UAVPhysics-v0"
+from dronecoach.backends import ENTRY_POINTS, ENV_IDS
 
-# backend name -> Gymnasium id; other backends add themselves here on import.
-BACKENDS: dict[str, str] = {"grid": GRID_ID, "physics": PHYSICS_ID}
+GRID_ID = ENV_IDS["grid"]
+PHYSICS_ID = ENV_IDS["physics"]
 
 
 def register_envs() -> None:
-    """Register the environments with Gymnasium (idempotent)."""
-    if GRID_ID not in gym.registry:
-        gym.register(id=GRID_ID, entry_point="dronecoach.envs.uav_grid:UAVGridEnv")
-    if PHYSICS_ID not in gym.registry:
-        # A string entry point: mujoco is imported only when a physics env is made.
-        gym.register(id=PHYSICS_ID, entry_point="dronecoach.envs.uav_physics:UAVPhysicsEnv")
+    """Register every backend's environment with Gymnasium (idempotent)."""
+    for name, env_id in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=ENTRY_POINTS[name])
 
 
 def make_env(backend: str, scenario: str | Path, **kwargs) -> gym.Env:
     """The unwrapped environment of a backend for a scenario (kwargs: max_steps, rewards, ...)."""
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
-    return gym.make(BACKENDS[backend], scenario=scenario, **kwargs).unwrapped
+    if backend not in ENV_IDS:
+        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(ENV_IDS)}")
+    return gym.make(ENV_IDS[backend], scenario=scenario, **kwargs).unwrapped
 
 
 register_envs()

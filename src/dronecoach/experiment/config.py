@@ -14,15 +14,14 @@ from typing import Annotated, Any, Literal
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from dronecoach.backends import Backend
 from dronecoach.core.grid import SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
+from dronecoach.presets import PRESETS
 from dronecoach.speech.config import VoiceChannelConfig
 
-PRESETS = ("paper",)
-Backend = Literal["grid", "physics"]
-BACKEND_NAMES: tuple[str, ...] = Backend.__args__
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]
 
 

@@ -32,7 +32,8 @@ from dronecoach.experiment.tasks import (
 )
 from dronecoach.learning import kernel
 from dronecoach.learning.trainer import Trainer, load_q
-from dronecoach.parallel import Executor, SerialExecutor, chunked
+from dronecoach.parallel import Executor, chunked
+from dronecoach.parallel.local import SerialExecutor
 
 Progress = Callable[[str, int, int], None]
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dronecoach.parallel.base import Executor, chunked
-from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
 
 EXECUTORS = ("serial", "process", "ray")
 
@@ -18,10 +17,10 @@ def make_executor(
     """
     if kind is None:
         kind = "serial" if (workers or 1) <= 1 else "process"
-    if kind == "serial":
-        return SerialExecutor()
-    if kind == "process":
-        return ProcessExecutor(workers)
+    if kind in ("serial", "process"):
+        from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
+
+        return SerialExecutor() if kind == "serial" else ProcessExecutor(workers)
     if kind == "ray":
         from dronecoach.parallel.ray import RayExecutor
 
@@ -29,4 +28,4 @@ def make_executor(
     raise ValueError(f"unknown executor {kind!r}; known: {', '.join(EXECUTORS)}")
 
 
-__all__ = ["EXECUTORS", "Executor", "ProcessExecutor", "SerialExecutor", "chunked", "make_executor"]
+__all__ = ["EXECUTORS", "Executor", "chunked", "make_executor"]

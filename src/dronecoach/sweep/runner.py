@@ -38,7 +38,8 @@ from rich.progress import (
 from dronecoach.errors import UserError
 from dronecoach.experiment.protocol import build_channel, make_trainer, trainer_q
 from dronecoach.experiment.tasks import AgentTask, agent_task, run_task
-from dronecoach.parallel import Executor, SerialExecutor
+from dronecoach.parallel import Executor
+from dronecoach.parallel.local import SerialExecutor
 from dronecoach.sweep.pools import pool_trainers
 from dronecoach.sweep.spec import Plan, Run
 from dronecoach.sweep.store import RunOutcome, Store, encode_episodes
