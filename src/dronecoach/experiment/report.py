@@ -6,10 +6,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
@@ -17,6 +13,7 @@ from dronecoach.experiment.protocol import ExperimentResult
 from dronecoach.experiment.results import summary_rows
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
+from dronecoach.reporting import figure, md_table, plot_confusion, save
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
 # by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
@@ -64,7 +61,8 @@ def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str =
     reward shaping), which is what the paper's reward-shaping curves show.
     """
     groups = _groups(agents)
-    fig, axes = plt.subplots(2, len(groups), figsize=(5.5 * len(groups), 7), squeeze=False)
+    fig = figure(figsize=(5.5 * len(groups), 7))
+    axes = fig.subplots(2, len(groups), squeeze=False)
     for col, (scenario, conds) in enumerate(groups.items()):
         for row, attr in enumerate(("env_return", "received_return")):
             ax = axes[row, col]
@@ -84,8 +82,7 @@ def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str =
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def plot_execution_time(summary: list[dict], path: Path) -> None:
@@ -93,7 +90,8 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
     scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
     conditions = list(dict.fromkeys(r["condition"] for r in summary))
     by = {(r["scenario"], r["condition"]): r for r in summary}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig = figure(figsize=(11, 4.2))
+    axes = fig.subplots(1, 2)
     width = 0.8 / len(conditions)
     wall_max = max((r["wall_seconds"] for r in summary), default=0)
     scale, unit = (1000.0, "ms") if wall_max < 1 else (1.0, "s")
@@ -111,42 +109,7 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def plot_confusion(
-    matrix: np.ndarray,
-    row_labels: Sequence[str],
-    col_labels: Sequence[str],
-    path: str | Path,
-    title: str,
-) -> Path:
-    """Save a confusion matrix (counts or rates; rows = intended) as a PNG heat map."""
-    m = np.asarray(matrix, dtype=float)
-    if m.shape != (len(row_labels), len(col_labels)):
-        raise ValueError(f"matrix {m.shape} does not fit {len(row_labels)}x{len(col_labels)}")
-    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(col_labels), 1.0 + 0.5 * len(row_labels)))
-    rates = m / np.maximum(m.sum(axis=1, keepdims=True), 1e-12)
-    ax.imshow(rates, cmap="Blues", vmin=0, vmax=1)
-    ax.set_xticks(range(len(col_labels)), col_labels, rotation=45, ha="right")
-    ax.set_yticks(range(len(row_labels)), row_labels)
-    ax.set_xlabel("delivered")
-    ax.set_ylabel("intended")
-    ax.set_title(title)
-    integral = np.allclose(m, np.round(m))
-    for i in range(m.shape[0]):
-        for j in range(m.shape[1]):
-            if m[i, j]:
-                text = f"{round(m[i, j]):.0f}" if integral else f"{m[i, j]:.2f}"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7,
-                        color="white" if rates[i, j] > 0.5 else "black")  # fmt: skip
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    save(fig, path)
 
 
 def plot_channel_comparison(
@@ -155,7 +118,8 @@ def plot_channel_comparison(
     """Learning curves of the advised conditions through this channel (solid) and through the
     lossless direct channel with the same seeds (dashed)."""
     groups_v, groups_d = _groups(voice), _groups(direct)
-    fig, axes = plt.subplots(1, len(groups_v), figsize=(5.5 * len(groups_v), 3.8), squeeze=False)
+    fig = figure(figsize=(5.5 * len(groups_v), 3.8))
+    axes = fig.subplots(1, len(groups_v), squeeze=False)
     for ax, (scenario, conds) in zip(axes[0], groups_v.items(), strict=True):
         for i, (cond, group) in enumerate(conds.items()):
             if not any(
@@ -179,8 +143,7 @@ def plot_channel_comparison(
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def channel_sections(
@@ -217,7 +180,7 @@ def channel_sections(
         "What the agents received against what the trainer meant, counted over every piece of "
         "advice in this run; *expected* is the channel's own rate of delivering the intended "
         "command, averaged over commands (each recording equally likely).",
-        _md_table(["advice", "given", "as intended", "misheard", "rejected", "expected"], rows),
+        md_table(["advice", "given", "as intended", "misheard", "rejected", "expected"], rows),
     ]
     sections += [f"![{k}](channel_{k}.png)" for k in ("action", "evaluations")
                  if (out / f"channel_{k}.png").exists()]  # fmt: skip
@@ -236,16 +199,10 @@ def channel_sections(
             "### Learning through this channel against the direct channel",
             "The same config and seeds with the lossless direct channel (the autonomous "
             "condition is identical by construction).",
-            _md_table(["scenario", "condition", "direct", name, "difference", "95 % CI"], cmp_rows),
+            md_table(["scenario", "condition", "direct", name, "difference", "95 % CI"], cmp_rows),
             "![channel vs direct](channel_vs_direct.png)",
         ]
     return sections
-
-
-def _md_table(header: Sequence[str], rows: list[Sequence]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
 
 
 def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
@@ -352,7 +309,7 @@ def write_report(
         "## Average reward: ours beside the paper's",
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
         "paper's Table); *received* is the return after reward shaping replaced rewards.",
-        _md_table(
+        md_table(
             [
                 "scenario",
                 "condition",
@@ -376,7 +333,7 @@ def write_report(
         "agents' training and as total agent steps, the machine-independent measure.",
         "![execution time](execution_time.png)",
         "## Which of the paper's claims hold here",
-        _md_table(["claim", "here", "evidence"], claim_rows)
+        md_table(["claim", "here", "evidence"], claim_rows)
         if claim_rows
         else "The paper's four conditions are not all in this run; no claim to check.",
         "Caveat: differences smaller than the 95 % intervals above are not evidence either way. "

@@ -16,7 +16,7 @@ import numpy as np
 
 from dronecoach.channels.voice import ClipResult
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
-from dronecoach.experiment.report import plot_confusion
+from dronecoach.reporting import plot_confusion
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of
 
 # Contreras, Ayala & Cruz 2020 (Computers 9(3):75), cloud recogniser, human speakers.

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.experiment.results import mean_ci, write_csv
+from dronecoach.reporting import md_table
 from dronecoach.sweep.pools import pool_choices
 from dronecoach.sweep.spec import Plan, cell_label
 from dronecoach.sweep.store import Store
@@ -106,10 +107,7 @@ def _numeric(values: Sequence) -> bool:
 
 def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
     """Heat maps over L_a x L_rho (or the first two numeric axes) and line plots per axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from dronecoach.reporting import figure, save
 
     figures: list[tuple[str, str]] = []
     axes = plan.axes
@@ -130,13 +128,8 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
             ("mean_return", "mean episode return", "viridis"),
             ("mean_steps", "mean steps per episode", "magma_r"),
         ):
-            fig, panels = plt.subplots(
-                1,
-                len(facets),
-                figsize=(4.6 * len(facets), 4),
-                squeeze=False,
-                constrained_layout=True,
-            )
+            fig = figure(figsize=(4.6 * len(facets), 4), layout="constrained")
+            panels = fig.subplots(1, len(facets), squeeze=False)
             for panel, f in zip(panels[0], facets, strict=True):
                 sub = [r for r in rows if facet is None or r[facet] == f]
                 cells = {(c[x], c[y]): c for c in group_rows(sub, (x, y))}
@@ -167,8 +160,7 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
                             )
                 fig.colorbar(im, ax=panel, label=label)
             name = f"heatmap_{metric}.png"
-            fig.savefig(out / name, dpi=110)
-            plt.close(fig)
+            save(fig, out / name)
             rest = others((x, y, facet))
             figures.append(
                 (
@@ -178,7 +170,8 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
                 )
             )
     for axis in numeric:
-        fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+        fig = figure(figsize=(6, 4), layout="constrained")
+        ax = fig.subplots()
         for f in facets:
             sub = [r for r in rows if facet is None or r[facet] == f]
             agg = {c[axis]: c for c in group_rows(sub, (axis,)) if c["runs"]}
@@ -193,8 +186,7 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
         ax.grid(alpha=0.3)
         ax.legend()
         name = f"line_{axis.replace('.', '_')}.png"
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        save(fig, out / name)
         rest = others((axis, facet))
         figures.append(
             (
@@ -205,13 +197,11 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
     return figures
 
 
-def _md_table(rows: Sequence[dict], columns: Sequence[str]) -> list[str]:
+def _cells(rows: Sequence[dict], columns: Sequence[str]) -> list[list[str]]:
     def fmt(v) -> str:
         return f"{v:.4g}" if isinstance(v, float) else str(v)
 
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in columns) + " |" for r in rows]
-    return lines
+    return [[fmt(r.get(c, "")) for c in columns] for r in rows]
 
 
 def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> dict[str, Path]:
@@ -261,11 +251,16 @@ def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> di
         lines += [
             "## Best cells by mean return",
             "",
-            *_md_table(best, [*axis_cols, *CELL_METRICS[:6]]),
+            md_table(cols := [*axis_cols, *CELL_METRICS[:6]], _cells(best, cols)),
             "",
         ]
     if trainers:
-        lines += ["## Trainers", "", *_md_table(trainers, TRAINER_COLUMNS), ""]
+        lines += [
+            "## Trainers",
+            "",
+            md_table(TRAINER_COLUMNS, _cells(trainers, TRAINER_COLUMNS)),
+            "",
+        ]
     if failed:
         lines += ["## Failed runs", ""]
         lines += [f"- run {r['run']} (`{r['key']}`): {r['error']}" for r in failed[:20]]
