@@ -171,7 +171,7 @@ def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
     from dronecoach.experiment.tasks import transition_table
     from dronecoach.learning.trainer import save_q
 
-    table = transition_table("open", load_config("paper").rewards.scheme())
+    table = transition_table("open", load_config("paper").rewards)
     save_q(tmp_path / "open.npz", np.zeros((table.n_states, table.n_actions)), table)
     sweep = write_sweep(
         tmp_path,

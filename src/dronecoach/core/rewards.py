@@ -1,11 +1,18 @@
-"""Every reward value of the task in one place (paper, Table "Values of the reward function")."""
+"""Every reward value of the task in one place (paper, Table "Values of the reward function").
+
+These dataclasses are also the schema of the experiment file's `[rewards]` and `[shaping]`
+tables (pydantic validates them; `__pydantic_config__` forbids unknown keys).
+"""
 
 from dataclasses import astuple, dataclass
+from typing import ClassVar
 
 
 @dataclass(frozen=True)
 class EnvRewards:
     """The environment's reward per outcome of a step."""
+
+    __pydantic_config__: ClassVar[dict] = {"extra": "forbid"}
 
     collision: float = -20.0
     further: float = -1.0
@@ -20,6 +27,8 @@ class EnvRewards:
 @dataclass(frozen=True)
 class ShapingRewards:
     """The reward that replaces the environment's when the trainer evaluates a step."""
+
+    __pydantic_config__: ClassVar[dict] = {"extra": "forbid"}
 
     very_bad: float = -10.0
     bad: float = -0.5

@@ -6,7 +6,9 @@ is allowed. `load_config("paper")` gives the built-in preset of the paper.
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
+import typing
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -19,6 +21,8 @@ from dronecoach.core.grid import SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
+from dronecoach.learning.judges import Judge
+from dronecoach.learning.qlearning import QLearningConfig
 from dronecoach.presets import PRESETS
 from dronecoach.speech.config import VoiceChannelConfig
 
@@ -33,21 +37,12 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class AgentConfig(_Strict):
-    """Q-learning hyper-parameters (see `dronecoach.learning.qlearning.QLearningConfig`)."""
-
-    alpha: float = Field(0.1, gt=0.0, le=1.0)
-    gamma: float = Field(0.95, ge=0.0, le=1.0)
-    epsilon: Probability = 0.1
-    q_init: float = 0.0
-
-
 class TrainerConfig(_Strict):
     """Who advises: the best autonomous agent of the same scenario, or Q-tables from files."""
 
     source: Literal["best_autonomous", "files"] = "best_autonomous"
     files: dict[str, Path] = Field(default_factory=dict)
-    judge: Literal["outcome", "q_values"] = "outcome"
+    judge: Judge = "outcome"
     availability: Probability = 1.0
     accuracy: Probability = 1.0
 
@@ -68,30 +63,6 @@ class DirectChannelConfig(_Strict):
     """Lossless advice: the agent gets exactly what the trainer meant."""
 
     kind: Literal["direct"] = "direct"
-
-
-class RewardsConfig(_Strict):
-    """Environment rewards per outcome."""
-
-    collision: float = EnvRewards.collision
-    further: float = EnvRewards.further
-    closer: float = EnvRewards.closer
-    target: float = EnvRewards.target
-
-    def scheme(self) -> EnvRewards:
-        return EnvRewards(**self.model_dump())
-
-
-class ShapingConfig(_Strict):
-    """Rewards that replace the environment's when the trainer evaluates a step."""
-
-    very_bad: float = ShapingRewards.very_bad
-    bad: float = ShapingRewards.bad
-    well: float = ShapingRewards.well
-    perfect: float = ShapingRewards.perfect
-
-    def scheme(self) -> ShapingRewards:
-        return ShapingRewards(**self.model_dump())
 
 
 def paper_conditions(p: float = 0.15) -> list[ConditionConfig]:
@@ -117,11 +88,11 @@ class ExperimentConfig(_Strict):
     episodes: int = Field(20, ge=1)
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
     backend: Backend = "grid"
-    agent: AgentConfig = AgentConfig()
+    agent: QLearningConfig = QLearningConfig()
     trainer: TrainerConfig = TrainerConfig()
     channel: ChannelConfig = DirectChannelConfig()
-    rewards: RewardsConfig = RewardsConfig()
-    shaping: ShapingConfig = ShapingConfig()
+    rewards: EnvRewards = EnvRewards()
+    shaping: ShapingRewards = ShapingRewards()
     conditions: list[ConditionConfig] = Field(default_factory=paper_conditions, min_length=1)
 
     @field_validator("scenarios")
@@ -168,24 +139,30 @@ class ExperimentConfig(_Strict):
         return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))
 
 
+def _fields(kind: Any) -> dict[str, Any] | None:
+    """Field name -> annotation of a pydantic model or a dataclass (the schemas here)."""
+    if isinstance(kind, type) and issubclass(kind, BaseModel):
+        return {name: f.annotation for name, f in kind.model_fields.items()}
+    if dataclasses.is_dataclass(kind):
+        hints = typing.get_type_hints(kind)
+        return {f.name: hints[f.name] for f in dataclasses.fields(kind)}
+    return None
+
+
 def _describe(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str] | None:
-    """Allowed keys at `loc` (the parent of an unknown key), walking nested models."""
+    """Allowed keys at `loc` (the parent of an unknown key), walking nested schemas."""
     current: Any = model
     for part in loc:
         if isinstance(part, int):
             continue
-        field = getattr(current, "model_fields", {}).get(part)
-        if field is None:
+        annotation = (_fields(current) or {}).get(part)
+        if annotation is None:
             return None
-        annotation = field.annotation
-        args = getattr(annotation, "__args__", ())
-        candidates = [annotation, *args]
-        current = next(
-            (c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)), None
-        )
+        candidates = [annotation, *typing.get_args(annotation)]
+        current = next((c for c in candidates if _fields(c) is not None), None)
         if current is None:
             return None
-    return sorted(getattr(current, "model_fields", {}))
+    return sorted(_fields(current) or {})
 
 
 def _format(exc: ValidationError, source: str) -> str:
@@ -193,7 +170,7 @@ def _format(exc: ValidationError, source: str) -> str:
     for err in exc.errors():
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         where = ".".join(str(p) for p in loc) or "(top level)"
-        if err["type"] == "extra_forbidden":
+        if err["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
             allowed = _describe(ExperimentConfig, loc[:-1])
             hint = f"; allowed here: {', '.join(allowed)}" if allowed else ""
             lines.append(f"  - unknown key '{where}'{hint}")

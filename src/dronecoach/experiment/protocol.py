@@ -92,7 +92,7 @@ def trainer_q(
 ) -> np.ndarray:
     """Phase 2: the trainer's Q-table for one scenario, from its file or the best pool agent."""
     if config.trainer.source == "files":
-        return _file_q(str(config.trainer.files[scenario]), scenario, config.rewards.scheme())
+        return _file_q(str(config.trainer.files[scenario]), scenario, config.rewards)
     if not pool:
         raise ValueError(f"no trainer pool for scenario {scenario!r}")
     return pick_trainer(pool).q
@@ -125,7 +125,7 @@ def run_experiment(
     channel_table = built.channel.table()
     if channel_table is None and executor.workers > 1:
         raise ValueError("a channel without a table can only run with the serial executor")
-    rewards = config.rewards.scheme()
+    rewards = config.rewards
     tables = {scenario_label(s): transition_table(s, rewards) for s in config.scenarios}
 
     def execute(tasks: list[AgentTask]) -> list[AgentResult]:

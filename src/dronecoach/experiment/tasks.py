@@ -159,9 +159,9 @@ def agent_task(
         episodes=config.episodes,
         max_steps=config.max_steps,
         backend=config.backend,
-        learning=QLearningConfig(**config.agent.model_dump()),
-        rewards=config.rewards.scheme(),
-        shaping=config.shaping.scheme(),
+        learning=config.agent,
+        rewards=config.rewards,
+        shaping=config.shaping,
         trainer=trainer if condition.advised else None,
         channel=channel if condition.advised else None,
     )

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -30,12 +31,22 @@ N_ACTIONS, N_EVALUATIONS = len(ACTION_NAMES), len(EVALUATION_NAMES)
 
 @dataclass(frozen=True)
 class QLearningConfig:
-    """Hyper-parameters of the paper (Section "Experimental Setup")."""
+    """Hyper-parameters of the paper (Section "Experimental Setup"); also the schema of the
+    experiment file's `[agent]` table."""
+
+    __pydantic_config__: ClassVar[dict] = {"extra": "forbid"}
 
     alpha: float = 0.1
     gamma: float = 0.95
     epsilon: float = 0.1
     q_init: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.alpha <= 1.0:
+            raise ValueError(f"alpha must be in (0, 1], got {self.alpha}")
+        for name in ("gamma", "epsilon"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 # Confusion matrices: intended advice (rows) x delivered advice, last column "nothing arrived".
