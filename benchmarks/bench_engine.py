@@ -55,8 +55,9 @@ def main() -> None:
         f"agent-steps per second, {args.agents} agents x 20 episodes, scenario open (best of runs)"
     )
     # Best of `repeats` for each side, so a busy machine hurts neither more than the other.
-    py_steps, py_t = min((python_loop("open", args.agents, 20, 500) for _ in range(3)),
-                         key=lambda r: r[1])  # fmt: skip
+    py_steps, py_t = min(
+        (python_loop("open", args.agents, 20, 500) for _ in range(3)), key=lambda r: r[1]
+    )
     fast_steps, fast_t = min(
         (fast_engine("open", args.agents, 20, 500) for _ in range(args.repeats)), key=lambda r: r[1]
     )
@@ -74,8 +75,10 @@ def main() -> None:
                 t0 = time.perf_counter()
                 run_experiment(cfg, ex)
                 times.append(time.perf_counter() - t0)
-        print(f"paper preset (160 agents), {workers} worker(s): best {min(times):.3f} s, "
-              f"median {np.median(times):.3f} s of {args.repeats}")  # fmt: skip
+        print(
+            f"paper preset (160 agents), {workers} worker(s): best {min(times):.3f} s, "
+            f"median {np.median(times):.3f} s of {args.repeats}"
+        )
 
 
 if __name__ == "__main__":

@@ -69,8 +69,10 @@ def test_user_errors_exit_2_without_traceback(tmp_path, capsys):
 
 def test_backend_override_runs_the_physics_backend(tmp_path):
     exp = tmp_path / "tiny.toml"
-    exp.write_text('scenarios = ["open"]\nagents = 1\nepisodes = 1\nmax_steps = 15\n'
-                   '[[conditions]]\nname = "autonomous"\n')  # fmt: skip
+    exp.write_text(
+        'scenarios = ["open"]\nagents = 1\nepisodes = 1\nmax_steps = 15\n'
+        '[[conditions]]\nname = "autonomous"\n'
+    )
     for backend in ("grid", "physics"):
         out = tmp_path / backend
         assert main(["run", str(exp), "--backend", backend, "--out", str(out), "--quiet"]) == 0

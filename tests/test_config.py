@@ -17,11 +17,17 @@ def test_paper_preset_is_the_paper_protocol():
         ("policy_and_reward_shaping", 0.15, 0.15),
     ]
     assert (cfg.rewards.collision, cfg.rewards.further, cfg.rewards.closer, cfg.rewards.target) == (
-        -20, -1, 1.5, 1000
-    )  # fmt: skip
+        -20,
+        -1,
+        1.5,
+        1000,
+    )
     assert (cfg.shaping.very_bad, cfg.shaping.bad, cfg.shaping.well, cfg.shaping.perfect) == (
-        -10, -0.5, 1, 800
-    )  # fmt: skip
+        -10,
+        -0.5,
+        1,
+        800,
+    )
 
 
 @pytest.mark.parametrize(

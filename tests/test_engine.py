@@ -80,12 +80,16 @@ def test_advised_engine_equals_reference(
     np.testing.assert_array_equal(run.q, q)
     for fast, ref in zip(run.episodes, stats, strict=True):
         assert fast.received_return == pytest.approx(ref.received_return, abs=1e-9)
-        assert (fast.action_advice_intended, fast.action_advice_delivered, fast.action_advice_different) == (
-            ref.action_advice_intended, ref.action_advice_delivered, ref.action_advice_different
-        )  # fmt: skip
-        assert (fast.reward_advice_intended, fast.reward_advice_delivered, fast.reward_advice_different) == (
-            ref.reward_advice_intended, ref.reward_advice_delivered, ref.reward_advice_different
-        )  # fmt: skip
+        assert (
+            fast.action_advice_intended,
+            fast.action_advice_delivered,
+            fast.action_advice_different,
+        ) == (ref.action_advice_intended, ref.action_advice_delivered, ref.action_advice_different)
+        assert (
+            fast.reward_advice_intended,
+            fast.reward_advice_delivered,
+            fast.reward_advice_different,
+        ) == (ref.reward_advice_intended, ref.reward_advice_delivered, ref.reward_advice_different)
         np.testing.assert_array_equal(fast.action_confusion, ref.action_confusion)
         np.testing.assert_array_equal(fast.evaluation_confusion, ref.evaluation_confusion)
     assert (

@@ -13,8 +13,10 @@ from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
 
 
 def fingerprint(result):
-    return [(a.scenario, a.condition, a.agent, a.q.tobytes(), [e.env_return for e in a.episodes])
-            for a in result.agents]  # fmt: skip
+    return [
+        (a.scenario, a.condition, a.agent, a.q.tobytes(), [e.env_return for e in a.episodes])
+        for a in result.agents
+    ]
 
 
 def test_same_results_whatever_the_worker_count(tiny_config):
@@ -89,11 +91,15 @@ def test_trainer_from_file_is_used(tmp_path, tiny_config, open_table):
     q[:, 8] = 1.0  # a trainer that always says "stop"
     save_q(tmp_path / "stop.npz", q, open_table)
     cfg = parse_config(
-        {"scenarios": ["open"], "agents": 2, "episodes": 2,
-         "trainer": {"source": "files", "files": {"open": "stop.npz"}},
-         "conditions": [{"name": "ps", "policy_shaping": 1.0}]},
+        {
+            "scenarios": ["open"],
+            "agents": 2,
+            "episodes": 2,
+            "trainer": {"source": "files", "files": {"open": "stop.npz"}},
+            "conditions": [{"name": "ps", "policy_shaping": 1.0}],
+        },
         base_dir=tmp_path,
-    )  # fmt: skip
+    )
     result = run_experiment(cfg)
     np.testing.assert_array_equal(result.trainers["open"], q)
     # Every step's action is replaced by "stop": no episode gets anywhere.
@@ -104,8 +110,12 @@ def test_write_results_files(tmp_path, tiny_config):
     result = run_experiment(tiny_config)
     paths = write_results(result, tmp_path)
     assert {p.name for p in paths.values()} >= {
-        "config.toml", "episodes.csv", "summary.csv", "trainer_open.npz", "trainer_pillars.npz"
-    }  # fmt: skip
+        "config.toml",
+        "episodes.csv",
+        "summary.csv",
+        "trainer_open.npz",
+        "trainer_pillars.npz",
+    }
     lines = (tmp_path / "episodes.csv").read_text().splitlines()
     assert len(lines) == 1 + 2 * 4 * 3 * 4
     assert lines[0].startswith("scenario,condition,agent,episode,return")
@@ -138,8 +148,16 @@ def test_map_file_results_do_not_depend_on_its_path(tmp_path):
         (tmp_path / d).mkdir()
         (tmp_path / d / "corridor.txt").write_text("....T\nS....\n")
     runs = [
-        run_experiment(parse_config({"scenarios": [str(tmp_path / d / "corridor.txt")], "agents": 2,
-                                     "episodes": 3, "conditions": [{"name": "autonomous"}]}))
+        run_experiment(
+            parse_config(
+                {
+                    "scenarios": [str(tmp_path / d / "corridor.txt")],
+                    "agents": 2,
+                    "episodes": 3,
+                    "conditions": [{"name": "autonomous"}],
+                }
+            )
+        )
         for d in ("here", "there")
-    ]  # fmt: skip
+    ]
     assert fingerprint(runs[0]) == fingerprint(runs[1])

@@ -7,9 +7,16 @@ from dronecoach.parallel.local import SerialExecutor
 
 def _episodes(backend: str):
     config = parse_config(
-        {"name": "tiny", "seed": 3, "scenarios": ["pillars"], "agents": 2, "episodes": 2,
-         "max_steps": 60, "backend": backend}
-    )  # fmt: skip
+        {
+            "name": "tiny",
+            "seed": 3,
+            "scenarios": ["pillars"],
+            "agents": 2,
+            "episodes": 2,
+            "max_steps": 60,
+            "backend": backend,
+        }
+    )
     result = run_experiment(config, SerialExecutor())
     return {
         (a.scenario, a.condition, a.agent): [
@@ -33,9 +40,15 @@ def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
     from dronecoach.experiment.tasks import make_tasks, run_tasks
 
     config = parse_config(
-        {"scenarios": ["open"], "agents": 2, "episodes": 1, "max_steps": 8, "backend": "physics",
-         "conditions": [{"name": "autonomous"}]}
-    )  # fmt: skip
+        {
+            "scenarios": ["open"],
+            "agents": 2,
+            "episodes": 1,
+            "max_steps": 8,
+            "backend": "physics",
+            "conditions": [{"name": "autonomous"}],
+        }
+    )
     first, second = make_tasks(config, config.conditions)
     env = experiment._env("physics", "open", 8, second.rewards)
 

@@ -22,8 +22,14 @@ def test_paper_table_matches_the_seed_paper():
 
 
 def row(scenario, condition, mean, std, received=None, steps=100):
-    return {"scenario": scenario, "condition": condition, "mean_return": mean, "std_return": std,
-            "mean_received_return": mean if received is None else received, "total_steps": steps}  # fmt: skip
+    return {
+        "scenario": scenario,
+        "condition": condition,
+        "mean_return": mean,
+        "std_return": std,
+        "mean_received_return": mean if received is None else received,
+        "total_steps": steps,
+    }
 
 
 def test_claims_follow_the_numbers():

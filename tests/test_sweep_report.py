@@ -36,8 +36,14 @@ def test_cells_aggregate_runs(swept):
     runs = rows(out / "runs.csv")
     axes = list(plan.axes)
     assert list(cells[0])[: len(axes) + 6] == [
-        *axes, "runs", "mean_return", "std_return", "ci95_low", "ci95_high", "mean_steps"
-    ]  # fmt: skip
+        *axes,
+        "runs",
+        "mean_return",
+        "std_return",
+        "ci95_low",
+        "ci95_high",
+        "mean_steps",
+    ]
     assert len(cells) == plan.cells == 16 and len(runs) == 48
     for cell in cells:
         members = [r for r in runs if all(r[a] == cell[a] for a in axes)]

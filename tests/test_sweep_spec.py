@@ -31,8 +31,11 @@ def test_expansion_counts_order_and_ranges(tmp_path):
     first = plan.runs[:4]
     assert [r.replicate for r in first] == [0, 1, 2, 0]
     assert dict(first[3].cell) == {
-        "scenario": "open", "policy_shaping": 0.0, "reward_shaping": 0.0, "trainer.accuracy": 1.0
-    }  # fmt: skip
+        "scenario": "open",
+        "policy_shaping": 0.0,
+        "reward_shaping": 0.0,
+        "trainer.accuracy": 1.0,
+    }
     run = plan.runs[-1]
     assert run.config.scenarios == ["pillars"] and run.config.trainer.accuracy == 1.0
     assert run.condition.policy_shaping == 0.5 and run.condition.reward_shaping == 0.5
@@ -209,11 +212,17 @@ def test_resolved_sweep_file_round_trips_a_voice_base():
     from dronecoach.sweep.folder import resolved_toml
 
     plan = parse_sweep(
-        {"name": "v", "seeds": 2,
-         "base": {"scenarios": ["open"], "channel": {"kind": "voice", "language": "es"},
-                  "conditions": [{"name": "ps", "policy_shaping": 0.2}, {"name": "a"}]},
-         "axes": {"channel.snr_db": [40, 20]}}
-    )  # fmt: skip
+        {
+            "name": "v",
+            "seeds": 2,
+            "base": {
+                "scenarios": ["open"],
+                "channel": {"kind": "voice", "language": "es"},
+                "conditions": [{"name": "ps", "policy_shaping": 0.2}, {"name": "a"}],
+            },
+            "axes": {"channel.snr_db": [40, 20]},
+        }
+    )
     again = parse_sweep(tomllib.loads(resolved_toml(plan)))
     assert again.base.channel == plan.base.channel
     assert [r.key for r in again.runs] == [r.key for r in plan.runs]

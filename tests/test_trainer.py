@@ -67,9 +67,16 @@ def test_accuracy_sets_how_often_the_intended_advice_is_right(rows, trainer_q, a
 def test_engine_advice_counts_match_probabilities(open_table, trainer_q):
     trainer = Trainer(trainer_q, availability=0.5)
     run = engine.run_agent(
-        open_table, np.random.default_rng(4), 200, 500, QLearningConfig(), trainer,
-        DirectChannel().table(), 0.2, 0.3,
-    )  # fmt: skip
+        open_table,
+        np.random.default_rng(4),
+        200,
+        500,
+        QLearningConfig(),
+        trainer,
+        DirectChannel().table(),
+        0.2,
+        0.3,
+    )
     steps = sum(e.steps for e in run.episodes)
     assert within(sum(e.action_advice_intended for e in run.episodes), steps, 0.2 * 0.5)
     assert within(sum(e.reward_advice_intended for e in run.episodes), steps, 0.3 * 0.5)

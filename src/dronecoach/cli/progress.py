@@ -15,9 +15,13 @@ def rich_progress() -> Iterator[Callable[[str, int, int], None]]:
     console = Console(stderr=True)
     bars: dict[str, int] = {}
     with Progress(
-        "[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-        TimeRemainingColumn(), console=console, transient=False,
-    ) as prog:  # fmt: skip
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+    ) as prog:
 
         def update(description: str, done: int, total: int) -> None:
             if total <= 0:

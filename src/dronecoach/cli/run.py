@@ -21,9 +21,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument(
-        "--executor", choices=EXECUTORS, default=None,
+        "--executor",
+        choices=EXECUTORS,
+        default=None,
         help="serial, process (local pool) or ray (default: serial for 1 worker, else process)",
-    )  # fmt: skip
+    )
     p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     p.add_argument("--seed", type=int, default=None, help="override the config's root seed")
     p.add_argument(
@@ -31,9 +33,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
-        "--no-baseline", action="store_true",
+        "--no-baseline",
+        action="store_true",
         help="with a lossy channel (voice), skip the comparison run through the direct channel",
-    )  # fmt: skip
+    )
     p.set_defaults(func=cmd_run)
 
 
@@ -68,9 +71,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
     total = len(config.scenarios) * len(config.conditions) * config.agents
     progress = Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("agents"), TimeElapsedColumn(), console=console, disable=args.quiet,
-    )  # fmt: skip
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("agents"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=args.quiet,
+    )
     channel = None
     if config.channel.kind != "direct":
         from dronecoach.cli.progress import rich_progress
@@ -92,9 +100,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     with progress, make_executor(args.workers, args.executor, args.address) as executor:
         bar = progress.add_task(f"{config.name}", total=total)
         result = run_experiment(
-            config, executor, on_agent=lambda r: progress.advance(bar), base_dir=base_dir,
+            config,
+            executor,
+            on_agent=lambda r: progress.advance(bar),
+            base_dir=base_dir,
             channel=channel,
-        )  # fmt: skip
+        )
         baseline = None
         if baseline_config is not None:
             bar = progress.add_task("direct-channel baseline", total=total)
@@ -108,10 +119,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
     for r in summary_rows(result.agents):
         table.add_row(
-            r["scenario"], r["condition"], f"{r['mean_return']:.1f}", f"{r['std_return']:.1f}",
-            f"{r['ci95_low']:.1f}–{r['ci95_high']:.1f}", f"{r['mean_steps']:.1f}",
+            r["scenario"],
+            r["condition"],
+            f"{r['mean_return']:.1f}",
+            f"{r['std_return']:.1f}",
+            f"{r['ci95_low']:.1f}–{r['ci95_high']:.1f}",
+            f"{r['mean_steps']:.1f}",
             f"{r['wall_seconds']:.3f}",
-        )  # fmt: skip
+        )
     console.print(table)
     console.print(
         f"{total} agents in {result.wall_seconds:.2f} s"

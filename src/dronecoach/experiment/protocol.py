@@ -152,6 +152,12 @@ def run_experiment(
     scen = {scenario_label(s): i for i, s in enumerate(config.scenarios)}
     results.sort(key=lambda r: (scen[r.scenario], order[r.condition], r.agent))
     return ExperimentResult(
-        config, results, trainer_tables, tables, channel_table, time.perf_counter() - t0,
-        built.channel.name, built.seconds,
-    )  # fmt: skip
+        config,
+        results,
+        trainer_tables,
+        tables,
+        channel_table,
+        time.perf_counter() - t0,
+        built.channel.name,
+        built.seconds,
+    )

@@ -103,10 +103,17 @@ def run_task(task: AgentTask) -> AgentResult:
     if task.backend == "grid":
         table = transition_table(task.scenario, task.rewards)
         run = kernel.run_agent(
-            table, rng, task.episodes, task.max_steps, task.learning, trainer,
+            table,
+            rng,
+            task.episodes,
+            task.max_steps,
+            task.learning,
+            trainer,
             task.channel if trainer is not None else None,
-            cond.policy_shaping, cond.reward_shaping, task.shaping,
-        )  # fmt: skip
+            cond.policy_shaping,
+            cond.reward_shaping,
+            task.shaping,
+        )
         return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
     env = _env(task.backend, task.scenario, task.max_steps, task.rewards)
     # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)

@@ -166,9 +166,14 @@ def run_agent(
         advice = Advising(0.0, 0.0, 1.0, 1.0, q, 0, shaping_values)
     else:
         advice = Advising(
-            policy_shaping, reward_shaping, trainer.availability, trainer.accuracy, trainer.q, trainer.judge_code,
+            policy_shaping,
+            reward_shaping,
+            trainer.availability,
+            trainer.accuracy,
+            trainer.q,
+            trainer.judge_code,
             shaping_values,
-        )  # fmt: skip
+        )
     tab = channel or _direct_table()
     wires = Channel(tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts)
     out = Record(

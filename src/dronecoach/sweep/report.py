@@ -22,18 +22,37 @@ from dronecoach.sweep.spec import Plan, cell_label
 from dronecoach.sweep.store import Store
 
 RUN_METRICS = (
-    "mean_return", "final_return", "mean_steps", "final_steps", "reached_rate",
-    "mean_received_return", "collisions", "advice_intended", "advice_delivered",
+    "mean_return",
+    "final_return",
+    "mean_steps",
+    "final_steps",
+    "reached_rate",
+    "mean_received_return",
+    "collisions",
+    "advice_intended",
+    "advice_delivered",
     "advice_different",
-)  # fmt: skip
+)
 CELL_METRICS = (
-    "runs", "mean_return", "std_return", "ci95_low", "ci95_high", "mean_steps",
-    "final_return", "reached_rate", "failed",
-)  # fmt: skip
+    "runs",
+    "mean_return",
+    "std_return",
+    "ci95_low",
+    "ci95_high",
+    "mean_steps",
+    "final_return",
+    "reached_rate",
+    "failed",
+)
 TRAINER_COLUMNS = (
-    "pool", "scenario", "episodes", "agents", "trainer_agent", "trainer_mean_return",
+    "pool",
+    "scenario",
+    "episodes",
+    "agents",
+    "trainer_agent",
+    "trainer_mean_return",
     "pool_mean_return",
-)  # fmt: skip
+)
 
 
 def run_rows(plan: Plan, store: Store) -> list[dict]:

@@ -192,9 +192,11 @@ def _fields_at(parts: list[str]) -> list[str] | None:
     models: list[type[BaseModel]] = [ExperimentConfig]
     for part in parts:
         models = [
-            m for model in models if part in model.model_fields
+            m
+            for model in models
+            if part in model.model_fields
             for m in _models(model.model_fields[part].annotation)
-        ]  # fmt: skip
+        ]
         if not models:
             return None
     return sorted({name for model in models for name in model.model_fields})
@@ -330,7 +332,7 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             if isinstance(v, str) and v not in SCENARIOS and (base_dir / v).is_file()
             else v
             for v in axes["scenario"]
-        ]  # fmt: skip
+        ]
     if "condition" in axes:
         names = [c["name"] for c in base["conditions"]]
         bad = [v for v in axes["condition"] if v not in names]
