@@ -15,14 +15,14 @@ console = Console(stderr=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dronecoach.cli import physics, run, speech, sweep
+    from dronecoach.cli import physics, run, speech, sweep, teach
 
     parser = argparse.ArgumentParser(
         prog="dronecoach",
         description="Interactive reinforcement learning of drone control, advised by voice.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (run, speech, sweep, physics):
+    for module in (run, speech, sweep, physics, teach):
         module.add_commands(sub)
     return parser
 

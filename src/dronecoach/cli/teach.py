@@ -1,0 +1,131 @@
+"""`dronecoach teach`: a person advises a learning drone live, from a page in the browser."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socket
+import sys
+import threading
+from pathlib import Path
+
+from dronecoach.errors import UserError
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "teach",
+        help="teach a drone yourself: live trainer in the browser (voice, buttons, keys)",
+        description="Start a local web page where you advise a learning drone by voice, "
+        "buttons or keys; the session is saved under --out.",
+    )
+    p.add_argument("--scenario", default="pillars", help="open, pillars or a map file")
+    p.add_argument("--lang", default="en", help="speech language (en, es; default en)")
+    p.add_argument("--port", type=int, default=8765, help="port (0: any free one)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--out", type=Path, default=Path("teach-sessions"),
+                   help="sessions folder; each session gets its own sub-folder")  # fmt: skip
+    p.add_argument("--backend", choices=("grid", "physics"), default="grid")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speed", type=float, default=2.0, help="steps per second (default 2)")
+    p.add_argument("--max-steps", type=int, default=None, help="step limit per episode")
+    p.add_argument("--record-dir", type=Path, default=None,
+                   help="where the recording tab saves LANG/COMMAND/NN.wav (default OUT/recordings)")  # fmt: skip
+    p.add_argument("--takes", type=int, default=3, help="recordings per command (default 3)")
+    p.add_argument("--dictionary", default=None, help="extra dictionary TOML")
+    p.add_argument("--no-baseline", action="store_true",
+                   help="skip the simulated-trainer comparison in report.md")  # fmt: skip
+    p.set_defaults(func=cmd_teach)
+
+
+def _bind(host: str, port: int) -> socket.socket:
+    if not 0 <= port <= 65535:
+        raise UserError(f"--port must be within 0-65535, got {port}")
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise UserError(f"cannot listen on {host}:{port}: {exc.strerror}; try --port 0") from None
+    sock.listen(64)
+    sock.set_inheritable(True)
+    return sock
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def cmd_teach(args: argparse.Namespace) -> int:
+    from dronecoach.core.grid import load_scenario
+    from dronecoach.speech.dictionary import load_dictionary
+
+    # Everything a user can get wrong is checked before the server starts.
+    load_scenario(args.scenario)
+    dictionary = load_dictionary(args.dictionary)
+    dictionary.require(args.lang)
+    if args.takes < 1:
+        raise UserError(f"--takes must be >= 1, got {args.takes}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise UserError(f"--max-steps must be >= 1, got {args.max_steps}")
+    from dronecoach.teach.session import _check_speed
+
+    _check_speed(args.speed)
+    sock = _bind(args.host, args.port)
+    port = sock.getsockname()[1]
+
+    import uvicorn
+
+    from dronecoach.teach.listen import Listener
+    from dronecoach.teach.report import baseline_curves, simulated_baseline, write_report
+    from dronecoach.teach.server import allowed_hosts, create_app, new_token
+    from dronecoach.teach.session import open_session
+
+    session = open_session(
+        args.scenario, args.backend, args.out, args.lang, args.seed, args.speed, args.max_steps
+    )
+    listener = Listener(dictionary)
+    token = new_token()
+    host = f"[{args.host}]" if ":" in args.host else args.host
+    app = create_app(
+        session, listener, dictionary, args.lang, token, allowed_hosts(host, port),
+        args.record_dir or args.out / "recordings", args.takes,
+    )  # fmt: skip
+    session.baseline_result = None
+
+    def background() -> None:
+        listener.warm_up(args.lang)
+        if not args.no_baseline:
+            session.baseline_result = simulated_baseline(args.scenario)
+            session.baseline = baseline_curves(session.baseline_result)
+
+    helper = threading.Thread(target=background, name="teach-baseline", daemon=True)
+    helper.start()
+    session.start()
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: listening on {args.host}, reachable from other machines", file=sys.stderr)
+    print(f"dronecoach teach: open http://{host}:{port}/?token={token}", flush=True)
+    print(f"saving the session to {session.folder}/ (Ctrl-C to end)", flush=True)
+    config = uvicorn.Config(
+        app, log_level="warning", ws_max_size=4096, timeout_graceful_shutdown=2,
+        lifespan="off", access_log=False,
+    )  # fmt: skip
+    # uvicorn re-raises the signal that stopped it: turn SIGTERM into Ctrl-C so that the
+    # session is saved either way.
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        uvicorn.Server(config).run(sockets=[sock])
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()
+        session.save()
+        if not args.no_baseline:
+            helper.join(timeout=120)
+        path = write_report(session)
+        print(f"wrote {path.parent}/: advice.jsonl, episodes.csv, q.npz, {path.name}", flush=True)
+    return 0

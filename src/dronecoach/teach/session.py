@@ -1,0 +1,585 @@
+"""The live learner: Algorithm 1 stepped by a clock the page controls, advised by a person.
+
+`Learner` is one agent running the paper's Algorithm 1 one step at a time, written with the
+reference loop's own functions (`draws.step_draws`, `select_action`, the `Advice` type) in the
+order of `dronecoach.learning.qlearning.run_episode`; a test holds the two to the same Q-table
+on the same draws. A step is split in two halves so that a person has time to judge it:
+
+- `act()`: pick a_t, let the advisor replace it (policy advice), take it in the env;
+- `learn()`: let the advisor replace r_t (evaluative advice), then the Q-update of step t.
+
+`TeachSession` runs a `Learner` in a worker thread with a `HumanAdvisor` in the trainer's
+place and a pacing gate between `act()` and `learn()`: the gate is the person's *evaluation
+window* for step t (and the action window for step t+1). An evaluation given while the window
+is open replaces r_t before the update; an action given then replaces a_{t+1}. Nothing of
+Algorithm 1 changes: the person is a trainer that speaks when it likes (L_a = L_rho = 1 while
+advice is waiting, nothing otherwise), through the lossless channel (buttons, keys) or after
+the speech pipeline (voice). See docs/teach.md.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dronecoach.channels import DirectChannel
+from dronecoach.core import draws
+from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES, Outcome
+from dronecoach.core.rewards import ShapingRewards
+from dronecoach.errors import UserError
+from dronecoach.learning.qlearning import (
+    OUTCOME_BY_NAME,
+    EpisodeStats,
+    QLearningConfig,
+    select_action,
+)
+from dronecoach.learning.trainer import GREEDY_TOL, Advice
+from dronecoach.speech.dictionary import COMMANDS, index_of, kind_of
+
+SOURCES = ("button", "key", "voice", "api")
+MAX_QUEUED_ACTIONS = 4  # a person's actions wait at most this deep; more is refused, not lost
+MIN_SPEED, MAX_SPEED = 0.1, 1000.0  # steps per second
+TRAIL_POINTS = 500
+LOG_TAIL = 30
+
+
+@dataclass
+class AdviceEvent:
+    """One piece of advice from the person, from arrival to its fate.
+
+    status: "queued" (waiting for its step), "applied", "rejected" (never reached the agent:
+    unrecognised, out of domain, nothing to evaluate, queue full), "replaced" (a later
+    evaluation of the same step took its place) or "dropped" (the session ended first).
+    """
+
+    id: int
+    time: float
+    source: str
+    command: str | None
+    kind: str | None = None
+    heard: str | None = None
+    confidence: float | None = None
+    status: str = "queued"
+    reason: str | None = None
+    episode: int | None = None
+    step: int | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["time_iso"] = datetime.fromtimestamp(self.time, UTC).isoformat(timespec="milliseconds")
+        return out
+
+
+class HumanAdvisor:
+    """The trainer's role in Algorithm 1, played by a person: same methods and `Advice` type as
+    `dronecoach.learning.trainer.Trainer`, but the advice is what the person gave, in arrival
+    order (actions queue, one per step; a later evaluation of the same step replaces an earlier
+    one). Not thread-safe by itself: `TeachSession` holds its lock around every call."""
+
+    def __init__(self) -> None:
+        self.actions: deque[AdviceEvent] = deque()
+        self.evaluation: AdviceEvent | None = None
+        self.applied: list[AdviceEvent] = []  # consumed by the last advise_* call(s)
+        self.finished: list[AdviceEvent] = []  # replaced ones, to log
+
+    def offer(self, event: AdviceEvent, step_held: bool) -> None:
+        """Queue a piece of advice, or mark it rejected with the reason."""
+        if event.kind == "action":
+            if len(self.actions) >= MAX_QUEUED_ACTIONS:
+                event.status, event.reason = "rejected", "too many actions waiting"
+            else:
+                self.actions.append(event)
+        elif not step_held:
+            event.status, event.reason = "rejected", "no step to evaluate yet"
+        else:
+            if self.evaluation is not None:
+                self.evaluation.status = "replaced"
+                self.evaluation.reason = f"replaced by advice {event.id}"
+                self.finished.append(self.evaluation)
+            self.evaluation = event
+
+    def advise_action(self, s: int, u: np.ndarray, l_a: float, channel) -> Advice | None:
+        """Policy shaping: the person's oldest waiting action, if any."""
+        if not self.actions:
+            return None
+        event = self.actions.popleft()
+        self.applied.append(event)
+        intended = index_of(event.command)
+        return Advice(intended, channel.deliver_action(intended, u[draws.PS_CHANNEL]))
+
+    def advise_evaluation(
+        self, s: int, a: int, outcome: int, u: np.ndarray, l_rho: float, channel
+    ) -> Advice | None:
+        """Reward shaping: the person's evaluation of this step, if one was given in time."""
+        event, self.evaluation = self.evaluation, None
+        if event is None:
+            return None
+        self.applied.append(event)
+        intended = index_of(event.command)
+        return Advice(intended, channel.deliver_evaluation(intended, u[draws.RS_CHANNEL]))
+
+    def drain(self) -> list[AdviceEvent]:
+        """Everything still waiting (at the end of a session)."""
+        out = [*self.actions, *([self.evaluation] if self.evaluation else [])]
+        self.actions.clear()
+        self.evaluation = None
+        return out
+
+
+@dataclass
+class _Held:
+    """Step t between its two halves: taken, not yet learned from."""
+
+    s: int
+    a: int
+    r: float
+    s2: int
+    terminated: bool
+    truncated: bool
+    outcome: int
+    row: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+class Learner:
+    """One agent running Algorithm 1 one step at a time (see the module docstring)."""
+
+    def __init__(
+        self,
+        env,
+        config: QLearningConfig,
+        rng: np.random.Generator,
+        advisor=None,
+        channel=None,
+        shaping: ShapingRewards | None = None,
+        l_a: float = 1.0,
+        l_rho: float = 1.0,
+    ):
+        self.env, self.config, self.rng = env, config, rng
+        self.advisor, self.channel = advisor, channel or DirectChannel()
+        self.shaping_values = (shaping or ShapingRewards()).by_class()
+        self.l_a, self.l_rho = l_a, l_rho
+        self.q = np.full((env.observation_space.n, env.action_space.n), config.q_init)
+        self.stats = EpisodeStats()
+        self.s, self.info = 0, {}
+        self.t = 0
+        self.held: _Held | None = None
+        self.done = False
+
+    def begin_episode(self) -> None:
+        self.stats = EpisodeStats()
+        self.s, self.info = self.env.reset()
+        self.t, self.held, self.done = 0, None, False
+
+    def act(self) -> _Held:
+        """First half of step t: a_t (maybe the advisor's), taken in the environment."""
+        stats, s = self.stats, self.s
+        row = draws.step_draws(self.rng)
+        a = select_action(self.q[s], row, self.config.epsilon)
+        if self.advisor is not None:
+            advice = self.advisor.advise_action(s, row, self.l_a, self.channel)
+            if advice is not None:
+                stats.ps_intended += 1
+                got = advice.delivered
+                stats.action_confusion[advice.intended, 9 if got is None else got] += 1
+                if got is not None:
+                    stats.ps_delivered += 1
+                    stats.ps_different += got != advice.intended
+                    a = got
+        s2, r, terminated, truncated, info = self.env.step(a)
+        outcome = OUTCOME_BY_NAME[info["outcome"]]
+        stats.env_return += r
+        stats.collisions += outcome == Outcome.COLLISION
+        self.held = _Held(s, a, float(r), s2, terminated, truncated, outcome, row, info)
+        self.info = info
+        return self.held
+
+    def learn(self) -> None:
+        """Second half of step t: r_t (maybe the advisor's evaluation), then the Q-update."""
+        h, stats, cfg = self.held, self.stats, self.config
+        r = h.r
+        if self.advisor is not None:
+            advice = self.advisor.advise_evaluation(
+                h.s, h.a, h.outcome, h.row, self.l_rho, self.channel
+            )
+            if advice is not None:
+                stats.rs_intended += 1
+                got = advice.delivered
+                stats.evaluation_confusion[advice.intended, 4 if got is None else got] += 1
+                if got is not None:
+                    stats.rs_delivered += 1
+                    stats.rs_different += got != advice.intended
+                    r = self.shaping_values[got]
+        stats.received_return += r
+        target = r if h.terminated else r + cfg.gamma * self.q[h.s2].max()
+        self.q[h.s, h.a] += cfg.alpha * (target - self.q[h.s, h.a])
+        self.s = h.s2
+        self.t += 1
+        stats.steps = self.t
+        stats.reached = stats.reached or h.terminated
+        self.done = h.terminated or h.truncated
+        self.held = None
+
+
+def make_event(event_id: int, command: str, source: str, **extra) -> AdviceEvent:
+    """An advice event for a command name; UserError for an unknown command or source."""
+    if source not in SOURCES:
+        raise UserError(f"unknown advice source {source!r}; use one of {', '.join(SOURCES)}")
+    if command not in COMMANDS:
+        raise UserError(f"unknown command {command!r}; use one of {', '.join(COMMANDS)}")
+    return AdviceEvent(event_id, time.time(), source, command, kind_of(command), **extra)
+
+
+class TeachSession:
+    """A learner that a person teaches live, its pacing, and its files under `folder`.
+
+    The worker thread runs episode after episode until `close()`; `advise`, `control` and
+    `snapshot` may be called from any thread. Advice is applied in the order `advise` is called.
+    """
+
+    def __init__(
+        self,
+        env,
+        folder: Path,
+        meta: dict[str, Any],
+        config: QLearningConfig | None = None,
+        seed: int = 0,
+        speed: float = 2.0,
+        paused: bool = True,
+        shaping: ShapingRewards | None = None,
+        table=None,
+        on_episode=None,
+    ):
+        self.env, self.folder, self.meta = env, Path(folder), dict(meta)
+        self.table = table if table is not None else getattr(env, "table", None)
+        self.advisor = HumanAdvisor()
+        self.learner = Learner(
+            env, config or QLearningConfig(), np.random.default_rng(seed), self.advisor,
+            DirectChannel(), shaping,
+        )  # fmt: skip
+        self.on_episode = on_episode
+        self.physics = "pose" in (env.reset()[1] or {})
+        self._cond = threading.Condition(threading.RLock())
+        self._paused, self._speed, self._single = paused, _check_speed(speed), 0
+        self._reset = self._stop = False
+        self._last_tick = time.monotonic()
+        self._next_id = 1
+        self.version = 0
+        self.episodes: list[EpisodeStats] = []
+        self.walls: list[float] = []
+        self.trail: list[list[float]] = []
+        self.log_tail: deque[AdviceEvent] = deque(maxlen=LOG_TAIL)
+        self.counts = {"applied": 0, "rejected": 0}
+        self.baseline: dict[str, list[float]] | None = None
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._log = (self.folder / "advice.jsonl").open("a", encoding="utf-8")
+        (self.folder / "session.json").write_text(json.dumps(self.meta, indent=2) + "\n")
+        self._episode_t0 = time.perf_counter()
+        self._thread = threading.Thread(target=self._run, name="dronecoach-teach", daemon=True)
+        self._error: BaseException | None = None
+
+    # -- control, from any thread ------------------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def advise(
+        self, command: str, source: str, heard: str | None = None,
+        confidence: float | None = None,
+    ) -> AdviceEvent:  # fmt: skip
+        """Hand the learner one command (UserError if unknown); returns its event."""
+        with self._cond:
+            event = make_event(self._next_id, command, source, heard=heard, confidence=confidence)
+            self._next_id += 1
+            self.advisor.offer(event, step_held=self.learner.held is not None)
+            for e in self.advisor.finished:
+                self._record(e)
+            self.advisor.finished.clear()
+            self.log_tail.append(event)
+            if event.status == "rejected":
+                self._record(event)
+            self._changed()
+            return event
+
+    def reject(
+        self, source: str, heard: str | None, confidence: float | None, reason: str
+    ) -> AdviceEvent:
+        """Log advice that never reached the learner (e.g. speech out of domain)."""
+        with self._cond:
+            event = AdviceEvent(
+                self._next_id, time.time(), source, None, None, heard, confidence,
+                "rejected", reason,
+            )  # fmt: skip
+            self._next_id += 1
+            self.log_tail.append(event)
+            self._record(event)
+            self._changed()
+            return event
+
+    def control(self, action: str | None = None, speed: float | None = None) -> None:
+        """pause | resume | step (one step, then paused) | reset (end the episode now)."""
+        if action not in (None, "pause", "resume", "step", "reset"):
+            raise UserError(f"unknown control action {action!r}; use pause, resume, step or reset")
+        with self._cond:
+            if speed is not None:
+                self._speed = _check_speed(speed)
+            if action == "pause":
+                self._paused = True
+            elif action == "resume":
+                self._paused, self._last_tick = False, time.monotonic() - 1.0 / self._speed
+            elif action == "step":
+                self._paused, self._single = True, self._single + 1
+            elif action == "reset":
+                self._reset = True
+            self._changed()
+            self._cond.notify_all()
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop the worker, log advice still waiting as dropped, and close the log."""
+        with self._cond:
+            self._stop = True
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+        with self._cond:
+            for e in self.advisor.drain():
+                e.status, e.reason = "dropped", "the session ended before its step"
+                self._record(e)
+            self._log.close()
+
+    def wait_version(self, version: int, timeout: float) -> int:
+        """Block until the state changes past `version` (or timeout); the new version."""
+        with self._cond:
+            self._cond.wait_for(lambda: self.version != version, timeout)
+            return self.version
+
+    # -- the worker ----------------------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            lrn = self.learner
+            while not self._stop:
+                with self._cond:
+                    lrn.begin_episode()
+                    self.trail = [self._position(lrn.info)]
+                    self._episode_t0 = time.perf_counter()
+                    self._changed()
+                gate = self._gate()
+                if gate == "stop":
+                    return
+                if gate == "reset":
+                    continue
+                while True:
+                    with self._cond:
+                        lrn.act()
+                        self._mark_applied()
+                        self.trail.append(self._position(lrn.info))
+                        del self.trail[:-TRAIL_POINTS]
+                        self._changed()
+                    gate = self._gate()  # the person's evaluation window for this step
+                    with self._cond:
+                        lrn.learn()
+                        self._mark_applied(lrn.t - 1)
+                        self._changed()
+                    if gate == "stop":
+                        return
+                    if lrn.done or gate == "reset":
+                        self._end_episode()
+                        break
+        except BaseException as exc:  # surfaced by snapshot(); the server keeps answering
+            self._error = exc
+            raise
+
+    def _gate(self) -> str:
+        """Wait for the next tick: 'go', 'reset' or 'stop'."""
+        with self._cond:
+            while True:
+                if self._stop:
+                    return "stop"
+                if self._reset:
+                    self._reset = False
+                    return "reset"
+                if self._single > 0:
+                    self._single -= 1
+                    return "go"
+                if self._paused:
+                    self._cond.wait()
+                    continue
+                period = 1.0 / self._speed
+                now = time.monotonic()
+                due = self._last_tick + period
+                if now >= due:
+                    self._last_tick = now if now - due > period else due
+                    return "go"
+                self._cond.wait(due - now)
+
+    def _mark_applied(self, step: int | None = None) -> None:
+        lrn = self.learner
+        for e in self.advisor.applied:
+            e.status = "applied"
+            e.episode = len(self.episodes)
+            e.step = lrn.t if step is None else step
+            self._record(e)
+        self.advisor.applied.clear()
+
+    def _end_episode(self) -> None:
+        with self._cond:
+            self.episodes.append(self.learner.stats)
+            self.walls.append(time.perf_counter() - self._episode_t0)
+            self.save()
+            self._changed()
+        if self.on_episode is not None:
+            self.on_episode(self)
+
+    # -- state and files -------------------------------------------------------------------------
+    def _record(self, event: AdviceEvent) -> None:
+        row = event.to_json()
+        if event.status in self.counts:
+            self.counts[event.status] += 1
+        if not self._log.closed:
+            self._log.write(json.dumps(row, ensure_ascii=False) + "\n")
+            self._log.flush()
+
+    def _changed(self) -> None:
+        self.version += 1
+        self._cond.notify_all()
+
+    def _position(self, info: dict) -> list[float]:
+        """Where the drone is, metres from the arena's south-west corner (flown, in physics)."""
+        if "pose" in info:
+            p = info["pose"]["position"]
+            return [round(float(p[0]), 3), round(float(p[1]), 3)]
+        return [info["x"] + 0.5, info["y"] + 0.5]
+
+    def save(self) -> None:
+        """Write episodes.csv and q.npz (atomically: a crash leaves the previous files)."""
+        from dronecoach.experiment.protocol import AgentResult
+        from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows, write_csv
+        from dronecoach.learning.trainer import save_q
+
+        with self._cond:
+            agent = AgentResult(
+                self.meta.get("scenario_label", "custom"), "taught", 0, list(self.episodes),
+                list(self.walls), self.learner.q.copy(),
+            )  # fmt: skip
+        write_csv(self.folder / "episodes.csv", episode_rows([agent]), EPISODE_COLUMNS)
+        if self.table is not None:
+            tmp = self.folder / "q.tmp.npz"
+            save_q(tmp, agent.q, self.table)
+            os.replace(tmp, self.folder / "q.npz")
+
+    def snapshot(self) -> dict[str, Any]:
+        """The state the page shows (JSON-ready)."""
+        with self._cond:
+            lrn = self.learner
+            info = lrn.info or {}
+            q_row = lrn.q[lrn.s]
+            held = lrn.held
+            out = {
+                "version": self.version,
+                "episode": len(self.episodes),
+                "step": lrn.t + (held is not None),
+                "x": info.get("x"),
+                "y": info.get("y"),
+                "heading": info.get("heading"),
+                "altitude": info.get("altitude"),
+                "position": self.trail[-1] if self.trail else None,
+                "return": lrn.stats.env_return,
+                "received_return": lrn.stats.received_return,
+                "paused": self._paused,
+                "speed": self._speed,
+                "last_action": ACTION_NAMES[held.a] if held else None,
+                "last_outcome": info.get("outcome") if held else None,
+                "last_reward": held.r if held else None,
+                "evaluating": held is not None,
+                "greedy_action": ACTION_NAMES[int(np.argmax(q_row))],
+                "greedy_actions": [ACTION_NAMES[i] for i in _greedy_set(q_row)],
+                "q": [round(float(v), 4) for v in q_row],
+                "actions": list(ACTION_NAMES),
+                "evaluations": list(EVALUATION_NAMES),
+                "waiting": {
+                    "actions": [e.command for e in self.advisor.actions],
+                    "evaluation": self.advisor.evaluation.command
+                    if self.advisor.evaluation
+                    else None,
+                },
+                "curve": [e.env_return for e in self.episodes],
+                "received_curve": [e.received_return for e in self.episodes],
+                "baseline": self.baseline,
+                "trail": list(self.trail),
+                "advice": [e.to_json() for e in list(self.log_tail)[-12:]],
+                "advice_counts": dict(self.counts),
+                "physics": self.physics,
+                "error": None if self._error is None else repr(self._error),
+            }
+            if self.physics and info.get("pose"):
+                out["yaw"] = float(info["pose"]["yaw"])
+            return out
+
+    def arena(self) -> dict[str, Any]:
+        """The static map: size, pillars, start and exit cells."""
+        g = self.table.grid
+        return {
+            "width": g.width, "height": g.height, "start": list(g.start),
+            "target": list(g.target), "pillars": sorted(list(p) for p in g.pillars),
+            "name": g.name,
+        }  # fmt: skip
+
+
+def _greedy_set(q_row: np.ndarray) -> list[int]:
+    return [int(i) for i in np.flatnonzero(q_row >= q_row.max() - GREEDY_TOL)]
+
+
+def _check_speed(speed: float) -> float:
+    try:
+        speed = float(speed)
+    except (TypeError, ValueError):
+        raise UserError(f"speed must be a number of steps per second, got {speed!r}") from None
+    if not MIN_SPEED <= speed <= MAX_SPEED:
+        raise UserError(f"speed must be within {MIN_SPEED:g}-{MAX_SPEED:g} steps/s, got {speed:g}")
+    return speed
+
+
+def session_folder(out: Path) -> Path:
+    """A new folder for this session under `out` (sessions never overwrite each other)."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    folder = Path(out) / stamp
+    n = 2
+    while folder.exists():
+        folder, n = Path(out) / f"{stamp}-{n}", n + 1
+    return folder
+
+
+def open_session(
+    scenario: str | Path,
+    backend: str,
+    out: Path,
+    lang: str,
+    seed: int = 0,
+    speed: float = 2.0,
+    max_steps: int | None = None,
+) -> TeachSession:
+    """A new session of `scenario` on `backend`, saved in a fresh folder under `out`."""
+    from dronecoach.core.grid import load_scenario
+    from dronecoach.core.transitions import DEFAULT_MAX_STEPS
+    from dronecoach.envs import make_env
+
+    grid = load_scenario(scenario)  # a bad map fails here, before anything starts
+    max_steps = max_steps or DEFAULT_MAX_STEPS
+    env = make_env(backend, scenario, max_steps=max_steps)
+    meta = {
+        "scenario": str(scenario), "scenario_label": grid.name, "backend": backend,
+        "lang": lang, "seed": seed, "max_steps": max_steps,
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "learning": asdict(QLearningConfig()), "shaping": asdict(ShapingRewards()),
+    }  # fmt: skip
+    if backend == "physics":
+        env.reset(seed=seed)  # the wind and start jitter of this session
+    return TeachSession(env, session_folder(out), meta, seed=seed, speed=speed)
