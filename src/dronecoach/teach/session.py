@@ -1,9 +1,10 @@
 """The live learner: Algorithm 1 stepped by a clock the page controls, advised by a person.
 
-`Learner` is one agent running the paper's Algorithm 1 one step at a time, written with the
-reference loop's own functions (`draws.step_draws`, `select_action`, the `Advice` type) in the
-order of `dronecoach.learning.qlearning.run_episode`; a test holds the two to the same Q-table
-on the same draws. A step is split in two halves so that a person has time to judge it:
+`Learner` is one agent running the paper's Algorithm 1 one step at a time, made of the step
+pieces that the reference loop and the kernel share (`learning.algorithm`: choose_action,
+record, update; the `Advice` type; the stats vector of `learning.qlearning`), called in the
+order of `qlearning.run_episode`; a test holds the two to the same Q-table and statistics on
+the same draws. A step is split in two halves so that a person has time to judge it:
 
 - `act()`: pick a_t, let the advisor replace it (policy advice), take it in the env;
 - `learn()`: let the advisor replace r_t (evaluative advice), then the Q-update of step t.
@@ -36,13 +37,23 @@ from dronecoach.core import draws
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES, Outcome
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.errors import UserError
+from dronecoach.learning.algorithm import GREEDY_TOL, choose_action, record, update
 from dronecoach.learning.qlearning import (
+    ACTION_CONFUSION,
+    COLLISIONS,
+    EVALUATION_CONFUSION,
     OUTCOME_BY_NAME,
+    PS_ADVICE,
+    REACHED,
+    RECEIVED,
+    RETURN,
+    RS_ADVICE,
+    STATS,
+    STEPS,
     EpisodeStats,
     QLearningConfig,
-    select_action,
 )
-from dronecoach.learning.trainer import GREEDY_TOL, Advice
+from dronecoach.learning.trainer import Advice
 from dronecoach.speech.dictionary import COMMANDS, index_of, kind_of
 
 SOURCES = ("button", "key", "voice", "api")
@@ -114,7 +125,7 @@ class HumanAdvisor:
         event = self.actions.popleft()
         self.applied.append(event)
         intended = index_of(event.command)
-        return Advice(intended, channel.deliver_action(intended, u[draws.PS_CHANNEL]))
+        return Advice(intended, channel.deliver_action(intended, u[draws.POLICY + draws.CHANNEL]))
 
     def advise_evaluation(
         self, s: int, a: int, outcome: int, u: np.ndarray, l_rho: float, channel
@@ -125,7 +136,9 @@ class HumanAdvisor:
             return None
         self.applied.append(event)
         intended = index_of(event.command)
-        return Advice(intended, channel.deliver_evaluation(intended, u[draws.RS_CHANNEL]))
+        return Advice(
+            intended, channel.deliver_evaluation(intended, u[draws.REWARD + draws.CHANNEL])
+        )
 
     def drain(self) -> list[AdviceEvent]:
         """Everything still waiting (at the end of a session)."""
@@ -151,7 +164,9 @@ class _Held:
 
 
 class Learner:
-    """One agent running Algorithm 1 one step at a time (see the module docstring)."""
+    """One agent running Algorithm 1 one step at a time (see the module docstring), built from
+    the step pieces of `dronecoach.learning.algorithm` that the reference loop and the kernel
+    call, in the reference loop's order."""
 
     def __init__(
         self,
@@ -169,14 +184,31 @@ class Learner:
         self.shaping_values = (shaping or ShapingRewards()).by_class()
         self.l_a, self.l_rho = l_a, l_rho
         self.q = np.full((env.observation_space.n, env.action_space.n), config.q_init)
-        self.stats = EpisodeStats()
         self.s, self.info = 0, {}
         self.t = 0
         self.held: _Held | None = None
         self.done = False
+        self._new_stats()
+
+    def _new_stats(self) -> None:
+        self.stats = np.zeros(len(STATS))
+        self.act_conf = np.zeros(ACTION_CONFUSION, np.int64)
+        self.eval_conf = np.zeros(EVALUATION_CONFUSION, np.int64)
+
+    @property
+    def env_return(self) -> float:
+        return float(self.stats[RETURN])
+
+    @property
+    def received_return(self) -> float:
+        return float(self.stats[RECEIVED])
+
+    def episode_stats(self) -> EpisodeStats:
+        """The episode so far, as the reference loop reports it."""
+        return EpisodeStats.from_record(self.stats, self.act_conf.copy(), self.eval_conf.copy())
 
     def begin_episode(self) -> None:
-        self.stats = EpisodeStats()
+        self._new_stats()
         self.s, self.info = self.env.reset()
         self.t, self.held, self.done = 0, None, False
 
@@ -184,21 +216,17 @@ class Learner:
         """First half of step t: a_t (maybe the advisor's), taken in the environment."""
         stats, s = self.stats, self.s
         row = draws.step_draws(self.rng)
-        a = select_action(self.q[s], row, self.config.epsilon)
+        a = choose_action(self.q, s, row, self.config.epsilon)
         if self.advisor is not None:
             advice = self.advisor.advise_action(s, row, self.l_a, self.channel)
             if advice is not None:
-                stats.ps_intended += 1
-                got = advice.delivered
-                stats.action_confusion[advice.intended, 9 if got is None else got] += 1
-                if got is not None:
-                    stats.ps_delivered += 1
-                    stats.ps_different += got != advice.intended
-                    a = got
+                record(stats, PS_ADVICE, self.act_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    a = advice.delivered
         s2, r, terminated, truncated, info = self.env.step(a)
         outcome = OUTCOME_BY_NAME[info["outcome"]]
-        stats.env_return += r
-        stats.collisions += outcome == Outcome.COLLISION
+        stats[RETURN] += r
+        stats[COLLISIONS] += outcome == Outcome.COLLISION
         self.held = _Held(s, a, float(r), s2, terminated, truncated, outcome, row, info)
         self.info = info
         return self.held
@@ -212,22 +240,22 @@ class Learner:
                 h.s, h.a, h.outcome, h.row, self.l_rho, self.channel
             )
             if advice is not None:
-                stats.rs_intended += 1
-                got = advice.delivered
-                stats.evaluation_confusion[advice.intended, 4 if got is None else got] += 1
-                if got is not None:
-                    stats.rs_delivered += 1
-                    stats.rs_different += got != advice.intended
-                    r = self.shaping_values[got]
-        stats.received_return += r
-        target = r if h.terminated else r + cfg.gamma * self.q[h.s2].max()
-        self.q[h.s, h.a] += cfg.alpha * (target - self.q[h.s, h.a])
+                record(stats, RS_ADVICE, self.eval_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    r = self.shaping_values[advice.delivered]
+        stats[RECEIVED] += r
+        update(self.q, h.s, h.a, r, h.s2, h.terminated, cfg.alpha, cfg.gamma)
         self.s = h.s2
         self.t += 1
-        stats.steps = self.t
-        stats.reached = stats.reached or h.terminated
+        stats[STEPS] = self.t
+        if h.terminated:
+            stats[REACHED] = 1
         self.done = h.terminated or h.truncated
         self.held = None
+
+
+def _received(advice: Advice) -> int:
+    return draws.NOTHING if advice.delivered is None else advice.delivered
 
 
 def make_event(event_id: int, command: str, source: str, **extra) -> AdviceEvent:
@@ -431,7 +459,7 @@ class TeachSession:
 
     def _end_episode(self) -> None:
         with self._cond:
-            self.episodes.append(self.learner.stats)
+            self.episodes.append(self.learner.episode_stats())
             self.walls.append(time.perf_counter() - self._episode_t0)
             self.save()
             self._changed()
@@ -491,8 +519,8 @@ class TeachSession:
                 "heading": info.get("heading"),
                 "altitude": info.get("altitude"),
                 "position": self.trail[-1] if self.trail else None,
-                "return": lrn.stats.env_return,
-                "received_return": lrn.stats.received_return,
+                "return": lrn.env_return,
+                "received_return": lrn.received_return,
                 "paused": self._paused,
                 "speed": self._speed,
                 "last_action": ACTION_NAMES[held.a] if held else None,
