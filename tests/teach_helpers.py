@@ -21,7 +21,7 @@ from dronecoach.speech.corpus import (
 )
 
 TOKEN = "test-token-0123456789"
-OUT_OF_DOMAIN = "what a lovely morning for a picnic by the river"
+OUT_OF_DOMAIN = "what a lovely morning for a picnic"
 
 
 def spoken(phrase: str, lang: str = "en", tail_seconds: float = 2.0) -> tuple[np.ndarray, float]:

@@ -242,3 +242,22 @@ def test_websocket_pushes_state_and_refuses_strangers(app):
     for url, headers in strangers:
         with pytest.raises(WebSocketDisconnect), app.websocket_connect(url, headers=headers) as ws:
             ws.receive_json()
+
+
+def test_a_recorded_clip_set_is_a_voice_channel_corpus(app, tmp_path):
+    """Every command recorded once through the API: `[channel] corpus = DIR` builds from it."""
+    from dronecoach.channels.voice import build_voice_channel
+    from dronecoach.speech.config import VoiceChannelConfig
+    from dronecoach.speech.dictionary import COMMANDS
+
+    d = load_dictionary()
+    for command in COMMANDS:
+        clip, _ = spoken(d.phrases["en"][command][0], tail_seconds=0.2)
+        r = app.post(f"/api/record?lang=en&command={command}", content=wav_bytes(clip),
+                     headers={**AUTH, "Content-Type": "audio/wav"})  # fmt: skip
+        assert r.status_code == 200
+    cfg = VoiceChannelConfig(corpus=app.record_dir, language="en", cache_dir=tmp_path / "cache")
+    channel = build_voice_channel(cfg, tmp_path)
+    actions, evaluations = channel.table().confusion()
+    assert actions.shape == (9, 10) and evaluations.shape == (4, 5)
+    assert np.trace(actions) + np.trace(evaluations) >= 9  # most of the 13 clips understood

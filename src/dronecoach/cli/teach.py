@@ -106,18 +106,20 @@ def cmd_teach(args: argparse.Namespace) -> int:
     helper = threading.Thread(target=background, name="teach-baseline", daemon=True)
     helper.start()
     session.start()
-    if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"warning: listening on {args.host}, reachable from other machines", file=sys.stderr)
-    print(f"dronecoach teach: open http://{host}:{port}/?token={token}", flush=True)
-    print(f"saving the session to {session.folder}/ (Ctrl-C to end)", flush=True)
-    config = uvicorn.Config(
-        app, log_level="warning", ws_max_size=4096, timeout_graceful_shutdown=2,
-        lifespan="off", access_log=False,
-    )  # fmt: skip
     # uvicorn re-raises the signal that stopped it: turn SIGTERM into Ctrl-C so that the
-    # session is saved either way.
+    # session is saved either way (also when the signal comes before uvicorn starts).
     signal.signal(signal.SIGTERM, _interrupt)
     try:
+        if args.host not in ("127.0.0.1", "localhost", "::1"):
+            print(
+                f"warning: listening on {args.host}, reachable from other machines", file=sys.stderr
+            )
+        print(f"dronecoach teach: open http://{host}:{port}/?token={token}", flush=True)
+        print(f"saving the session to {session.folder}/ (Ctrl-C to end)", flush=True)
+        config = uvicorn.Config(
+            app, log_level="warning", ws_max_size=4096, timeout_graceful_shutdown=2,
+            lifespan="off", access_log=False,
+        )  # fmt: skip
         uvicorn.Server(config).run(sockets=[sock])
     except KeyboardInterrupt:
         pass

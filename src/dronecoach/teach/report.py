@@ -7,7 +7,7 @@ import json
 from collections import Counter
 from pathlib import Path
 
-from dronecoach.experiment.protocol import AgentResult, ExperimentResult
+from dronecoach.experiment.protocol import ExperimentResult
 from dronecoach.teach.session import TeachSession
 
 BASELINE_AGENTS = 20
@@ -37,22 +37,14 @@ def baseline_curves(result: ExperimentResult) -> dict[str, list[float]]:
     return {c: [round(float(v), 2) for v in np.mean(rows, axis=0)] for c, rows in out.items()}
 
 
-def taught_agent(session: TeachSession) -> AgentResult:
-    with session._cond:
-        return AgentResult(
-            session.meta.get("scenario_label", "custom"), "taught by a person", 0,
-            list(session.episodes), list(session.walls), session.learner.q.copy(),
-        )  # fmt: skip
-
-
 def write_report(session: TeachSession, baseline: ExperimentResult | None = None) -> Path:
     """report.md (and learning_curve.png when there is anything to draw) in the session folder."""
     from dronecoach.experiment.report import _md_table, plot_learning_curves
     from dronecoach.experiment.results import summary_rows
 
-    baseline = baseline if baseline is not None else getattr(session, "baseline_result", None)
+    baseline = baseline if baseline is not None else session.baseline_result
     folder, meta = session.folder, session.meta
-    taught = taught_agent(session)
+    taught = session.agent("taught by a person")
     agents = [*(baseline.agents if baseline else []), *([taught] if taught.episodes else [])]
     sections = [
         f"# Taught session {folder.name}",

@@ -306,16 +306,25 @@ def create_app(
             await ws.close(code=1008)
             return
         await ws.accept()
-        version = None
-        try:
+
+        async def push() -> None:
+            version = None
             while True:
                 if session.version != version:
                     snap = state()
                     version = snap["version"]
                     await ws.send_json(snap)
                 await asyncio.sleep(LIVE_INTERVAL)
+
+        pusher = asyncio.create_task(push())
+        try:
+            # The page sends nothing; receiving notices a closed tab or a server shutdown.
+            while (await ws.receive())["type"] != "websocket.disconnect":
+                pass
         except (WebSocketDisconnect, RuntimeError, ConnectionError):
-            return  # the tab was closed
+            pass
+        finally:
+            pusher.cancel()
 
     return HostCheck(app, hosts)
 

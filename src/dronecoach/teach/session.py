@@ -61,6 +61,7 @@ MAX_QUEUED_ACTIONS = 4  # a person's actions wait at most this deep; more is ref
 MIN_SPEED, MAX_SPEED = 0.1, 1000.0  # steps per second
 TRAIL_POINTS = 500
 LOG_TAIL = 30
+TAUGHT = "taught"  # the condition name of a taught agent in episodes.csv
 
 
 @dataclass
@@ -307,7 +308,8 @@ class TeachSession:
         self.trail: list[list[float]] = []
         self.log_tail: deque[AdviceEvent] = deque(maxlen=LOG_TAIL)
         self.counts = {"applied": 0, "rejected": 0}
-        self.baseline: dict[str, list[float]] | None = None
+        self.baseline: dict[str, list[float]] | None = None  # mean return per episode
+        self.baseline_result = None  # the simulated-trainer ExperimentResult, once run
         self.folder.mkdir(parents=True, exist_ok=True)
         self._log = (self.folder / "advice.jsonl").open("a", encoding="utf-8")
         (self.folder / "session.json").write_text(json.dumps(self.meta, indent=2) + "\n")
@@ -488,20 +490,26 @@ class TeachSession:
 
     def save(self) -> None:
         """Write episodes.csv and q.npz (atomically: a crash leaves the previous files)."""
-        from dronecoach.experiment.protocol import AgentResult
         from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows, write_csv
         from dronecoach.learning.trainer import save_q
 
-        with self._cond:
-            agent = AgentResult(
-                self.meta.get("scenario_label", "custom"), "taught", 0, list(self.episodes),
-                list(self.walls), self.learner.q.copy(),
-            )  # fmt: skip
+        agent = self.agent()
         write_csv(self.folder / "episodes.csv", episode_rows([agent]), EPISODE_COLUMNS)
         if self.table is not None:
             tmp = self.folder / "q.tmp.npz"
             save_q(tmp, agent.q, self.table)
             os.replace(tmp, self.folder / "q.npz")
+
+    def agent(self, condition: str = TAUGHT) -> Any:
+        """The complete episodes so far as an `experiment.protocol.AgentResult` (the row type
+        of `dronecoach run`'s results)."""
+        from dronecoach.experiment.protocol import AgentResult
+
+        with self._cond:
+            return AgentResult(
+                self.meta.get("scenario_label", "custom"), condition, 0, list(self.episodes),
+                list(self.walls), self.learner.q.copy(),
+            )  # fmt: skip
 
     def snapshot(self) -> dict[str, Any]:
         """The state the page shows (JSON-ready)."""

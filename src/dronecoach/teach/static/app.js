@@ -50,6 +50,8 @@ function render(s) {
     ? `${label(s.last_action)} → ${s.last_outcome} (${s.last_reward})` : "–";
   document.getElementById("pause").textContent = s.paused ? "Resume (space)" : "Pause (space)";
   document.getElementById("speed-value").textContent = `${s.speed} steps/s`;
+  const slider = document.getElementById("speed");
+  if (document.activeElement !== slider) slider.value = Math.max(0, Math.min(100, 20 + 40 * Math.log10(s.speed / 2)));
   drawArena(s);
   drawCurve(s);
   drawQ(s);
@@ -108,7 +110,7 @@ function drawCurve(s) {
     d.ys.forEach((v, i) => (i ? g.lineTo(X(i), Y(v)) : g.moveTo(X(i), Y(v))));
     g.stroke();
     if (d.dots) d.ys.forEach((v, i) => { g.beginPath(); g.arc(X(i), Y(v), 3, 0, 7); g.fill(); });
-    g.fillText(d.name, L + 6, 20 + 12 * k);
+    g.fillText(d.name, L + W - 150, 8 + H - 8 - 13 * (series.length - 1 - k)); // legend, lower right
   });
   g.lineWidth = 1;
   if (!s.curve.length) { g.fillStyle = "#64748b"; g.fillText("no episode finished yet", L + W / 2 - 50, 8 + H / 2); }
