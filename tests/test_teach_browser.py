@@ -142,7 +142,7 @@ def speak(page, seconds: float) -> None:
 
 
 def test_spoken_command_through_the_microphone(playwright, server, tmp_path):
-    base, session, _ = server
+    base, _, _ = server
     samples, speech_seconds = spoken("turn left")
     clip = write_clip(tmp_path / "turn-left.wav", samples)
     browser, page, errors = open_page(playwright, base, clip)
@@ -168,7 +168,7 @@ def test_spoken_command_through_the_microphone(playwright, server, tmp_path):
     "speech pipeline of the voice-confidence issue",
 )
 def test_out_of_domain_speech_through_the_microphone_is_rejected(playwright, server, tmp_path):
-    base, session, _ = server
+    base, _, _ = server
     samples, speech_seconds = spoken(OUT_OF_DOMAIN)
     clip = write_clip(tmp_path / "ood.wav", samples)
     browser, page, _ = open_page(playwright, base, clip)
@@ -184,7 +184,7 @@ def test_out_of_domain_speech_through_the_microphone_is_rejected(playwright, ser
 
 
 def test_recording_tab_writes_a_clip_set_that_loads_as_a_corpus(playwright, server, tmp_path):
-    base, session, record_dir = server
+    base, _, record_dir = server
     samples, speech_seconds = spoken("stop", tail_seconds=0.5)
     clip = write_clip(tmp_path / "stop.wav", samples)
     browser, page, errors = open_page(playwright, base, clip)

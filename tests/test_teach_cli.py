@@ -79,7 +79,7 @@ def test_teach_serves_saves_and_survives_a_restart(tmp_path):
 
 
 def test_teach_binds_loopback_only(tmp_path):
-    proc, base, token = start(tmp_path)
+    proc, base, _ = start(tmp_path)
     try:
         port = int(base.rsplit(":", 1)[1])
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
