@@ -162,8 +162,10 @@ def test_silence_and_noise_give_no_advice(app):
     assert silence.status_code == 200 and silence.json()["command"] is None
     assert not silence.json()["applied"]
     hum = (3000 * np.sin(np.arange(16000) * 2 * np.pi * 50 / 16000)).astype(np.int16)
-    r = speech(app, wav_bytes(hum))
-    assert r.status_code == 200 and r.json()["command"] is None
+    hiss = (8000 * np.random.default_rng(0).standard_normal(24000)).astype(np.int16)
+    for garbage in (hum, hiss):
+        r = speech(app, wav_bytes(garbage))
+        assert r.status_code == 200 and r.json()["command"] is None
     assert all(e["status"] == "rejected" for e in app.session_.snapshot()["advice"])
 
 

@@ -45,9 +45,20 @@ def stop(proc: subprocess.Popen) -> str:
     return out
 
 
+def assert_loopback_only(port: int) -> None:
+    """The port answers on 127.0.0.1 only, not on this machine's outward address."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.connect(("10.255.255.255", 1))  # UDP: picks the outgoing address, sends nothing
+        lan = probe.getsockname()[0]
+    if not lan.startswith("127."):
+        with pytest.raises(OSError):
+            socket.create_connection((lan, port), timeout=1).close()
+
+
 def test_teach_serves_saves_and_survives_a_restart(tmp_path):
     proc, base, token = start(tmp_path)
     try:
+        assert_loopback_only(int(base.rsplit(":", 1)[1]))
         auth = {"X-Dronecoach-Token": token}
         assert httpx.post(f"{base}/api/control", json={"action": "resume"}).status_code == 403
         httpx.post(f"{base}/api/advice", json={"command": "forward"}, headers=auth)
@@ -76,21 +87,6 @@ def test_teach_serves_saves_and_survives_a_restart(tmp_path):
     assert log[0]["command"] == "forward" and log[0]["status"] == "applied"
     report = (folder / "report.md").read_text()
     assert "Episodes of the taught agent" in report and "| api | applied | 1 |" in report
-
-
-def test_teach_binds_loopback_only(tmp_path):
-    proc, base, _ = start(tmp_path)
-    try:
-        port = int(base.rsplit(":", 1)[1])
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.connect(("10.255.255.255", 1))  # UDP: picks the outgoing address, sends nothing
-            lan = probe.getsockname()[0]
-        if lan.startswith("127."):
-            pytest.skip("no non-loopback address to probe")
-        with pytest.raises(OSError):
-            socket.create_connection((lan, port), timeout=1).close()
-    finally:
-        stop(proc)
 
 
 @pytest.mark.parametrize(

@@ -190,3 +190,48 @@ def test_physics_session_shows_the_flown_position(tmp_path):
         assert abs(y - 1.5) < 0.15 and (x, y) != (0.5, 1.5)  # measured, not the cell centre
     finally:
         s.close()
+
+
+class BlockingEnv:
+    """The grid env whose step waits for a signal: stands in for a long physics flight."""
+
+    def __init__(self):
+        import threading
+
+        self.inner = make_env("grid", "open", max_steps=50)
+        self.table, self.go, self.stepping = self.inner.table, threading.Event(), threading.Event()
+        self.observation_space, self.action_space = (
+            self.inner.observation_space,
+            self.inner.action_space,
+        )
+
+    def reset(self, **kw):
+        return self.inner.reset(**kw)
+
+    def step(self, a):
+        self.stepping.set()
+        assert self.go.wait(5)
+        return self.inner.step(a)
+
+
+def test_page_and_advice_do_not_wait_for_a_step_in_flight(tmp_path):
+    from dronecoach.teach.session import TeachSession
+
+    env = BlockingEnv()
+    s = TeachSession(env, tmp_path / "s", {"scenario_label": "open"})
+    s.start()
+    try:
+        s.control("step")
+        assert env.stepping.wait(5)  # the worker is inside env.step
+        t0 = time.monotonic()
+        assert s.snapshot()["step"] == 0
+        event = s.advise("perfect", "voice")  # judges the step being flown
+        assert time.monotonic() - t0 < 0.5 and event.status == "queued"
+        env.go.set()
+        s.control("step")
+        wait_until(lambda: s.snapshot()["step"] == 2)
+        assert (event.status, event.step) == ("applied", 0)
+        assert s.snapshot()["received_return"] >= ShapingRewards().perfect - 1
+    finally:
+        env.go.set()
+        s.close()

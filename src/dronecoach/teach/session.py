@@ -215,20 +215,27 @@ class Learner:
 
     def act(self) -> _Held:
         """First half of step t: a_t (maybe the advisor's), taken in the environment."""
-        stats, s = self.stats, self.s
+        return self.take(*self.choose())
+
+    def choose(self) -> tuple[int, np.ndarray]:
+        """a_t and the step's draw row: the agent's choice, or the advisor's action."""
         row = draws.step_draws(self.rng)
-        a = choose_action(self.q, s, row, self.config.epsilon)
+        a = choose_action(self.q, self.s, row, self.config.epsilon)
         if self.advisor is not None:
-            advice = self.advisor.advise_action(s, row, self.l_a, self.channel)
+            advice = self.advisor.advise_action(self.s, row, self.l_a, self.channel)
             if advice is not None:
-                record(stats, PS_ADVICE, self.act_conf, advice.intended, _received(advice))
+                record(self.stats, PS_ADVICE, self.act_conf, advice.intended, _received(advice))
                 if advice.delivered is not None:
                     a = advice.delivered
+        return a, row
+
+    def take(self, a: int, row: np.ndarray) -> _Held:
+        """Take a_t in the environment; the step is then held until `learn()`."""
         s2, r, terminated, truncated, info = self.env.step(a)
         outcome = OUTCOME_BY_NAME[info["outcome"]]
-        stats[RETURN] += r
-        stats[COLLISIONS] += outcome == Outcome.COLLISION
-        self.held = _Held(s, a, float(r), s2, terminated, truncated, outcome, row, info)
+        self.stats[RETURN] += r
+        self.stats[COLLISIONS] += outcome == Outcome.COLLISION
+        self.held = _Held(self.s, a, float(r), s2, terminated, truncated, outcome, row, info)
         self.info = info
         return self.held
 
@@ -299,7 +306,7 @@ class TeachSession:
         self.physics = "pose" in (env.reset()[1] or {})
         self._cond = threading.Condition(threading.RLock())
         self._paused, self._speed, self._single = paused, _check_speed(speed), 0
-        self._reset = self._stop = False
+        self._reset = self._stop = self._flying = False
         self._last_tick = time.monotonic()
         self._next_id = 1
         self.version = 0
@@ -329,7 +336,8 @@ class TeachSession:
         with self._cond:
             event = make_event(self._next_id, command, source, heard=heard, confidence=confidence)
             self._next_id += 1
-            self.advisor.offer(event, step_held=self.learner.held is not None)
+            # While a step is being taken (flown), an evaluation judges that step.
+            self.advisor.offer(event, step_held=self.learner.held is not None or self._flying)
             for e in self.advisor.finished:
                 self._record(e)
             self.advisor.finished.clear()
@@ -408,8 +416,15 @@ class TeachSession:
                     continue
                 while True:
                     with self._cond:
-                        lrn.act()
+                        a, row = lrn.choose()
                         self._mark_applied()
+                        self._flying = True
+                        self._changed()
+                    # Outside the lock: a physics step is flown for a while, and the page,
+                    # the API and advice must not wait for it.
+                    lrn.take(a, row)
+                    with self._cond:
+                        self._flying = False
                         self.trail.append(self._position(lrn.info))
                         del self.trail[:-TRAIL_POINTS]
                         self._changed()
