@@ -12,13 +12,13 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import dronecoach  # noqa: F401
+import dronecoach.envs  # noqa: F401  (registers the environments)
 from dronecoach.core import build_table, load_scenario
 from dronecoach.experiment.config import load_config
 from dronecoach.experiment.protocol import run_experiment
 from dronecoach.learning import kernel as engine
 from dronecoach.learning.qlearning import QLearningConfig, run_episode
-from dronecoach.parallel.local import make_executor
+from dronecoach.parallel import make_executor
 
 CFG = QLearningConfig()
 

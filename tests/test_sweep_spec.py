@@ -156,7 +156,9 @@ def test_paper_sweep_equals_run_experiment(tmp_path):
         eps = got[run.key].episodes
         assert [e.env_return for e in eps] == [e.env_return for e in ref.episodes]
         assert [e.steps for e in eps] == [e.steps for e in ref.episodes]
-        assert [e.ps_delivered for e in eps] == [e.ps_delivered for e in ref.episodes]
+        assert [e.action_advice_delivered for e in eps] == [
+            e.action_advice_delivered for e in ref.episodes
+        ]
 
 
 def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
@@ -166,7 +168,7 @@ def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
 
     import numpy as np
 
-    from dronecoach.experiment.protocol import transition_table
+    from dronecoach.experiment.tasks import transition_table
     from dronecoach.learning.trainer import save_q
 
     table = transition_table("open", load_config("paper").rewards.scheme())
@@ -204,7 +206,7 @@ def test_resolved_sweep_file_round_trips_a_voice_base():
     """The sweep folder's self-contained sweep.toml must load again, unset options included."""
     import tomllib
 
-    from dronecoach.cli.sweep import resolved_toml
+    from dronecoach.sweep.folder import resolved_toml
 
     plan = parse_sweep(
         {"name": "v", "seeds": 2,
