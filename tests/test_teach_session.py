@@ -28,7 +28,7 @@ class ScriptedTrainer:
     def __init__(self, actions: dict[int, int], evaluations: dict[int, int]):
         self.actions, self.evaluations, self.t = actions, evaluations, 0
 
-    def advise_action(self, s, u, l_a, channel):
+    def advise_action(self, s, u, policy_shaping, channel):
         a = self.actions.get(self.t)
         return (
             None
@@ -36,7 +36,7 @@ class ScriptedTrainer:
             else Advice(a, channel.deliver_action(a, u[draws.POLICY + draws.CHANNEL]))
         )
 
-    def advise_evaluation(self, s, a, outcome, u, l_rho, channel):
+    def advise_evaluation(self, s, a, outcome, u, reward_shaping, channel):
         e, self.t = self.evaluations.get(self.t), self.t + 1
         return (
             None
@@ -86,7 +86,9 @@ def test_learner_is_the_reference_loop_step_by_step(advised):
     for a, b in zip(got, ref, strict=True):
         assert_same_stats(a, b)
     if advised:
-        assert ref[0].ps_delivered == len(actions) and ref[0].rs_delivered == len(evals)
+        assert ref[0].action_advice_delivered == len(actions) and ref[
+            0
+        ].reward_advice_delivered == len(evals)
 
 
 def test_advisor_keeps_arrival_order_and_refuses_what_it_cannot_use():

@@ -105,8 +105,8 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
                         f"{e.received_return:.1f}",
                         e.steps,
                         "yes" if e.reached else "no",
-                        e.ps_delivered,
-                        e.rs_delivered,
+                        e.action_advice_delivered,
+                        e.reward_advice_delivered,
                     ]
                     for i, e in enumerate(taught.episodes)
                 ],

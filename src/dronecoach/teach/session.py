@@ -13,9 +13,9 @@ the same draws. A step is split in two halves so that a person has time to judge
 place and a pacing gate between `act()` and `learn()`: the gate is the person's *evaluation
 window* for step t (and the action window for step t+1). An evaluation given while the window
 is open replaces r_t before the update; an action given then replaces a_{t+1}. Nothing of
-Algorithm 1 changes: the person is a trainer that speaks when it likes (L_a = L_rho = 1 while
-advice is waiting, nothing otherwise), through the lossless channel (buttons, keys) or after
-the speech pipeline (voice). See docs/teach.md.
+Algorithm 1 changes: the person is a trainer that speaks when it likes (both shaping rates 1:
+advice is due every step, and there is some when the person gave it), through the lossless
+channel (buttons, keys) or after the speech pipeline (voice). See docs/teach.md.
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ class HumanAdvisor:
                 self.finished.append(self.evaluation)
             self.evaluation = event
 
-    def advise_action(self, s: int, u: np.ndarray, l_a: float, channel) -> Advice | None:
+    def advise_action(self, s: int, u: np.ndarray, policy_shaping: float, channel) -> Advice | None:
         """Policy shaping: the person's oldest waiting action, if any."""
         if not self.actions:
             return None
@@ -129,7 +129,7 @@ class HumanAdvisor:
         return Advice(intended, channel.deliver_action(intended, u[draws.POLICY + draws.CHANNEL]))
 
     def advise_evaluation(
-        self, s: int, a: int, outcome: int, u: np.ndarray, l_rho: float, channel
+        self, s: int, a: int, outcome: int, u: np.ndarray, reward_shaping: float, channel
     ) -> Advice | None:
         """Reward shaping: the person's evaluation of this step, if one was given in time."""
         event, self.evaluation = self.evaluation, None
@@ -177,13 +177,13 @@ class Learner:
         advisor=None,
         channel=None,
         shaping: ShapingRewards | None = None,
-        l_a: float = 1.0,
-        l_rho: float = 1.0,
+        policy_shaping: float = 1.0,
+        reward_shaping: float = 1.0,
     ):
         self.env, self.config, self.rng = env, config, rng
         self.advisor, self.channel = advisor, channel or DirectChannel()
         self.shaping_values = (shaping or ShapingRewards()).by_class()
-        self.l_a, self.l_rho = l_a, l_rho
+        self.policy_shaping, self.reward_shaping = policy_shaping, reward_shaping
         self.q = np.full((env.observation_space.n, env.action_space.n), config.q_init)
         self.s, self.info = 0, {}
         self.t = 0
@@ -222,7 +222,7 @@ class Learner:
         row = draws.step_draws(self.rng)
         a = choose_action(self.q, self.s, row, self.config.epsilon)
         if self.advisor is not None:
-            advice = self.advisor.advise_action(self.s, row, self.l_a, self.channel)
+            advice = self.advisor.advise_action(self.s, row, self.policy_shaping, self.channel)
             if advice is not None:
                 record(self.stats, PS_ADVICE, self.act_conf, advice.intended, _received(advice))
                 if advice.delivered is not None:
@@ -245,7 +245,7 @@ class Learner:
         r = h.r
         if self.advisor is not None:
             advice = self.advisor.advise_evaluation(
-                h.s, h.a, h.outcome, h.row, self.l_rho, self.channel
+                h.s, h.a, h.outcome, h.row, self.reward_shaping, self.channel
             )
             if advice is not None:
                 record(stats, RS_ADVICE, self.eval_conf, advice.intended, _received(advice))
@@ -516,9 +516,9 @@ class TeachSession:
             os.replace(tmp, self.folder / "q.npz")
 
     def agent(self, condition: str = TAUGHT) -> Any:
-        """The complete episodes so far as an `experiment.protocol.AgentResult` (the row type
+        """The complete episodes so far as an `experiment.tasks.AgentResult` (the row type
         of `dronecoach run`'s results)."""
-        from dronecoach.experiment.protocol import AgentResult
+        from dronecoach.experiment.tasks import AgentResult
 
         with self._cond:
             return AgentResult(
