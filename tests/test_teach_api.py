@@ -148,6 +148,12 @@ def test_spoken_command_becomes_advice(app):
     assert (row["source"], row["command"], row["heard"]) == ("voice", "turn_right", "turn right")
 
 
+def test_spanish_speech_with_lang_es(app):
+    clip, _ = spoken("gira a la derecha", "es", tail_seconds=0.3)
+    r = speech(app, wav_bytes(clip), lang="es")
+    assert r.status_code == 200 and r.json()["command"] == "turn_right"
+
+
 def test_speech_resampled_from_48k_stereo(app):
     from scipy.signal import resample_poly
 

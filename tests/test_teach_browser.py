@@ -95,7 +95,12 @@ def test_buttons_and_keys_advise_the_drone(playwright, server):
     base, session, _ = server
     browser, page, errors = open_page(playwright, base)
     try:
+        other = browser.new_page()  # a second tab on the same session
+        other.goto(f"{base}/?token={TOKEN}")
+        expect(other.locator("#connection")).to_have_text("live", timeout=5000)
         page.click("button[data-command=turn_right]")
+        expect(other.locator("#log")).to_contain_text("button: turn right — queued")
+        other.close()  # a closed tab: the session and the first tab go on
         wait_state(base, lambda s: s["waiting"]["actions"] == ["turn_right"])
         page.click("#step")
         s = wait_state(base, lambda s: s["step"] == 1)
