@@ -188,6 +188,7 @@ def test_out_of_domain_speech_through_the_microphone_is_rejected(playwright, ser
         browser.close()
 
 
+@pytest.mark.slow  # four push-to-talk takes through the fake microphone: about 6-8 s
 def test_recording_tab_writes_a_clip_set_that_loads_as_a_corpus(playwright, server, tmp_path):
     base, _, record_dir = server
     samples, speech_seconds = spoken("stop", tail_seconds=0.5)

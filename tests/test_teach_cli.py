@@ -55,6 +55,7 @@ def assert_loopback_only(port: int) -> None:
             socket.create_connection((lan, port), timeout=1).close()
 
 
+@pytest.mark.slow  # two server processes, each saving a report: about 7-11 s
 def test_teach_serves_saves_and_survives_a_restart(tmp_path):
     proc, base, token = start(tmp_path)
     try:
