@@ -39,8 +39,9 @@ def baseline_curves(result: ExperimentResult) -> dict[str, list[float]]:
 
 def write_report(session: TeachSession, baseline: ExperimentResult | None = None) -> Path:
     """report.md (and learning_curve.png when there is anything to draw) in the session folder."""
-    from dronecoach.experiment.report import _md_table, plot_learning_curves
+    from dronecoach.experiment.report import plot_learning_curves
     from dronecoach.experiment.results import summary_rows
+    from dronecoach.reporting import md_table
 
     baseline = baseline if baseline is not None else session.baseline_result
     folder, meta = session.folder, session.meta
@@ -68,7 +69,7 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
             f"{len(baseline.agents) // max(1, len(baseline.config.conditions)) if baseline else 0}"
             " agents each; the trainer is the best autonomous agent. A single taught agent has "
             "no spread; compare its curve with the bands.",
-            _md_table(
+            md_table(
                 [
                     "condition",
                     "agents",
@@ -88,7 +89,7 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
     if taught.episodes:
         sections += [
             "## Episodes of the taught agent",
-            _md_table(
+            md_table(
                 [
                     "episode",
                     "return",
@@ -116,7 +117,7 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
     if counts:
         sections += [
             "## Advice given",
-            _md_table(
+            md_table(
                 ["source", "status", "count"],
                 [[src, status, n] for (src, status), n in sorted(counts.items())],
             ),
