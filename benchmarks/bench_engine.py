@@ -12,7 +12,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import dronecoach  # noqa: F401
+import dronecoach.envs  # noqa: F401  (registers the environments)
 from dronecoach.core import build_table, load_scenario
 from dronecoach.core.transitions import with_noise
 from dronecoach.experiment.config import load_config
@@ -71,15 +71,18 @@ def main() -> None:
 
     for noisy in (False, True):
         world = (
-            "stochastic world (slip %g, stall %g, overshoot %g)" % NOISE if noisy else "paper world"
+            "stochastic world (slip {:g}, stall {:g}, overshoot {:g})".format(*NOISE)
+            if noisy
+            else "paper world"
         )
         print(
             f"agent-steps per second, {args.agents} agents x 20 episodes, scenario open, {world} "
             "(best of runs)"
         )
         # Best of `repeats` for each side, so a busy machine hurts neither more than the other.
-        py_steps, py_t = min((python_loop("open", args.agents, 20, 500, noisy) for _ in range(3)),
-                             key=lambda r: r[1])  # fmt: skip
+        py_steps, py_t = min(
+            (python_loop("open", args.agents, 20, 500, noisy) for _ in range(3)), key=lambda r: r[1]
+        )
         fast_steps, fast_t = min(
             (fast_engine("open", args.agents, 20, 500, noisy) for _ in range(args.repeats)),
             key=lambda r: r[1],
@@ -98,8 +101,10 @@ def main() -> None:
                 t0 = time.perf_counter()
                 run_experiment(cfg, ex)
                 times.append(time.perf_counter() - t0)
-        print(f"paper preset (160 agents), {workers} worker(s): best {min(times):.3f} s, "
-              f"median {np.median(times):.3f} s of {args.repeats}")  # fmt: skip
+        print(
+            f"paper preset (160 agents), {workers} worker(s): best {min(times):.3f} s, "
+            f"median {np.median(times):.3f} s of {args.repeats}"
+        )
 
 
 if __name__ == "__main__":

@@ -2,14 +2,21 @@
 
 from dronecoach.experiment.config import parse_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel import SerialExecutor
+from dronecoach.parallel.local import SerialExecutor
 
 
 def _episodes(backend: str):
     config = parse_config(
-        {"name": "tiny", "seed": 3, "scenarios": ["pillars"], "agents": 2, "episodes": 2,
-         "max_steps": 60, "backend": backend}
-    )  # fmt: skip
+        {
+            "name": "tiny",
+            "seed": 3,
+            "scenarios": ["pillars"],
+            "agents": 2,
+            "episodes": 2,
+            "max_steps": 60,
+            "backend": backend,
+        }
+    )
     result = run_experiment(config, SerialExecutor())
     return {
         (a.scenario, a.condition, a.agent): [
@@ -29,13 +36,19 @@ def test_physics_backend_reproduces_grid_results_through_the_runner():
 def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
     """The physics env is reused within a process; its noise (wind, start jitter) is reseeded
     from each task, so a task's flights are the same whatever ran before it."""
-    from dronecoach.experiment import protocol as experiment
+    from dronecoach.experiment import tasks as experiment
     from dronecoach.experiment.tasks import make_tasks, run_tasks
 
     config = parse_config(
-        {"scenarios": ["open"], "agents": 2, "episodes": 1, "max_steps": 8, "backend": "physics",
-         "conditions": [{"name": "autonomous"}]}
-    )  # fmt: skip
+        {
+            "scenarios": ["open"],
+            "agents": 2,
+            "episodes": 1,
+            "max_steps": 8,
+            "backend": "physics",
+            "conditions": [{"name": "autonomous"}],
+        }
+    )
     first, second = make_tasks(config, config.conditions)
     env = experiment._env("physics", "open", 8, second.rewards)
 

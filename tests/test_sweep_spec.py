@@ -7,7 +7,7 @@ from sweep_helpers import TINY, write_sweep
 
 from dronecoach.experiment.config import load_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel import SerialExecutor
+from dronecoach.parallel.local import SerialExecutor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import SweepError, load_sweep, parse_sweep
 from dronecoach.sweep.store import Store
@@ -31,8 +31,11 @@ def test_expansion_counts_order_and_ranges(tmp_path):
     first = plan.runs[:4]
     assert [r.replicate for r in first] == [0, 1, 2, 0]
     assert dict(first[3].cell) == {
-        "scenario": "open", "policy_shaping": 0.0, "reward_shaping": 0.0, "trainer.accuracy": 1.0
-    }  # fmt: skip
+        "scenario": "open",
+        "policy_shaping": 0.0,
+        "reward_shaping": 0.0,
+        "trainer.accuracy": 1.0,
+    }
     run = plan.runs[-1]
     assert run.config.scenarios == ["pillars"] and run.config.trainer.accuracy == 1.0
     assert run.condition.policy_shaping == 0.5 and run.condition.reward_shaping == 0.5
@@ -171,7 +174,7 @@ def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
     from dronecoach.experiment.tasks import transition_table
     from dronecoach.learning.trainer import save_q
 
-    table = transition_table("open", load_config("paper").rewards.scheme())
+    table = transition_table("open", load_config("paper").rewards)
     save_q(tmp_path / "open.npz", np.zeros((table.n_states, table.n_actions)), table)
     sweep = write_sweep(
         tmp_path,
@@ -206,14 +209,20 @@ def test_resolved_sweep_file_round_trips_a_voice_base():
     """The sweep folder's self-contained sweep.toml must load again, unset options included."""
     import tomllib
 
-    from dronecoach.cli.sweep import resolved_toml
+    from dronecoach.sweep.folder import resolved_toml
 
     plan = parse_sweep(
-        {"name": "v", "seeds": 2,
-         "base": {"scenarios": ["open"], "channel": {"kind": "voice", "language": "es"},
-                  "conditions": [{"name": "ps", "policy_shaping": 0.2}, {"name": "a"}]},
-         "axes": {"channel.snr_db": [40, 20]}}
-    )  # fmt: skip
+        {
+            "name": "v",
+            "seeds": 2,
+            "base": {
+                "scenarios": ["open"],
+                "channel": {"kind": "voice", "language": "es"},
+                "conditions": [{"name": "ps", "policy_shaping": 0.2}, {"name": "a"}],
+            },
+            "axes": {"channel.snr_db": [40, 20]},
+        }
+    )
     again = parse_sweep(tomllib.loads(resolved_toml(plan)))
     assert again.base.channel == plan.base.channel
     assert [r.key for r in again.runs] == [r.key for r in plan.runs]

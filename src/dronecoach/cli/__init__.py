@@ -6,23 +6,18 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rich.console import Console
-from rich.markup import escape
-
 from dronecoach.errors import UserError
-
-console = Console(stderr=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dronecoach.cli import fit, physics, run, speech, sweep
+    from dronecoach.cli import fit, physics, run, speech, sweep, teach
 
     parser = argparse.ArgumentParser(
         prog="dronecoach",
         description="Interactive reinforcement learning of drone control, advised by voice.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (run, speech, sweep, fit, physics):
+    for module in (run, speech, sweep, fit, physics, teach):
         module.add_commands(sub)
     return parser
 
@@ -33,11 +28,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
-        console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+        from rich.markup import escape
+
+        _stderr().print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
         return 2
     except KeyboardInterrupt:
-        console.print("[yellow]interrupted[/]")
+        _stderr().print("[yellow]interrupted[/]")
         return 130
+
+
+def _stderr():
+    from rich.console import Console
+
+    return Console(stderr=True)
 
 
 if __name__ == "__main__":

@@ -135,10 +135,18 @@ def run_task(task: AgentTask) -> AgentResult:
         table = transition_table(task.scenario, task.rewards, task.world)
         world_rng = draws.world_rng(task.seed_sequence) if table.stochastic else None
         run = kernel.run_agent(
-            table, rng, task.episodes, task.max_steps, task.learning, trainer,
-            task.channel if trainer is not None else None, policy, reward, task.shaping,
+            table,
+            rng,
+            task.episodes,
+            task.max_steps,
+            task.learning,
+            trainer,
+            task.channel if trainer is not None else None,
+            policy,
+            reward,
+            task.shaping,
             world_rng,
-        )  # fmt: skip
+        )
         return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
     env = _env(task.backend, task.scenario, task.max_steps, task.rewards)
     # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)
@@ -184,9 +192,9 @@ def agent_task(
         episodes=config.episodes,
         max_steps=config.max_steps,
         backend=config.backend,
-        learning=QLearningConfig(**config.agent.model_dump()),
-        rewards=config.rewards.scheme(),
-        shaping=config.shaping.scheme(),
+        learning=config.agent,
+        rewards=config.rewards,
+        shaping=config.shaping,
         trainer=trainer if condition.advised else None,
         channel=channel if condition.advised else None,
         world=config.world,

@@ -18,6 +18,7 @@ from dronecoach.fit.runner import (
     sensitivity,
     write_preset,
 )
+from dronecoach.reporting import md_table
 from dronecoach.sweep.spec import Plan
 
 
@@ -26,19 +27,15 @@ def _fmt(v) -> str:
 
 
 def _table(header: list[str], rows: list[list]) -> list[str]:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_fmt(c) for c in r) + " |" for r in rows]
-    return lines
+    return md_table(header, [[_fmt(c) for c in r] for r in rows]).splitlines()
 
 
 def plot_fit(setting: Setting, path: Path, title: str) -> None:
     """Ours (with 95 % intervals) against the paper's value, means and spreads."""
-    import matplotlib
+    from dronecoach.reporting import figure, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), constrained_layout=True)
+    fig = figure(figsize=(10, 4.4), layout="constrained")
+    axes = fig.subplots(1, 2)
     table = setting.score.table_residuals
     for ax, what in zip(axes, ("mean", "std"), strict=True):
         rs = [r for r in table if r.name.endswith(what)]
@@ -56,8 +53,7 @@ def plot_fit(setting: Setting, path: Path, title: str) -> None:
         ax.set_title(f"{what}: blue open, orange pillars; hollow = paper outside", fontsize=9)
         ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def write_fit_report(spec: FitSpec, plan: Plan, settings: list[Setting], out: Path) -> dict:

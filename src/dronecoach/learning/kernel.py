@@ -218,10 +218,17 @@ def run_agent(
         advice = no_advice(q, episodes, shaping_values)
     else:
         advice = Advising(
-            advised, _rates(policy, episodes), _ramp(policy), _rates(reward, episodes),
-            _ramp(reward), trainer.availability, trainer.accuracy, trainer.q,
-            trainer.judge_code, shaping_values,
-        )  # fmt: skip
+            advised,
+            _rates(policy, episodes),
+            _ramp(policy),
+            _rates(reward, episodes),
+            _ramp(reward),
+            trainer.availability,
+            trainer.accuracy,
+            trainer.q,
+            trainer.judge_code,
+            shaping_values,
+        )
     tab = channel or _direct_table()
     wires = Channel(tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts)
     out = Record(
