@@ -29,3 +29,21 @@ def test_fit_ranks_a_planted_setting_first(tmp_path: Path):
     preset = paths["preset"].read_text()
     assert "max_steps = 20" in preset and "stall = 0.3" in preset
     assert "Residual per cell" in paths["report"].read_text()
+
+
+def test_fit_axes_reach_dataclass_tables_and_refuse_condition_axes(tmp_path: Path):
+    import pytest
+
+    from dronecoach.errors import UserError
+
+    _, plan = parse_fit(
+        {"base": BASE, "axes": {"agent.q_init": [0.0, 5.0], "world.slip": [0.0, 0.1]}},
+        "test",
+        tmp_path,
+    )
+    assert {r.config.agent.q_init for r in plan.runs} == {0.0, 5.0}
+    assert len(plan.runs) == 2 * 2 * 4 * 4  # settings x paper conditions x agents
+    with pytest.raises(UserError, match="drop the axes condition"):
+        parse_fit({"base": BASE, "axes": {"condition": ["autonomous"]}}, "test", tmp_path)
+    with pytest.raises(UserError, match="unknown reading"):
+        parse_fit({"base": BASE, "reading": "env/median"}, "test", tmp_path)

@@ -23,6 +23,7 @@ share a pool.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -191,27 +192,38 @@ def _expand_values(path: str, value: Any) -> list[Any]:
     )
 
 
-def _models(annotation: Any) -> list[type[BaseModel]]:
-    """The pydantic models an annotation can hold (unions and Annotated unwrapped)."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+def _models(annotation: Any) -> list[type]:
+    """The config tables an annotation can hold: pydantic models and dataclasses (such as
+    `[agent]` = QLearningConfig), unions and Annotated unwrapped."""
+    if isinstance(annotation, type) and (
+        issubclass(annotation, BaseModel) or dataclasses.is_dataclass(annotation)
+    ):
         return [annotation]
     return [m for arg in typing.get_args(annotation) for m in _models(arg)]
+
+
+def _table_fields(model: type) -> dict[str, Any]:
+    """Field name -> annotation of a config table."""
+    if dataclasses.is_dataclass(model):
+        hints = typing.get_type_hints(model)
+        return {f.name: hints[f.name] for f in dataclasses.fields(model)}
+    return {name: f.annotation for name, f in model.model_fields.items()}
 
 
 def _fields_at(parts: list[str]) -> list[str] | None:
     """Field names under a dotted prefix of ExperimentConfig (union members merged, so
     `channel.<field>` works for every channel kind); None where the prefix is a leaf."""
-    models: list[type[BaseModel]] = [ExperimentConfig]
+    models: list[type] = [ExperimentConfig]
     for part in parts:
         models = [
             m
             for model in models
-            if part in model.model_fields
-            for m in _models(model.model_fields[part].annotation)
+            if part in _table_fields(model)
+            for m in _models(_table_fields(model)[part])
         ]
         if not models:
             return None
-    return sorted({name for model in models for name in model.model_fields})
+    return sorted({name for model in models for name in _table_fields(model)})
 
 
 def _check_path(path: str) -> None:
