@@ -47,3 +47,28 @@ def test_fit_axes_reach_dataclass_tables_and_refuse_condition_axes(tmp_path: Pat
         parse_fit({"base": BASE, "axes": {"condition": ["autonomous"]}}, "test", tmp_path)
     with pytest.raises(UserError, match="unknown reading"):
         parse_fit({"base": BASE, "reading": "env/median"}, "test", tmp_path)
+
+
+def test_fit_over_transition_files_relative_to_the_fit_file(tmp_path: Path):
+    """A calibrated wind level is a transition file; the axis finds it beside the fit file."""
+    import numpy as np
+
+    from dronecoach.core import build_table, load_scenario
+    from dronecoach.core.transition_file import save_distribution
+    from dronecoach.core.transitions import with_noise
+
+    table = build_table(load_scenario("open"))
+    noisy = with_noise(table, 0.2, 0.1, 0.0)
+    samples = np.full(table.next_state.shape, 50)
+    save_distribution(tmp_path / "gusty.npz", table, noisy.next_states, noisy.outcomes,
+                      noisy.probs, samples, "test")  # fmt: skip
+    _, plan = parse_fit(
+        {"base": {**BASE, "agents": 2}, "axes": {"world.transitions": ["gusty.npz"]}},
+        "test",
+        tmp_path,
+    )
+    assert plan.runs[0].config.world.transitions == tmp_path / "gusty.npz"
+    settings, _ = run_fit(*parse_fit({"base": {**BASE, "agents": 2}, "time_weight": 0,
+                                      "axes": {"world.transitions": ["gusty.npz"]}}, "t", tmp_path),
+                          tmp_path / "fit", progress=False)  # fmt: skip
+    assert settings[0].values == {"world.transitions": str(tmp_path / "gusty.npz")}

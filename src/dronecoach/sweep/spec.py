@@ -377,6 +377,15 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             else v
             for v in axes["scenario"]
         ]
+    if "world.transitions" in axes:  # transition files (calibrated winds) relative to the file
+
+        def here(v: Any) -> Any:
+            if isinstance(v, dict):
+                return {k: here(x) for k, x in v.items()}
+            relative = isinstance(v, str) and not Path(v).is_absolute()
+            return str(base_dir / v) if relative else v
+
+        axes["world.transitions"] = [here(v) for v in axes["world.transitions"]]
     if "condition" in axes:
         names = [c["name"] for c in base["conditions"]]
         bad = [v for v in axes["condition"] if v not in names]
