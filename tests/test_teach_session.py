@@ -17,9 +17,9 @@ from dronecoach.core.rewards import ShapingRewards
 from dronecoach.envs import make_env
 from dronecoach.errors import UserError
 from dronecoach.experiment.results import EPISODE_COLUMNS
-from dronecoach.learning.qlearning import QLearningConfig, run_episode
+from dronecoach.learning.qlearning import Learner, QLearningConfig, run_episode
 from dronecoach.learning.trainer import Advice, load_q
-from dronecoach.teach.session import HumanAdvisor, Learner, make_event, open_session
+from dronecoach.teach.session import HumanAdvisor, make_event, open_session
 
 
 class ScriptedTrainer:

@@ -116,8 +116,127 @@ _CASTS = tuple(
 )
 
 
-def _received(advice: Advice | None) -> int:
-    return draws.NOTHING if advice is None or advice.delivered is None else advice.delivered
+@dataclass
+class Held:
+    """Step t between its two halves: taken, not yet learned from."""
+
+    s: int
+    a: int
+    r: float
+    s2: int
+    terminated: bool
+    truncated: bool
+    outcome: int
+    row: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+class Learner:
+    """One agent running Algorithm 1 one step at a time, on any Gymnasium env of ours and any
+    advisor (a simulated `Trainer`, a person) speaking through any channel.
+
+    A step has two halves: `act()` chooses a_t (the advisor's action may replace it) and takes
+    it; `learn()` lets the advisor's evaluation replace r_t and updates Q. `run_episode` calls
+    them back to back; a live session waits between them for a person's evaluation.
+    """
+
+    def __init__(
+        self,
+        env,
+        config: QLearningConfig,
+        rng: np.random.Generator,
+        advisor=None,
+        channel=None,
+        shaping: ShapingRewards | None = None,
+        policy_shaping: float = 1.0,
+        reward_shaping: float = 1.0,
+        q: np.ndarray | None = None,
+    ):
+        self.env, self.config, self.rng = env, config, rng
+        self.advisor, self.channel = advisor, channel
+        self.shaping_values = (shaping or ShapingRewards()).by_class()
+        self.policy_shaping, self.reward_shaping = policy_shaping, reward_shaping
+        shape = (env.observation_space.n, env.action_space.n)
+        self.q = q if q is not None else np.full(shape, config.q_init)
+        self.s, self.info = 0, {}
+        self.t = 0
+        self.held: Held | None = None
+        self.done = False
+        self._new_stats()
+
+    def _new_stats(self) -> None:
+        self.stats = np.zeros(len(STATS))
+        self.act_conf = np.zeros(ACTION_CONFUSION, np.int64)
+        self.eval_conf = np.zeros(EVALUATION_CONFUSION, np.int64)
+
+    @property
+    def env_return(self) -> float:
+        return float(self.stats[RETURN])
+
+    @property
+    def received_return(self) -> float:
+        return float(self.stats[RECEIVED])
+
+    def episode_stats(self) -> EpisodeStats:
+        """The episode so far, as the reference loop reports it."""
+        return EpisodeStats.from_record(self.stats, self.act_conf.copy(), self.eval_conf.copy())
+
+    def begin_episode(self) -> None:
+        self._new_stats()
+        self.s, self.info = self.env.reset()
+        self.t, self.held, self.done = 0, None, False
+
+    def act(self) -> Held:
+        """First half of step t: a_t (maybe the advisor's), taken in the environment."""
+        return self.take(*self.choose())
+
+    def choose(self) -> tuple[int, np.ndarray]:
+        """a_t and the step's draw row: the agent's choice, or the advisor's action."""
+        row = draws.step_draws(self.rng)
+        a = choose_action(self.q, self.s, row, self.config.epsilon)
+        if self.advisor is not None:
+            advice = self.advisor.advise_action(self.s, row, self.policy_shaping, self.channel)
+            if advice is not None:
+                record(self.stats, PS_ADVICE, self.act_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    a = advice.delivered
+        return a, row
+
+    def take(self, a: int, row: np.ndarray) -> Held:
+        """Take a_t in the environment; the step is then held until `learn()`."""
+        s2, r, terminated, truncated, info = self.env.step(a)
+        outcome = OUTCOME_BY_NAME[info["outcome"]]
+        self.stats[RETURN] += r
+        self.stats[COLLISIONS] += outcome == Outcome.COLLISION
+        self.held = Held(self.s, a, float(r), s2, terminated, truncated, outcome, row, info)
+        self.info = info
+        return self.held
+
+    def learn(self) -> None:
+        """Second half of step t: r_t (maybe the advisor's evaluation), then the Q-update."""
+        h, stats, cfg = self.held, self.stats, self.config
+        r = h.r
+        if self.advisor is not None:
+            advice = self.advisor.advise_evaluation(
+                h.s, h.a, h.outcome, h.row, self.reward_shaping, self.channel
+            )
+            if advice is not None:
+                record(stats, RS_ADVICE, self.eval_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    r = self.shaping_values[advice.delivered]
+        stats[RECEIVED] += r
+        update(self.q, h.s, h.a, r, h.s2, h.terminated, cfg.alpha, cfg.gamma)
+        self.s = h.s2
+        self.t += 1
+        stats[STEPS] = self.t
+        if h.terminated:
+            stats[REACHED] = 1
+        self.done = h.terminated or h.truncated
+        self.held = None
+
+
+def _received(advice: Advice) -> int:
+    return draws.NOTHING if advice.delivered is None else advice.delivered
 
 
 def run_episode(
@@ -133,36 +252,11 @@ def run_episode(
     shaping: ShapingRewards | None = None,
 ) -> EpisodeStats:
     """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng."""
-    shaping_values = (shaping or ShapingRewards()).by_class()
-    stats = np.zeros(len(STATS))
-    act_conf, eval_conf = _action_confusion(), _evaluation_confusion()
-    s, _ = env.reset()
-    for t in range(max_steps):
-        row = draws.step_draws(rng)
-        a = choose_action(q, s, row, config.epsilon)
-        if trainer is not None:
-            advice = trainer.advise_action(s, row, policy_shaping, channel)
-            if advice is not None:
-                record(stats, PS_ADVICE, act_conf, advice.intended, _received(advice))
-                if advice.delivered is not None:
-                    a = advice.delivered
-        s2, r, terminated, truncated, info = env.step(a)
-        outcome = OUTCOME_BY_NAME[info["outcome"]]
-        stats[RETURN] += r
-        stats[COLLISIONS] += outcome == Outcome.COLLISION
-        if trainer is not None:
-            advice = trainer.advise_evaluation(s, a, outcome, row, reward_shaping, channel)
-            if advice is not None:
-                record(stats, RS_ADVICE, eval_conf, advice.intended, _received(advice))
-                if advice.delivered is not None:
-                    r = shaping_values[advice.delivered]
-        stats[RECEIVED] += r
-        update(q, s, a, r, s2, terminated, config.alpha, config.gamma)
-        s = s2
-        stats[STEPS] = t + 1
-        if terminated:
-            stats[REACHED] = 1
-            break
-        if truncated:
-            break
-    return EpisodeStats.from_record(stats, act_conf, eval_conf)
+    learner = Learner(
+        env, config, rng, trainer, channel, shaping, policy_shaping, reward_shaping, q
+    )
+    learner.begin_episode()
+    while learner.t < max_steps and not learner.done:
+        learner.act()
+        learner.learn()
+    return learner.episode_stats()

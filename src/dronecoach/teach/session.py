@@ -1,10 +1,8 @@
 """The live learner: Algorithm 1 stepped by a clock the page controls, advised by a person.
 
-`Learner` is one agent running the paper's Algorithm 1 one step at a time, made of the step
-pieces that the reference loop and the kernel share (`learning.algorithm`: choose_action,
-record, update; the `Advice` type; the stats vector of `learning.qlearning`), called in the
-order of `qlearning.run_episode`; a test holds the two to the same Q-table and statistics on
-the same draws. A step is split in two halves so that a person has time to judge it:
+`learning.qlearning.Learner` is the reference learner, one agent running the paper's
+Algorithm 1 one step at a time (`run_episode` is its loop). A step has two halves, so that a
+person has time to judge it:
 
 - `act()`: pick a_t, let the advisor replace it (policy advice), take it in the env;
 - `learn()`: let the advisor replace r_t (evaluative advice), then the Q-update of step t.
@@ -25,7 +23,7 @@ import os
 import threading
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -34,23 +32,13 @@ import numpy as np
 
 from dronecoach.channels import DirectChannel
 from dronecoach.core import draws
-from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES, Outcome
+from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.errors import UserError
-from dronecoach.learning.algorithm import GREEDY_TOL, choose_action, record, update
+from dronecoach.learning.algorithm import GREEDY_TOL
 from dronecoach.learning.qlearning import (
-    ACTION_CONFUSION,
-    COLLISIONS,
-    EVALUATION_CONFUSION,
-    OUTCOME_BY_NAME,
-    PS_ADVICE,
-    REACHED,
-    RECEIVED,
-    RETURN,
-    RS_ADVICE,
-    STATS,
-    STEPS,
     EpisodeStats,
+    Learner,
     QLearningConfig,
 )
 from dronecoach.learning.trainer import Advice
@@ -147,123 +135,6 @@ class HumanAdvisor:
         self.actions.clear()
         self.evaluation = None
         return out
-
-
-@dataclass
-class _Held:
-    """Step t between its two halves: taken, not yet learned from."""
-
-    s: int
-    a: int
-    r: float
-    s2: int
-    terminated: bool
-    truncated: bool
-    outcome: int
-    row: np.ndarray
-    info: dict = field(default_factory=dict)
-
-
-class Learner:
-    """One agent running Algorithm 1 one step at a time (see the module docstring), built from
-    the step pieces of `dronecoach.learning.algorithm` that the reference loop and the kernel
-    call, in the reference loop's order."""
-
-    def __init__(
-        self,
-        env,
-        config: QLearningConfig,
-        rng: np.random.Generator,
-        advisor=None,
-        channel=None,
-        shaping: ShapingRewards | None = None,
-        policy_shaping: float = 1.0,
-        reward_shaping: float = 1.0,
-    ):
-        self.env, self.config, self.rng = env, config, rng
-        self.advisor, self.channel = advisor, channel or DirectChannel()
-        self.shaping_values = (shaping or ShapingRewards()).by_class()
-        self.policy_shaping, self.reward_shaping = policy_shaping, reward_shaping
-        self.q = np.full((env.observation_space.n, env.action_space.n), config.q_init)
-        self.s, self.info = 0, {}
-        self.t = 0
-        self.held: _Held | None = None
-        self.done = False
-        self._new_stats()
-
-    def _new_stats(self) -> None:
-        self.stats = np.zeros(len(STATS))
-        self.act_conf = np.zeros(ACTION_CONFUSION, np.int64)
-        self.eval_conf = np.zeros(EVALUATION_CONFUSION, np.int64)
-
-    @property
-    def env_return(self) -> float:
-        return float(self.stats[RETURN])
-
-    @property
-    def received_return(self) -> float:
-        return float(self.stats[RECEIVED])
-
-    def episode_stats(self) -> EpisodeStats:
-        """The episode so far, as the reference loop reports it."""
-        return EpisodeStats.from_record(self.stats, self.act_conf.copy(), self.eval_conf.copy())
-
-    def begin_episode(self) -> None:
-        self._new_stats()
-        self.s, self.info = self.env.reset()
-        self.t, self.held, self.done = 0, None, False
-
-    def act(self) -> _Held:
-        """First half of step t: a_t (maybe the advisor's), taken in the environment."""
-        return self.take(*self.choose())
-
-    def choose(self) -> tuple[int, np.ndarray]:
-        """a_t and the step's draw row: the agent's choice, or the advisor's action."""
-        row = draws.step_draws(self.rng)
-        a = choose_action(self.q, self.s, row, self.config.epsilon)
-        if self.advisor is not None:
-            advice = self.advisor.advise_action(self.s, row, self.policy_shaping, self.channel)
-            if advice is not None:
-                record(self.stats, PS_ADVICE, self.act_conf, advice.intended, _received(advice))
-                if advice.delivered is not None:
-                    a = advice.delivered
-        return a, row
-
-    def take(self, a: int, row: np.ndarray) -> _Held:
-        """Take a_t in the environment; the step is then held until `learn()`."""
-        s2, r, terminated, truncated, info = self.env.step(a)
-        outcome = OUTCOME_BY_NAME[info["outcome"]]
-        self.stats[RETURN] += r
-        self.stats[COLLISIONS] += outcome == Outcome.COLLISION
-        self.held = _Held(self.s, a, float(r), s2, terminated, truncated, outcome, row, info)
-        self.info = info
-        return self.held
-
-    def learn(self) -> None:
-        """Second half of step t: r_t (maybe the advisor's evaluation), then the Q-update."""
-        h, stats, cfg = self.held, self.stats, self.config
-        r = h.r
-        if self.advisor is not None:
-            advice = self.advisor.advise_evaluation(
-                h.s, h.a, h.outcome, h.row, self.reward_shaping, self.channel
-            )
-            if advice is not None:
-                record(stats, RS_ADVICE, self.eval_conf, advice.intended, _received(advice))
-                if advice.delivered is not None:
-                    r = self.shaping_values[advice.delivered]
-        stats[RECEIVED] += r
-        update(self.q, h.s, h.a, r, h.s2, h.terminated, cfg.alpha, cfg.gamma)
-        self.s = h.s2
-        self.t += 1
-        stats[STEPS] = self.t
-        if h.terminated:
-            stats[REACHED] = 1
-        self.done = h.terminated or h.truncated
-        self.held = None
-
-
-def _received(advice: Advice) -> int:
-    return draws.NOTHING if advice.delivered is None else advice.delivered
 
 
 def make_event(event_id: int, command: str, source: str, **extra) -> AdviceEvent:
