@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -125,10 +126,8 @@ def _numeric(values: Sequence) -> bool:
 
 
 def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
-    """Heat maps over L_a x L_rho (or the first two numeric axes) and line plots per axis."""
-    from dronecoach.reporting import figure, save
-
-    figures: list[tuple[str, str]] = []
+    """Heat maps over L_a x L_rho (or the first two numeric axes) and line plots per axis;
+    (file name, caption) of each."""
     axes = plan.axes
     numeric = [a for a, v in axes.items() if _numeric(v)]
     facet = "scenario" if "scenario" in axes else None
@@ -140,80 +139,100 @@ def _plots(plan: Plan, rows: list[dict], out: Path) -> list[tuple[str, str]]:
         if {"policy_shaping", "reward_shaping"} <= set(numeric)
         else tuple(numeric[:2])
     )
-    others = lambda shown: [a for a in axes if a not in shown]  # noqa: E731
-    if len(pair) == 2:
-        x, y = pair
-        for metric, label, cmap in (
-            ("mean_return", "mean episode return", "viridis"),
-            ("mean_steps", "mean steps per episode", "magma_r"),
-        ):
-            fig = figure(figsize=(4.6 * len(facets), 4), layout="constrained")
-            panels = fig.subplots(1, len(facets), squeeze=False)
-            for panel, f in zip(panels[0], facets, strict=True):
-                sub = [r for r in rows if facet is None or r[facet] == f]
-                cells = {(c[x], c[y]): c for c in group_rows(sub, (x, y))}
-                grid = np.array(
-                    [
-                        [cells.get((xv, yv), {}).get(metric, np.nan) for xv in axes[x]]
-                        for yv in axes[y]
-                    ]
-                )
-                im = panel.imshow(grid, origin="lower", cmap=cmap, aspect="auto")
-                panel.set_xticks(range(len(axes[x])), [f"{v:g}" for v in axes[x]])
-                panel.set_yticks(range(len(axes[y])), [f"{v:g}" for v in axes[y]])
-                panel.set_xlabel("L_a (policy shaping)" if x == "policy_shaping" else x)
-                panel.set_ylabel("L_rho (reward shaping)" if y == "reward_shaping" else y)
-                panel.set_title(f if f is not None else plan.spec.name)
-                if grid.size <= 64:
-                    for (j, i), v in np.ndenumerate(grid):
-                        if np.isfinite(v):
-                            light = im.norm(v) > 0.5 if cmap == "viridis" else im.norm(v) < 0.5
-                            panel.text(
-                                i,
-                                j,
-                                f"{v:.0f}",
-                                ha="center",
-                                va="center",
-                                color="k" if light else "w",
-                                fontsize=7,
-                            )
-                fig.colorbar(im, ax=panel, label=label)
-            name = f"heatmap_{metric}.png"
-            save(fig, out / name)
-            rest = others((x, y, facet))
-            figures.append(
-                (
-                    name,
-                    f"{label} over {x} x {y}"
-                    + (f", averaged over {', '.join(rest)}" if rest else ""),
-                )
+    view = _View(plan, rows, out, facet, facets)
+    heat = _heatmaps(view, *pair) if len(pair) == 2 else []
+    return heat + [_line_plot(view, axis) for axis in numeric]
+
+
+@dataclass(frozen=True)
+class _View:
+    """What every sweep figure is drawn from: the runs, faceted by scenario if it varies."""
+
+    plan: Plan
+    rows: list[dict]
+    out: Path
+    facet: str | None
+    facets: list
+
+    def others(self, shown: Sequence[str | None]) -> list[str]:
+        return [a for a in self.plan.axes if a not in shown]
+
+    def facet_rows(self, f) -> list[dict]:
+        return [r for r in self.rows if self.facet is None or r[self.facet] == f]
+
+
+def _heatmaps(view: _View, x: str, y: str) -> list[tuple[str, str]]:
+    from dronecoach.reporting import figure, save
+
+    axes, facets, facet, out, plan = view.plan.axes, view.facets, view.facet, view.out, view.plan
+    figures: list[tuple[str, str]] = []
+    for metric, label, cmap in (
+        ("mean_return", "mean episode return", "viridis"),
+        ("mean_steps", "mean steps per episode", "magma_r"),
+    ):
+        fig = figure(figsize=(4.6 * len(facets), 4), layout="constrained")
+        panels = fig.subplots(1, len(facets), squeeze=False)
+        for panel, f in zip(panels[0], facets, strict=True):
+            sub = view.facet_rows(f)
+            cells = {(c[x], c[y]): c for c in group_rows(sub, (x, y))}
+            grid = np.array(
+                [[cells.get((xv, yv), {}).get(metric, np.nan) for xv in axes[x]] for yv in axes[y]]
             )
-    for axis in numeric:
-        fig = figure(figsize=(6, 4), layout="constrained")
-        ax = fig.subplots()
-        for f in facets:
-            sub = [r for r in rows if facet is None or r[facet] == f]
-            agg = {c[axis]: c for c in group_rows(sub, (axis,)) if c["runs"]}
-            xs = [v for v in axes[axis] if v in agg]
-            mean = [agg[v]["mean_return"] for v in xs]
-            ax.plot(xs, mean, marker="o", label=f if f is not None else "mean return")
-            ax.fill_between(
-                xs, [agg[v]["ci95_low"] for v in xs], [agg[v]["ci95_high"] for v in xs], alpha=0.25
-            )
-        ax.set_xlabel(axis)
-        ax.set_ylabel("mean episode return (95 % CI)")
-        ax.grid(alpha=0.3)
-        ax.legend()
-        name = f"line_{axis.replace('.', '_')}.png"
+            im = panel.imshow(grid, origin="lower", cmap=cmap, aspect="auto")
+            panel.set_xticks(range(len(axes[x])), [f"{v:g}" for v in axes[x]])
+            panel.set_yticks(range(len(axes[y])), [f"{v:g}" for v in axes[y]])
+            panel.set_xlabel("L_a (policy shaping)" if x == "policy_shaping" else x)
+            panel.set_ylabel("L_rho (reward shaping)" if y == "reward_shaping" else y)
+            panel.set_title(f if f is not None else plan.spec.name)
+            if grid.size <= 64:
+                for (j, i), v in np.ndenumerate(grid):
+                    if np.isfinite(v):
+                        light = im.norm(v) > 0.5 if cmap == "viridis" else im.norm(v) < 0.5
+                        panel.text(
+                            i,
+                            j,
+                            f"{v:.0f}",
+                            ha="center",
+                            va="center",
+                            color="k" if light else "w",
+                            fontsize=7,
+                        )
+            fig.colorbar(im, ax=panel, label=label)
+        name = f"heatmap_{metric}.png"
         save(fig, out / name)
-        rest = others((axis, facet))
+        rest = view.others((x, y, facet))
         figures.append(
             (
                 name,
-                f"mean return over {axis}" + (f", pooled over {', '.join(rest)}" if rest else ""),
+                f"{label} over {x} x {y}" + (f", averaged over {', '.join(rest)}" if rest else ""),
             )
         )
     return figures
+
+
+def _line_plot(view: _View, axis: str) -> tuple[str, str]:
+    from dronecoach.reporting import figure, save
+
+    axes, facets, facet, out = view.plan.axes, view.facets, view.facet, view.out
+    fig = figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
+    for f in facets:
+        sub = view.facet_rows(f)
+        agg = {c[axis]: c for c in group_rows(sub, (axis,)) if c["runs"]}
+        xs = [v for v in axes[axis] if v in agg]
+        mean = [agg[v]["mean_return"] for v in xs]
+        ax.plot(xs, mean, marker="o", label=f if f is not None else "mean return")
+        ax.fill_between(
+            xs, [agg[v]["ci95_low"] for v in xs], [agg[v]["ci95_high"] for v in xs], alpha=0.25
+        )
+    ax.set_xlabel(axis)
+    ax.set_ylabel("mean episode return (95 % CI)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    name = f"line_{axis.replace('.', '_')}.png"
+    save(fig, out / name)
+    rest = view.others((axis, facet))
+    return name, f"mean return over {axis}" + (f", pooled over {', '.join(rest)}" if rest else "")
 
 
 def _cells(rows: Sequence[dict], columns: Sequence[str]) -> list[list[str]]:

@@ -313,12 +313,25 @@ def _resolve(
 
 def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
     """Axes x seeds -> runs (cell order = axes in file order, last axis fastest), and pools."""
-    errors: list[str] = []
     try:
         base = _load_base(spec.base, base_dir)
     except ConfigError as exc:
         raise SweepError(f"{source}: base experiment: {exc}") from None
     pool_size = spec.trainer_pool or base["agents"]
+    axes, errors = _axes(spec, base, base_dir)
+    if not errors:
+        errors = _value_errors(axes, base, pool_size)
+    if errors:
+        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+    runs, pools = _runs(spec, axes, base, pool_size, source)
+    return Plan(spec, axes, runs, pools, ExperimentConfig.model_validate(base))
+
+
+def _axes(
+    spec: SweepSpec, base: dict[str, Any], base_dir: Path
+) -> tuple[dict[str, list[Any]], list[str]]:
+    """The axes with their values (map files resolved against the sweep file), and errors."""
+    errors: list[str] = []
     axes: dict[str, list[Any]] = {}
     for path, value in _flatten_axes(spec.axes).items():
         try:
@@ -340,11 +353,13 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             errors.append(f"  - axes.condition: {bad} not among the base's conditions {names}")
     if "scenario" not in axes and len(base["scenarios"]) > 1:
         axes = {"scenario": list(base["scenarios"]), **axes}
-    if errors:
-        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+    return axes, errors
 
-    # Each value alone against the base first: errors then name the axis value at fault.
-    # (with the first scenario, as a run has one; cross-axis problems surface per cell below).
+
+def _value_errors(axes: dict[str, list[Any]], base: dict[str, Any], pool_size: int) -> list[str]:
+    """Each axis value alone against the base, so that errors name the value at fault (with the
+    first scenario, as a run has one; cross-axis problems surface per cell in `_runs`)."""
+    errors: list[str] = []
     first = {"scenario": axes["scenario"][0]} if "scenario" in axes else {}
     for path, values in axes.items():
         for value in values:
@@ -353,9 +368,13 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
                 line = f"  - axes.{path} = {value!r}: {m}"
                 if line not in errors:
                     errors.append(line)
-    if errors:
-        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+    return errors
 
+
+def _runs(
+    spec: SweepSpec, axes: dict[str, list[Any]], base: dict[str, Any], pool_size: int, source: str
+) -> tuple[list[Run], dict[str, Pool]]:
+    """Every cell's runs (one per replicate) with their store keys, and the trainer pools."""
     runs: list[Run] = []
     pools: dict[str, Pool] = {}
     names = list(axes)
@@ -368,11 +387,8 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             msg = _validate(data)
             if msg:
                 shown = ", ".join(f"{k}={v!r}" for k, v in cell.items())
-                raise SweepError(
-                    "\n".join(
-                        [f"{source}: invalid sweep cell ({shown})", *(f"  - {m}" for m in msg)]
-                    )
-                )
+                lines = [f"{source}: invalid sweep cell ({shown})", *(f"  - {m}" for m in msg)]
+                raise SweepError("\n".join(lines))
             cache[text] = ExperimentConfig.model_validate(data)
         config = cache[text]
         condition = next(c for c in config.conditions if c.name == cond_data["name"])
@@ -391,7 +407,7 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
                 {"v": STORE_VERSION, "config": resolved, "condition": condition.name, "agent": r}
             )
             runs.append(Run(len(runs), tuple(cell.items()), r, config, condition, key, pool_key))
-    return Plan(spec, axes, runs, pools, ExperimentConfig.model_validate(base))
+    return runs, pools
 
 
 def _validate(data: dict[str, Any]) -> list[str]:
