@@ -79,9 +79,10 @@ def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str =
             ax.set_ylabel("mean return over agents")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="lower right")
+    top = 0.9 if title else 0.95
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=top, wspace=0.22, hspace=0.32)
     save(fig, path)
 
 
@@ -108,7 +109,7 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
         ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.2, top=0.96, wspace=0.25)
     save(fig, path)
 
 
