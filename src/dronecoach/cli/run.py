@@ -38,6 +38,16 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--backend", choices=BACKEND_NAMES, default=None, help="override the config's backend"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument(
+        "--resume", action="store_true",
+        help="finish the run that --out holds (same experiment and options): only missing agents run",
+    )  # fmt: skip
+    again.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the run that --out holds (its outputs are removed first)",
+    )
     p.add_argument(
         "--no-baseline", action="store_true",
         help="with a lossy channel (voice), skip the comparison run through the direct channel",
@@ -46,10 +56,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from dronecoach.experiment.protocol import run_experiment
-    from dronecoach.experiment.report import write_report
-    from dronecoach.experiment.results import summary_rows, write_results
-    from dronecoach.parallel.local import make_executor
+    from dronecoach.experiment.run_folder import RunFolder
 
     config = load_config(args.experiment)
     if args.seed is not None:
@@ -61,6 +68,36 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
     out = args.out or Path("runs") / config.name
+    # The folder is checked, locked and started before any work, and keeps each agent as it
+    # finishes: an interrupted or failed run loses only the agents in flight.
+    with RunFolder.open(out, config, force=args.force, resume=args.resume) as folder:
+        if folder.stale_lock_pid is not None:
+            console.print(
+                f"note: took over the lock of process {folder.stale_lock_pid}, which is gone"
+            )
+        if args.resume:
+            torn = f" ({folder.torn} damaged journal lines dropped)" if folder.torn else ""
+            console.print(f"resuming {out}: {folder.resumed} agents already done{torn}")
+        try:
+            return _run(args, config, out, folder)
+        except KeyboardInterrupt:
+            console.print(f"[yellow]interrupted:[/] {folder.kept()}")
+            return 130
+        except UserError:
+            raise
+        except Exception:
+            console.print(f"[bold red]the run failed:[/] {folder.kept()}")
+            raise
+
+
+def _run(args: argparse.Namespace, config, out: Path, folder) -> int:
+    from dronecoach.experiment.protocol import run_experiment
+    from dronecoach.experiment.report import write_report
+    from dronecoach.experiment.results import summary_rows, write_results
+    from dronecoach.experiment.run_folder import BASELINE, JOURNAL, MAIN
+    from dronecoach.experiment.step_limit import step_limit_warning
+    from dronecoach.parallel.local import make_executor
+
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
     total = len(config.scenarios) * len(config.conditions) * config.agents
     progress = Progress(
@@ -87,21 +124,34 @@ def cmd_run(args: argparse.Namespace) -> int:
     baseline_config = None
     if channel is not None and not args.no_baseline and config.backend == "grid":
         baseline_config = config.model_copy(update={"channel": DirectChannelConfig()})
+
+    def recorder(phase: str, bar):
+        def on_agent(r):
+            folder.record(r, phase)
+            progress.advance(bar)
+
+        return on_agent
+
     with progress, make_executor(args.workers, args.executor, args.address) as executor:
-        bar = progress.add_task(f"{config.name}", total=total)
+        done = folder.done[MAIN]
+        bar = progress.add_task(f"{config.name}", total=total, completed=len(done))
         result = run_experiment(
-            config, executor, on_agent=lambda r: progress.advance(bar), base_dir=base_dir,
-            channel=channel,
+            config, executor, on_agent=recorder(MAIN, bar), base_dir=base_dir, channel=channel,
+            done=done, on_trainer=folder.save_trainer,
         )  # fmt: skip
         baseline = None
         if baseline_config is not None:
-            bar = progress.add_task("direct-channel baseline", total=total)
+            done = folder.done[BASELINE]
+            bar = progress.add_task("direct-channel baseline", total=total, completed=len(done))
             baseline = run_experiment(
-                baseline_config, executor, on_agent=lambda r: progress.advance(bar)
+                baseline_config, executor, on_agent=recorder(BASELINE, bar), done=done
             )
     result.channel_seconds = channel_seconds
-    paths = write_results(result, out)
-    report = write_report(result, out, baseline)
+    try:
+        paths = write_results(result, out)
+        report = write_report(result, out, baseline)
+    except OSError as exc:
+        raise folder.failure(exc) from None
     table = Table(title=f"{config.name} ({config.backend}, {result.channel_name} channel)")
     for col in ("scenario", "condition", "mean return", "std", "95 % CI", "steps/ep", "wall s"):
         table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
@@ -112,10 +162,18 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"{r['wall_seconds']:.3f}",
         )  # fmt: skip
     console.print(table)
+    warning = step_limit_warning(result.agents, config.max_steps, result.tables)
+    if warning:
+        console.print(f"[bold yellow]warning:[/] {warning}", highlight=False)
+    written = [p.name for p in paths.values()] + [report.name, JOURNAL]
+    written += sorted(p.name for p in out.glob("*.png"))
+    ran = f"{folder.recorded} agents" + (
+        f" ({folder.resumed} from before)" if folder.resumed else ""
+    )
     console.print(
-        f"{total} agents in {result.wall_seconds:.2f} s"
+        f"{ran} in {result.wall_seconds:.2f} s"
         + (f" (channel built in {result.channel_seconds:.1f} s)" if channel is not None else "")
-        + f". Wrote {out}/: "
-        f"{', '.join(p.name for p in paths.values())}, {report.name}"
+        + f". Wrote {out}/: {', '.join(written)}",
+        highlight=False,
     )
     return 0

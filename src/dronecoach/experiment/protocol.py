@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -222,12 +222,17 @@ def run_experiment(
     base_dir: Path | None = None,
     channel: AdviceChannel | None = None,
     channel_progress: Progress | None = None,
+    done: Mapping[tuple[str, str, int], AgentResult] | None = None,
+    on_trainer: Callable[[str, np.ndarray], None] | None = None,
 ) -> ExperimentResult:
     """Run every phase of the experiment; `on_agent` is called as each agent finishes.
 
     `channel` overrides the config's (e.g. one already built); `channel_progress(description,
-    done, total)` reports a cold voice channel's corpus synthesis and decoding.
+    done, total)` reports a cold voice channel's corpus synthesis and decoding. `done` holds
+    agents already trained, by (scenario label, condition, agent): they are reused, not run
+    (a resumed run). `on_trainer(label, q)` is called as each scenario's trainer is chosen.
     """
+    done = done or {}
     executor = executor or SerialExecutor()
     if config.backend == "grid":
         engine.warm_up()
@@ -241,11 +246,15 @@ def run_experiment(
     tables = {scenario_label(s): transition_table(s, rewards) for s in config.scenarios}
 
     def execute(tasks: list[AgentTask]) -> list[AgentResult]:
-        chunks = chunked(tasks, executor.workers * 4)
-        done = executor.run(
+        keys = [(scenario_label(t.scenario), t.condition.name, t.agent) for t in tasks]
+        kept = [done[k] for k in keys if k in done]
+        chunks = chunked(
+            [t for t, k in zip(tasks, keys, strict=True) if k not in done], executor.workers * 4
+        )
+        ran = executor.run(
             run_tasks, chunks, (lambda i, rs: [on_agent(r) for r in rs]) if on_agent else None
         )
-        return [r for chunk in done for r in chunk]
+        return kept + [r for chunk in ran for r in chunk]
 
     plain = [c for c in config.conditions if not c.advised]
     advised = [c for c in config.conditions if c.advised]
@@ -262,6 +271,8 @@ def run_experiment(
                 pool = [r for r in results if r.scenario == label and r.condition == plain[0].name]
                 q = pick_trainer(pool).q
             trainer_q[label] = q
+            if on_trainer:
+                on_trainer(label, q)
             trainers[scenario] = Trainer(
                 q, config.trainer.judge, config.trainer.availability, config.trainer.accuracy
             )

@@ -1,0 +1,340 @@
+"""A run's output folder: checked before the work, written as the work goes, resumable.
+
+Before any training `RunFolder.open` checks that `--out` is (or can become) a folder this
+process can write, with room for what the run will write, takes the folder's lock, and
+refuses a folder that already holds results unless told to `force` (clear them) or `resume`
+(finish them). `config.toml` is written first. Each finished agent is appended to
+`agents.jsonl` (the journal: every episode's statistics, and the Q-table of unadvised agents,
+one checksummed line per agent) and its rows to `episodes.csv`; each trainer is saved as
+`trainer_<scenario>.npz` as soon as it is chosen. A run stopped at any point keeps every
+finished agent, and `--resume` reruns only the missing ones: agents are seeded by name, so
+the finished folder is the one an uninterrupted run writes (wall-time columns aside).
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import csv
+import dataclasses
+import errno
+import hashlib
+import io
+import json
+import os
+import shutil
+import tomllib
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dronecoach.errors import UserError
+from dronecoach.experiment.config import ExperimentConfig
+from dronecoach.experiment.protocol import AgentResult, scenario_label, transition_table
+from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows
+from dronecoach.folder_lock import FolderLock
+from dronecoach.learning.qlearning import EpisodeStats
+
+JOURNAL = "agents.jsonl"
+# What a run writes; --force removes exactly these (never other files a user keeps there).
+OUTPUT_GLOBS = (
+    "config.toml", JOURNAL, "episodes.csv", "summary.csv", "report.md", "trainer_*.npz",
+    "*.png", "*.tmp",
+)  # fmt: skip
+MAIN, BASELINE = "main", "baseline"  # the run itself; its direct-channel comparison run
+AgentKey = tuple[str, str, int]  # scenario label, condition, agent
+
+_ERRNO_WORDS = {
+    errno.ENOSPC: "no space left on the device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "permission denied",
+}
+
+
+def disk_error(exc: OSError) -> str | None:
+    """A user-facing reason for an OSError that the machine, not the code, caused."""
+    return _ERRNO_WORDS.get(exc.errno or 0)
+
+
+def expected_bytes(config: ExperimentConfig) -> int:
+    """A generous estimate of what a run writes: journal, tables, trainers, figures."""
+    agents = len(config.scenarios) * len(config.conditions) * config.agents
+    per_episode = 600  # a journal line's share (two confusion matrices) plus an episodes.csv row
+    rewards = config.rewards.scheme()
+    q_bytes = max(transition_table(s, rewards).n_states for s in config.scenarios) * 9 * 8
+    unadvised = sum(not c.advised for c in config.conditions) * config.agents
+    tables = 2 * agents * config.episodes * per_episode  # x2: a table is rewritten atomically
+    return tables + unadvised * len(config.scenarios) * q_bytes * 2 + 4_000_000
+
+
+def _mb(n: float) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+def check_writable(out: Path, need: int) -> None:
+    """`out` is a folder (made if missing) that this process can write, with `need` bytes free;
+    otherwise a UserError before any work."""
+    for parent in (out, *out.parents):
+        if parent.exists() and not parent.is_dir():
+            raise UserError(f"--out {out}: {parent} is a file, not a folder; choose another --out")
+        if parent.exists():
+            break
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".dronecoach-probe-{os.getpid()}"
+        with probe.open("wb") as f:
+            f.write(b"\0" * 4096)
+            f.flush()
+            os.fsync(f.fileno())
+        probe.unlink()
+    except OSError as exc:
+        why = disk_error(exc) or str(exc)
+        raise UserError(f"cannot write the run folder {out}: {why}; choose another --out") from None
+    free = shutil.disk_usage(out).free
+    if free < need:
+        raise UserError(
+            f"{out}: {_mb(free)} free, and this run writes about {_mb(need)}; free some space "
+            "or choose another --out"
+        )
+
+
+def _existing_outputs(out: Path) -> list[str]:
+    return sorted({p.name for g in OUTPUT_GLOBS for p in out.glob(g)})
+
+
+def _pack(array: np.ndarray) -> dict[str, Any]:
+    raw = np.ascontiguousarray(array).tobytes()
+    z = base64.b64encode(zlib.compress(raw, 1)).decode()
+    return {"dtype": array.dtype.str, "shape": list(array.shape), "z": z}
+
+
+def _unpack(value: dict[str, Any]) -> np.ndarray:
+    raw = zlib.decompress(base64.b64decode(value["z"]))
+    return np.frombuffer(raw, dtype=value["dtype"]).reshape(value["shape"]).copy()
+
+
+def _columns(episodes: list[EpisodeStats]) -> dict[str, Any]:
+    """Episodes field by field (every EpisodeStats field; arrays stacked, floats exact)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(EpisodeStats):
+        values = [getattr(e, f.name) for e in episodes]
+        if values and isinstance(values[0], np.ndarray):
+            out[f.name] = _pack(np.stack(values))
+        else:
+            out[f.name] = [v.item() if isinstance(v, np.generic) else v for v in values]
+    return out
+
+
+def _episodes(columns: dict[str, Any]) -> list[EpisodeStats]:
+    values = {k: (_unpack(v) if isinstance(v, dict) else v) for k, v in columns.items()}
+    n = len(next(iter(values.values()))) if values else 0
+    return [EpisodeStats(**{k: v[i] for k, v in values.items()}) for i in range(n)]
+
+
+def journal_line(phase: str, agent: AgentResult, keep_q: bool) -> str:
+    """One agent as a checksummed journal line (every EpisodeStats field, floats exact)."""
+    body = {
+        "phase": phase,
+        "scenario": agent.scenario,
+        "condition": agent.condition,
+        "agent": agent.agent,
+        "episodes": _columns(agent.episodes),
+        "wall_seconds": list(agent.wall_seconds),
+        "q": _pack(agent.q) if keep_q else None,
+    }
+    text = json.dumps(body, separators=(",", ":"))
+    return f"{hashlib.sha256(text.encode()).hexdigest()} {text}\n"
+
+
+def read_journal(path: Path) -> tuple[dict[str, dict[AgentKey, AgentResult]], int]:
+    """Agents of a journal by phase, and how many lines failed their checksum (a line torn by
+    a kill or a full disk, or edited): those agents are simply run again."""
+    phases: dict[str, dict[AgentKey, AgentResult]] = {MAIN: {}, BASELINE: {}}
+    bad = 0
+    if not path.exists():
+        return phases, 0
+    for line in path.read_text(errors="replace").splitlines():
+        digest, _, text = line.partition(" ")
+        if hashlib.sha256(text.encode()).hexdigest() != digest:
+            bad += 1
+            continue
+        body = json.loads(text)
+        episodes = _episodes(body["episodes"])
+        q = _unpack(body["q"]) if body["q"] is not None else np.zeros((0, 0))
+        agent = AgentResult(
+            body["scenario"], body["condition"], body["agent"], episodes, body["wall_seconds"], q
+        )
+        phases.setdefault(body["phase"], {})[(agent.scenario, agent.condition, agent.agent)] = agent
+    return phases, bad
+
+
+def _config_differences(saved: str, config: ExperimentConfig) -> list[str]:
+    try:
+        old = tomllib.loads(saved)
+    except tomllib.TOMLDecodeError:
+        return ["(config.toml is not valid TOML)"]
+    new = tomllib.loads(config.to_toml())
+    return sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
+
+
+class RunFolder:
+    """The folder of one `dronecoach run`; use as a context manager (it holds the lock)."""
+
+    def __init__(self, out: Path, config: ExperimentConfig):
+        self.out = Path(out)
+        self.config = config
+        self.done: dict[str, dict[AgentKey, AgentResult]] = {MAIN: {}, BASELINE: {}}
+        self.resumed = 0  # agents taken from an earlier pass
+        self.torn = 0  # journal lines that failed their checksum
+        self.recorded = 0  # agents finished in this pass
+        self._lock = FolderLock(self.out, "run")
+        self.stale_lock_pid: int | None = None
+        self._journal = None
+        self._episodes = None
+
+    @classmethod
+    def open(
+        cls, out: Path, config: ExperimentConfig, *, force: bool = False, resume: bool = False
+    ) -> RunFolder:
+        """Check and lock `out`, then clear it (force), load it (resume) or refuse it."""
+        if force and resume:
+            raise UserError("--force starts over and --resume continues: give one of them")
+        folder = cls(out, config)
+        check_writable(folder.out, expected_bytes(config))
+        folder._lock.__enter__()
+        folder.stale_lock_pid = folder._lock.stale_pid
+        try:
+            folder._prepare(force, resume)
+        except BaseException:
+            folder._lock.__exit__(None, None, None)
+            raise
+        return folder
+
+    def _prepare(self, force: bool, resume: bool) -> None:
+        out = self.out
+        if (out / "store.sqlite").exists():
+            raise UserError(f"{out} holds a sweep (store.sqlite), not a run; choose another --out")
+        existing = _existing_outputs(out)
+        if existing and not (force or resume):
+            shown = ", ".join(existing[:5]) + (", ..." if len(existing) > 5 else "")
+            raise UserError(
+                f"{out} already holds a run ({shown}); pass --resume to finish it, --force to "
+                "replace it, or choose another --out"
+            )
+        saved = out / "config.toml"
+        if resume and saved.exists():
+            differs = _config_differences(saved.read_text(), self.config)
+            if differs:
+                raise UserError(
+                    f"{out} holds a run of a different config (differs in: {', '.join(differs)}); "
+                    "resume with the same experiment and options, or pass --force to replace it"
+                )
+            self.done, self.torn = read_journal(out / JOURNAL)
+            self.resumed = sum(len(d) for d in self.done.values())
+        elif resume and existing:
+            raise UserError(
+                f"{out} has outputs but no config.toml, so there is nothing to resume safely; "
+                "pass --force to replace them"
+            )
+        if force or (resume and not saved.exists()):
+            for name in existing:
+                (out / name).unlink()
+        self._write(saved, self.config.to_toml())
+        # Start the journal and the episode table from the verified agents only, so a line
+        # torn by the interruption never survives into the finished folder.
+        keep_q = self._keeps_q
+        lines = [
+            journal_line(phase, a, keep_q(a.condition)) for phase, d in self.done.items()
+            for a in d.values()
+        ]  # fmt: skip
+        self._write(out / JOURNAL, "".join(lines))
+        rows = episode_rows(list(self.done[MAIN].values()))
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(EPISODE_COLUMNS), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+        self._write(out / "episodes.csv", buf.getvalue())
+        try:
+            self._journal = (out / JOURNAL).open("a")
+            self._episodes = (out / "episodes.csv").open("a", newline="")
+        except OSError as exc:
+            raise self.failure(exc) from None
+
+    def _keeps_q(self, condition: str) -> bool:
+        """Unadvised agents keep their Q-table in the journal when one of them may become the
+        trainer (a resumed run chooses among them again)."""
+        cfg = self.config
+        if cfg.trainer.source != "best_autonomous" or not any(c.advised for c in cfg.conditions):
+            return False
+        return not next(c for c in cfg.conditions if c.name == condition).advised
+
+    def _write(self, path: Path, text: str) -> None:
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        try:
+            tmp.write_text(text)
+            tmp.replace(path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise self.failure(exc) from None
+
+    def record(self, agent: AgentResult, phase: str = MAIN) -> None:
+        """Keep one finished agent: its journal line, and (main run) its episode rows."""
+        try:
+            self._journal.write(journal_line(phase, agent, self._keeps_q(agent.condition)))
+            self._journal.flush()
+            if phase == MAIN:
+                writer = csv.DictWriter(
+                    self._episodes, fieldnames=list(EPISODE_COLUMNS), extrasaction="ignore"
+                )
+                writer.writerows(episode_rows([agent]))
+                self._episodes.flush()
+        except OSError as exc:
+            raise self.failure(exc) from None
+        self.done.setdefault(phase, {})[(agent.scenario, agent.condition, agent.agent)] = agent
+        self.recorded += 1
+
+    def save_trainer(self, label: str, q: np.ndarray) -> None:
+        """Save a scenario's trainer as soon as it is chosen."""
+        from dronecoach.learning.trainer import save_q
+
+        scenario = next(s for s in self.config.scenarios if scenario_label(s) == label)
+        table = transition_table(scenario, self.config.rewards.scheme())
+        path = self.out / f"trainer_{label}.npz"
+        tmp = self.out / f"trainer_{label}.tmp.npz"
+        try:
+            save_q(tmp, q, table)
+            tmp.replace(path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise self.failure(exc) from None
+
+    def failure(self, exc: OSError) -> UserError:
+        """A disk error during the run, as a UserError that says what is kept."""
+        why = disk_error(exc) or str(exc)
+        return UserError(f"cannot write {self.out}: {why}. {self.kept()}")
+
+    def kept(self) -> str:
+        """What an interrupted or failed run leaves behind, and how to go on."""
+        n = sum(len(d) for d in self.done.values())
+        return (
+            f"{n} finished agents are kept in {self.out / JOURNAL} (rows in episodes.csv); run "
+            "the same command with --resume to finish the rest"
+        )
+
+    def close(self) -> None:
+        for f in (self._journal, self._episodes):
+            if f is not None:
+                with contextlib.suppress(OSError):
+                    f.close()
+        self._journal = self._episodes = None
+        self._lock.__exit__(None, None, None)
+
+    def __enter__(self) -> RunFolder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

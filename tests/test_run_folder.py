@@ -1,0 +1,264 @@
+"""`dronecoach run` checks its folder before the work, keeps what it did, and resumes exactly."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from dronecoach.cli import main
+from dronecoach.errors import UserError
+from dronecoach.experiment import protocol
+from dronecoach.experiment.config import parse_config
+from dronecoach.experiment.run_folder import JOURNAL, RunFolder, read_journal
+from dronecoach.folder_lock import LOCK_NAME, FolderLock
+
+TINY = """
+name = "tiny"
+seed = 7
+agents = 3
+episodes = 4
+scenarios = ["open", "pillars"]
+"""
+WALL_COLUMNS = {"wall_seconds"}
+
+
+def flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+@pytest.fixture
+def tiny(tmp_path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Fail the test if any training starts."""
+
+    def refuse(*a, **k):
+        raise AssertionError("training started before the output folder was checked")
+
+    monkeypatch.setattr(protocol, "run_experiment", refuse)
+
+
+def table(path: Path) -> list[dict]:
+    """A CSV without its wall-time columns (the only ones allowed to differ between runs)."""
+    rows = list(csv.DictReader(io.StringIO(path.read_text())))
+    return [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in rows]
+
+
+def run(*argv: str) -> int:
+    return main(["run", *argv, "--quiet"])
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("ref")
+    (tmp / "tiny.toml").write_text(TINY)
+    assert main(["run", str(tmp / "tiny.toml"), "--out", str(tmp / "out"), "--quiet"]) == 0
+    return tmp / "out"
+
+
+def test_out_that_is_a_file_is_refused_before_the_work(tiny, tmp_path, no_work, capsys):
+    target = tmp_path / "passwd"
+    target.write_text("root:x:0:0\n")
+    assert run(str(tiny), "--out", str(target)) == 2
+    assert "is a file, not a folder" in flat(capsys.readouterr().err)
+    assert target.read_text() == "root:x:0:0\n"
+    assert run(str(tiny), "--out", str(target / "sub")) == 2  # a file on the way there
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """Mount a small tmpfs: `mount(size, ro=False)` -> its path; unmounted afterwards."""
+    mounted = []
+
+    def mount(size: str, ro: bool = False) -> Path:
+        where = tmp_path / f"fs{len(mounted)}"
+        where.mkdir()
+        opts = f"size={size}" + (",ro" if ro else "")
+        proc = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)], capture_output=True
+        )
+        if proc.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.decode().strip()}")
+        mounted.append(where)
+        return where
+
+    yield mount
+    for where in reversed(mounted):
+        subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+def fill(folder: Path) -> Path:
+    """Fill the file system of `folder` to the last byte."""
+    filler = folder / "filler"
+    with filler.open("wb", buffering=0) as f:
+        for block in (65536, 1):
+            try:
+                while True:
+                    f.write(b"\0" * block)
+            except OSError:
+                pass
+    return filler
+
+
+def test_read_only_file_system_is_refused_before_the_work(tiny, tmpfs, no_work, capsys):
+    ro = tmpfs("1m", ro=True)
+    assert run(str(tiny), "--out", str(ro / "run")) == 2
+    assert "read-only file system" in flat(capsys.readouterr().err)
+
+
+def test_full_file_system_is_refused_before_the_work(tiny, tmpfs, no_work, capsys):
+    full = tmpfs("256k")
+    fill(full)
+    assert run(str(tiny), "--out", str(full / "run")) == 2
+    assert "no space left on the device" in flat(capsys.readouterr().err)
+    small = tmpfs("1m")  # writable, but smaller than what the run writes
+    assert run(str(tiny), "--out", str(small / "run")) == 2
+    err = flat(capsys.readouterr().err)
+    assert "free, and this run writes about" in err and "free some space" in err
+
+
+def test_disk_full_midway_keeps_finished_agents_and_resumes(tmp_path, tmpfs, uninterrupted):
+    fs = tmpfs("16m")
+    out = fs / "run"
+    config = parse_config({"name": "tiny", "seed": 7, "agents": 3, "episodes": 4})
+    filler = None
+    with RunFolder.open(out, config) as folder:
+
+        def on_agent(agent):
+            nonlocal filler
+            folder.record(agent)
+            if folder.recorded == 5 and filler is None:
+                filler = fill(fs)
+
+        with pytest.raises(UserError, match=r"no space left on the device\. \d+ finished agents"):
+            protocol.run_experiment(config, on_agent=on_agent, on_trainer=folder.save_trainer)
+    kept, _ = read_journal(out / JOURNAL)
+    assert len(kept["main"]) >= 5  # every agent recorded before the disk filled is there
+    filler.unlink()
+    (tmp_path / "tiny.toml").write_text(TINY)
+    assert run(str(tmp_path / "tiny.toml"), "--out", str(out), "--resume") == 0
+    for name in ("episodes.csv", "summary.csv"):
+        assert table(out / name) == table(uninterrupted / name), name
+
+
+def test_existing_run_is_refused_then_forced(tiny, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "channel_action.png").write_bytes(b"an earlier voice run's figure")
+    (out / "notes.txt").write_text("mine")
+    assert run(str(tiny), "--out", str(out)) == 2
+    assert "already holds a run (channel_action.png)" in flat(capsys.readouterr().err)
+    assert (out / "channel_action.png").exists()  # refused: nothing touched
+    assert run(str(tiny), "--out", str(out), "--force") == 0
+    assert not (out / "channel_action.png").exists()  # stale figure cleared
+    assert (out / "notes.txt").read_text() == "mine"  # not ours: kept
+    assert "channel_action" not in (out / "report.md").read_text()
+    wrote = flat(capsys.readouterr().out)
+    assert "learning_curves.png" in wrote and "execution_time.png" in wrote  # "Wrote ..." line
+
+
+def test_interrupted_run_resumes_to_identical_tables(
+    tiny, tmp_path, uninterrupted, monkeypatch, capsys
+):
+    out = tmp_path / "out"
+    real = RunFolder.record
+    calls = {"n": 0}
+
+    def record_then_interrupt(self, agent, phase="main"):
+        if calls["n"] == 10:  # after the whole unadvised pool and 4 advised agents
+            raise KeyboardInterrupt
+        calls["n"] += 1
+        real(self, agent, phase)
+
+    monkeypatch.setattr(RunFolder, "record", record_then_interrupt)
+    assert run(str(tiny), "--out", str(out)) == 130
+    said = flat(capsys.readouterr().out)
+    assert "10 finished agents are kept" in said and "--resume" in said
+    assert len(table(out / "episodes.csv")) == 10 * 4  # rows appended as the agents finished
+    assert sorted(p.name for p in out.glob("trainer_*.npz")) == [
+        "trainer_open.npz",
+        "trainer_pillars.npz",
+    ]  # saved as soon as chosen
+    monkeypatch.setattr(RunFolder, "record", real)
+    with (out / JOURNAL).open("a") as f:
+        f.write('0123abcd {"phase": "main", "scenario": "op')  # a line torn by a kill
+    assert run(str(tiny), "--out", str(out)) == 2  # results there: refused without --resume
+    capsys.readouterr()
+    assert run(str(tiny), "--out", str(out), "--resume") == 0
+    said = flat(capsys.readouterr().out)
+    assert "10 agents already done (1 damaged journal lines dropped)" in said
+    assert "14 agents (10 from before)" in said
+    for name in ("episodes.csv", "summary.csv"):
+        assert table(out / name) == table(uninterrupted / name), name
+    for name in ("trainer_open.npz", "trainer_pillars.npz"):
+        assert (out / name).read_bytes() == (uninterrupted / name).read_bytes()
+
+
+def test_resume_with_another_config_is_refused(tiny, tmp_path, uninterrupted, capsys):
+    out = tmp_path / "out"
+    assert run(str(tiny), "--out", str(out)) == 0
+    assert run(str(tiny), "--out", str(out), "--resume", "--seed", "8") == 2
+    assert "different config (differs in: seed)" in flat(capsys.readouterr().err)
+    assert table(out / "summary.csv") == table(uninterrupted / "summary.csv")
+
+
+HOLD = textwrap.dedent(
+    """
+    import sys, time
+    from dronecoach.folder_lock import FolderLock
+    with FolderLock(sys.argv[1], "run"):
+        print("locked", flush=True)
+        time.sleep(60)
+    """
+)
+
+
+def test_second_process_on_a_locked_folder_is_refused(tiny, tmp_path, no_work, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        assert run(str(tiny), "--out", str(out)) == 2
+        err = flat(capsys.readouterr().err)
+        assert f"in use by process {holder.pid}" in err
+        with pytest.raises(UserError, match=f"process {holder.pid}"):
+            FolderLock(out, "sweep").__enter__()
+    finally:
+        holder.kill()
+        holder.wait()
+    with FolderLock(out) as lock:  # the kernel dropped the dead holder's lock: taken over
+        assert lock.stale_pid == holder.pid
+    assert not (out / LOCK_NAME).exists()  # released and removed
+
+
+def test_stale_lock_file_of_a_dead_process_is_taken_over(tiny, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (out / LOCK_NAME).write_text(f"{dead.pid}\n")
+    assert run(str(tiny), "--out", str(out)) == 0
+    assert f"took over the lock of process {dead.pid}" in flat(capsys.readouterr().out)
+    assert (out / "summary.csv").exists()
+
+
+def test_lock_is_reentrant_in_one_process(tmp_path):
+    with FolderLock(tmp_path) as a, FolderLock(tmp_path) as b:
+        assert a.folder == b.folder
+        assert (tmp_path / LOCK_NAME).read_text().strip() == str(os.getpid())
+    assert not (tmp_path / LOCK_NAME).exists()
