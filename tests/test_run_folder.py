@@ -126,7 +126,7 @@ def test_full_file_system_is_refused_before_the_work(tiny, tmpfs, no_work, capsy
     small = tmpfs("1m")  # writable, but smaller than what the run writes
     assert run(str(tiny), "--out", str(small / "run")) == 2
     err = flat(capsys.readouterr().err)
-    assert "free, and this run writes about" in err and "free some space" in err
+    assert "free, and this command writes about" in err and "free some space" in err
 
 
 def test_disk_full_midway_keeps_finished_agents_and_resumes(tmp_path, tmpfs, uninterrupted):
@@ -262,3 +262,26 @@ def test_lock_is_reentrant_in_one_process(tmp_path):
         assert a.folder == b.folder
         assert (tmp_path / LOCK_NAME).read_text().strip() == str(os.getpid())
     assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_step_limit_on_a_large_map_warns_in_the_cli_and_the_report(tmp_path, capsys):
+    rows = ["." * 39 + "T", *["." * 40] * 38, "S" + "." * 39]
+    (tmp_path / "big.txt").write_text("\n".join(rows) + "\n")
+    exp = tmp_path / "big.toml"
+    exp.write_text(
+        'name = "big"\nseed = 1\nscenarios = ["big.txt", "open"]\nagents = 4\nepisodes = 10\n'
+        '[[conditions]]\nname = "autonomous"\n'
+    )
+    assert run(str(exp), "--out", str(tmp_path / "out")) == 0
+    said = flat(capsys.readouterr().out)
+    assert "warning: the step limit (max_steps = 500) ended episodes" in said
+    assert "Try max_steps = 2000" in said and " open " not in said.split("warning:")[1]
+    report = flat((tmp_path / "out" / "report.md").read_text())
+    assert (
+        "**Warning:** the step limit (max_steps = 500)" in report and "max_steps = 2000" in report
+    )
+    # A limit that fits the map: no warning.
+    exp.write_text(exp.read_text().replace("agents = 4", "agents = 4\nmax_steps = 2000"))
+    assert run(str(exp), "--out", str(tmp_path / "fits")) == 0
+    assert "warning" not in capsys.readouterr().out
+    assert "Warning" not in (tmp_path / "fits" / "report.md").read_text()

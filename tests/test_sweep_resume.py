@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import sqlite3
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+from sweep_faults import Faults, pool_keys, run_keys
 from sweep_helpers import write_sweep
 
 from dronecoach.cli.sweep import main as sweep_main
 from dronecoach.errors import UserError
 from dronecoach.parallel.local import ProcessExecutor, SerialExecutor
-from dronecoach.sweep.runner import FAULTS_ENV, run_sweep
+from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import load_sweep
 from dronecoach.sweep.store import Outcome, Store, encode_episodes
 
@@ -38,10 +39,10 @@ def stored_rows(out) -> int:
 def test_driver_killed_midway_then_resumed(tmp_path, reference):
     sweep = write_sweep(tmp_path)
     out = tmp_path / "out"
-    env = {**os.environ, FAULTS_ENV: "kill_after:4"}
-    cmd = [sys.executable, "-m", "dronecoach.cli.sweep", str(sweep), "--out", str(out)]
+    faults = Path(__file__).with_name("sweep_faults.py")  # the sweep command, killed after 4 chunks
+    cmd = [sys.executable, str(faults), "4", str(sweep), "--out", str(out)]
     cmd += ["--executor", "serial", "--chunk-size", "2", "--no-progress"]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     assert stored_rows(out) == 4 * 2  # exactly the committed chunks survive
     assert not (out / "runs.csv").exists()
@@ -52,11 +53,11 @@ def test_driver_killed_midway_then_resumed(tmp_path, reference):
     assert stored_rows(out) == 42 + 8
 
 
-def test_failed_run_is_recorded_and_retried(tmp_path, reference, monkeypatch):
+def test_failed_run_is_recorded_and_retried(tmp_path, reference):
     plan = load_sweep(write_sweep(tmp_path))
     out = tmp_path / "out"
-    monkeypatch.setenv(FAULTS_ENV, "fail:20")
-    summary = run_sweep(plan, out, SerialExecutor(), progress=False)
+    faults = Faults(fail=run_keys(plan, 20))
+    summary = run_sweep(plan, out, SerialExecutor(), progress=False, job_runner=faults.runner())
     assert summary.failed == 1
     runs = (out / "runs.csv").read_text().splitlines()
     row = runs[1 + 20]
@@ -65,22 +66,20 @@ def test_failed_run_is_recorded_and_retried(tmp_path, reference, monkeypatch):
     assert "## Failed runs" in (out / "report.md").read_text()
     cells = (out / "cells.csv").read_text()
     assert cells != reference["cells.csv"]
-    monkeypatch.delenv(FAULTS_ENV)
     again = run_sweep(plan, out, SerialExecutor(), progress=False)
     assert again.ran == 1 and again.failed == 0
     for name in OUTPUTS:
         assert (out / name).read_text() == reference[name], name
 
 
-def test_worker_death_then_resume_with_process_pool(tmp_path, reference, monkeypatch):
+def test_worker_death_then_resume_with_process_pool(tmp_path, reference):
     plan = load_sweep(write_sweep(tmp_path))
     out = tmp_path / "out"
-    monkeypatch.setenv(FAULTS_ENV, "die:30")
+    faults = Faults(die=run_keys(plan, 30))
     with ProcessExecutor(2) as ex, pytest.raises(UserError, match=r"worker died.*--resume"):
-        run_sweep(plan, out, ex, progress=False, chunk=3)
+        run_sweep(plan, out, ex, progress=False, chunk=3, job_runner=faults.runner())
     kept = stored_rows(out)
     assert 8 <= kept < 50  # pools and some runs survived, not everything
-    monkeypatch.delenv(FAULTS_ENV)
     with ProcessExecutor(2) as ex:
         summary = run_sweep(plan, out, ex, progress=False, chunk=3)
     assert summary.skipped == kept and summary.failed == 0
@@ -142,11 +141,13 @@ def test_dronecoach_cli_has_sweep(tmp_path):
     assert main(["sweep", "--out", str(tmp_path / "nothing"), "--resume"]) == 2
 
 
-def test_failed_pool_agent_blocks_only_advised_runs(tmp_path, reference, monkeypatch):
+def test_failed_pool_agent_blocks_only_advised_runs(tmp_path, reference):
     plan = load_sweep(write_sweep(tmp_path))
     out = tmp_path / "out"
-    monkeypatch.setenv(FAULTS_ENV, "pool_fail:1")
-    summary = run_sweep(plan, out, SerialExecutor(), progress=False, plots=False)
+    faults = Faults(fail=pool_keys(plan, 1))
+    summary = run_sweep(
+        plan, out, SerialExecutor(), progress=False, plots=False, job_runner=faults.runner()
+    )
     runs = (out / "runs.csv").read_text().splitlines()[1:]
     blocked = [r for r in runs if ",failed," in r]
     assert len(blocked) == 36 and all(
@@ -154,7 +155,6 @@ def test_failed_pool_agent_blocks_only_advised_runs(tmp_path, reference, monkeyp
     )
     assert all(",0.0,0.0," in r for r in runs if ",ok," in r)  # unadvised runs went on
     assert summary.failed == 2 + 36  # agent 1 of both pools + every advised run (all distinct)
-    monkeypatch.delenv(FAULTS_ENV)
     run_sweep(plan, out, SerialExecutor(), progress=False)
     for name in OUTPUTS:
         assert (out / name).read_text() == reference[name], name

@@ -2,7 +2,9 @@
 
 The folder keeps a self-contained copy of the sweep (`sweep.toml`, base inlined, axes
 expanded), so `dronecoach sweep --resume --out DIR` can finish it without the original file.
-A folder that holds a different sweep is refused unless --resume says to add to it.
+A folder that holds a different sweep is refused unless --resume says to add to it. One
+process at a time works on a folder (a lock); a damaged store is refused with what survives,
+and --repair keeps its verified rows.
 """
 
 from __future__ import annotations
@@ -36,6 +38,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="workers (default: all CPUs)")
     p.add_argument("--address", default=None, help="address of an existing Ray cluster")
     p.add_argument("--resume", action="store_true", help="continue the sweep held in DIR")
+    p.add_argument(
+        "--repair", action="store_true",
+        help="a damaged store.sqlite: keep its verified rows and re-run the rest",
+    )  # fmt: skip
     p.add_argument("--chunk-size", type=int, default=None, help="runs per shipped chunk")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
@@ -54,37 +60,76 @@ def resolved_toml(plan: Plan) -> str:
     return f"# fingerprint = {fingerprint(plan)}\n" + tomli_w.dumps(data)
 
 
+def _fingerprint_line(text: str) -> str:
+    return next(iter(text.splitlines()), "")
+
+
 def prepare(file: Path | None, out: Path, resume: bool) -> Plan:
-    """The plan to run in `out`, checking it against what the folder already holds."""
+    """The plan to run in `out`, checking it against what the folder already holds.
+
+    The saved sweep.toml's first line is the fingerprint of the sweep last run here; a
+    resumed folder whose sweep.toml was edited gets the new fingerprint (and a note), so the
+    folder never refuses its own file later nor accepts the old one without --resume.
+    """
     saved = out / "sweep.toml"
     if file is None:
-        if not resume:
-            raise UserError("give a sweep file, or --resume with --out DIR to finish DIR's sweep")
-        if not saved.exists():
-            raise UserError(f"{out}: no sweep to resume here (no sweep.toml)")
-        return parse_sweep(tomllib.loads(saved.read_text()), source=str(saved), base_dir=out)
+        text = saved.read_text()
+        plan = parse_sweep(tomllib.loads(text), source=str(saved), base_dir=out)
+        line = f"# fingerprint = {fingerprint(plan)}"
+        old = _fingerprint_line(text)
+        if old != line:
+            body = text.split("\n", 1)[1] if old.startswith("# fingerprint = ") else text
+            _write(saved, f"{line}\n{body}")
+            was = (
+                old.removeprefix("# fingerprint = ") if old.startswith("# fingerprint") else "none"
+            )
+            console.print(
+                f"[yellow]note:[/] {saved} was edited since the last pass; its fingerprint is "
+                f"now {fingerprint(plan)} (was {was})",
+                highlight=False,
+            )
+        return plan
     plan = load_sweep(file)
     if saved.exists():
-        first = next(iter(saved.read_text().splitlines()), "")
+        first = _fingerprint_line(saved.read_text())
         if first != f"# fingerprint = {fingerprint(plan)}" and not resume:
             raise UserError(
                 f"{out} holds a different sweep; choose another --out, or pass --resume to add "
                 f"this sweep's runs to the same store"
             )
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = saved.with_suffix(".toml.tmp")
-    tmp.write_text(resolved_toml(plan))
-    tmp.replace(saved)
+    _write(saved, resolved_toml(plan))
     return plan
 
 
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(".toml.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from dronecoach.sweep.runner import run_sweep
+    from dronecoach.experiment.run_folder import check_writable
+    from dronecoach.folder_lock import FolderLock
 
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be at least 1")
     if args.address and args.executor != "ray":
         raise UserError("--address is for --executor ray")
+    if args.file is None:
+        if not args.resume:
+            raise UserError("give a sweep file, or --resume with --out DIR to finish DIR's sweep")
+        if not (args.out / "sweep.toml").exists():
+            raise UserError(f"{args.out}: no sweep to resume here (no sweep.toml)")
+    check_writable(args.out, 1_000_000)
+    with FolderLock(args.out, "sweep") as lock:
+        if lock.stale_pid is not None:
+            console.print(f"note: took over the lock of process {lock.stale_pid}, which is gone")
+        return _sweep(args)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from dronecoach.sweep.runner import run_sweep
+
     plan = prepare(args.file, args.out, args.resume)
     workers = args.workers
     if workers is None and args.executor == "process":
@@ -113,6 +158,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             console=console,
             chunk=args.chunk_size,
+            repair=args.repair,
         )
     rate = summary.ran / summary.run_seconds if summary.run_seconds else 0.0
     console.print(

@@ -15,6 +15,7 @@ import numpy as np
 
 from dronecoach.experiment.protocol import AgentResult, ExperimentResult
 from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.step_limit import step_limit_warning
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
 # by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
@@ -329,6 +330,7 @@ def write_report(
         for text, ok, why in claims(summary)
     ]
     trainers = ", ".join(result.trainers) or "none (no advised condition)"
+    warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
     sections = [
         f"# {cfg.name}: results",
         f"Backend **{cfg.backend}**, channel **{result.channel_name}**, seed {cfg.seed}; "
@@ -342,6 +344,7 @@ def write_report(
             if result.channel_seconds > 0.05
             else "."
         ),
+        *([f"> **Warning:** {warning}"] if warning else []),
         "## Average reward: ours beside the paper's",
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
         "paper's Table); *received* is the return after reward shaping replaced rewards.",

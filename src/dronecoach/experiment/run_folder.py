@@ -93,11 +93,13 @@ def check_writable(out: Path, need: int) -> None:
         probe.unlink()
     except OSError as exc:
         why = disk_error(exc) or str(exc)
-        raise UserError(f"cannot write the run folder {out}: {why}; choose another --out") from None
+        raise UserError(
+            f"cannot write the output folder {out}: {why}; choose another --out"
+        ) from None
     free = shutil.disk_usage(out).free
     if free < need:
         raise UserError(
-            f"{out}: {_mb(free)} free, and this run writes about {_mb(need)}; free some space "
+            f"{out}: {_mb(free)} free, and this command writes about {_mb(need)}; free some space "
             "or choose another --out"
         )
 

@@ -4,20 +4,14 @@ The driver skips every run the store already holds, ships the rest in chunks
 (`run_jobs` is the worker side: it catches each run's exception, so one bad run is recorded
 with its error and never stops its chunk or the sweep), and commits each finished chunk
 before counting it done. Outputs are rebuilt from the store at the end, so a resumed sweep
-writes exactly what an uninterrupted one would.
-
-Fault injection for tests (`DRONECOACH_SWEEP_FAULTS`, comma separated): `fail:I` makes run I
-raise, `pool_fail:I` makes agent I of every trainer pool raise, `die:I` makes the process
-running run I exit at once (a dying worker), `kill_after:N` makes the driver SIGKILL itself
-after committing N chunks (a crashed driver).
+writes exactly what an uninterrupted one would. The driver holds the folder's lock for the
+whole pass, so a second sweep on the same folder is refused instead of redoing the work.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import time
 import traceback
 from collections.abc import Callable
@@ -48,36 +42,36 @@ from dronecoach.experiment.protocol import (
     scenario_label,
     transition_table,
 )
+from dronecoach.folder_lock import FolderLock
 from dronecoach.learning.trainer import Trainer, load_q
 from dronecoach.parallel.local import Executor, SerialExecutor
 from dronecoach.sweep.spec import Plan, Run, agent_task
 from dronecoach.sweep.store import Outcome, Store, encode_episodes
 
-FAULTS_ENV = "DRONECOACH_SWEEP_FAULTS"
 MAX_CHUNK = 64
 
 
 @dataclass(frozen=True)
 class Job:
-    """One run to do: its store key, its task, whether to keep its Q-table, a test fault."""
+    """One run to do: its store key, its task, whether to keep its Q-table."""
 
     key: str
     task: AgentTask
     keep_q: bool = False
-    fault: str | None = None
 
 
-def run_jobs(jobs: list[Job]) -> list[Outcome]:
+def train(job: Job) -> AgentResult:
+    """The work of one job (a module-level function, so any worker can import it)."""
+    return run_task(job.task)
+
+
+def run_jobs(jobs: list[Job], train: Callable[[Job], AgentResult] = train) -> list[Outcome]:
     """Worker side: run each job, turning its exception into a failed outcome."""
     out = []
     for job in jobs:
         t0 = time.perf_counter()
         try:
-            if job.fault == "die":
-                os._exit(17)
-            if job.fault == "fail":
-                raise RuntimeError("injected failure")
-            result = run_task(job.task)
+            result = train(job)
             out.append(
                 Outcome(
                     job.key,
@@ -113,23 +107,7 @@ class SweepSummary:
     wall_seconds: float
     run_seconds: float  # planning + runs, without writing outputs
     outputs: dict[str, Path] = field(default_factory=dict)
-
-
-def _faults() -> tuple[dict[int, str], int | None]:
-    spec = os.environ.get(FAULTS_ENV, "")
-    per_run: dict[int, str] = {}
-    kill_after = None
-    for item in filter(None, (s.strip() for s in spec.split(","))):
-        kind, _, value = item.partition(":")
-        if kind == "kill_after":
-            kill_after = int(value)
-        elif kind in ("fail", "die"):
-            per_run[int(value)] = kind
-        elif kind == "pool_fail":
-            per_run[-1 - int(value)] = "fail"  # pool agent i of every pool: key -1 - i
-        else:
-            raise ValueError(f"{FAULTS_ENV}: unknown fault {item!r}")
-    return per_run, kill_after
+    notes: list[str] = field(default_factory=list)  # a repaired store, a changed sweep
 
 
 def chunk_size(n: int, workers: int, requested: int | None = None) -> int:
@@ -190,24 +168,73 @@ def run_sweep(
     chunk: int | None = None,
     on_chunk: Callable[[list[Outcome]], None] | None = None,
     plots: bool = True,
+    repair: bool = False,
+    job_runner: Callable[[list[Job]], list[Outcome]] = run_jobs,
 ) -> SweepSummary:
     """Do every run of the plan that the store in `out` lacks, then write the outputs.
 
     plots=False writes the tables and report.md without figures (benchmarks, quick checks).
+    A damaged store raises `StoreDamaged` (which says what survives) unless `repair`, which
+    keeps its verified rows and runs the rest again. `job_runner` is what executors run on
+    each chunk of jobs (tests pass one that injects faults).
     """
-    from dronecoach.sweep.report import write_outputs
-
-    executor = executor or SerialExecutor()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    faults, kill_after = _faults()
-    committed = 0
+    with FolderLock(out, "sweep"):
+        return _run_sweep(
+            plan, out, executor or SerialExecutor(), progress, console, chunk, on_chunk, plots,
+            repair, job_runner,
+        )  # fmt: skip
 
-    with Store(out / "store.sqlite") as store:
+
+def expected_runs(plan: Plan) -> dict[str, str]:
+    """Every store key the plan needs, named for a damage report (run index or pool agent)."""
+    names: dict[str, str] = {}
+    for n, pool in enumerate(plan.pools.values()):
+        for i, member in enumerate(pool.members):
+            names.setdefault(member, f"pool {n} agent {i}")
+    for run in plan.runs:
+        names.setdefault(run.key, f"run {run.index}")
+    return names
+
+
+def _plan_change(plan: Plan, store: Store) -> str | None:
+    """What changed since the plan this folder last ran, or None; records this plan."""
+    keys = list(dict.fromkeys(r.key for r in plan.runs))
+    before = store.meta("plan")
+    store.set_meta("plan", json.dumps({"runs": len(plan.runs), "keys": keys}))
+    if before is None:
+        return None
+    old = json.loads(before)
+    added, removed = set(keys) - set(old["keys"]), set(old["keys"]) - set(keys)
+    if not added and not removed:
+        return None
+    text = (
+        f"the sweep differs from the one this folder last ran: {len(added)} distinct runs "
+        f"added, {len(removed)} removed; runs.csv goes from {old['runs']} to {len(plan.runs)} runs"
+    )
+    if removed:
+        text += " (the removed runs keep their results in store.sqlite; run the old sweep "
+        text += "file with --resume to list them again)"
+    return text
+
+
+def _run_sweep(
+    plan, out, executor, progress, console, chunk, on_chunk, plots, repair, job_runner
+) -> SweepSummary:
+    from dronecoach.sweep.report import write_outputs
+
+    t0 = time.perf_counter()
+    with Store(out / "store.sqlite", expected_runs(plan), repair) as store:
+        notes = [f"repaired {out / 'store.sqlite'}: {store.repaired}"] if store.repaired else []
+        change = _plan_change(plan, store)
+        if change:
+            notes.append(change)
+        for note in notes:
+            (console or Console(stderr=True)).print(f"[yellow]note:[/] {note}", highlight=False)
         done = store.done()
         pool_jobs = [
-            Job(member, agent_task(pool.config, pool.condition, i), True, faults.get(-1 - i))
+            Job(member, agent_task(pool.config, pool.condition, i), True)
             for pool in plan.pools.values()
             for i, member in enumerate(pool.members)
             if member not in done
@@ -219,14 +246,10 @@ def run_sweep(
         with _Progress(len(pool_jobs) + len(todo), progress, console) as bar:
 
             def record(outcomes: list[Outcome]) -> None:
-                nonlocal committed
                 store.put(outcomes)
                 bar.advance(outcomes)
-                committed += 1
                 if on_chunk:
                     on_chunk(outcomes)
-                if kill_after is not None and committed >= kill_after:
-                    os.kill(os.getpid(), signal.SIGKILL)
 
             def execute(jobs: list[Job]) -> None:
                 if not jobs:
@@ -234,7 +257,7 @@ def run_sweep(
                 size = chunk_size(len(jobs), executor.workers, chunk or plan.spec.chunk_size)
                 chunks = [jobs[i : i + size] for i in range(0, len(jobs), size)]
                 try:
-                    executor.run(run_jobs, chunks, lambda _i, outcomes: record(outcomes))
+                    executor.run(job_runner, chunks, lambda _i, outcomes: record(outcomes))
                 except UserError:
                     raise
                 except Exception as exc:
@@ -253,7 +276,7 @@ def run_sweep(
             blocked: list[Outcome] = []
             for run in todo:
                 try:
-                    job = _job(run, trainers, pool_errors, channels, faults)
+                    job = _job(run, trainers, pool_errors, channels)
                 except Exception as exc:  # a run that cannot even be set up is a failed run
                     why = str(exc) if isinstance(exc, _Blocked) else f"{type(exc).__name__}: {exc}"
                     blocked.append(Outcome(run.key, None, why))
@@ -273,6 +296,7 @@ def run_sweep(
         time.perf_counter() - t0,
         run_seconds,
         outputs,
+        notes,
     )
 
 
@@ -285,7 +309,6 @@ def _job(
     trainers: dict[str, np.ndarray],
     pool_errors: dict[str, str],
     channels: dict[str, object],
-    faults: dict[int, str],
 ) -> Job:
     """The job of one run: its trainer (from its pool or a file) and channel table."""
     trainer = channel = None
@@ -301,7 +324,7 @@ def _job(
             channels[ckey] = make_channel(run.config).table()
         channel = channels[ckey]
     task = agent_task(run.config, run.condition, run.replicate, trainer, channel)
-    return Job(run.key, task, fault=faults.get(run.index))
+    return Job(run.key, task)
 
 
 def _pool_agents(pool, store: Store) -> list[AgentResult] | None:

@@ -5,20 +5,28 @@ wholly in the store or not at all, and a `kill -9` of the driver loses at most t
 still in flight. Keys are content hashes of resolved config and replicate, so re-running a
 sweep (or another sweep sharing runs) skips what is done. Failed runs are kept with their
 error and retried on the next pass; a successful result replaces a failure, never the reverse.
+
+Every row carries a SHA-256 checksum of its contents. Opening a store checks the file and
+every row: a damaged store (a truncated file, garbage in the header or the pages, a value
+edited by hand) raises `StoreDamaged`, which says which runs survive; `repair=True` keeps the
+verified rows in a fresh file (the damaged one is kept beside it) so only the rest run again.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import shutil
 import sqlite3
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from dronecoach.errors import UserError
 from dronecoach.learning.qlearning import EpisodeStats
 
 EPISODE_FIELDS = (
@@ -34,10 +42,36 @@ CREATE TABLE IF NOT EXISTS runs (
     episodes TEXT,
     q BLOB,
     wall_seconds REAL,
-    finished_at REAL
+    finished_at REAL,
+    checksum TEXT
 );
 CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT);
 """
+
+
+COLUMNS = "key, status, error, episodes, q, wall_seconds, finished_at, checksum"
+Row = tuple  # one runs row in COLUMNS order
+
+
+class StoreDamaged(UserError):
+    """The store file or some of its rows are damaged."""
+
+
+def row_checksum(
+    key: str, status: str, error: str | None, episodes: str | None, q: bytes | None, wall: float
+) -> str:
+    """SHA-256 of everything a row contributes to the outputs."""
+    h = hashlib.sha256()
+    for part in (key, status, error or "", episodes or "", repr(float(wall or 0.0))):
+        h.update(part.encode())
+        h.update(b"\0")
+    h.update(q or b"")
+    return h.hexdigest()
+
+
+def _verified(row: Row) -> bool:
+    key, status, error, episodes, q, wall, _, checksum = row
+    return checksum == row_checksum(key, status, error, episodes, q, wall)
 
 
 @dataclass
@@ -87,11 +121,24 @@ def _q_bytes(q: np.ndarray | None) -> bytes | None:
 
 
 class Store:
-    """A sweep folder's `store.sqlite`."""
+    """A sweep folder's `store.sqlite`, checked when opened.
 
-    def __init__(self, path: Path):
+    `expected` names the runs a caller needs (key -> label such as "run 12") so that a damage
+    report can say which of them survive; `repair` rebuilds a damaged store from its verified
+    rows instead of raising `StoreDamaged`. `repaired` then says what was dropped.
+    """
+
+    def __init__(self, path: Path, expected: Mapping[str, str] | None = None, repair: bool = False):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.repaired: str | None = None
+        expected = expected or {}
+        problem = _check(self.path)
+        if problem is not None:
+            rows = salvage(self.path, expected)
+            if not repair:
+                raise StoreDamaged(_damage_report(self.path, problem, rows, expected))
+            self.repaired = _rebuild(self.path, rows, expected)
         self._db = sqlite3.connect(self.path, timeout=30)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
@@ -113,22 +160,27 @@ class Store:
         with self._db:
             for o in outcomes:
                 if o.ok:
+                    episodes = o.episodes_json if o.episodes_json is not None else "[]"
+                    q = _q_bytes(o.q)
                     self._db.execute(
-                        "INSERT OR REPLACE INTO runs VALUES (?, 'ok', NULL, ?, ?, ?, ?)",
+                        "INSERT OR REPLACE INTO runs VALUES (?, 'ok', NULL, ?, ?, ?, ?, ?)",
                         (
                             o.key,
-                            o.episodes_json if o.episodes_json is not None else "[]",
-                            _q_bytes(o.q),
+                            episodes,
+                            q,
                             o.wall_seconds,
                             now,
+                            row_checksum(o.key, "ok", None, episodes, q, o.wall_seconds),
                         ),
                     )
                 else:
+                    checksum = row_checksum(o.key, "failed", o.error, None, None, o.wall_seconds)
                     self._db.execute(
-                        "INSERT INTO runs VALUES (?, 'failed', ?, NULL, NULL, ?, ?) "
+                        "INSERT INTO runs VALUES (?, 'failed', ?, NULL, NULL, ?, ?, ?) "
                         "ON CONFLICT(key) DO UPDATE SET error = excluded.error, "
-                        "finished_at = excluded.finished_at WHERE status = 'failed'",
-                        (o.key, o.error, o.wall_seconds, now),
+                        "wall_seconds = excluded.wall_seconds, finished_at = excluded.finished_at, "
+                        "checksum = excluded.checksum WHERE status = 'failed'",
+                        (o.key, o.error, o.wall_seconds, now, checksum),
                     )
 
     def done(self) -> set[str]:
@@ -162,3 +214,159 @@ class Store:
     def meta(self, name: str) -> str | None:
         row = self._db.execute("SELECT value FROM meta WHERE name = ?", (name,)).fetchone()
         return row[0] if row else None
+
+
+def _connect_ro(path: Path) -> sqlite3.Connection:
+    return sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30)
+
+
+def _check(path: Path) -> str | None:
+    """Why the store at `path` is damaged, or None when the file and every row check out.
+    A store from before row checksums gets them here (its rows are trusted once)."""
+    if not path.exists():
+        return None
+    try:
+        db = sqlite3.connect(path, timeout=30)
+        try:
+            problems = [r[0] for r in db.execute("PRAGMA quick_check")]
+            if problems != ["ok"]:
+                return "; ".join(problems[:3])
+            tables = {n for (n,) in db.execute("SELECT name FROM sqlite_master")}
+            if "runs" not in tables:
+                return None  # an empty store
+            columns = [r[1] for r in db.execute("PRAGMA table_info(runs)")]
+            if "checksum" not in columns:
+                _add_checksums(db)
+            bad = sum(not _verified(r) for r in db.execute(f"SELECT {COLUMNS} FROM runs"))
+            if bad:
+                return f"{bad} rows fail their checksum (changed after they were written)"
+        finally:
+            db.close()
+    except sqlite3.DatabaseError as exc:
+        return str(exc)
+    return None
+
+
+def _add_checksums(db: sqlite3.Connection) -> None:
+    with db:
+        db.execute("ALTER TABLE runs ADD COLUMN checksum TEXT")
+        rows = db.execute("SELECT key, status, error, episodes, q, wall_seconds FROM runs")
+        for key, status, error, episodes, q, wall in rows.fetchall():
+            db.execute(
+                "UPDATE runs SET checksum = ? WHERE key = ?",
+                (row_checksum(key, status, error, episodes, q, wall), key),
+            )
+
+
+PAGE_SIZES = (4096, 1024, 2048, 8192, 16384, 32768, 65536)
+
+
+def _header_fixed(path: Path, page_size: int) -> Path | None:
+    """A copy of the store with a rebuilt 100-byte file header (for garbage written over it);
+    sqlite then sizes the file from its length and reads the pages as they are."""
+    data = bytearray(path.read_bytes())
+    if len(data) < page_size * 2:
+        return None
+    header = bytearray(100)
+    header[0:16] = b"SQLite format 3\0"
+    header[16:18] = (page_size if page_size < 65536 else 1).to_bytes(2, "big")
+    header[18], header[19] = 1, 1  # rollback journal (no -wal file needed)
+    header[21], header[22], header[23] = 64, 32, 32
+    header[24:28] = (1).to_bytes(4, "big")  # change counter != version-valid-for below, so
+    header[92:96] = (0).to_bytes(4, "big")  # the page count is taken from the file's size
+    header[44:48] = (4).to_bytes(4, "big")  # schema format
+    header[56:60] = (1).to_bytes(4, "big")  # UTF-8
+    header[96:100] = sqlite3.sqlite_version_info[0].to_bytes(4, "big")
+    data[:100] = header
+    fixed = path.with_name(path.name + f".header-{page_size}")
+    fixed.write_bytes(bytes(data))
+    return fixed
+
+
+def _read_rows(path: Path, keys: Iterable[str]) -> dict[str, Row]:
+    """Every row sqlite can still read: a full scan, then the needed keys one by one (a
+    damaged page stops a scan, while an index lookup may still reach the rows around it)."""
+    rows: dict[str, Row] = {}
+    try:
+        db = _connect_ro(path)
+    except sqlite3.DatabaseError:
+        return rows
+    try:
+        try:
+            for row in db.execute(f"SELECT {COLUMNS} FROM runs"):
+                rows[row[0]] = row
+        except sqlite3.DatabaseError:
+            pass
+        for key in keys:
+            if key in rows:
+                continue
+            try:
+                row = db.execute(f"SELECT {COLUMNS} FROM runs WHERE key = ?", (key,)).fetchone()
+            except sqlite3.DatabaseError:
+                continue
+            if row is not None:
+                rows[key] = row
+    finally:
+        db.close()
+    return rows
+
+
+def salvage(path: Path, expected: Mapping[str, str] | None = None) -> dict[str, Row]:
+    """The rows of a damaged store that can be read and pass their checksum."""
+    keys = list(expected or {})
+    rows = _read_rows(path, keys)
+    if not rows:  # maybe only the file header is garbage
+        for size in PAGE_SIZES:
+            fixed = _header_fixed(path, size)
+            if fixed is None:
+                continue
+            try:
+                rows = _read_rows(fixed, keys)
+            finally:
+                fixed.unlink(missing_ok=True)
+            if rows:
+                break
+    return {k: r for k, r in rows.items() if len(r) == 8 and _verified(r)}
+
+
+def _names(keys: Iterable[str], expected: Mapping[str, str], limit: int = 8) -> str:
+    names = [expected[k] for k in keys]
+    return ", ".join(names[:limit]) + (
+        f" and {len(names) - limit} more" if len(names) > limit else ""
+    )
+
+
+def _damage_report(
+    path: Path, problem: str, rows: Mapping[str, Row], expected: Mapping[str, str]
+) -> str:
+    lost = [k for k in expected if k not in rows]
+    if expected:
+        intact = len(expected) - len(lost)
+        what = f"{intact} of the {len(expected)} runs this sweep needs are intact and verified"
+        what += f"; lost or failing their checksum: {_names(lost, expected)}" if lost else ""
+    else:
+        what = f"{len(rows)} rows are intact and verified"
+    return (
+        f"{path} is damaged ({problem}): {what}. Run again with --repair to keep the verified "
+        f"rows and re-run the rest (the damaged file is kept as {path.name}.damaged)."
+    )
+
+
+def _rebuild(path: Path, rows: Mapping[str, Row], expected: Mapping[str, str]) -> str:
+    """Replace a damaged store with its verified rows; the damaged file is kept aside."""
+    fresh = path.with_name(path.name + ".repair")
+    fresh.unlink(missing_ok=True)
+    db = sqlite3.connect(fresh)
+    try:
+        db.executescript(SCHEMA)
+        with db:
+            db.executemany(f"INSERT INTO runs ({COLUMNS}) VALUES (?,?,?,?,?,?,?,?)", rows.values())
+    finally:
+        db.close()
+    for suffix in ("", "-wal", "-shm"):
+        damaged = path.with_name(path.name + suffix)
+        if damaged.exists():
+            shutil.move(damaged, path.with_name(path.name + ".damaged" + suffix))
+    fresh.replace(path)
+    lost = [k for k in expected if k not in rows]
+    return f"kept {len(rows)} verified rows; {len(lost)} of the runs this sweep needs run again"
