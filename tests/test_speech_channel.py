@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 from speech_helpers import small_corpus
 
-from dronecoach.channels import NOTHING
+from dronecoach.channels import NOTHING, voice
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
 from dronecoach.errors import UserError
 from dronecoach.learning.kernel import run_agent
 from dronecoach.learning.qlearning import QLearningConfig
 from dronecoach.learning.trainer import Trainer
-from dronecoach.channels import voice
 from dronecoach.speech.config import VoiceChannelConfig
 from dronecoach.speech.recognizer import Recognizer
 

@@ -14,6 +14,7 @@ verified rows in a fresh file (the damaged one is kept beside it) so only the re
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -70,8 +71,14 @@ def row_checksum(
 
 
 def _verified(row: Row) -> bool:
-    key, status, error, episodes, q, wall, _, checksum = row
-    return checksum == row_checksum(key, status, error, episodes, q, wall)
+    """Whether a row (as read, possibly from a damaged page) matches its checksum."""
+    try:
+        key, status, error, episodes, q, wall, _, checksum = row
+        return isinstance(checksum, str) and checksum == row_checksum(
+            key, status, error, episodes, q, wall
+        )
+    except (TypeError, ValueError, AttributeError, UnicodeError):
+        return False
 
 
 @dataclass
@@ -284,28 +291,34 @@ def _header_fixed(path: Path, page_size: int) -> Path | None:
 
 
 def _read_rows(path: Path, keys: Iterable[str]) -> dict[str, Row]:
-    """Every row sqlite can still read: a full scan, then the needed keys one by one (a
-    damaged page stops a scan, while an index lookup may still reach the rows around it)."""
+    """Every row sqlite can still read: a full scan, else row by row (a damaged page stops a
+    scan, while lookups by rowid or key may still reach the rows on the other pages)."""
     rows: dict[str, Row] = {}
     try:
         db = _connect_ro(path)
+        db.execute("PRAGMA writable_schema = ON")  # read a file shorter than its header says
     except sqlite3.DatabaseError:
         return rows
+    select = f"SELECT {COLUMNS} FROM runs"
     try:
         try:
-            for row in db.execute(f"SELECT {COLUMNS} FROM runs"):
+            for row in db.execute(select):
                 rows[row[0]] = row
+            return rows
         except sqlite3.DatabaseError:
             pass
-        for key in keys:
-            if key in rows:
-                continue
+        rowids: list[int] = []
+        with contextlib.suppress(sqlite3.DatabaseError):
+            rowids.extend(i for (i,) in db.execute("SELECT rowid FROM runs"))
+        lookups = [(f"{select} WHERE rowid = ?", i) for i in rowids]
+        lookups += [(f"{select} WHERE key = ?", k) for k in keys]
+        for query, value in lookups:
             try:
-                row = db.execute(f"SELECT {COLUMNS} FROM runs WHERE key = ?", (key,)).fetchone()
+                row = db.execute(query, (value,)).fetchone()
             except sqlite3.DatabaseError:
                 continue
             if row is not None:
-                rows[key] = row
+                rows.setdefault(row[0], row)
     finally:
         db.close()
     return rows
@@ -326,7 +339,7 @@ def salvage(path: Path, expected: Mapping[str, str] | None = None) -> dict[str, 
                 fixed.unlink(missing_ok=True)
             if rows:
                 break
-    return {k: r for k, r in rows.items() if len(r) == 8 and _verified(r)}
+    return {k: r for k, r in rows.items() if _verified(r)}
 
 
 def _names(keys: Iterable[str], expected: Mapping[str, str], limit: int = 8) -> str:
