@@ -7,7 +7,7 @@ from sweep_helpers import TINY, write_sweep
 
 from dronecoach.experiment.config import load_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel.local import SerialExecutor
+from dronecoach.parallel import SerialExecutor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import SweepError, load_sweep, parse_sweep
 from dronecoach.sweep.store import Store
@@ -166,7 +166,7 @@ def test_trainer_files_and_map_paths_relative_to_the_sweep(tmp_path):
 
     import numpy as np
 
-    from dronecoach.experiment.protocol import transition_table
+    from dronecoach.experiment.tasks import transition_table
     from dronecoach.learning.trainer import save_q
 
     table = transition_table("open", load_config("paper").rewards.scheme())

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 from rich.console import Console
@@ -12,7 +11,7 @@ from rich.table import Table
 
 from dronecoach.errors import UserError
 from dronecoach.experiment.config import BACKEND_NAMES, PRESETS, DirectChannelConfig, load_config
-from dronecoach.parallel.local import EXECUTORS
+from dronecoach.parallel import EXECUTORS
 
 console = Console()
 if not console.is_terminal:
@@ -44,10 +43,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="finish the run that --out holds (same experiment and options): only missing agents run",
     )  # fmt: skip
     again.add_argument(
-        "--force",
-        action="store_true",
+        "--force", action="store_true",
         help="replace the run that --out holds (its outputs are removed first)",
-    )
+    )  # fmt: skip
     p.add_argument(
         "--no-baseline", action="store_true",
         help="with a lossy channel (voice), skip the comparison run through the direct channel",
@@ -96,7 +94,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder) -> int:
     from dronecoach.experiment.results import summary_rows, write_results
     from dronecoach.experiment.run_folder import BASELINE, JOURNAL, MAIN
     from dronecoach.experiment.step_limit import step_limit_warning
-    from dronecoach.parallel.local import make_executor
+    from dronecoach.parallel import make_executor
 
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
     total = len(config.scenarios) * len(config.conditions) * config.agents
@@ -104,21 +102,19 @@ def _run(args: argparse.Namespace, config, out: Path, folder) -> int:
         TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
         TextColumn("agents"), TimeElapsedColumn(), console=console, disable=args.quiet,
     )  # fmt: skip
-    channel, channel_seconds = None, 0.0
+    channel = None
     if config.channel.kind != "direct":
-        t0 = time.perf_counter()
-        from dronecoach.cli.speech import rich_progress
-        from dronecoach.experiment.protocol import make_channel
+        from dronecoach.cli.progress import rich_progress
+        from dronecoach.experiment.protocol import build_channel
 
         if args.quiet:
-            channel = make_channel(config, base_dir)
+            channel = build_channel(config, base_dir)
         else:
             console.print(
                 f"building the {config.channel.kind} channel (cached after the first run)"
             )
             with rich_progress() as channel_progress:
-                channel = make_channel(config, base_dir, channel_progress)
-        channel_seconds = time.perf_counter() - t0
+                channel = build_channel(config, base_dir, channel_progress)
     # A lossy channel's cost in learning: the same seeds through the lossless channel (cheap on
     # the grid; on the physics backend it would double the run, so it is skipped there).
     baseline_config = None
@@ -126,8 +122,8 @@ def _run(args: argparse.Namespace, config, out: Path, folder) -> int:
         baseline_config = config.model_copy(update={"channel": DirectChannelConfig()})
 
     def recorder(phase: str, bar):
-        def on_agent(r):
-            folder.record(r, phase)
+        def on_agent(agent) -> None:
+            folder.record(agent, phase)  # journal + episodes.csv before the agent counts done
             progress.advance(bar)
 
         return on_agent
@@ -146,7 +142,6 @@ def _run(args: argparse.Namespace, config, out: Path, folder) -> int:
             baseline = run_experiment(
                 baseline_config, executor, on_agent=recorder(BASELINE, bar), done=done
             )
-    result.channel_seconds = channel_seconds
     try:
         paths = write_results(result, out)
         report = write_report(result, out, baseline)
@@ -167,9 +162,9 @@ def _run(args: argparse.Namespace, config, out: Path, folder) -> int:
         console.print(f"[bold yellow]warning:[/] {warning}", highlight=False)
     written = [p.name for p in paths.values()] + [report.name, JOURNAL]
     written += sorted(p.name for p in out.glob("*.png"))
-    ran = f"{folder.recorded} agents" + (
-        f" ({folder.resumed} from before)" if folder.resumed else ""
-    )
+    ran = f"{folder.recorded} agents"
+    if folder.resumed:
+        ran += f" ({folder.resumed} from before)"
     console.print(
         f"{ran} in {result.wall_seconds:.2f} s"
         + (f" (channel built in {result.channel_seconds:.1f} s)" if channel is not None else "")

@@ -32,8 +32,8 @@ import numpy as np
 
 from dronecoach.errors import UserError
 from dronecoach.experiment.config import ExperimentConfig
-from dronecoach.experiment.protocol import AgentResult, scenario_label, transition_table
 from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows
+from dronecoach.experiment.tasks import AgentResult, scenario_label, transition_table
 from dronecoach.folder_lock import FolderLock
 from dronecoach.learning.qlearning import EpisodeStats
 

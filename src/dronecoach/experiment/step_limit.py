@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 from dronecoach.core.transitions import TransitionTable
-from dronecoach.experiment.protocol import AgentResult
+from dronecoach.experiment.tasks import AgentResult
 
 WARN_FRACTION = 0.03  # "more than a few percent"
 
