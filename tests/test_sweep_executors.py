@@ -159,3 +159,38 @@ def test_ray_local_instance_matches_serial(tmp_path, serial_outputs, monkeypatch
     assert node_ip == "127.0.0.1"
     assert not ray.is_initialized()
     assert got == serial_outputs
+
+
+TOKEN_PROBE = """
+import json, os, stat
+from dronecoach.parallel import make_executor
+with make_executor(2, "ray") as ex:
+    path = os.environ["RAY_AUTH_TOKEN_PATH"]
+    mode = stat.S_IMODE(os.stat(path).st_mode)
+    squares = ex.run(abs, [-1, -2, -3])
+print(json.dumps({"path": path, "mode": mode, "squares": squares,
+                  "after": os.path.exists(os.path.dirname(path)),
+                  "env": os.environ.get("RAY_AUTH_TOKEN_PATH")}))
+"""
+
+
+@pytest.mark.ray
+@needs_ray
+def test_local_ray_keeps_its_token_in_a_temporary_file_and_removes_it(tmp_path):
+    """Without a token of the user's, a local instance must not leave one under the home."""
+    import json
+
+    pytest.importorskip("ray")
+    home = tmp_path / "home"
+    home.mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")}
+    env |= {"HOME": str(home), "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+    proc = subprocess.run(
+        [sys.executable, "-c", TOKEN_PROBE], env=env, capture_output=True, text=True, timeout=180
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["squares"] == [1, 2, 3]
+    assert got["path"].startswith(tempfile.gettempdir()) and got["mode"] == 0o600
+    assert not got["after"] and got["env"] is None  # removed on close
+    assert not (home / ".ray").exists()  # nothing left under the home

@@ -3,13 +3,22 @@
 Ray is an optional extra (`pip install 'dronecoach[ray]'`), imported only when this executor
 is made. Without an address it starts a private local instance bound to 127.0.0.1 (no
 dashboard) and shuts it down on `close`; with an address it joins that cluster and leaves it
-running (`close` only disconnects). Each item becomes one Ray task, so callers ship *chunks* of work: a Ray task costs
-about 1 ms, a grid agent run about 1 ms too.
+running (`close` only disconnects). Each item becomes one Ray task, so callers ship *chunks*
+of work: a Ray task costs about 1 ms, a grid agent run about 1 ms too.
+
+A local instance needs an auth token. Left alone, Ray writes one to `~/.ray/auth_token` and
+leaves it there; ours lives in a private temporary folder (`RAY_AUTH_TOKEN_PATH`) that `close`
+removes, unless the user set a token (`RAY_AUTH_TOKEN`, `RAY_AUTH_TOKEN_PATH`) or turned
+authentication off (`RAY_AUTH_MODE=disabled`).
 """
 
 from __future__ import annotations
 
+import atexit
 import os
+import secrets
+import shutil
+import tempfile
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -40,6 +49,37 @@ def import_ray(local: bool = False):
     return ray
 
 
+TOKEN_VARS = ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH")
+# One token per process: Ray's token loader keeps the first token a process reads.
+_PROCESS_TOKEN = secrets.token_hex(32)
+
+
+class _TemporaryToken:
+    """An auth token for a local instance in a private temporary file, removed on `remove`."""
+
+    def __init__(self) -> None:
+        self.folder: str | None = None
+        if any(os.environ.get(v) for v in TOKEN_VARS):
+            return
+        if os.environ.get("RAY_AUTH_MODE", "").lower() == "disabled":
+            return
+        self.folder = tempfile.mkdtemp(prefix="dronecoach-ray-")  # mode 0700
+        path = os.path.join(self.folder, "auth_token")
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(_PROCESS_TOKEN)
+        os.environ["RAY_AUTH_TOKEN_PATH"] = path
+        atexit.register(self.remove)
+
+    def remove(self) -> None:
+        if self.folder is None:
+            return
+        if os.environ.get("RAY_AUTH_TOKEN_PATH", "").startswith(self.folder):
+            del os.environ["RAY_AUTH_TOKEN_PATH"]
+        shutil.rmtree(self.folder, ignore_errors=True)
+        self.folder = None
+
+
 def _apply(fn: Callable[[Any], Any], item: Any) -> Any:
     """The body of every Ray task (module level, so workers import it from the package)."""
     return fn(item)
@@ -52,6 +92,7 @@ class RayExecutor(Executor):
         ray = import_ray(local=address is None)
         self._ray = ray
         self._owns = False
+        self._token: _TemporaryToken | None = None
         if not ray.is_initialized():
             if address is None:
                 from ray._private import ray_constants
@@ -64,14 +105,19 @@ class RayExecutor(Executor):
                         RuntimeWarning,
                         stacklevel=2,
                     )
-                ray.init(
-                    address="local",
-                    num_cpus=workers,
-                    include_dashboard=False,
-                    _node_ip_address=LOOPBACK,
-                    log_to_driver=False,
-                    logging_level="WARNING",
-                )
+                self._token = _TemporaryToken()
+                try:
+                    ray.init(
+                        address="local",
+                        num_cpus=workers,
+                        include_dashboard=False,
+                        _node_ip_address=LOOPBACK,
+                        log_to_driver=False,
+                        logging_level="WARNING",
+                    )
+                except BaseException:
+                    self._token.remove()
+                    raise
                 self._owns = True
             else:
                 try:
@@ -110,3 +156,5 @@ class RayExecutor(Executor):
         if self._owns and self._ray.is_initialized():
             self._ray.shutdown()
         self._owns = False
+        if self._token is not None:
+            self._token.remove()
