@@ -102,3 +102,14 @@ def test_two_maps_with_one_name_are_refused(tmp_path):
         parse_config(
             {"scenarios": [str(tmp_path / "a" / "arena.txt"), str(tmp_path / "b" / "arena.txt")]}
         )
+
+
+def test_typo_in_the_voice_channel_names_the_path_in_the_file():
+    """pydantic's location holds the union tag (`channel.voice.languge`), not a key of the file."""
+    with pytest.raises(ConfigError) as info:
+        parse_config({"channel": {"kind": "voice", "languge": "en"}})
+    message = str(info.value)
+    assert "unknown key 'channel.languge'; allowed here: " in message
+    assert "language" in message.split("allowed here:")[1] and "channel.voice" not in message
+    with pytest.raises(ConfigError, match=r"unknown key 'channel\.x'; allowed here: kind$"):
+        parse_config({"channel": {"kind": "direct", "x": 1}})

@@ -39,3 +39,20 @@ def test_claims_follow_the_numbers():
     assert verdicts == [True, True, True, True, True]
     summary[1]["mean_return"] = 100  # open: policy shaping no longer best
     assert claims(summary)[0][1] is False
+
+
+def test_confusion_figure_title_fits_the_figure():
+    """The 4 x 5 evaluation matrix is narrower than its title; the title must not be cut off."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from dronecoach.core.actions import EVALUATION_NAMES
+    from dronecoach.experiment.report import confusion_figure
+
+    m = np.arange(4 * 5).reshape(4, 5)
+    title = "voice-mix-grammar-phoneme: evaluations (counts over the run)"
+    fig = confusion_figure(m, EVALUATION_NAMES, [*EVALUATION_NAMES, "nothing"], title)
+    fig.canvas.draw()
+    box = fig.axes[0].title.get_window_extent(fig.canvas.get_renderer())
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width, (box, fig.bbox)
+    plt.close(fig)

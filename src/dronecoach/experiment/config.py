@@ -169,33 +169,53 @@ class ExperimentConfig(_Strict):
         return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))
 
 
-def _describe(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str] | None:
-    """Allowed keys at `loc` (the parent of an unknown key), walking nested models."""
-    current: Any = model
-    for part in loc:
-        if isinstance(part, int):
+def _models(annotation: Any) -> list[type[BaseModel]]:
+    candidates = [annotation, *getattr(annotation, "__args__", ())]
+    return [c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)]
+
+
+def _in_file(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], type[BaseModel] | None]:
+    """An error location as the path the user wrote, and the model it ends in.
+
+    pydantic puts the tag of a discriminated union in the location (`channel.voice.languge`
+    for `[channel] kind = "voice"`); that tag is not a key of the file, so it is dropped.
+    """
+    current: type[BaseModel] | None = ExperimentConfig
+    shown: list[Any] = []
+    parts = list(loc)
+    while parts:
+        part = parts.pop(0)
+        shown.append(part)
+        if isinstance(part, int) or current is None:
             continue
-        field = getattr(current, "model_fields", {}).get(part)
+        field = current.model_fields.get(part)
         if field is None:
-            return None
-        annotation = field.annotation
-        args = getattr(annotation, "__args__", ())
-        candidates = [annotation, *args]
-        current = next(
-            (c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)), None
-        )
-        if current is None:
-            return None
-    return sorted(getattr(current, "model_fields", {}))
+            current = None
+            continue
+        models = _models(field.annotation)
+        if field.discriminator and len(models) > 1 and parts:
+            tag = parts.pop(0)  # the union member pydantic tried
+            by_tag = {m.model_fields[field.discriminator].default: m for m in models}
+            current = by_tag.get(tag)
+        else:
+            current = models[0] if models else None
+    return tuple(shown), current
+
+
+def _describe(loc: tuple[Any, ...]) -> list[str] | None:
+    """Allowed keys at `loc` (the parent of an unknown key), walking nested models."""
+    _, model = _in_file(loc)
+    return sorted(model.model_fields) if model is not None else None
 
 
 def _format(exc: ValidationError, source: str) -> str:
     lines = [f"{source}: invalid experiment config"]
     for err in exc.errors():
-        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        raw = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        loc, _ = _in_file(raw)
         where = ".".join(str(p) for p in loc) or "(top level)"
         if err["type"] == "extra_forbidden":
-            allowed = _describe(ExperimentConfig, loc[:-1])
+            allowed = _describe(raw[:-1])
             hint = f"; allowed here: {', '.join(allowed)}" if allowed else ""
             lines.append(f"  - unknown key '{where}'{hint}")
             continue

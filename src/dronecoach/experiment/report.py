@@ -116,14 +116,11 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def plot_confusion(
-    matrix: np.ndarray,
-    row_labels: Sequence[str],
-    col_labels: Sequence[str],
-    path: str | Path,
-    title: str,
-) -> Path:
-    """Save a confusion matrix (counts or rates; rows = intended) as a PNG heat map."""
+def confusion_figure(
+    matrix: np.ndarray, row_labels: Sequence[str], col_labels: Sequence[str], title: str
+) -> plt.Figure:
+    """A confusion matrix (counts or rates; rows = intended) as a heat map, wide enough for
+    its title (a 4 x 5 evaluation matrix is narrower than its title)."""
     m = np.asarray(matrix, dtype=float)
     if m.shape != (len(row_labels), len(col_labels)):
         raise ValueError(f"matrix {m.shape} does not fit {len(row_labels)}x{len(col_labels)}")
@@ -142,7 +139,23 @@ def plot_confusion(
                 text = f"{round(m[i, j]):.0f}" if integral else f"{m[i, j]:.2f}"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7,
                         color="white" if rates[i, j] > 0.5 else "black")  # fmt: skip
+    renderer = fig.canvas.get_renderer()
+    title_inches = ax.title.get_window_extent(renderer).width / fig.dpi
+    if title_inches + 0.4 > fig.get_figwidth():
+        fig.set_figwidth(title_inches + 0.4)
     fig.tight_layout()
+    return fig
+
+
+def plot_confusion(
+    matrix: np.ndarray,
+    row_labels: Sequence[str],
+    col_labels: Sequence[str],
+    path: str | Path,
+    title: str,
+) -> Path:
+    """Save a confusion matrix (counts or rates; rows = intended) as a PNG heat map."""
+    fig = confusion_figure(matrix, row_labels, col_labels, title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

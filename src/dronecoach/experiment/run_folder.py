@@ -315,7 +315,11 @@ class RunFolder:
             raise self.failure(exc) from None
 
     def failure(self, exc: OSError) -> UserError:
-        """A disk error during the run, as a UserError that says what is kept."""
+        """A disk error during the run, as a UserError that says what is kept (half-written
+        temporary files are removed: the journal has everything they held)."""
+        for tmp in self.out.glob("*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
         why = disk_error(exc) or str(exc)
         return UserError(f"cannot write {self.out}: {why}. {self.kept()}")
 
