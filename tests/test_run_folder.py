@@ -17,7 +17,7 @@ from dronecoach.errors import UserError
 from dronecoach.experiment import protocol
 from dronecoach.experiment.config import parse_config
 from dronecoach.experiment.run_folder import JOURNAL, RunFolder, read_journal
-from dronecoach.folder_lock import LOCK_NAME, FolderLock
+from dronecoach.output_folder import LOCK_NAME, FolderLock
 
 TINY = """
 name = "tiny"
@@ -217,7 +217,7 @@ def test_resume_with_another_config_is_refused(tiny, tmp_path, uninterrupted, ca
 HOLD = textwrap.dedent(
     """
     import sys, time
-    from dronecoach.folder_lock import FolderLock
+    from dronecoach.output_folder import FolderLock
     with FolderLock(sys.argv[1], "run"):
         print("locked", flush=True)
         time.sleep(60)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sqlite3
 import subprocess
@@ -12,6 +13,7 @@ import pytest
 from sweep_helpers import TINY, write_sweep
 
 from dronecoach.cli.sweep import main as sweep_main
+from dronecoach.errors import UserError
 from dronecoach.parallel.local import SerialExecutor
 from dronecoach.sweep.runner import run_sweep
 from dronecoach.sweep.spec import load_sweep
@@ -136,7 +138,7 @@ def test_store_from_before_checksums_gets_them(tmp_path, finished):
 HOLD = textwrap.dedent(
     """
     import sys, time
-    from dronecoach.folder_lock import FolderLock
+    from dronecoach.output_folder import FolderLock
     with FolderLock(sys.argv[1], "sweep"):
         print("locked", flush=True)
         time.sleep(60)
@@ -189,3 +191,36 @@ def test_edited_sweep_file_resumed_updates_fingerprint_and_says_what_changed(tmp
     assert "runs.csv goes from 64 to 48 runs" in said and "keep their results" in said
     assert len((out / "runs.csv").read_text().splitlines()) == 1 + 48
     assert TINY  # the helper's sweep is the one edited above
+
+
+def test_disk_full_midway_keeps_committed_runs_then_resumes(tmp_path, finished):
+    """A sweep whose disk fills: a clear error, the committed chunks kept, resume finishes."""
+    fs = tmp_path / "fs"
+    fs.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(fs)])
+    if mounted.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        plan = load_sweep(write_sweep(tmp_path))
+        out = fs / "out"
+        chunks = []
+
+        def fill_after_two(outcomes):
+            chunks.append(len(outcomes))
+            if len(chunks) == 2:
+                with (fs / "filler").open("wb", buffering=0) as f, contextlib.suppress(OSError):
+                    while True:
+                        f.write(b"\0" * 4096)
+
+        with pytest.raises(UserError, match=r"cannot write .*store\.sqlite.*--resume"):
+            run_sweep(plan, out, SerialExecutor(), progress=False, plots=False, chunk=4,
+                      on_chunk=fill_after_two)  # fmt: skip
+        (fs / "filler").unlink()
+        with Store(out / "store.sqlite") as store:
+            assert len(store.done()) >= sum(chunks)  # nothing committed was lost
+        run_sweep(plan, out, SerialExecutor(), progress=False, plots=False)
+        _, outputs = finished
+        for name in OUTPUTS:
+            assert (out / name).read_text() == outputs[name], name
+    finally:
+        subprocess.run(["umount", "-l", str(fs)], check=False)

@@ -108,8 +108,7 @@ def _write(path: Path, text: str) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from dronecoach.experiment.run_folder import check_writable
-    from dronecoach.folder_lock import FolderLock
+    from dronecoach.output_folder import FolderLock, check_writable
 
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be at least 1")
@@ -124,7 +123,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with FolderLock(args.out, "sweep") as lock:
         if lock.stale_pid is not None:
             console.print(f"note: took over the lock of process {lock.stale_pid}, which is gone")
-        return _sweep(args)
+        try:
+            return _sweep(args)
+        except KeyboardInterrupt:
+            console.print(
+                f"[yellow]interrupted:[/] every finished chunk of runs is kept in "
+                f"{args.out / 'store.sqlite'}; run `dronecoach sweep --resume --out {args.out}` "
+                "to finish",
+                highlight=False,
+            )
+            return 130
 
 
 def _sweep(args: argparse.Namespace) -> int:

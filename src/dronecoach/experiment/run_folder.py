@@ -17,12 +17,9 @@ import base64
 import contextlib
 import csv
 import dataclasses
-import errno
 import hashlib
 import io
 import json
-import os
-import shutil
 import tomllib
 import zlib
 from pathlib import Path
@@ -34,8 +31,8 @@ from dronecoach.errors import UserError
 from dronecoach.experiment.config import ExperimentConfig
 from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows
 from dronecoach.experiment.tasks import AgentResult, scenario_label, transition_table
-from dronecoach.folder_lock import FolderLock
 from dronecoach.learning.qlearning import EpisodeStats
+from dronecoach.output_folder import FolderLock, check_writable, disk_error
 
 JOURNAL = "agents.jsonl"
 # What a run writes; --force removes exactly these (never other files a user keeps there).
@@ -45,19 +42,6 @@ OUTPUT_GLOBS = (
 )  # fmt: skip
 MAIN, BASELINE = "main", "baseline"  # the run itself; its direct-channel comparison run
 AgentKey = tuple[str, str, int]  # scenario label, condition, agent
-
-_ERRNO_WORDS = {
-    errno.ENOSPC: "no space left on the device",
-    errno.EDQUOT: "disk quota exceeded",
-    errno.EROFS: "read-only file system",
-    errno.EACCES: "permission denied",
-    errno.EPERM: "permission denied",
-}
-
-
-def disk_error(exc: OSError) -> str | None:
-    """A user-facing reason for an OSError that the machine, not the code, caused."""
-    return _ERRNO_WORDS.get(exc.errno or 0)
 
 
 def expected_bytes(config: ExperimentConfig) -> int:
@@ -69,39 +53,6 @@ def expected_bytes(config: ExperimentConfig) -> int:
     unadvised = sum(not c.advised for c in config.conditions) * config.agents
     tables = 2 * agents * config.episodes * per_episode  # x2: a table is rewritten atomically
     return tables + unadvised * len(config.scenarios) * q_bytes * 2 + 4_000_000
-
-
-def _mb(n: float) -> str:
-    return f"{n / 1e6:.1f} MB"
-
-
-def check_writable(out: Path, need: int) -> None:
-    """`out` is a folder (made if missing) that this process can write, with `need` bytes free;
-    otherwise a UserError before any work."""
-    for parent in (out, *out.parents):
-        if parent.exists() and not parent.is_dir():
-            raise UserError(f"--out {out}: {parent} is a file, not a folder; choose another --out")
-        if parent.exists():
-            break
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".dronecoach-probe-{os.getpid()}"
-        with probe.open("wb") as f:
-            f.write(b"\0" * 4096)
-            f.flush()
-            os.fsync(f.fileno())
-        probe.unlink()
-    except OSError as exc:
-        why = disk_error(exc) or str(exc)
-        raise UserError(
-            f"cannot write the output folder {out}: {why}; choose another --out"
-        ) from None
-    free = shutil.disk_usage(out).free
-    if free < need:
-        raise UserError(
-            f"{out}: {_mb(free)} free, and this command writes about {_mb(need)}; free some space "
-            "or choose another --out"
-        )
 
 
 def _existing_outputs(out: Path) -> list[str]:

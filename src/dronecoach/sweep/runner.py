@@ -32,7 +32,7 @@ from rich.progress import (
 from dronecoach.errors import UserError
 from dronecoach.experiment.protocol import build_channel, make_trainer, trainer_q
 from dronecoach.experiment.tasks import AgentResult, AgentTask, agent_task, run_task
-from dronecoach.folder_lock import FolderLock
+from dronecoach.output_folder import FolderLock, disk_error
 from dronecoach.parallel import Executor, SerialExecutor
 from dronecoach.sweep.pools import pool_trainers
 from dronecoach.sweep.spec import Plan, Run
@@ -272,7 +272,13 @@ def _run_sweep(
             execute(jobs)
         failed = bar.failed
         run_seconds = time.perf_counter() - t0
-        outputs = write_outputs(plan, store, out, plots=plots)
+        try:
+            outputs = write_outputs(plan, store, out, plots=plots)
+        except OSError as exc:
+            raise UserError(
+                f"cannot write the sweep's outputs in {out}: {disk_error(exc) or exc}; every run "
+                "is in store.sqlite: free some space and run again with --resume to write them"
+            ) from None
     return SweepSummary(
         total,
         skipped,

@@ -150,7 +150,17 @@ class Store:
         self.close()
 
     def put(self, outcomes: Iterable[RunOutcome]) -> None:
-        """Record outcomes in one transaction; a failure never overwrites a success."""
+        """Record outcomes in one transaction; a failure never overwrites a success. A disk
+        that is full or read-only loses this transaction only, never the committed ones."""
+        try:
+            self._put(list(outcomes))
+        except sqlite3.OperationalError as exc:
+            raise UserError(
+                f"cannot write {self.path}: {exc}; every run committed before is kept: free some "
+                "space and run the sweep again with --resume to do the rest"
+            ) from None
+
+    def _put(self, outcomes: list[RunOutcome]) -> None:
         now = time.time()
         with self._db:
             for o in outcomes:

@@ -1,6 +1,8 @@
-"""An exclusive lock on an output folder, so two processes never write one run or sweep.
+"""An output folder of `run` or `sweep`: checked before the work, and locked while it runs.
 
-The lock is a POSIX record lock (`fcntl.lockf`) on `DIR/.dronecoach.lock`, which also holds
+`check_writable` makes sure the folder can be written (not a file, not read-only, room for
+what the command writes) before any expensive work. `FolderLock` keeps a second process
+off a folder in use. The lock is a POSIX record lock (`fcntl.lockf`) on `DIR/.dronecoach.lock`, which also holds
 the owner's PID for the error message. The kernel drops such a lock when its process dies,
 however it dies, so a lock file left by a killed process is simply taken over; and unlike
 `flock`, a record lock is not inherited by forked worker processes, so workers that outlive
@@ -13,10 +15,58 @@ import contextlib
 import errno
 import fcntl
 import os
+import shutil
 import time
 from pathlib import Path
 
 from dronecoach.errors import UserError
+
+_ERRNO_WORDS = {
+    errno.ENOSPC: "no space left on the device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "permission denied",
+}
+
+
+def disk_error(exc: OSError) -> str | None:
+    """A user-facing reason for an OSError that the machine, not the code, caused."""
+    return _ERRNO_WORDS.get(exc.errno or 0)
+
+
+def _mb(n: float) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+def check_writable(out: Path, need: int) -> None:
+    """`out` is a folder (made if missing) that this process can write, with `need` bytes free;
+    otherwise a UserError before any work."""
+    for parent in (out, *out.parents):
+        if parent.exists() and not parent.is_dir():
+            raise UserError(f"--out {out}: {parent} is a file, not a folder; choose another --out")
+        if parent.exists():
+            break
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".dronecoach-probe-{os.getpid()}"
+        with probe.open("wb") as f:
+            f.write(b"\0" * 4096)
+            f.flush()
+            os.fsync(f.fileno())
+        probe.unlink()
+    except OSError as exc:
+        why = disk_error(exc) or str(exc)
+        raise UserError(
+            f"cannot write the output folder {out}: {why}; choose another --out"
+        ) from None
+    free = shutil.disk_usage(out).free
+    if free < need:
+        raise UserError(
+            f"{out}: {_mb(free)} free, and this command writes about {_mb(need)}; free some "
+            "space or choose another --out"
+        )
+
 
 LOCK_NAME = ".dronecoach.lock"
 _held: dict[Path, tuple[int, int]] = {}  # folder -> (fd, depth): re-entrant within a process
