@@ -47,12 +47,12 @@ AgentKey = tuple[str, str, int]  # scenario label, condition, agent
 def expected_bytes(config: ExperimentConfig) -> int:
     """A generous estimate of what a run writes: journal, tables, trainers, figures."""
     agents = len(config.scenarios) * len(config.conditions) * config.agents
-    per_episode = 600  # a journal line's share (two confusion matrices) plus an episodes.csv row
+    per_episode = 400  # a journal line's share plus an episodes.csv row (measured: about 230)
     rewards = config.rewards.scheme()
     q_bytes = max(transition_table(s, rewards).n_states for s in config.scenarios) * 9 * 8
     unadvised = sum(not c.advised for c in config.conditions) * config.agents
     tables = 2 * agents * config.episodes * per_episode  # x2: a table is rewritten atomically
-    return tables + unadvised * len(config.scenarios) * q_bytes * 2 + 4_000_000
+    return tables + unadvised * len(config.scenarios) * q_bytes * 2 + 2_000_000  # + figures
 
 
 def _existing_outputs(out: Path) -> list[str]:
