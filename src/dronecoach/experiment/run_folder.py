@@ -18,7 +18,6 @@ import contextlib
 import csv
 import dataclasses
 import hashlib
-import io
 import json
 import tomllib
 import zlib
@@ -29,7 +28,7 @@ import numpy as np
 
 from dronecoach.errors import UserError
 from dronecoach.experiment.config import ExperimentConfig
-from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows
+from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows, write_csv
 from dronecoach.experiment.tasks import AgentResult, scenario_label, transition_table
 from dronecoach.learning.qlearning import EpisodeStats
 from dronecoach.output_folder import FolderLock, check_writable, disk_error
@@ -205,12 +204,12 @@ class RunFolder:
             for a in d.values()
         ]  # fmt: skip
         self._write(out / JOURNAL, "".join(lines))
-        rows = episode_rows(list(self.done[MAIN].values()))
-        buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=list(EPISODE_COLUMNS), extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-        self._write(out / "episodes.csv", buf.getvalue())
+        try:
+            write_csv(
+                out / "episodes.csv", episode_rows(list(self.done[MAIN].values())), EPISODE_COLUMNS
+            )
+        except OSError as exc:
+            raise self.failure(exc) from None
         try:
             self._journal = (out / JOURNAL).open("a")
             self._episodes = (out / "episodes.csv").open("a", newline="")
