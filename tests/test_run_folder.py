@@ -257,11 +257,19 @@ def test_stale_lock_file_of_a_dead_process_is_taken_over(tiny, tmp_path, capsys)
     assert (out / "summary.csv").exists()
 
 
+TRY = "import sys; from dronecoach.output_folder import FolderLock; FolderLock(sys.argv[1]).__enter__()"
+
+
 def test_lock_is_reentrant_in_one_process(tmp_path):
-    with FolderLock(tmp_path) as a, FolderLock(tmp_path) as b:
-        assert a.folder == b.folder
-        assert (tmp_path / LOCK_NAME).read_text().strip() == str(os.getpid())
+    """A command that locks, then a library call that locks the same folder: the inner exit
+    must not release the outer hold."""
+    with FolderLock(tmp_path):
+        with FolderLock(tmp_path):
+            pass
+        other = subprocess.run([sys.executable, "-c", TRY, str(tmp_path)], capture_output=True)
+        assert other.returncode != 0 and f"process {os.getpid()}".encode() in other.stderr
     assert not (tmp_path / LOCK_NAME).exists()
+    assert subprocess.run([sys.executable, "-c", TRY, str(tmp_path)]).returncode == 0
 
 
 def test_step_limit_on_a_large_map_warns_in_the_cli_and_the_report(tmp_path, capsys):
@@ -285,3 +293,36 @@ def test_step_limit_on_a_large_map_warns_in_the_cli_and_the_report(tmp_path, cap
     assert run(str(exp), "--out", str(tmp_path / "fits")) == 0
     assert "warning" not in capsys.readouterr().out
     assert "Warning" not in (tmp_path / "fits" / "report.md").read_text()
+
+
+KILL_AFTER = textwrap.dedent(
+    """
+    import os, signal, sys
+    from dronecoach.cli import main
+    from dronecoach.experiment.run_folder import RunFolder
+    real, n = RunFolder.record, int(sys.argv[1])
+    def record(self, agent, phase="main"):
+        real(self, agent, phase)
+        if self.recorded == n:
+            os.kill(os.getpid(), signal.SIGKILL)  # no cleanup of any kind
+    RunFolder.record = record
+    sys.exit(main(sys.argv[2:]))
+    """
+)
+
+
+def test_run_killed_with_sigkill_resumes_on_two_workers(tiny, tmp_path, uninterrupted, capsys):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", KILL_AFTER, "8", "run", str(tiny), "--out", str(out), "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == -9, proc.stderr
+    dead = int((out / LOCK_NAME).read_text())  # the killed process left its lock file
+    with pytest.raises(ProcessLookupError):
+        os.kill(dead, 0)
+    kept, torn = read_journal(out / JOURNAL)
+    assert len(kept["main"]) == 8 and torn == 0
+    assert run(str(tiny), "--out", str(out), "--resume", "--workers", "2") == 0
+    said = flat(capsys.readouterr().out)
+    assert f"took over the lock of process {dead}" in said and "8 agents already done" in said
+    for name in ("episodes.csv", "summary.csv"):
+        assert table(out / name) == table(uninterrupted / name), name

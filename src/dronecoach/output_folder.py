@@ -96,6 +96,9 @@ def _recorded_pid(path: Path) -> int | None:
 class FolderLock:
     """`with FolderLock(folder, "sweep"):` holds the folder or raises `FolderLocked`.
 
+    A POSIX lock drops when its process closes *any* descriptor of the file, so nothing in a
+    process that holds the lock may open `.dronecoach.lock` (`--force` never touches it).
+
     Re-entrant within one process (a command that locks, then calls a library function that
     locks the same folder). `stale_pid` is set when the lock file named a process that is gone.
     """
