@@ -5,17 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
-
+from dronecoach.backends import BACKEND_NAMES
 from dronecoach.errors import UserError
-from dronecoach.experiment.config import BACKEND_NAMES, PRESETS, DirectChannelConfig, load_config
 from dronecoach.parallel import EXECUTORS
-
-console = Console()
-if not console.is_terminal:
-    console = Console(width=120)
+from dronecoach.presets import PRESETS
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -53,9 +46,18 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_run)
 
 
+def _console():
+    from rich.console import Console
+
+    console = Console()
+    return console if console.is_terminal else Console(width=120)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    from dronecoach.experiment.config import load_config
     from dronecoach.experiment.run_folder import RunFolder
 
+    console = _console()
     config = load_config(args.experiment)
     if args.seed is not None:
         if args.seed < 0:
@@ -77,7 +79,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             torn = f" ({folder.torn} damaged journal lines dropped)" if folder.torn else ""
             console.print(f"resuming {out}: {folder.resumed} agents already done{torn}")
         try:
-            return _run(args, config, out, folder)
+            return _run(args, config, out, folder, console)
         except KeyboardInterrupt:
             console.print(f"[yellow]interrupted:[/] {folder.kept()}")
             return 130
@@ -88,7 +90,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise
 
 
-def _run(args: argparse.Namespace, config, out: Path, folder) -> int:
+def _run(args: argparse.Namespace, config, out: Path, folder, console) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from dronecoach.experiment.config import DirectChannelConfig
     from dronecoach.experiment.protocol import run_experiment
     from dronecoach.experiment.report import write_report
     from dronecoach.experiment.results import summary_rows, write_results

@@ -10,19 +10,17 @@ and --repair keeps its verified rows.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import os
-import tomllib
 from pathlib import Path
 
-import tomli_w
-from rich.console import Console
-
 from dronecoach.errors import UserError
-from dronecoach.parallel import EXECUTORS, make_executor
-from dronecoach.sweep.spec import Plan, load_sweep, parse_sweep
+from dronecoach.parallel import EXECUTORS
 
-console = Console(stderr=True, soft_wrap=True)
+
+def _console():
+    from rich.console import Console
+
+    return Console(stderr=True, soft_wrap=True)
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -47,84 +45,23 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
-def fingerprint(plan: Plan) -> str:
-    """Identity of a sweep: the hash of its run keys in order."""
-    return hashlib.sha256("\n".join(r.key for r in plan.runs).encode()).hexdigest()[:16]
-
-
-def resolved_toml(plan: Plan) -> str:
-    """A self-contained sweep file: base inlined, axes as value lists."""
-    data = plan.spec.model_dump(mode="json", exclude_none=True)
-    data["base"] = plan.base.model_dump(mode="json", exclude_none=True)
-    data["axes"] = {k: list(v) for k, v in plan.axes.items()}
-    return f"# fingerprint = {fingerprint(plan)}\n" + tomli_w.dumps(data)
-
-
-def _fingerprint_line(text: str) -> str:
-    return next(iter(text.splitlines()), "")
-
-
-def prepare(file: Path | None, out: Path, resume: bool) -> Plan:
-    """The plan to run in `out`, checking it against what the folder already holds.
-
-    The saved sweep.toml's first line is the fingerprint of the sweep last run here; a
-    resumed folder whose sweep.toml was edited gets the new fingerprint (and a note), so the
-    folder never refuses its own file later nor accepts the old one without --resume.
-    """
-    saved = out / "sweep.toml"
-    if file is None:
-        text = saved.read_text()
-        plan = parse_sweep(tomllib.loads(text), source=str(saved), base_dir=out)
-        line = f"# fingerprint = {fingerprint(plan)}"
-        old = _fingerprint_line(text)
-        if old != line:
-            body = text.split("\n", 1)[1] if old.startswith("# fingerprint = ") else text
-            _write(saved, f"{line}\n{body}")
-            was = (
-                old.removeprefix("# fingerprint = ") if old.startswith("# fingerprint") else "none"
-            )
-            console.print(
-                f"[yellow]note:[/] {saved} was edited since the last pass; its fingerprint is "
-                f"now {fingerprint(plan)} (was {was})",
-                highlight=False,
-            )
-        return plan
-    plan = load_sweep(file)
-    if saved.exists():
-        first = _fingerprint_line(saved.read_text())
-        if first != f"# fingerprint = {fingerprint(plan)}" and not resume:
-            raise UserError(
-                f"{out} holds a different sweep; choose another --out, or pass --resume to add "
-                f"this sweep's runs to the same store"
-            )
-    _write(saved, resolved_toml(plan))
-    return plan
-
-
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(".toml.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
     from dronecoach.output_folder import FolderLock, check_writable
+    from dronecoach.sweep.folder import check_resumable
+
+    console = _console()
 
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be at least 1")
     if args.address and args.executor != "ray":
         raise UserError("--address is for --executor ray")
-    if args.file is None:
-        if not args.resume:
-            raise UserError("give a sweep file, or --resume with --out DIR to finish DIR's sweep")
-        if not (args.out / "sweep.toml").exists():
-            raise UserError(f"{args.out}: no sweep to resume here (no sweep.toml)")
+    check_resumable(args.file, args.out, args.resume)
     check_writable(args.out, 1_000_000)
     with FolderLock(args.out, "sweep") as lock:
         if lock.stale_pid is not None:
             console.print(f"note: took over the lock of process {lock.stale_pid}, which is gone")
         try:
-            return _sweep(args)
+            return _sweep(args, console)
         except KeyboardInterrupt:
             console.print(
                 f"[yellow]interrupted:[/] every finished chunk of runs is kept in "
@@ -135,10 +72,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             return 130
 
 
-def _sweep(args: argparse.Namespace) -> int:
+def _sweep(args: argparse.Namespace, console) -> int:
+    from dronecoach.parallel import make_executor
+    from dronecoach.sweep.folder import prepare
     from dronecoach.sweep.runner import run_sweep
 
-    plan = prepare(args.file, args.out, args.resume)
+    notes: list[str] = []
+    plan = prepare(args.file, args.out, args.resume, notes)
+    for note in notes:
+        console.print(f"[yellow]note:[/] {note}", highlight=False)
     workers = args.workers
     if workers is None and args.executor == "process":
         workers = os.cpu_count() or 1
@@ -190,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except UserError as exc:
-        console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+        _console().print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
         return 2
 
 
