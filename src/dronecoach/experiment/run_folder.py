@@ -239,10 +239,10 @@ class RunFolder:
             self._journal.write(journal_line(phase, agent, self._keeps_q(agent.condition)))
             self._journal.flush()
             if phase == MAIN:
-                writer = csv.DictWriter(
-                    self._episodes, fieldnames=list(EPISODE_COLUMNS), extrasaction="ignore"
-                )
-                writer.writerows(episode_rows([agent]))
+                rows = episode_rows([agent])
+                csv.writer(self._episodes).writerows(
+                    [[r.get(c, "") for c in EPISODE_COLUMNS] for r in rows]
+                )  # as write_csv's DictWriter writes them, without its per-cell checks
                 self._episodes.flush()
         except OSError as exc:
             raise self.failure(exc) from None
