@@ -166,6 +166,7 @@ def test_second_sweep_on_a_locked_folder_is_refused(tmp_path, capsys):
     assert f"took over the lock of process {holder.pid}" in flat(capsys.readouterr().err)
 
 
+@pytest.mark.slow  # four sweep passes through the CLI, figures included (about 8 s)
 def test_edited_sweep_file_resumed_updates_fingerprint_and_says_what_changed(tmp_path, capsys):
     sweep = write_sweep(tmp_path)
     out = tmp_path / "out"
