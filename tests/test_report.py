@@ -22,8 +22,14 @@ def test_paper_table_matches_the_seed_paper():
 
 
 def row(scenario, condition, mean, std, received=None, steps=100):
-    return {"scenario": scenario, "condition": condition, "mean_return": mean, "std_return": std,
-            "mean_received_return": mean if received is None else received, "total_steps": steps}  # fmt: skip
+    return {
+        "scenario": scenario,
+        "condition": condition,
+        "mean_return": mean,
+        "std_return": std,
+        "mean_received_return": mean if received is None else received,
+        "total_steps": steps,
+    }
 
 
 def test_claims_follow_the_numbers():
@@ -41,18 +47,22 @@ def test_claims_follow_the_numbers():
     assert claims(summary)[0][1] is False
 
 
-def test_confusion_figure_title_fits_the_figure():
+def test_confusion_figure_title_fits_the_figure(tmp_path, monkeypatch):
     """The 4 x 5 evaluation matrix is narrower than its title; the title must not be cut off."""
-    import matplotlib.pyplot as plt
     import numpy as np
 
+    from dronecoach import reporting
     from dronecoach.core.actions import EVALUATION_NAMES
-    from dronecoach.experiment.report import confusion_figure
 
-    m = np.arange(4 * 5).reshape(4, 5)
+    drawn = []
+    real = reporting.save
+    monkeypatch.setattr(reporting, "save", lambda fig, path: drawn.append(fig) or real(fig, path))
     title = "voice-mix-grammar-phoneme: evaluations (counts over the run)"
-    fig = confusion_figure(m, EVALUATION_NAMES, [*EVALUATION_NAMES, "nothing"], title)
-    fig.canvas.draw()
-    box = fig.axes[0].title.get_window_extent(fig.canvas.get_renderer())
+    m = np.arange(4 * 5).reshape(4, 5)
+    reporting.plot_confusion(
+        m, EVALUATION_NAMES, [*EVALUATION_NAMES, "nothing"], tmp_path / "c.png", title
+    )
+    (fig,) = drawn
+    renderer = fig.canvas.get_renderer()
+    box = fig.axes[0].title.get_window_extent(renderer)
     assert box.x0 >= 0 and box.x1 <= fig.bbox.width, (box, fig.bbox)
-    plt.close(fig)

@@ -214,8 +214,15 @@ def test_disk_full_midway_keeps_committed_runs_then_resumes(tmp_path, finished):
                         f.write(b"\0" * 4096)
 
         with pytest.raises(UserError, match=r"cannot write .*store\.sqlite.*--resume"):
-            run_sweep(plan, out, SerialExecutor(), progress=False, plots=False, chunk=4,
-                      on_chunk=fill_after_two)  # fmt: skip
+            run_sweep(
+                plan,
+                out,
+                SerialExecutor(),
+                progress=False,
+                plots=False,
+                chunk=4,
+                on_chunk=fill_after_two,
+            )
         (fs / "filler").unlink()
         with Store(out / "store.sqlite") as store:
             assert len(store.done()) >= sum(chunks)  # nothing committed was lost

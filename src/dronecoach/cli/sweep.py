@@ -37,9 +37,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="address of an existing Ray cluster")
     p.add_argument("--resume", action="store_true", help="continue the sweep held in DIR")
     p.add_argument(
-        "--repair", action="store_true",
+        "--repair",
+        action="store_true",
         help="a damaged store.sqlite: keep its verified rows and re-run the rest",
-    )  # fmt: skip
+    )
     p.add_argument("--chunk-size", type=int, default=None, help="runs per shipped chunk")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)

@@ -6,7 +6,9 @@ is allowed. `load_config("paper")` gives the built-in preset of the paper.
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
+import typing
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -19,6 +21,8 @@ from dronecoach.core.grid import SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
+from dronecoach.learning.judges import Judge
+from dronecoach.learning.qlearning import QLearningConfig
 from dronecoach.presets import PRESETS
 from dronecoach.speech.config import VoiceChannelConfig
 
@@ -33,21 +37,12 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class AgentConfig(_Strict):
-    """Q-learning hyper-parameters (see `dronecoach.learning.qlearning.QLearningConfig`)."""
-
-    alpha: float = Field(0.1, gt=0.0, le=1.0)
-    gamma: float = Field(0.95, ge=0.0, le=1.0)
-    epsilon: Probability = 0.1
-    q_init: float = 0.0
-
-
 class TrainerConfig(_Strict):
     """Who advises: the best autonomous agent of the same scenario, or Q-tables from files."""
 
     source: Literal["best_autonomous", "files"] = "best_autonomous"
     files: dict[str, Path] = Field(default_factory=dict)
-    judge: Literal["outcome", "q_values"] = "outcome"
+    judge: Judge = "outcome"
     availability: Probability = 1.0
     accuracy: Probability = 1.0
 
@@ -68,30 +63,6 @@ class DirectChannelConfig(_Strict):
     """Lossless advice: the agent gets exactly what the trainer meant."""
 
     kind: Literal["direct"] = "direct"
-
-
-class RewardsConfig(_Strict):
-    """Environment rewards per outcome."""
-
-    collision: float = EnvRewards.collision
-    further: float = EnvRewards.further
-    closer: float = EnvRewards.closer
-    target: float = EnvRewards.target
-
-    def scheme(self) -> EnvRewards:
-        return EnvRewards(**self.model_dump())
-
-
-class ShapingConfig(_Strict):
-    """Rewards that replace the environment's when the trainer evaluates a step."""
-
-    very_bad: float = ShapingRewards.very_bad
-    bad: float = ShapingRewards.bad
-    well: float = ShapingRewards.well
-    perfect: float = ShapingRewards.perfect
-
-    def scheme(self) -> ShapingRewards:
-        return ShapingRewards(**self.model_dump())
 
 
 def paper_conditions(p: float = 0.15) -> list[ConditionConfig]:
@@ -117,11 +88,11 @@ class ExperimentConfig(_Strict):
     episodes: int = Field(20, ge=1)
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
     backend: Backend = "grid"
-    agent: AgentConfig = AgentConfig()
+    agent: QLearningConfig = QLearningConfig()
     trainer: TrainerConfig = TrainerConfig()
     channel: ChannelConfig = DirectChannelConfig()
-    rewards: RewardsConfig = RewardsConfig()
-    shaping: ShapingConfig = ShapingConfig()
+    rewards: EnvRewards = EnvRewards()
+    shaping: ShapingRewards = ShapingRewards()
     conditions: list[ConditionConfig] = Field(default_factory=paper_conditions, min_length=1)
 
     @field_validator("scenarios")
@@ -168,18 +139,23 @@ class ExperimentConfig(_Strict):
         return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))
 
 
-def _models(annotation: Any) -> list[type[BaseModel]]:
-    candidates = [annotation, *getattr(annotation, "__args__", ())]
-    return [c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)]
+def _fields(kind: Any) -> dict[str, Any] | None:
+    """Field name -> annotation of a pydantic model or a dataclass (the schemas here)."""
+    if isinstance(kind, type) and issubclass(kind, BaseModel):
+        return {name: f.annotation for name, f in kind.model_fields.items()}
+    if dataclasses.is_dataclass(kind):
+        hints = typing.get_type_hints(kind)
+        return {f.name: hints[f.name] for f in dataclasses.fields(kind)}
+    return None
 
 
-def _in_file(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], type[BaseModel] | None]:
-    """An error location as the path the user wrote, and the model it ends in.
+def _in_file(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], Any]:
+    """An error location as the path the user wrote, and the schema it ends in (or None).
 
     pydantic puts the tag of a discriminated union in the location (`channel.voice.languge`
     for `[channel] kind = "voice"`); that tag is not a key of the file, so it is dropped.
     """
-    current: type[BaseModel] | None = ExperimentConfig
+    current: Any = ExperimentConfig
     shown: list[Any] = []
     parts = list(loc)
     while parts:
@@ -187,24 +163,31 @@ def _in_file(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], type[BaseModel] | N
         shown.append(part)
         if isinstance(part, int) or current is None:
             continue
-        field = current.model_fields.get(part)
-        if field is None:
+        annotation = (_fields(current) or {}).get(part)
+        if annotation is None:
             current = None
             continue
-        models = _models(field.annotation)
-        if field.discriminator and len(models) > 1 and parts:
+        schemas = [c for c in (annotation, *typing.get_args(annotation)) if _fields(c) is not None]
+        tag_field = getattr(getattr(current, "model_fields", {}).get(part), "discriminator", None)
+        if tag_field and len(schemas) > 1 and parts:
             tag = parts.pop(0)  # the union member pydantic tried
-            by_tag = {m.model_fields[field.discriminator].default: m for m in models}
+            by_tag = {(_defaults(c) or {}).get(tag_field): c for c in schemas}
             current = by_tag.get(tag)
         else:
-            current = models[0] if models else None
+            current = schemas[0] if schemas else None
     return tuple(shown), current
 
 
+def _defaults(kind: Any) -> dict[str, Any] | None:
+    if isinstance(kind, type) and issubclass(kind, BaseModel):
+        return {name: f.default for name, f in kind.model_fields.items()}
+    return None
+
+
 def _describe(loc: tuple[Any, ...]) -> list[str] | None:
-    """Allowed keys at `loc` (the parent of an unknown key), walking nested models."""
-    _, model = _in_file(loc)
-    return sorted(model.model_fields) if model is not None else None
+    """Allowed keys at `loc` (the parent of an unknown key), walking nested schemas."""
+    _, schema = _in_file(loc)
+    return sorted(_fields(schema) or {}) if schema is not None else None
 
 
 def _format(exc: ValidationError, source: str) -> str:
@@ -213,7 +196,7 @@ def _format(exc: ValidationError, source: str) -> str:
         raw = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         loc, _ = _in_file(raw)
         where = ".".join(str(p) for p in loc) or "(top level)"
-        if err["type"] == "extra_forbidden":
+        if err["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
             allowed = _describe(raw[:-1])
             hint = f"; allowed here: {', '.join(allowed)}" if allowed else ""
             lines.append(f"  - unknown key '{where}'{hint}")

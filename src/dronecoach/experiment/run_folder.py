@@ -36,9 +36,15 @@ from dronecoach.output_folder import FolderLock, check_writable, disk_error
 JOURNAL = "agents.jsonl"
 # What a run writes; --force removes exactly these (never other files a user keeps there).
 OUTPUT_GLOBS = (
-    "config.toml", JOURNAL, "episodes.csv", "summary.csv", "report.md", "trainer_*.npz",
-    "*.png", "*.tmp",
-)  # fmt: skip
+    "config.toml",
+    JOURNAL,
+    "episodes.csv",
+    "summary.csv",
+    "report.md",
+    "trainer_*.npz",
+    "*.png",
+    "*.tmp",
+)
 MAIN, BASELINE = "main", "baseline"  # the run itself; its direct-channel comparison run
 AgentKey = tuple[str, str, int]  # scenario label, condition, agent
 
@@ -47,7 +53,7 @@ def expected_bytes(config: ExperimentConfig) -> int:
     """A generous estimate of what a run writes: journal, tables, trainers, figures."""
     agents = len(config.scenarios) * len(config.conditions) * config.agents
     per_episode = 400  # a journal line's share plus an episodes.csv row (measured: about 230)
-    rewards = config.rewards.scheme()
+    rewards = config.rewards
     q_bytes = max(transition_table(s, rewards).n_states for s in config.scenarios) * 9 * 8
     unadvised = sum(not c.advised for c in config.conditions) * config.agents
     tables = 2 * agents * config.episodes * per_episode  # x2: a table is rewritten atomically
@@ -200,9 +206,10 @@ class RunFolder:
         # torn by the interruption never survives into the finished folder.
         keep_q = self._keeps_q
         lines = [
-            journal_line(phase, a, keep_q(a.condition)) for phase, d in self.done.items()
+            journal_line(phase, a, keep_q(a.condition))
+            for phase, d in self.done.items()
             for a in d.values()
-        ]  # fmt: skip
+        ]
         self._write(out / JOURNAL, "".join(lines))
         try:
             write_csv(
@@ -254,7 +261,7 @@ class RunFolder:
         from dronecoach.learning.trainer import save_q
 
         scenario = next(s for s in self.config.scenarios if scenario_label(s) == label)
-        table = transition_table(scenario, self.config.rewards.scheme())
+        table = transition_table(scenario, self.config.rewards)
         path = self.out / f"trainer_{label}.npz"
         tmp = self.out / f"trainer_{label}.tmp.npz"
         try:

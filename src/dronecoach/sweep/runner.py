@@ -168,9 +168,17 @@ def run_sweep(
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out, "sweep"):
         return _run_sweep(
-            plan, out, executor or SerialExecutor(), progress, console, chunk, on_chunk, plots,
-            repair, job_runner,
-        )  # fmt: skip
+            plan,
+            out,
+            executor or SerialExecutor(),
+            progress,
+            console,
+            chunk,
+            on_chunk,
+            plots,
+            repair,
+            job_runner,
+        )
 
 
 def expected_runs(plan: Plan) -> dict[str, str]:
