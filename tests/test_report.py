@@ -45,3 +45,24 @@ def test_claims_follow_the_numbers():
     assert verdicts == [True, True, True, True, True]
     summary[1]["mean_return"] = 100  # open: policy shaping no longer best
     assert claims(summary)[0][1] is False
+
+
+def test_confusion_figure_title_fits_the_figure(tmp_path, monkeypatch):
+    """The 4 x 5 evaluation matrix is narrower than its title; the title must not be cut off."""
+    import numpy as np
+
+    from dronecoach import reporting
+    from dronecoach.core.actions import EVALUATION_NAMES
+
+    drawn = []
+    real = reporting.save
+    monkeypatch.setattr(reporting, "save", lambda fig, path: drawn.append(fig) or real(fig, path))
+    title = "voice-mix-grammar-phoneme: evaluations (counts over the run)"
+    m = np.arange(4 * 5).reshape(4, 5)
+    reporting.plot_confusion(
+        m, EVALUATION_NAMES, [*EVALUATION_NAMES, "nothing"], tmp_path / "c.png", title
+    )
+    (fig,) = drawn
+    renderer = fig.canvas.get_renderer()
+    box = fig.axes[0].title.get_window_extent(renderer)
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width, (box, fig.bbox)

@@ -11,6 +11,7 @@ import numpy as np
 
 from dronecoach.experiment.protocol import ExperimentResult
 from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
 from dronecoach.reporting import figure, md_table, plot_confusion, save
@@ -294,6 +295,7 @@ def write_report(
         for text, ok, why in claims(summary)
     ]
     trainers = ", ".join(result.trainers) or "none (no advised condition)"
+    warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
     sections = [
         f"# {cfg.name}: results",
         f"Backend **{cfg.backend}**, channel **{result.channel_name}**, seed {cfg.seed}; "
@@ -307,6 +309,7 @@ def write_report(
             if result.channel_seconds > 0.05
             else "."
         ),
+        *([f"> **Warning:** {warning}"] if warning else []),
         "## Average reward: ours beside the paper's",
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
         "paper's Table); *received* is the return after reward shaping replaced rewards.",

@@ -25,25 +25,58 @@ def resolved_toml(plan: Plan) -> str:
     return f"# fingerprint = {fingerprint(plan)}\n" + tomli_w.dumps(data)
 
 
-def prepare(file: Path | None, out: Path, resume: bool) -> Plan:
-    """The plan to run in `out`, checking it against what the folder already holds."""
-    saved = out / "sweep.toml"
+def check_resumable(file: Path | None, out: Path, resume: bool) -> None:
+    """Without a sweep file there must be --resume and a sweep in `out` (checked first, before
+    the folder is created or locked)."""
     if file is None:
         if not resume:
             raise UserError("give a sweep file, or --resume with --out DIR to finish DIR's sweep")
-        if not saved.exists():
+        if not (out / "sweep.toml").exists():
             raise UserError(f"{out}: no sweep to resume here (no sweep.toml)")
-        return parse_sweep(tomllib.loads(saved.read_text()), source=str(saved), base_dir=out)
+
+
+def prepare(file: Path | None, out: Path, resume: bool, notes: list[str] | None = None) -> Plan:
+    """The plan to run in `out`, checking it against what the folder already holds.
+
+    The saved sweep.toml's first line is the fingerprint of the sweep last run here; a resumed
+    folder whose sweep.toml was edited gets the new fingerprint (and a note in `notes`), so the
+    folder never refuses its own file later nor accepts the old one without --resume.
+    """
+    check_resumable(file, out, resume)
+    saved = out / "sweep.toml"
+    if file is None:
+        text = saved.read_text()
+        plan = parse_sweep(tomllib.loads(text), source=str(saved), base_dir=out)
+        line, old = f"# fingerprint = {fingerprint(plan)}", _first_line(text)
+        if old != line:
+            marked = old.startswith("# fingerprint = ")
+            _write(saved, line + "\n" + (text.split("\n", 1)[1] if marked else text))
+            was = old.removeprefix("# fingerprint = ") if marked else "none"
+            if notes is not None:
+                notes.append(
+                    f"{saved} was edited since the last pass; its fingerprint is now "
+                    f"{fingerprint(plan)} (was {was})"
+                )
+        return plan
     plan = load_sweep(file)
-    if saved.exists():
-        first = next(iter(saved.read_text().splitlines()), "")
-        if first != f"# fingerprint = {fingerprint(plan)}" and not resume:
-            raise UserError(
-                f"{out} holds a different sweep; choose another --out, or pass --resume to add "
-                f"this sweep's runs to the same store"
-            )
+    same = (
+        saved.exists() and _first_line(saved.read_text()) == f"# fingerprint = {fingerprint(plan)}"
+    )
+    if saved.exists() and not same and not resume:
+        raise UserError(
+            f"{out} holds a different sweep; choose another --out, or pass --resume to add "
+            f"this sweep's runs to the same store"
+        )
     out.mkdir(parents=True, exist_ok=True)
-    tmp = saved.with_suffix(".toml.tmp")
-    tmp.write_text(resolved_toml(plan))
-    tmp.replace(saved)
+    _write(saved, resolved_toml(plan))
     return plan
+
+
+def _first_line(text: str) -> str:
+    return next(iter(text.splitlines()), "")
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(".toml.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
