@@ -97,12 +97,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, config, out: Path, folder, console) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-    from rich.table import Table
 
     from dronecoach.experiment.config import DirectChannelConfig
     from dronecoach.experiment.protocol import run_experiment
     from dronecoach.experiment.report import write_report
-    from dronecoach.experiment.results import summary_rows, write_results
+    from dronecoach.experiment.results import write_results
     from dronecoach.experiment.run_folder import BASELINE, JOURNAL, MAIN
     from dronecoach.experiment.step_limit import step_limit_warning
     from dronecoach.parallel import make_executor
@@ -118,19 +117,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console) -> int:
         console=console,
         disable=args.quiet,
     )
-    channel = None
-    if config.channel.kind != "direct":
-        from dronecoach.cli.progress import rich_progress
-        from dronecoach.experiment.protocol import build_channel
-
-        if args.quiet:
-            channel = build_channel(config, base_dir)
-        else:
-            console.print(
-                f"building the {config.channel.kind} channel (cached after the first run)"
-            )
-            with rich_progress() as channel_progress:
-                channel = build_channel(config, base_dir, channel_progress)
+    channel = _channel(config, base_dir, args.quiet, console)
     # A lossy channel's cost in learning: the same seeds through the lossless channel (cheap on
     # the grid; on the physics backend it would double the run, so it is skipped there).
     baseline_config = None
@@ -168,20 +155,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console) -> int:
         report = write_report(result, out, baseline)
     except OSError as exc:
         raise folder.failure(exc) from None
-    table = Table(title=f"{config.name} ({config.backend}, {result.channel_name} channel)")
-    for col in ("scenario", "condition", "mean return", "std", "95 % CI", "steps/ep", "wall s"):
-        table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
-    for r in summary_rows(result.agents):
-        table.add_row(
-            r["scenario"],
-            r["condition"],
-            f"{r['mean_return']:.1f}",
-            f"{r['std_return']:.1f}",
-            f"{r['ci95_low']:.1f}–{r['ci95_high']:.1f}",
-            f"{r['mean_steps']:.1f}",
-            f"{r['wall_seconds']:.3f}",
-        )
-    console.print(table)
+    _print_summary(console, result)
     warning = step_limit_warning(result.agents, config.max_steps, result.tables)
     if warning:
         console.print(f"[bold yellow]warning:[/] {warning}", highlight=False)
@@ -197,3 +171,40 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console) -> int:
         highlight=False,
     )
     return 0
+
+
+def _channel(config, base_dir: Path | None, quiet: bool, console):
+    """The advice channel built (and timed) once, with progress bars for a cold voice channel;
+    None for the direct channel, which run_experiment builds itself."""
+    if config.channel.kind == "direct":
+        return None
+    from dronecoach.cli.progress import rich_progress
+    from dronecoach.experiment.protocol import build_channel
+
+    if quiet:
+        return build_channel(config, base_dir)
+    console.print(f"building the {config.channel.kind} channel (cached after the first run)")
+    with rich_progress() as channel_progress:
+        return build_channel(config, base_dir, channel_progress)
+
+
+def _print_summary(console, result) -> None:
+    from rich.table import Table
+
+    from dronecoach.experiment.results import summary_rows
+
+    config = result.config
+    table = Table(title=f"{config.name} ({config.backend}, {result.channel_name} channel)")
+    for col in ("scenario", "condition", "mean return", "std", "95 % CI", "steps/ep", "wall s"):
+        table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
+    for r in summary_rows(result.agents):
+        table.add_row(
+            r["scenario"],
+            r["condition"],
+            f"{r['mean_return']:.1f}",
+            f"{r['std_return']:.1f}",
+            f"{r['ci95_low']:.1f}–{r['ci95_high']:.1f}",
+            f"{r['mean_steps']:.1f}",
+            f"{r['wall_seconds']:.3f}",
+        )
+    console.print(table)
