@@ -2,7 +2,9 @@
 
 The folder keeps a self-contained copy of the sweep (`sweep.toml`, base inlined, axes
 expanded), so `dronecoach sweep --resume --out DIR` can finish it without the original file.
-A folder that holds a different sweep is refused unless --resume says to add to it.
+A folder that holds a different sweep is refused unless --resume says to add to it. One
+process at a time works on a folder (a lock); a damaged store is refused with what survives,
+and --repair keeps its verified rows.
 """
 
 from __future__ import annotations
@@ -34,15 +36,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="workers (default: all CPUs)")
     p.add_argument("--address", default=None, help="address of an existing Ray cluster")
     p.add_argument("--resume", action="store_true", help="continue the sweep held in DIR")
+    p.add_argument(
+        "--repair",
+        action="store_true",
+        help="a damaged store.sqlite: keep its verified rows and re-run the rest",
+    )
     p.add_argument("--chunk-size", type=int, default=None, help="runs per shipped chunk")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from dronecoach.parallel import make_executor
-    from dronecoach.sweep.folder import prepare
-    from dronecoach.sweep.runner import run_sweep
+    from dronecoach.output_folder import FolderLock, check_writable
+    from dronecoach.sweep.folder import check_resumable
 
     console = _console()
 
@@ -50,7 +56,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UserError("--workers must be at least 1")
     if args.address and args.executor != "ray":
         raise UserError("--address is for --executor ray")
-    plan = prepare(args.file, args.out, args.resume)
+    check_resumable(args.file, args.out, args.resume)
+    check_writable(args.out, 1_000_000)
+    with FolderLock(args.out, "sweep") as lock:
+        if lock.stale_pid is not None:
+            console.print(f"note: took over the lock of process {lock.stale_pid}, which is gone")
+        try:
+            return _sweep(args, console)
+        except KeyboardInterrupt:
+            console.print(
+                f"[yellow]interrupted:[/] every finished chunk of runs is kept in "
+                f"{args.out / 'store.sqlite'}; run `dronecoach sweep --resume --out {args.out}` "
+                "to finish",
+                highlight=False,
+            )
+            return 130
+
+
+def _sweep(args: argparse.Namespace, console) -> int:
+    from dronecoach.parallel import make_executor
+    from dronecoach.sweep.folder import prepare
+    from dronecoach.sweep.runner import run_sweep
+
+    notes: list[str] = []
+    plan = prepare(args.file, args.out, args.resume, notes)
+    for note in notes:
+        console.print(f"[yellow]note:[/] {note}", highlight=False)
     workers = args.workers
     if workers is None and args.executor == "process":
         workers = os.cpu_count() or 1
@@ -78,6 +109,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             console=console,
             chunk=args.chunk_size,
+            repair=args.repair,
         )
     rate = summary.ran / summary.run_seconds if summary.run_seconds else 0.0
     console.print(

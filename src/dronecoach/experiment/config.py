@@ -278,29 +278,55 @@ def _fields(kind: Any) -> dict[str, Any] | None:
     return None
 
 
-def _describe(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str] | None:
-    """Allowed keys at `loc` (the parent of an unknown key), walking nested schemas."""
-    current: Any = model
-    for part in loc:
-        if isinstance(part, int):
+def _in_file(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], Any]:
+    """An error location as the path the user wrote, and the schema it ends in (or None).
+
+    pydantic puts the tag of a discriminated union in the location (`channel.voice.languge`
+    for `[channel] kind = "voice"`); that tag is not a key of the file, so it is dropped.
+    """
+    current: Any = ExperimentConfig
+    shown: list[Any] = []
+    parts = list(loc)
+    while parts:
+        part = parts.pop(0)
+        shown.append(part)
+        if isinstance(part, int) or current is None:
             continue
         annotation = (_fields(current) or {}).get(part)
         if annotation is None:
-            return None
-        candidates = [annotation, *typing.get_args(annotation)]
-        current = next((c for c in candidates if _fields(c) is not None), None)
-        if current is None:
-            return None
-    return sorted(_fields(current) or {})
+            current = None
+            continue
+        schemas = [c for c in (annotation, *typing.get_args(annotation)) if _fields(c) is not None]
+        tag_field = getattr(getattr(current, "model_fields", {}).get(part), "discriminator", None)
+        if tag_field and len(schemas) > 1 and parts:
+            tag = parts.pop(0)  # the union member pydantic tried
+            by_tag = {(_defaults(c) or {}).get(tag_field): c for c in schemas}
+            current = by_tag.get(tag)
+        else:
+            current = schemas[0] if schemas else None
+    return tuple(shown), current
+
+
+def _defaults(kind: Any) -> dict[str, Any] | None:
+    if isinstance(kind, type) and issubclass(kind, BaseModel):
+        return {name: f.default for name, f in kind.model_fields.items()}
+    return None
+
+
+def _describe(loc: tuple[Any, ...]) -> list[str] | None:
+    """Allowed keys at `loc` (the parent of an unknown key), walking nested schemas."""
+    _, schema = _in_file(loc)
+    return sorted(_fields(schema) or {}) if schema is not None else None
 
 
 def _format(exc: ValidationError, source: str) -> str:
     lines = [f"{source}: invalid experiment config"]
     for err in exc.errors():
-        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        raw = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        loc, _ = _in_file(raw)
         where = ".".join(str(p) for p in loc) or "(top level)"
         if err["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
-            allowed = _describe(ExperimentConfig, loc[:-1])
+            allowed = _describe(raw[:-1])
             hint = f"; allowed here: {', '.join(allowed)}" if allowed else ""
             lines.append(f"  - unknown key '{where}'{hint}")
             continue

@@ -11,7 +11,7 @@ its pools in a store.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -111,12 +111,17 @@ def run_experiment(
     base_dir: Path | None = None,
     channel: BuiltChannel | None = None,
     channel_progress: Progress | None = None,
+    done: Mapping[tuple[str, str, int], AgentResult] | None = None,
+    on_trainer: Callable[[str, np.ndarray], None] | None = None,
 ) -> ExperimentResult:
     """Run every phase of the experiment; `on_agent` is called as each agent finishes.
 
     `channel` is one already built (else it is built here); `channel_progress(description,
-    done, total)` reports a cold voice channel's corpus synthesis and decoding.
+    done, total)` reports a cold voice channel's corpus synthesis and decoding. `done` holds
+    agents already trained, by (scenario label, condition, agent): they are reused, not run
+    (a resumed run). `on_trainer(label, q)` is called as each scenario's trainer is chosen.
     """
+    done = done or {}
     executor = executor or SerialExecutor()
     if config.backend == "grid":
         kernel.warm_up()
@@ -131,11 +136,15 @@ def run_experiment(
     }
 
     def execute(tasks: list[AgentTask]) -> list[AgentResult]:
-        chunks = chunked(tasks, executor.workers * 4)
-        done = executor.run(
-            run_tasks, chunks, (lambda i, rs: [on_agent(r) for r in rs]) if on_agent else None
+        keys = [(scenario_label(t.scenario), t.condition.name, t.agent) for t in tasks]
+        kept = [done[k] for k in keys if k in done]
+        todo = [t for t, k in zip(tasks, keys, strict=True) if k not in done]
+        ran = executor.run(
+            run_tasks,
+            chunked(todo, executor.workers * 4),
+            (lambda i, rs: [on_agent(r) for r in rs]) if on_agent else None,
         )
-        return [r for chunk in done for r in chunk]
+        return kept + [r for chunk in ran for r in chunk]
 
     plain = [c for c in config.conditions if not c.advised]
     advised = [c for c in config.conditions if c.advised]
@@ -149,6 +158,8 @@ def run_experiment(
             pool = [r for r in results if r.scenario == label and r.condition == plain[0].name]
             trainer_tables[label] = trainer_q(config, scenario, pool if plain else None)
             trainers[scenario] = make_trainer(config, trainer_tables[label])
+            if on_trainer:
+                on_trainer(label, trainer_tables[label])
         results += execute(make_tasks(config, advised, trainers, channel_table))  # phase 3
     order = {c.name: i for i, c in enumerate(config.conditions)}
     scen = {scenario_label(s): i for i, s in enumerate(config.scenarios)}

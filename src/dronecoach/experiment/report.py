@@ -19,6 +19,7 @@ from dronecoach.experiment.readings import (
     verdicts,
 )
 from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
 from dronecoach.reporting import figure, md_table, plot_confusion, save
@@ -87,9 +88,10 @@ def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str =
             ax.set_ylabel("mean return over agents")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="lower right")
+    top = 0.9 if title else 0.95
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=top, wspace=0.22, hspace=0.32)
     save(fig, path)
 
 
@@ -116,7 +118,7 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
         ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.2, top=0.96, wspace=0.25)
     save(fig, path)
 
 
@@ -396,6 +398,7 @@ def write_report(
         for text, ok, why in claims(summary)
     ]
     trainers = ", ".join(result.trainers) or "none (no advised condition)"
+    warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
     sections = [
         f"# {cfg.name}: results",
         f"Backend **{cfg.backend}**, channel **{result.channel_name}**, seed {cfg.seed}; "
@@ -409,6 +412,7 @@ def write_report(
             if result.channel_seconds > 0.05
             else "."
         ),
+        *([f"> **Warning:** {warning}"] if warning else []),
         "## Average reward: ours beside the paper's",
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
         "paper's Table); *received* is the return after reward shaping replaced rewards.",
