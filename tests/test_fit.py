@@ -5,7 +5,8 @@ from pathlib import Path
 from dronecoach.experiment.config import parse_config
 from dronecoach.experiment.protocol import run_experiment
 from dronecoach.experiment.readings import statistics_by_cell
-from dronecoach.fit.runner import parse_fit, parse_reading, run_fit
+from dronecoach.fit import run_fit
+from dronecoach.fit.runner import parse_fit, parse_reading
 
 BASE = {"name": "tiny", "seed": 3, "scenarios": ["open"], "agents": 4, "episodes": 4,
         "max_steps": 60}  # fmt: skip

@@ -7,12 +7,8 @@ import argparse
 import os
 from pathlib import Path
 
-from rich.console import Console
-
 from dronecoach.errors import UserError
 from dronecoach.parallel import EXECUTORS, make_executor
-
-console = Console(stderr=True, soft_wrap=True)
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -61,9 +57,17 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def cmd_fit(args: argparse.Namespace) -> int:
-    from dronecoach.fit.runner import load_fit, run_fit
+def _console():
+    from rich.console import Console
 
+    return Console(stderr=True, soft_wrap=True)
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from dronecoach.fit import run_fit
+    from dronecoach.fit.runner import load_fit
+
+    console = _console()
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be at least 1")
     spec, plan = load_fit(args.file)
@@ -84,6 +88,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
     from dronecoach.experiment.claims import claims_across_seeds, write_claim_shares
     from dronecoach.experiment.config import load_config
 
+    console = _console()
     config = load_config(args.experiment)
     seeds = parse_seeds(args.seeds)
     with make_executor(args.workers) as executor:

@@ -33,7 +33,6 @@ from dronecoach.experiment.readings import (
     verdicts,
 )
 from dronecoach.fit.score import FitScore, score_setting
-from dronecoach.parallel.base import Executor
 from dronecoach.sweep.spec import Plan, SweepSpec, _set_path, axis_value_label, expand
 from dronecoach.sweep.store import Store
 
@@ -168,29 +167,6 @@ def fitted_config(plan: Plan, setting: Setting, name: str = "paper-fitted") -> d
     return data
 
 
-def run_fit(
-    spec: FitSpec,
-    plan: Plan,
-    out: Path,
-    executor: Executor | None = None,
-    progress: bool = True,
-    target: dict[tuple[str, str], tuple[float, float]] | None = None,
-) -> tuple[list[Setting], dict[str, Path]]:
-    """Run (or resume) the fit's sweep in out/sweep, score the settings, write the report."""
-    from dronecoach.sweep.runner import run_sweep
-
-    out = Path(out)
-    run_sweep(plan, out / "sweep", executor, progress=progress, plots=False)
-    with Store(out / "sweep" / "store.sqlite") as store:
-        settings = collect(plan, store, spec, target)
-    if not settings:
-        raise UserError(f"no setting of the fit finished; see {out / 'sweep' / 'report.md'}")
-    from dronecoach.fit.report import write_fit_report
-
-    paths = write_fit_report(spec, plan, settings, out)
-    return settings, paths
-
-
 def sensitivity(plan: Plan, settings: list[Setting]) -> dict[str, list[tuple[Any, float]]]:
     """Per fitted axis: the best score reachable with the axis held at each of its values."""
     out = {}
@@ -220,7 +196,6 @@ __all__ = [
     "fitted_config",
     "load_fit",
     "parse_fit",
-    "run_fit",
     "sensitivity",
     "write_preset",
 ]
