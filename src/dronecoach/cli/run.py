@@ -191,13 +191,11 @@ def _channel(config, base_dir: Path | None, quiet: bool, console):
 def _print_summary(console, result) -> None:
     from rich.table import Table
 
-    from dronecoach.experiment.results import summary_rows
-
     config = result.config
     table = Table(title=f"{config.name} ({config.backend}, {result.channel_name} channel)")
     for col in ("scenario", "condition", "mean return", "std", "95 % CI", "steps/ep", "wall s"):
         table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
-    for r in summary_rows(result.agents):
+    for r in result.summary:
         table.add_row(
             r["scenario"],
             r["condition"],

@@ -12,16 +12,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from dronecoach.channels import AdviceChannel, ChannelTable, DirectChannel
+from dronecoach.channels import AdviceChannel, DirectChannel
 from dronecoach.core.rewards import EnvRewards
-from dronecoach.core.transitions import TransitionTable
 from dronecoach.experiment.config import ExperimentConfig
+from dronecoach.experiment.results import ExperimentResult
 from dronecoach.experiment.tasks import (
     AgentResult,
     AgentTask,
@@ -36,20 +36,6 @@ from dronecoach.parallel import Executor, chunked
 from dronecoach.parallel.local import SerialExecutor
 
 Progress = Callable[[str, int, int], None]
-
-
-@dataclass
-class ExperimentResult:
-    """All agents of an experiment, the trainers used, and how long each phase took."""
-
-    config: ExperimentConfig
-    agents: list[AgentResult]
-    trainers: dict[str, np.ndarray] = field(default_factory=dict)
-    tables: dict[str, TransitionTable] = field(default_factory=dict)
-    channel: ChannelTable | None = None
-    wall_seconds: float = 0.0
-    channel_name: str = "direct"
-    channel_seconds: float = 0.0
 
 
 @dataclass(frozen=True)

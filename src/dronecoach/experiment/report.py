@@ -9,16 +9,14 @@ from pathlib import Path
 import matplotlib.ticker
 import numpy as np
 
-from dronecoach.experiment.protocol import ExperimentResult
 from dronecoach.experiment.readings import (
     PAPER_CLAIMS,
     READINGS,
     CellStatistics,
     reading_fits,
-    statistics_by_cell,
     verdicts,
 )
-from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.results import ExperimentResult
 from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
@@ -196,8 +194,8 @@ def channel_sections(
                  if (out / f"channel_{k}.png").exists()]  # fmt: skip
     if baseline is not None:
         plot_channel_comparison(result.agents, baseline.agents, out / "channel_vs_direct.png", name)
-        ours = {(r["scenario"], r["condition"]): r for r in summary_rows(result.agents)}
-        base = {(r["scenario"], r["condition"]): r for r in summary_rows(baseline.agents)}
+        ours = {(r["scenario"], r["condition"]): r for r in result.summary}
+        base = {(r["scenario"], r["condition"]): r for r in baseline.summary}
         cmp_rows = [
             [s, c.replace("_", " "), f"{base[(s, c)]['mean_return']:.1f}",
              f"{ours[(s, c)]['mean_return']:.1f}",
@@ -377,7 +375,7 @@ def write_report(
     """Figures and report.md in the run folder; returns the report's path."""
     out.mkdir(parents=True, exist_ok=True)
     cfg = result.config
-    summary = summary_rows(result.agents)
+    summary = result.summary
     plot_learning_curves(result.agents, out / "learning_curves.png",
                          f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes")  # fmt: skip
     plot_execution_time(summary, out / "execution_time.png")
@@ -432,7 +430,7 @@ def write_report(
             ],
             ours,
         ),
-        *readings_sections(statistics_by_cell(result.agents)),
+        *readings_sections(result.cells),
         "## Learning curves (paper Fig. 5)",
         "![learning curves](learning_curves.png)",
         "## Execution time (paper Fig. 7)",

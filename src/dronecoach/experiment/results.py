@@ -13,12 +13,16 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from dronecoach.experiment.protocol import ExperimentResult
-from dronecoach.experiment.readings import READINGS, statistics_by_cell
+from dronecoach.channels import ChannelTable
+from dronecoach.core.transitions import TransitionTable
+from dronecoach.experiment.config import ExperimentConfig
+from dronecoach.experiment.readings import READINGS, CellStatistics, statistics_by_cell
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.trainer import save_q
 
@@ -43,6 +47,30 @@ READING_COLUMNS = (
     *(f"{c}_{end}" for c in SPREAD_COLUMNS for end in ("low", "high")),
 )  # fmt: skip
 SUMMARY_COLUMNS = SUMMARY_COLUMNS + READING_COLUMNS
+
+
+@dataclass
+class ExperimentResult:
+    """All agents of an experiment, the trainers used, and how long each phase took."""
+
+    config: ExperimentConfig
+    agents: list[AgentResult]
+    trainers: dict[str, np.ndarray] = field(default_factory=dict)
+    tables: dict[str, TransitionTable] = field(default_factory=dict)
+    channel: ChannelTable | None = None
+    wall_seconds: float = 0.0
+    channel_name: str = "direct"
+    channel_seconds: float = 0.0
+
+    @cached_property
+    def cells(self) -> dict[tuple[str, str], CellStatistics]:
+        """Every reading's statistics per scenario x condition (bootstrapped once)."""
+        return statistics_by_cell(self.agents)
+
+    @cached_property
+    def summary(self) -> list[dict]:
+        """The summary table's rows (summary.csv)."""
+        return summary_rows(self.agents, self.cells)
 
 
 def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
@@ -94,12 +122,15 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float,
     return mean, std, mean - half, mean + half
 
 
-def summary_rows(agents: Sequence[AgentResult]) -> list[dict]:
-    """One row per scenario x condition, in the order the agents come."""
+def summary_rows(
+    agents: Sequence[AgentResult], cells: dict[tuple[str, str], CellStatistics] | None = None
+) -> list[dict]:
+    """One row per scenario x condition, in the order the agents come (`cells`: the readings'
+    statistics when already computed)."""
     groups: dict[tuple[str, str], list[AgentResult]] = {}
     for a in agents:
         groups.setdefault((a.scenario, a.condition), []).append(a)
-    stats = statistics_by_cell(agents)
+    stats = cells if cells is not None else statistics_by_cell(agents)
     rows = []
     for (scenario, condition), group in groups.items():
         mean, std, lo, hi = mean_ci([a.mean_return for a in group])
@@ -162,7 +193,7 @@ def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
     }
     paths["config"].write_text(result.config.to_toml())
     write_csv(paths["episodes"], episode_rows(result.agents), EPISODE_COLUMNS)
-    write_csv(paths["summary"], summary_rows(result.agents), SUMMARY_COLUMNS)
+    write_csv(paths["summary"], result.summary, SUMMARY_COLUMNS)
     for label, q in result.trainers.items():
         paths[f"trainer_{label}"] = out / f"trainer_{label}.npz"
         save_q(paths[f"trainer_{label}"], q, result.tables[label])

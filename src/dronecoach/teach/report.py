@@ -7,7 +7,7 @@ import json
 from collections import Counter
 from pathlib import Path
 
-from dronecoach.experiment.protocol import ExperimentResult
+from dronecoach.experiment.results import ExperimentResult
 from dronecoach.teach.session import TeachSession
 
 BASELINE_AGENTS = 20
