@@ -1,24 +1,40 @@
-"""What every report shares: markdown tables, and figures drawn without pyplot.
+"""What every report shares: markdown tables, figures, and the process that draws them.
 
 Figures use matplotlib's object API on the Agg canvas: no pyplot state machine to import
-(about a third of matplotlib's import time) and nothing to close. Import this module only
-where a figure is drawn.
+(about a third of matplotlib's import time) and nothing to close. matplotlib itself is imported
+only when a figure is made.
+
+A `Painter` draws a report's figures. Started first thing in a command, it forks a process
+that imports matplotlib while the command imports its own libraries and trains, then draws
+the figures it is sent while the command writes its tables: on two cores the figures cost
+little wall time. Where forking is not safe (not Linux, other threads running) it draws in
+the calling process, and any figure the other process failed to draw is drawn again here.
 """
 
 from __future__ import annotations
 
+import importlib
+import os
+import pickle
+import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DPI = 110
 
 
 def figure(**kwargs) -> Figure:
     """A new figure on its own Agg canvas (kwargs as for `Figure`: figsize, layout, ...)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(**kwargs)
     FigureCanvasAgg(fig)
     return fig
@@ -69,3 +85,109 @@ def plot_confusion(
                 color = "white" if rates[i, j] > 0.5 else "black"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7, color=color)
     return save(fig, path)
+
+
+def _call(target: str, args: tuple) -> Any:
+    """Call "package.module:function" with args."""
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)(*args)
+
+
+class Painter:
+    """Draws figures, in a forked process when started so (see the module docstring).
+
+    `draw(target, *args)` queues one figure: `target` is "module:function", args picklable;
+    `close()` waits until every figure is on disk and returns their paths.
+    """
+
+    def __init__(self) -> None:
+        """A painter that draws in this process."""
+        self._jobs: list[tuple[str, tuple]] = []
+        self._pid: int | None = None
+
+    @classmethod
+    def start(cls, warm: Sequence[str] = ()) -> Painter:
+        """A painter with its own process where forking is safe; `warm`: modules it imports
+        at once (the figure modules and matplotlib)."""
+        painter = cls()
+        if sys.platform.startswith("linux") and threading.active_count() == 1:
+            painter._fork(warm)
+        return painter
+
+    def _fork(self, warm: Sequence[str]) -> None:
+        jobs_r, jobs_w = os.pipe()
+        done_r, done_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the figure process: never returns
+            os.close(jobs_w)
+            os.close(done_r)
+            status = 0
+            try:
+                for module in warm:
+                    importlib.import_module(module)
+                with os.fdopen(jobs_r, "rb") as jobs, os.fdopen(done_w, "wb") as done:
+                    while (job := pickle.load(jobs)) is not None:
+                        try:
+                            _call(*job)
+                            pickle.dump(None, done)
+                        except Exception as exc:
+                            pickle.dump(f"{type(exc).__name__}: {exc}", done)
+                        done.flush()
+            except BaseException:
+                status = 1
+            finally:
+                os._exit(status)
+        os.close(jobs_r)
+        os.close(done_w)
+        self._pid = pid
+        self._jobs_w = os.fdopen(jobs_w, "wb")
+        self._done_r = os.fdopen(done_r, "rb")
+
+    def draw(self, target: str, *args: Any) -> None:
+        self._jobs.append((target, args))
+        if self._pid is None:
+            _call(target, args)
+            return
+        try:
+            pickle.dump((target, args), self._jobs_w)
+            self._jobs_w.flush()
+        except OSError:  # the figure process is gone: close() draws what it did not
+            pass
+
+    def close(self) -> None:
+        """Wait for every figure; draw here whatever the figure process could not."""
+        if self._pid is None:
+            return
+        answers: list[str | None] = []
+        try:
+            pickle.dump(None, self._jobs_w)
+            self._jobs_w.close()
+            for _ in self._jobs:
+                answers.append(pickle.load(self._done_r))
+        except (OSError, EOFError, pickle.UnpicklingError):
+            pass  # the figure process died: what it did not answer is drawn below
+        finally:
+            self._done_r.close()
+            os.waitpid(self._pid, 0)
+            self._pid = None
+        done = self._jobs[: len(answers)]
+        failed = [job for job, answer in zip(done, answers, strict=True) if answer is not None]
+        failed += self._jobs[len(answers) :]
+        for job in failed:
+            _call(*job)
+
+    def kill(self) -> None:
+        """Stop the figure process now (the command was interrupted)."""
+        if self._pid is not None:
+            os.kill(self._pid, 9)
+            os.waitpid(self._pid, 0)
+            self._pid = None
+
+    def __enter__(self) -> Painter:
+        return self
+
+    def __exit__(self, kind, *rest) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.kill()

@@ -59,6 +59,15 @@ def _console():
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from dronecoach.reporting import Painter
+
+    # First, while this process is light: the figure process imports matplotlib and waits for
+    # the figures, in parallel with the imports and the training below.
+    with Painter.start(warm=("dronecoach.experiment.figures",)) as painter:
+        return _checked_run(args, painter)
+
+
+def _checked_run(args: argparse.Namespace, painter) -> int:
     from dronecoach.experiment.config import load_config
     from dronecoach.experiment.run_folder import RunFolder
 
@@ -84,7 +93,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             torn = f" ({folder.torn} damaged journal lines dropped)" if folder.torn else ""
             console.print(f"resuming {out}: {folder.resumed} agents already done{torn}")
         try:
-            return _run(args, config, out, folder, console)
+            return _run(args, config, out, folder, console, painter)
         except KeyboardInterrupt:
             console.print(f"[yellow]interrupted:[/] {folder.kept()}")
             return 130
@@ -95,7 +104,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise
 
 
-def _run(args: argparse.Namespace, config, out: Path, folder, console) -> int:
+def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from dronecoach.experiment.config import DirectChannelConfig
@@ -152,7 +161,8 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console) -> int:
             )
     try:
         paths = write_results(result, out)
-        report = write_report(result, out, baseline)
+        report = write_report(result, out, baseline, painter)
+        painter.close()
     except OSError as exc:
         raise folder.failure(exc) from None
     _print_summary(console, result)

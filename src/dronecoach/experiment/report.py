@@ -3,10 +3,8 @@ beside the paper's Table, and a check of which of the paper's claims hold here."
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib.ticker
 import numpy as np
 
 from dronecoach.experiment.readings import (
@@ -16,11 +14,10 @@ from dronecoach.experiment.readings import (
     reading_fits,
     verdicts,
 )
-from dronecoach.experiment.results import ExperimentResult
+from dronecoach.experiment.results import ExperimentResult, curves_of
 from dronecoach.experiment.step_limit import step_limit_warning
-from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
-from dronecoach.reporting import figure, md_table, plot_confusion, save
+from dronecoach.reporting import Painter, md_table
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
 # by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
@@ -42,120 +39,10 @@ PAPER_HOURS = {
     ("open", "policy_and_reward_shaping"): 21.6,
     ("pillars", "policy_and_reward_shaping"): 13.1,
 }
-COLORS = {
-    "autonomous": "tab:blue",
-    "policy_shaping": "tab:orange",
-    "reward_shaping": "tab:green",
-    "policy_and_reward_shaping": "tab:red",
-}
-
-
-def _color(condition: str, i: int) -> str:
-    return COLORS.get(condition, f"C{i + 4}")
-
-
-def _groups(agents: Sequence[AgentResult]) -> dict[str, dict[str, list[AgentResult]]]:
-    out: dict[str, dict[str, list[AgentResult]]] = {}
-    for a in agents:
-        out.setdefault(a.scenario, {}).setdefault(a.condition, []).append(a)
-    return out
-
-
-def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str = "") -> None:
-    """Mean return per episode per condition, band = one standard deviation over agents.
-
-    Top row: the environment's return; bottom row: the return the agents received (after
-    reward shaping), which is what the paper's reward-shaping curves show.
-    """
-    groups = _groups(agents)
-    fig = figure(figsize=(5.5 * len(groups), 7))
-    axes = fig.subplots(2, len(groups), squeeze=False)
-    for col, (scenario, conds) in enumerate(groups.items()):
-        for row, attr in enumerate(("env_return", "received_return")):
-            ax = axes[row, col]
-            for i, (cond, group) in enumerate(conds.items()):
-                values = np.array([[getattr(e, attr) for e in a.episodes] for a in group])
-                mean, std = values.mean(axis=0), values.std(axis=0)
-                x = np.arange(1, values.shape[1] + 1)
-                ax.plot(x, mean, color=_color(cond, i), label=cond.replace("_", " "), lw=1.8)
-                ax.fill_between(x, mean - std, mean + std, color=_color(cond, i), alpha=0.15)
-            kind = "environment return" if row == 0 else "received return (after shaping)"
-            ax.set_title(f"{scenario}: {kind}", fontsize=10)
-            ax.set_xlabel("episode")
-            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-            ax.set_ylabel("mean return over agents")
-            ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8, loc="lower right")
-    top = 0.9 if title else 0.95
-    if title:
-        fig.suptitle(title)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=top, wspace=0.22, hspace=0.32)
-    save(fig, path)
-
-
-def plot_execution_time(summary: list[dict], path: Path) -> None:
-    """Wall time and total agent steps per condition and scenario (the paper's Fig. 7)."""
-    scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
-    conditions = list(dict.fromkeys(r["condition"] for r in summary))
-    by = {(r["scenario"], r["condition"]): r for r in summary}
-    fig = figure(figsize=(11, 4.2))
-    axes = fig.subplots(1, 2)
-    width = 0.8 / len(conditions)
-    wall_max = max((r["wall_seconds"] for r in summary), default=0)
-    scale, unit = (1000.0, "ms") if wall_max < 1 else (1.0, "s")
-    for ax, key, factor, label in (
-        (axes[0], "wall_seconds", scale, f"wall time of the agents' training ({unit})"),
-        (axes[1], "total_steps", 1, "total agent steps"),
-    ):
-        for i, cond in enumerate(conditions):
-            vals = [by[(s, cond)][key] * factor if (s, cond) in by else 0 for s in scenarios]
-            ax.bar(np.arange(len(scenarios)) + i * width, vals, width, color=_color(cond, i),
-                   label=cond.replace("_", " "))  # fmt: skip
-        ax.set_xticks(np.arange(len(scenarios)) + width * (len(conditions) - 1) / 2, scenarios)
-        ax.set_ylabel(label)
-        ax.grid(axis="y", alpha=0.3)
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.2, top=0.96, wspace=0.25)
-    save(fig, path)
-
-
-def plot_channel_comparison(
-    voice: Sequence[AgentResult], direct: Sequence[AgentResult], path: Path, channel: str
-) -> None:
-    """Learning curves of the advised conditions through this channel (solid) and through the
-    lossless direct channel with the same seeds (dashed)."""
-    groups_v, groups_d = _groups(voice), _groups(direct)
-    fig = figure(figsize=(5.5 * len(groups_v), 3.8))
-    axes = fig.subplots(1, len(groups_v), squeeze=False)
-    for ax, (scenario, conds) in zip(axes[0], groups_v.items(), strict=True):
-        for i, (cond, group) in enumerate(conds.items()):
-            if not any(
-                e.action_advice_intended + e.reward_advice_intended
-                for a in group
-                for e in a.episodes
-            ):
-                continue
-            for agents, style, label in (
-                (group, "-", channel),
-                (groups_d[scenario][cond], "--", "direct"),
-            ):
-                values = np.array([[e.env_return for e in a.episodes] for a in agents])
-                x = np.arange(1, values.shape[1] + 1)
-                ax.plot(x, values.mean(axis=0), style, color=_color(cond, i), lw=1.6,
-                        label=f"{cond.replace('_', ' ')} ({label})")  # fmt: skip
-        ax.set_title(scenario, fontsize=10)
-        ax.set_xlabel("episode")
-        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-        ax.set_ylabel("mean environment return")
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    save(fig, path)
 
 
 def channel_sections(
-    result: ExperimentResult, out: Path, baseline: ExperimentResult | None = None
+    result: ExperimentResult, out: Path, painter: Painter, baseline: ExperimentResult | None = None
 ) -> list[str]:
     """The channel's observed confusion, its expected delivery rates, and (with a baseline run
     through the direct channel) how much learning the channel's errors cost."""
@@ -167,7 +54,7 @@ def channel_sections(
     act = sum((e.action_confusion for e in episodes), empty.action_confusion)
     ev = sum((e.evaluation_confusion for e in episodes), empty.evaluation_confusion)
     expected = result.channel.confusion() if result.channel is not None else None
-    rows = []
+    rows, drawn = [], []
     for kind, m, labels, exp in (
         ("action advice", act, ACTION_NAMES, None if expected is None else expected[0]),
         ("evaluations", ev, EVALUATION_NAMES, None if expected is None else expected[1]),
@@ -180,9 +67,11 @@ def channel_sections(
                      f"{100 * (n - right - rejected) / max(n, 1):.1f} %",
                      f"{100 * rejected / max(n, 1):.1f} %", exp_right])  # fmt: skip
         if n:
-            fname = f"channel_{kind.split()[0]}.png"
-            plot_confusion(m, labels, [*labels, "nothing"], out / fname,
-                           f"{name}: {kind} (counts over the run)")  # fmt: skip
+            drawn.append(kind.split()[0])
+            painter.draw(
+                "dronecoach.reporting:plot_confusion", m, labels, [*labels, "nothing"],
+                out / f"channel_{drawn[-1]}.png", f"{name}: {kind} (counts over the run)",
+            )  # fmt: skip
     sections = [
         f"## The advice channel: {name}",
         "What the agents received against what the trainer meant, counted over every piece of "
@@ -190,10 +79,17 @@ def channel_sections(
         "command, averaged over commands (each recording equally likely).",
         md_table(["advice", "given", "as intended", "misheard", "rejected", "expected"], rows),
     ]
-    sections += [f"![{k}](channel_{k}.png)" for k in ("action", "evaluations")
-                 if (out / f"channel_{k}.png").exists()]  # fmt: skip
+    sections += [f"![{k}](channel_{k}.png)" for k in drawn]
     if baseline is not None:
-        plot_channel_comparison(result.agents, baseline.agents, out / "channel_vs_direct.png", name)
+        advised = {
+            (a.scenario, a.condition)
+            for a in result.agents
+            if any(e.action_advice_intended + e.reward_advice_intended for e in a.episodes)
+        }
+        painter.draw(
+            "dronecoach.experiment.figures:channel_comparison", curves_of(result.agents),
+            curves_of(baseline.agents), advised, out / "channel_vs_direct.png", name,
+        )  # fmt: skip
         ours = {(r["scenario"], r["condition"]): r for r in result.summary}
         base = {(r["scenario"], r["condition"]): r for r in baseline.summary}
         cmp_rows = [
@@ -370,15 +266,25 @@ def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
 
 
 def write_report(
-    result: ExperimentResult, out: Path, baseline: ExperimentResult | None = None
+    result: ExperimentResult,
+    out: Path,
+    baseline: ExperimentResult | None = None,
+    painter: Painter | None = None,
 ) -> Path:
-    """Figures and report.md in the run folder; returns the report's path."""
+    """report.md in the run folder, its figures through `painter` (default: drawn here, now;
+    the caller closes a painter it passes); returns the report's path."""
     out.mkdir(parents=True, exist_ok=True)
+    own = painter is None
+    painter = painter or Painter()
     cfg = result.config
     summary = result.summary
-    plot_learning_curves(result.agents, out / "learning_curves.png",
-                         f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes")  # fmt: skip
-    plot_execution_time(summary, out / "execution_time.png")
+    painter.draw(
+        "dronecoach.experiment.figures:learning_curves", curves_of(result.agents),
+        out / "learning_curves.png", f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes",
+    )  # fmt: skip
+    painter.draw(
+        "dronecoach.experiment.figures:execution_time", summary, out / "execution_time.png"
+    )
 
     ours = []
     for r in summary:
@@ -446,8 +352,10 @@ def write_report(
         "The grid model is deterministic and much easier than a simulated quadrotor: every agent "
         "reaches the exit within a few hundred steps even in its first episode, so returns sit "
         "close to 1000 and the spread between conditions is small.",
-        *(channel_sections(result, out, baseline) if cfg.channel.kind != "direct" else []),
+        *(channel_sections(result, out, painter, baseline) if cfg.channel.kind != "direct" else []),
     ]
     path = out / "report.md"
     path.write_text("\n\n".join(sections) + "\n")
+    if own:
+        painter.close()
     return path

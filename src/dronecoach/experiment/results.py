@@ -73,6 +73,28 @@ class ExperimentResult:
         return summary_rows(self.agents, self.cells)
 
 
+# Per scenario and condition, in the agents' order: (environment return, received return),
+# each an agents x episodes array. What the learning-curve figures are drawn from.
+Curves = dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
+
+
+def curves_of(agents: Iterable[AgentResult]) -> Curves:
+    """The learning curves of every scenario x condition, agent by agent."""
+    groups: dict[str, dict[str, list[AgentResult]]] = {}
+    for a in agents:
+        groups.setdefault(a.scenario, {}).setdefault(a.condition, []).append(a)
+    return {
+        scenario: {
+            cond: tuple(
+                np.array([[getattr(e, attr) for e in a.episodes] for a in group])
+                for attr in ("env_return", "received_return")
+            )
+            for cond, group in conds.items()
+        }
+        for scenario, conds in groups.items()
+    }
+
+
 def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
     """The per-episode table."""
     rows = []

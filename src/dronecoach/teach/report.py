@@ -39,8 +39,8 @@ def baseline_curves(result: ExperimentResult) -> dict[str, list[float]]:
 
 def write_report(session: TeachSession, baseline: ExperimentResult | None = None) -> Path:
     """report.md (and learning_curve.png when there is anything to draw) in the session folder."""
-    from dronecoach.experiment.report import plot_learning_curves
-    from dronecoach.experiment.results import summary_rows
+    from dronecoach.experiment.figures import learning_curves
+    from dronecoach.experiment.results import curves_of, summary_rows
     from dronecoach.reporting import md_table
 
     baseline = baseline if baseline is not None else session.baseline_result
@@ -55,7 +55,9 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
         f"{sum(e.steps for e in taught.episodes)} steps.",
     ]
     if agents:
-        plot_learning_curves(agents, folder / "learning_curve.png", "taught vs. simulated trainer")
+        learning_curves(
+            curves_of(agents), folder / "learning_curve.png", "taught vs. simulated trainer"
+        )
         rows = [
             [r["condition"].replace("_", " "), r["agents"], r["episodes"],
              f"{r['mean_return']:.1f}", f"{r['std_return']:.1f}", f"{r['mean_received_return']:.1f}",
