@@ -8,21 +8,33 @@ from dronecoach.experiment.readings import statistics_by_cell
 from dronecoach.fit import run_fit
 from dronecoach.fit.runner import parse_fit, parse_reading
 
-BASE = {"name": "tiny", "seed": 3, "scenarios": ["open"], "agents": 4, "episodes": 4,
-        "max_steps": 60}  # fmt: skip
+BASE = {
+    "name": "tiny",
+    "seed": 3,
+    "scenarios": ["open"],
+    "agents": 4,
+    "episodes": 4,
+    "max_steps": 60,
+}
 
 
 def test_fit_ranks_a_planted_setting_first(tmp_path: Path):
     planted = parse_config({**BASE, "max_steps": 20, "world": {"stall": 0.3}})
     reading = parse_reading("received/curve")
     cells = statistics_by_cell(run_experiment(planted).agents)
-    target = {k: (c.point[reading.mean_column], c.point[reading.std_column])
-              for k, c in cells.items()}  # fmt: skip
+    target = {
+        k: (c.point[reading.mean_column], c.point[reading.std_column]) for k, c in cells.items()
+    }
     spec, plan = parse_fit(
-        {"name": "t", "base": BASE, "time_weight": 0.0,
-         "axes": {"max_steps": [20, 60], "world.stall": [0.0, 0.3]}},
-        "test", tmp_path,
-    )  # fmt: skip
+        {
+            "name": "t",
+            "base": BASE,
+            "time_weight": 0.0,
+            "axes": {"max_steps": [20, 60], "world.stall": [0.0, 0.3]},
+        },
+        "test",
+        tmp_path,
+    )
     settings, paths = run_fit(spec, plan, tmp_path / "fit", progress=False, target=target)
     assert settings[0].values == {"max_steps": 20, "world.stall": 0.3}
     assert settings[0].score.score == 0.0 and settings[0].score.inside == 8
@@ -61,15 +73,32 @@ def test_fit_over_transition_files_relative_to_the_fit_file(tmp_path: Path):
     table = build_table(load_scenario("open"))
     noisy = with_noise(table, 0.2, 0.1, 0.0)
     samples = np.full(table.next_state.shape, 50)
-    save_distribution(tmp_path / "gusty.npz", table, noisy.next_states, noisy.outcomes,
-                      noisy.probs, samples, "test")  # fmt: skip
+    save_distribution(
+        tmp_path / "gusty.npz",
+        table,
+        noisy.next_states,
+        noisy.outcomes,
+        noisy.probs,
+        samples,
+        "test",
+    )
     _, plan = parse_fit(
         {"base": {**BASE, "agents": 2}, "axes": {"world.transitions": ["gusty.npz"]}},
         "test",
         tmp_path,
     )
     assert plan.runs[0].config.world.transitions == tmp_path / "gusty.npz"
-    settings, _ = run_fit(*parse_fit({"base": {**BASE, "agents": 2}, "time_weight": 0,
-                                      "axes": {"world.transitions": ["gusty.npz"]}}, "t", tmp_path),
-                          tmp_path / "fit", progress=False)  # fmt: skip
+    settings, _ = run_fit(
+        *parse_fit(
+            {
+                "base": {**BASE, "agents": 2},
+                "time_weight": 0,
+                "axes": {"world.transitions": ["gusty.npz"]},
+            },
+            "t",
+            tmp_path,
+        ),
+        tmp_path / "fit",
+        progress=False,
+    )
     assert settings[0].values == {"world.transitions": str(tmp_path / "gusty.npz")}

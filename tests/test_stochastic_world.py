@@ -36,8 +36,13 @@ def test_noise_frequencies_match_their_probabilities(open_table):
         env.step(4)
         x, y, _ = table.pose(env.state)
         ends[(x, y)] += 1
-    expected = {(4, 5): 1 - SLIP - STALL - OVERSHOOT, (3, 4): SLIP / 2, (5, 4): SLIP / 2,
-                (4, 4): STALL, (4, 6): OVERSHOOT}  # fmt: skip
+    expected = {
+        (4, 5): 1 - SLIP - STALL - OVERSHOOT,
+        (3, 4): SLIP / 2,
+        (5, 4): SLIP / 2,
+        (4, 4): STALL,
+        (4, 6): OVERSHOOT,
+    }
     for cell, p in expected.items():
         assert within_binomial(ends[cell], n, p), (cell, ends[cell], n * p)
 
@@ -47,8 +52,13 @@ def test_noise_rules_at_walls_and_turns(open_table):
     start = table.start_state  # (0, 0) facing north
     probs = table.probs[start]
     # Forward: slip west hits the wall (collision), slip east is a move.
-    forward = {(int(n), int(o)): p for n, o, p in
-               zip(table.next_states[start, 4], table.outcomes[start, 4], probs[4], strict=True) if p}  # fmt: skip
+    forward = {
+        (int(n), int(o)): p
+        for n, o, p in zip(
+            table.next_states[start, 4], table.outcomes[start, 4], probs[4], strict=True
+        )
+        if p
+    }
     assert forward[(start, 0)] == pytest.approx(SLIP / 2)
     assert sum(forward.values()) == pytest.approx(1.0)
     # Turns and stop are exact; terminal rows stay put.
@@ -74,29 +84,64 @@ def test_kernel_and_reference_loop_agree_step_by_step_on_a_stochastic_world(open
     seq = np.random.SeedSequence(3, spawn_key=(1, 2, 3))
     cfg = QLearningConfig()
     fast = engine.run_agent(
-        table, np.random.default_rng(seq), 6, 400, cfg, trainer, DirectChannel().table(),
-        rate, rate, world_rng=draws.world_rng(seq),
-    )  # fmt: skip
+        table,
+        np.random.default_rng(seq),
+        6,
+        400,
+        cfg,
+        trainer,
+        DirectChannel().table(),
+        rate,
+        rate,
+        world_rng=draws.world_rng(seq),
+    )
     env = UAVGridEnv(table=table, max_steps=400)
     env.reset(seed=draws.world_seed(seq))
     rng = np.random.default_rng(seq)
     q = np.zeros((table.n_states, table.n_actions))
     slow, steps = [], 0
     for e in range(6):
-        stats = run_episode(env, q, rng, 400, cfg, trainer, DirectChannel(), rate, rate,
-                            episode=e, steps_before=steps)  # fmt: skip
+        stats = run_episode(
+            env,
+            q,
+            rng,
+            400,
+            cfg,
+            trainer,
+            DirectChannel(),
+            rate,
+            rate,
+            episode=e,
+            steps_before=steps,
+        )
         steps += stats.steps
         slow.append(stats)
     np.testing.assert_array_equal(fast.q, q)
     for a, b in zip(fast.episodes, slow, strict=True):
-        assert (a.env_return, a.steps, a.collisions, a.action_advice_intended, a.reward_advice_intended) == (
-            b.env_return, b.steps, b.collisions, b.action_advice_intended, b.reward_advice_intended,
-        )  # fmt: skip
+        assert (
+            a.env_return,
+            a.steps,
+            a.collisions,
+            a.action_advice_intended,
+            a.reward_advice_intended,
+        ) == (
+            b.env_return,
+            b.steps,
+            b.collisions,
+            b.action_advice_intended,
+            b.reward_advice_intended,
+        )
     assert sum(e.collisions for e in slow) > 0
 
 
-TINY = {"name": "w", "seed": 4, "scenarios": ["open"], "agents": 3, "episodes": 4,
-        "conditions": [{"name": "autonomous"}, {"name": "ps", "policy_shaping": 0.3}]}  # fmt: skip
+TINY = {
+    "name": "w",
+    "seed": 4,
+    "scenarios": ["open"],
+    "agents": 3,
+    "episodes": 4,
+    "conditions": [{"name": "autonomous"}, {"name": "ps", "policy_shaping": 0.3}],
+}
 
 
 def fingerprint(result):
@@ -119,11 +164,17 @@ def test_a_transition_file_drives_the_grid_like_the_noise_it_was_made_from(tmp_p
     transitions` gives the very runs of the noise model it holds."""
     noisy = with_noise(open_table, 0.1, 0.05, 0.05)
     save_distribution(
-        tmp_path / "measured.npz", open_table, noisy.next_states, noisy.outcomes, noisy.probs,
-        np.full(noisy.next_state.shape, 100), "test",
-    )  # fmt: skip
-    by_noise = run_experiment(parse_config({**TINY, "world": {"slip": 0.1, "stall": 0.05,
-                                                              "overshoot": 0.05}}))  # fmt: skip
+        tmp_path / "measured.npz",
+        open_table,
+        noisy.next_states,
+        noisy.outcomes,
+        noisy.probs,
+        np.full(noisy.next_state.shape, 100),
+        "test",
+    )
+    by_noise = run_experiment(
+        parse_config({**TINY, "world": {"slip": 0.1, "stall": 0.05, "overshoot": 0.05}})
+    )
     by_file = run_experiment(
         parse_config({**TINY, "world": {"transitions": "measured.npz"}}, base_dir=tmp_path)
     )
@@ -143,10 +194,16 @@ def test_bad_world_settings_are_clear_errors():
 
 
 def advice_counts(schedule, episodes=10, agents=6, kind="policy_shaping"):
-    cfg = parse_config({
-        "name": "s", "seed": 9, "scenarios": ["open"], "agents": agents, "episodes": episodes,
-        "conditions": [{"name": "autonomous"}, {"name": "sched", kind: schedule}],
-    })  # fmt: skip
+    cfg = parse_config(
+        {
+            "name": "s",
+            "seed": 9,
+            "scenarios": ["open"],
+            "agents": agents,
+            "episodes": episodes,
+            "conditions": [{"name": "autonomous"}, {"name": "sched", kind: schedule}],
+        }
+    )
     result = run_experiment(cfg)
     return [a for a in result.agents if a.condition == "sched"]
 

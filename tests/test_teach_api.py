@@ -32,8 +32,9 @@ def app(tmp_path, listener):
     session = open_session("pillars", "grid", tmp_path / "sessions", "en", seed=0)
     session.start()
     d = load_dictionary()
-    asgi = create_app(session, listener, d, "en", TOKEN, allowed_hosts("127.0.0.1", PORT),
-                      tmp_path / "recordings")  # fmt: skip
+    asgi = create_app(
+        session, listener, d, "en", TOKEN, allowed_hosts("127.0.0.1", PORT), tmp_path / "recordings"
+    )
     with TestClient(asgi, base_url=BASE) as client:
         client.session_ = session
         client.record_dir = tmp_path / "recordings"
@@ -133,8 +134,9 @@ def test_bad_control_is_refused(app, body, status, message):
 
 
 def speech(app, body, content_type="audio/wav", lang="en"):
-    return app.post(f"/api/speech?lang={lang}", content=body,
-                    headers={**AUTH, "Content-Type": content_type})  # fmt: skip
+    return app.post(
+        f"/api/speech?lang={lang}", content=body, headers={**AUTH, "Content-Type": content_type}
+    )
 
 
 def test_spoken_command_becomes_advice(app):
@@ -212,13 +214,19 @@ def test_bad_language_is_refused(app):
 def test_recording_saves_numbered_takes_and_never_a_request_path(app, tmp_path):
     clip, _ = spoken("stop", tail_seconds=0.2)
     for expected in ("en/stop/01.wav", "en/stop/02.wav"):
-        r = app.post("/api/record?lang=en&command=stop", content=wav_bytes(clip),
-                     headers={**AUTH, "Content-Type": "audio/wav"})  # fmt: skip
+        r = app.post(
+            "/api/record?lang=en&command=stop",
+            content=wav_bytes(clip),
+            headers={**AUTH, "Content-Type": "audio/wav"},
+        )
         assert r.status_code == 200 and r.json()["saved"] == expected
     assert (app.record_dir / "en" / "stop" / "02.wav").is_file()
     for query in ("lang=../../x&command=stop", "lang=en&command=../../../etc", "lang=en&command="):
-        r = app.post(f"/api/record?{query}", content=wav_bytes(clip),
-                     headers={**AUTH, "Content-Type": "audio/wav"})  # fmt: skip
+        r = app.post(
+            f"/api/record?{query}",
+            content=wav_bytes(clip),
+            headers={**AUTH, "Content-Type": "audio/wav"},
+        )
         assert r.status_code == 400
     found = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.wav"))
     assert found == ["recordings/en/stop/01.wav", "recordings/en/stop/02.wav"]
@@ -261,8 +269,11 @@ def test_a_recorded_clip_set_is_a_voice_channel_corpus(app, tmp_path):
     d = load_dictionary()
     for command in COMMANDS:
         clip, _ = spoken(d.phrases["en"][command][0], tail_seconds=0.2)
-        r = app.post(f"/api/record?lang=en&command={command}", content=wav_bytes(clip),
-                     headers={**AUTH, "Content-Type": "audio/wav"})  # fmt: skip
+        r = app.post(
+            f"/api/record?lang=en&command={command}",
+            content=wav_bytes(clip),
+            headers={**AUTH, "Content-Type": "audio/wav"},
+        )
         assert r.status_code == 200
     cfg = VoiceChannelConfig(corpus=app.record_dir, language="en", cache_dir=tmp_path / "cache")
     channel = build_voice_channel(cfg, tmp_path)

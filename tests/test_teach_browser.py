@@ -56,8 +56,9 @@ def server(tmp_path, listener):
     d = load_dictionary()
 
     def app(port):
-        return create_app(session, listener, d, "en", TOKEN, allowed_hosts("127.0.0.1", port),
-                          record_dir, takes=1)  # fmt: skip
+        return create_app(
+            session, listener, d, "en", TOKEN, allowed_hosts("127.0.0.1", port), record_dir, takes=1
+        )
 
     session.start()
     with serve(app) as port:
@@ -68,8 +69,11 @@ def server(tmp_path, listener):
 def open_page(playwright, base, clip: Path | None = None):
     args = ["--no-sandbox"]
     if clip is not None:
-        args += ["--use-fake-ui-for-media-stream", "--use-fake-device-for-media-stream",
-                 f"--use-file-for-fake-audio-capture={clip}"]  # fmt: skip
+        args += [
+            "--use-fake-ui-for-media-stream",
+            "--use-fake-device-for-media-stream",
+            f"--use-file-for-fake-audio-capture={clip}",
+        ]
     browser = playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=args)
     page = browser.new_page(viewport={"width": 1000, "height": 1010})
     errors: list[str] = []
@@ -115,9 +119,10 @@ def test_buttons_and_keys_advise_the_drone(playwright, server):
         assert s["last_action"] == "forward" and (s["x"], s["y"]) == (1, 0)
         applied = [(e["source"], e["command"], e["status"], e["step"]) for e in s["advice"]]
         assert applied == [  # in arrival order, each with the step it was applied to
-            ("button", "turn_right", "applied", 0), ("key", "forward", "applied", 1),
+            ("button", "turn_right", "applied", 0),
+            ("key", "forward", "applied", 1),
             ("key", "perfect", "applied", 0),
-        ]  # fmt: skip
+        ]
         expect(page.locator("#s-step")).to_have_text("2")
         expect(page.locator("#log")).to_contain_text("key: forward — applied at episode 0 step 1")
         if os.environ.get("DRONECOACH_UPDATE_SCREENSHOT"):  # the page with its comparison
@@ -213,8 +218,11 @@ def test_recording_tab_writes_a_clip_set_that_loads_as_a_corpus(playwright, serv
         browser.close()
     clips = load_clip_set(record_dir, load_dictionary(), ["en"], on_error="error").clips
     assert sorted((c.command, c.path.name) for c in clips) == [
-        ("forward", "01.wav"), ("forward", "02.wav"), ("stop", "01.wav"), ("stop", "02.wav"),
-    ]  # fmt: skip
+        ("forward", "01.wav"),
+        ("forward", "02.wav"),
+        ("stop", "01.wav"),
+        ("stop", "02.wav"),
+    ]
     assert all(0.3 < len(c.samples) / 16000 < speech_seconds + 1 for c in clips)
     heard = Listener(load_dictionary()).hear((record_dir / "en/stop/01.wav").read_bytes(), "en")
     assert heard["command"] == "stop"  # what the microphone heard is what was saved

@@ -27,11 +27,25 @@ pytest.importorskip("fastapi")
 
 def start(out: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
     proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from dronecoach.cli import main; sys.exit(main())", "teach", "--port", "0", "--out", str(out),
-         "--no-baseline", "--scenario", "open", *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-c",
+            "import sys; from dronecoach.cli import main; sys.exit(main())",
+            "teach",
+            "--port",
+            "0",
+            "--out",
+            str(out),
+            "--no-baseline",
+            "--scenario",
+            "open",
+            *extra,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )  # fmt: skip
+    )
     line = proc.stdout.readline()
     m = re.search(r"(http://127\.0\.0\.1:\d+)/\?token=(\S+)", line)
     assert m, line + proc.stderr.read()

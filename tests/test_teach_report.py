@@ -23,8 +23,12 @@ def test_report_puts_the_taught_agent_beside_the_simulated_trainer(tmp_path):
         session.close()
     baseline = simulated_baseline("open", agents=2, episodes=4)
     curves = baseline_curves(baseline)
-    assert set(curves) == {"autonomous", "policy_shaping", "reward_shaping",
-                           "policy_and_reward_shaping"}  # fmt: skip
+    assert set(curves) == {
+        "autonomous",
+        "policy_shaping",
+        "reward_shaping",
+        "policy_and_reward_shaping",
+    }
     assert all(len(v) == 4 for v in curves.values())
     text = write_report(session, baseline).read_text()
     assert (session.folder / "learning_curve.png").stat().st_size > 10_000

@@ -62,14 +62,30 @@ def test_learner_is_the_reference_loop_step_by_step(advised):
     env = make_env("grid", "pillars", max_steps=60)
     q_ref = np.zeros((env.observation_space.n, env.action_space.n))
     ref = [
-        run_episode(env, q_ref, rng, 60, config, ScriptedTrainer(actions, evals),
-                    DirectChannel(), 1.0, 1.0, ShapingRewards())
-        for rng in [np.random.default_rng(7)] for _ in range(3)
-    ]  # fmt: skip
+        run_episode(
+            env,
+            q_ref,
+            rng,
+            60,
+            config,
+            ScriptedTrainer(actions, evals),
+            DirectChannel(),
+            1.0,
+            1.0,
+            ShapingRewards(),
+        )
+        for rng in [np.random.default_rng(7)]
+        for _ in range(3)
+    ]
 
     advisor = HumanAdvisor()
-    learner = Learner(make_env("grid", "pillars", max_steps=60), config, np.random.default_rng(7),
-                      advisor, DirectChannel())  # fmt: skip
+    learner = Learner(
+        make_env("grid", "pillars", max_steps=60),
+        config,
+        np.random.default_rng(7),
+        advisor,
+        DirectChannel(),
+    )
     got, next_id = [], 1
     for _ in range(3):
         learner.begin_episode()

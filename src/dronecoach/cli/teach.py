@@ -23,18 +23,29 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lang", default="en", help="speech language (en, es; default en)")
     p.add_argument("--port", type=int, default=8765, help="port (0: any free one)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--out", type=Path, default=Path("teach-sessions"),
-                   help="sessions folder; each session gets its own sub-folder")  # fmt: skip
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("teach-sessions"),
+        help="sessions folder; each session gets its own sub-folder",
+    )
     p.add_argument("--backend", choices=("grid", "physics"), default="grid")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--speed", type=float, default=2.0, help="steps per second (default 2)")
     p.add_argument("--max-steps", type=int, default=None, help="step limit per episode")
-    p.add_argument("--record-dir", type=Path, default=None,
-                   help="where the recording tab saves LANG/COMMAND/NN.wav (default OUT/recordings)")  # fmt: skip
+    p.add_argument(
+        "--record-dir",
+        type=Path,
+        default=None,
+        help="where the recording tab saves LANG/COMMAND/NN.wav (default OUT/recordings)",
+    )
     p.add_argument("--takes", type=int, default=3, help="recordings per command (default 3)")
     p.add_argument("--dictionary", default=None, help="extra dictionary TOML")
-    p.add_argument("--no-baseline", action="store_true",
-                   help="skip the simulated-trainer comparison in report.md")  # fmt: skip
+    p.add_argument(
+        "--no-baseline",
+        action="store_true",
+        help="skip the simulated-trainer comparison in report.md",
+    )
     p.set_defaults(func=cmd_teach)
 
 
@@ -92,9 +103,15 @@ def cmd_teach(args: argparse.Namespace) -> int:
     token = new_token()
     host = f"[{args.host}]" if ":" in args.host else args.host
     app = create_app(
-        session, listener, dictionary, args.lang, token, allowed_hosts(host, port),
-        args.record_dir or args.out / "recordings", args.takes,
-    )  # fmt: skip
+        session,
+        listener,
+        dictionary,
+        args.lang,
+        token,
+        allowed_hosts(host, port),
+        args.record_dir or args.out / "recordings",
+        args.takes,
+    )
     session.baseline_result = None
 
     def background() -> None:
@@ -117,9 +134,13 @@ def cmd_teach(args: argparse.Namespace) -> int:
         print(f"dronecoach teach: open http://{host}:{port}/?token={token}", flush=True)
         print(f"saving the session to {session.folder}/ (Ctrl-C to end)", flush=True)
         config = uvicorn.Config(
-            app, log_level="warning", ws_max_size=4096, timeout_graceful_shutdown=2,
-            lifespan="off", access_log=False,
-        )  # fmt: skip
+            app,
+            log_level="warning",
+            ws_max_size=4096,
+            timeout_graceful_shutdown=2,
+            lifespan="off",
+            access_log=False,
+        )
         uvicorn.Server(config).run(sockets=[sock])
     except KeyboardInterrupt:
         pass

@@ -226,7 +226,7 @@ def move_outcomes(
     ("further"), `overshoot` it flies two cells (stopping after one where the second is
     blocked, as its proximity sensor sees it, or at the target). A slip into an obstacle is a
     collision. Turns, altitude changes and stop are exact.
-    """  # fmt: skip
+    """
     nx, ny, nh, collided = move_cell(grid, x, y, heading, action)
     nominal = (nx, ny, nh, classify(grid, (x, y), (nx, ny), collided))
     if Action(action) not in MOVE_OFFSETS or not (slip or stall or overshoot):
@@ -289,8 +289,11 @@ def with_distribution(
     probs: np.ndarray,
     source: str = "measured",
 ) -> TransitionTable:
-    """`table` with a measured outcome distribution (checked by `core.transition_file`)."""  # fmt: skip
+    """`table` with a measured outcome distribution (checked by `core.transition_file`)."""
     return _distribution(
-        table, np.asarray(next_states, np.int64).copy(), np.asarray(outcomes, np.int64).copy(),
-        np.asarray(probs, np.float64), source,
-    )  # fmt: skip
+        table,
+        np.asarray(next_states, np.int64).copy(),
+        np.asarray(outcomes, np.int64).copy(),
+        np.asarray(probs, np.float64),
+        source,
+    )

@@ -24,11 +24,19 @@ def claims_across_seeds(
     for seed in seeds:
         result = run_experiment(config.model_copy(update={"seed": seed}), executor)
         for v in verdicts(statistics_by_cell(result.agents)):
-            rows.append({
-                "seed": seed, "reading": v.reading.short, "claim": v.claim.text,
-                "scenario": v.scenario, "verdict": v.verdict, "holds": int(v.holds),
-                "margin": v.margin, "low": v.margin_low, "high": v.margin_high,
-            })  # fmt: skip
+            rows.append(
+                {
+                    "seed": seed,
+                    "reading": v.reading.short,
+                    "claim": v.claim.text,
+                    "scenario": v.scenario,
+                    "verdict": v.verdict,
+                    "holds": int(v.holds),
+                    "margin": v.margin,
+                    "low": v.margin_low,
+                    "high": v.margin_high,
+                }
+            )
     return rows
 
 
@@ -38,11 +46,16 @@ def shares(rows: Sequence[dict]) -> list[dict]:
     for r in rows:
         groups.setdefault((r["reading"], r["claim"], r["scenario"]), []).append(r)
     return [
-        {"reading": k[0], "claim": k[1], "scenario": k[2], "seeds": len(g),
-         "holds": sum(r["holds"] for r in g) / len(g),
-         "clearly": sum(r["verdict"] == HOLDS for r in g) / len(g)}
+        {
+            "reading": k[0],
+            "claim": k[1],
+            "scenario": k[2],
+            "seeds": len(g),
+            "holds": sum(r["holds"] for r in g) / len(g),
+            "clearly": sum(r["verdict"] == HOLDS for r in g) / len(g),
+        }
         for k, g in groups.items()
-    ]  # fmt: skip
+    ]
 
 
 def write_claim_shares(rows: Sequence[dict], out: Path, name: str, seeds: Sequence[int]) -> Path:

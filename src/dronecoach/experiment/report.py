@@ -63,15 +63,26 @@ def channel_sections(
         right = int(np.trace(m[:, : len(labels)]))
         rejected = int(m[:, -1].sum())
         exp_right = "–" if exp is None else f"{100 * np.mean(np.diag(exp[:, : len(labels)])):.1f} %"
-        rows.append([kind, n, f"{100 * right / max(n, 1):.1f} %",
-                     f"{100 * (n - right - rejected) / max(n, 1):.1f} %",
-                     f"{100 * rejected / max(n, 1):.1f} %", exp_right])  # fmt: skip
+        rows.append(
+            [
+                kind,
+                n,
+                f"{100 * right / max(n, 1):.1f} %",
+                f"{100 * (n - right - rejected) / max(n, 1):.1f} %",
+                f"{100 * rejected / max(n, 1):.1f} %",
+                exp_right,
+            ]
+        )
         if n:
             drawn.append(kind.split()[0])
             painter.draw(
-                "dronecoach.reporting:plot_confusion", m, labels, [*labels, "nothing"],
-                out / f"channel_{drawn[-1]}.png", f"{name}: {kind} (counts over the run)",
-            )  # fmt: skip
+                "dronecoach.reporting:plot_confusion",
+                m,
+                labels,
+                [*labels, "nothing"],
+                out / f"channel_{drawn[-1]}.png",
+                f"{name}: {kind} (counts over the run)",
+            )
     sections = [
         f"## The advice channel: {name}",
         "What the agents received against what the trainer meant, counted over every piece of "
@@ -87,18 +98,27 @@ def channel_sections(
             if any(e.action_advice_intended + e.reward_advice_intended for e in a.episodes)
         }
         painter.draw(
-            "dronecoach.experiment.figures:channel_comparison", curves_of(result.agents),
-            curves_of(baseline.agents), advised, out / "channel_vs_direct.png", name,
-        )  # fmt: skip
+            "dronecoach.experiment.figures:channel_comparison",
+            curves_of(result.agents),
+            curves_of(baseline.agents),
+            advised,
+            out / "channel_vs_direct.png",
+            name,
+        )
         ours = {(r["scenario"], r["condition"]): r for r in result.summary}
         base = {(r["scenario"], r["condition"]): r for r in baseline.summary}
         cmp_rows = [
-            [s, c.replace("_", " "), f"{base[(s, c)]['mean_return']:.1f}",
-             f"{ours[(s, c)]['mean_return']:.1f}",
-             f"{ours[(s, c)]['mean_return'] - base[(s, c)]['mean_return']:+.1f}",
-             f"[{ours[(s, c)]['ci95_low']:.1f}, {ours[(s, c)]['ci95_high']:.1f}]"]
-            for (s, c) in ours if (s, c) in base
-        ]  # fmt: skip
+            [
+                s,
+                c.replace("_", " "),
+                f"{base[(s, c)]['mean_return']:.1f}",
+                f"{ours[(s, c)]['mean_return']:.1f}",
+                f"{ours[(s, c)]['mean_return'] - base[(s, c)]['mean_return']:+.1f}",
+                f"[{ours[(s, c)]['ci95_low']:.1f}, {ours[(s, c)]['ci95_high']:.1f}]",
+            ]
+            for (s, c) in ours
+            if (s, c) in base
+        ]
         sections += [
             "### Learning through this channel against the direct channel",
             "The same config and seeds with the lossless direct channel (the autonomous "
@@ -119,15 +139,24 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
     verdict under each reading (bootstrap 95 % intervals over agents)."""
     keys = [k for k in cells if k in PAPER_TABLE] or list(cells)
     mean_rows = [
-        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][0]:.1f}" if (s, c) in PAPER_TABLE
-         else "–", _ci(cells[(s, c)], "mean_return"), _ci(cells[(s, c)], "mean_received")]
+        [
+            s,
+            c.replace("_", " "),
+            f"{PAPER_TABLE[(s, c)][0]:.1f}" if (s, c) in PAPER_TABLE else "–",
+            _ci(cells[(s, c)], "mean_return"),
+            _ci(cells[(s, c)], "mean_received"),
+        ]
         for s, c in keys
-    ]  # fmt: skip
+    ]
     spread_rows = [
-        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][1]:.1f}" if (s, c) in PAPER_TABLE else "–",
-         *(_ci(cells[(s, c)], r.std_column) for r in READINGS)]
+        [
+            s,
+            c.replace("_", " "),
+            f"{PAPER_TABLE[(s, c)][1]:.1f}" if (s, c) in PAPER_TABLE else "–",
+            *(_ci(cells[(s, c)], r.std_column) for r in READINGS),
+        ]
         for s, c in keys
-    ]  # fmt: skip
+    ]
     sections = [
         "## The paper's Table under each reading",
         "The paper does not say which return it averages nor which standard deviation it gives. "
@@ -142,10 +171,16 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
     if not any(f.claims_tested for f in fits):
         return sections
     fit_rows = [
-        [f.reading.short, f.reading.label, f"{f.claims_held} / {f.claims_tested}",
-         f"{f.rank_mean:+.2f}", f"{f.rank_spread:+.2f}", f"{f.spread_ratio:.2f}"]
+        [
+            f.reading.short,
+            f.reading.label,
+            f"{f.claims_held} / {f.claims_tested}",
+            f"{f.rank_mean:+.2f}",
+            f"{f.rank_spread:+.2f}",
+            f"{f.spread_ratio:.2f}",
+        ]
         for f in fits
-    ]  # fmt: skip
+    ]
     best = fits[0]
     runner = fits[1] if len(fits) > 1 else None
     why = (
@@ -188,8 +223,11 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
         for scenario in scenarios:
             row = [claim.text, scenario]
             for r in READINGS:
-                v = next(x for x in all_v if x.claim == claim and x.scenario == scenario
-                         and x.reading == r)  # fmt: skip
+                v = next(
+                    x
+                    for x in all_v
+                    if x.claim == claim and x.scenario == scenario and x.reading == r
+                )
                 extra = "" if v.holds else f"; {v.extreme.replace('_', ' ')} is"
                 row.append(f"{v.verdict} ({v.margin:+.1f}{extra})")
             rows.append(row)
@@ -216,52 +254,62 @@ def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
     paper4 = ("autonomous", "policy_shaping", "reward_shaping", "policy_and_reward_shaping")
     if have(*paper4):
         best = {s: max(paper4, key=lambda c: by[(s, c)]["mean_return"]) for s in scenarios}
-        out.append((
-            "Policy shaping gives the highest average reward in both scenarios.",
-            all(b == "policy_shaping" for b in best.values()),
-            "highest here: " + ", ".join(f"{s}: {b}" for s, b in best.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Policy shaping gives the highest average reward in both scenarios.",
+                all(b == "policy_shaping" for b in best.values()),
+                "highest here: " + ", ".join(f"{s}: {b}" for s, b in best.items()),
+            )
+        )
         low = {s: min(paper4, key=lambda c: by[(s, c)]["std_return"]) for s in scenarios}
-        out.append((
-            "Policy and reward shaping together give the lowest standard deviation.",
-            all(b == "policy_and_reward_shaping" for b in low.values()),
-            "lowest here: " + ", ".join(f"{s}: {b}" for s, b in low.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Policy and reward shaping together give the lowest standard deviation.",
+                all(b == "policy_and_reward_shaping" for b in low.values()),
+                "lowest here: " + ", ".join(f"{s}: {b}" for s, b in low.items()),
+            )
+        )
     if have("autonomous", "reward_shaping"):
         diffs = {
             s: by[(s, "reward_shaping")]["mean_received_return"]
             - by[(s, "autonomous")]["mean_return"]
             for s in scenarios
         }
-        out.append((
-            "Reward-shaping agents collect less reward than autonomous ones (perfect = 800 < 1000).",
-            all(d < 0 for d in diffs.values()),
-            "received (reward shaping) minus autonomous: "
-            + ", ".join(f"{s}: {d:+.1f}" for s, d in diffs.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Reward-shaping agents collect less reward than autonomous ones (perfect = 800 < 1000).",
+                all(d < 0 for d in diffs.values()),
+                "received (reward shaping) minus autonomous: "
+                + ", ".join(f"{s}: {d:+.1f}" for s, d in diffs.items()),
+            )
+        )
     if have("autonomous", "policy_and_reward_shaping"):
         ratio = {
             s: by[(s, "policy_and_reward_shaping")]["total_steps"]
             / by[(s, "autonomous")]["total_steps"]
             for s in scenarios
         }
-        out.append((
-            "Policy plus reward shaping trains faster than autonomous (paper: 55.5 % and 45.0 % "
-            "shorter).",
-            all(r < 1 for r in ratio.values()),
-            "total steps vs autonomous: " + ", ".join(f"{s}: {100 * (1 - r):.1f} % shorter"
-                                                     for s, r in ratio.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Policy plus reward shaping trains faster than autonomous (paper: 55.5 % and 45.0 % "
+                "shorter).",
+                all(r < 1 for r in ratio.values()),
+                "total steps vs autonomous: "
+                + ", ".join(f"{s}: {100 * (1 - r):.1f} % shorter" for s, r in ratio.items()),
+            )
+        )
     if have("autonomous") and len(scenarios) == 2:
         o, p = (
             by[("open", "autonomous")]["total_steps"],
             by[("pillars", "autonomous")]["total_steps"],
         )
-        out.append((
-            "Agents need less time in the scenario with obstacles (smaller state space).",
-            p < o,
-            f"autonomous total steps: open {o}, pillars {p}",
-        ))  # fmt: skip
+        out.append(
+            (
+                "Agents need less time in the scenario with obstacles (smaller state space).",
+                p < o,
+                f"autonomous total steps: open {o}, pillars {p}",
+            )
+        )
     return out
 
 
@@ -279,9 +327,11 @@ def write_report(
     cfg = result.config
     summary = result.summary
     painter.draw(
-        "dronecoach.experiment.figures:learning_curves", curves_of(result.agents),
-        out / "learning_curves.png", f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes",
-    )  # fmt: skip
+        "dronecoach.experiment.figures:learning_curves",
+        curves_of(result.agents),
+        out / "learning_curves.png",
+        f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes",
+    )
     painter.draw(
         "dronecoach.experiment.figures:execution_time", summary, out / "execution_time.png"
     )
@@ -289,14 +339,21 @@ def write_report(
     ours = []
     for r in summary:
         paper = PAPER_TABLE.get((r["scenario"], r["condition"]))
-        ours.append([
-            r["scenario"], r["condition"].replace("_", " "),
-            f"{paper[0]:.1f}" if paper else "–", f"{paper[1]:.1f}" if paper else "–",
-            f"{r['mean_return']:.1f}", f"{r['std_return']:.1f}",
-            f"[{r['ci95_low']:.1f}, {r['ci95_high']:.1f}]", f"{r['mean_received_return']:.1f}",
-            f"{r['mean_steps']:.1f}", f"{100 * r['reached_rate']:.1f} %",
-            f"{r['wall_seconds']:.3f}",
-        ])  # fmt: skip
+        ours.append(
+            [
+                r["scenario"],
+                r["condition"].replace("_", " "),
+                f"{paper[0]:.1f}" if paper else "–",
+                f"{paper[1]:.1f}" if paper else "–",
+                f"{r['mean_return']:.1f}",
+                f"{r['std_return']:.1f}",
+                f"[{r['ci95_low']:.1f}, {r['ci95_high']:.1f}]",
+                f"{r['mean_received_return']:.1f}",
+                f"{r['mean_steps']:.1f}",
+                f"{100 * r['reached_rate']:.1f} %",
+                f"{r['wall_seconds']:.3f}",
+            ]
+        )
     claim_rows = [
         [text, {True: "holds", False: "does not hold", None: "n/a"}[ok], why]
         for text, ok, why in claims(summary)

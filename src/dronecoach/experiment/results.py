@@ -27,25 +27,56 @@ from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.trainer import save_q
 
 EPISODE_COLUMNS = (
-    "scenario", "condition", "agent", "episode", "return", "received_return", "steps",
-    "collisions", "reached", "action_advice_intended", "action_advice_delivered",
-    "action_advice_different", "reward_advice_intended", "reward_advice_delivered",
-    "reward_advice_different", "advice_intended", "advice_delivered", "advice_different",
-    "advice_misheard", "advice_rejected", "wall_seconds",
-)  # fmt: skip
+    "scenario",
+    "condition",
+    "agent",
+    "episode",
+    "return",
+    "received_return",
+    "steps",
+    "collisions",
+    "reached",
+    "action_advice_intended",
+    "action_advice_delivered",
+    "action_advice_different",
+    "reward_advice_intended",
+    "reward_advice_delivered",
+    "reward_advice_different",
+    "advice_intended",
+    "advice_delivered",
+    "advice_different",
+    "advice_misheard",
+    "advice_rejected",
+    "wall_seconds",
+)
 SUMMARY_COLUMNS = (
-    "scenario", "condition", "agents", "episodes", "mean_return", "std_return", "ci95_low",
-    "ci95_high", "mean_received_return", "mean_steps", "reached_rate", "total_steps",
-    "advice_intended", "advice_delivered", "advice_different", "wall_seconds",
-)  # fmt: skip
+    "scenario",
+    "condition",
+    "agents",
+    "episodes",
+    "mean_return",
+    "std_return",
+    "ci95_low",
+    "ci95_high",
+    "mean_received_return",
+    "mean_steps",
+    "reached_rate",
+    "total_steps",
+    "advice_intended",
+    "advice_delivered",
+    "advice_different",
+    "wall_seconds",
+)
 # Every reading of the paper's Table (`mean_received` equals `mean_received_return`, kept under
 # its old name): the spreads, then their bootstrap intervals.
 SPREAD_COLUMNS = tuple(r.std_column for r in READINGS)
 READING_COLUMNS = (
-    "mean_received", "ci95_received_low", "ci95_received_high",
+    "mean_received",
+    "ci95_received_low",
+    "ci95_received_high",
     *(c for c in SPREAD_COLUMNS if c != "std_return"),
     *(f"{c}_{end}" for c in SPREAD_COLUMNS for end in ("low", "high")),
-)  # fmt: skip
+)
 SUMMARY_COLUMNS = SUMMARY_COLUMNS + READING_COLUMNS
 
 

@@ -98,16 +98,24 @@ def transition_table(
         return _table(scenario, rewards, 0.0, 0.0, 0.0, None)
     path = world.file_for(scenario)
     return _table(
-        scenario, rewards, world.slip, world.stall, world.overshoot,
+        scenario,
+        rewards,
+        world.slip,
+        world.stall,
+        world.overshoot,
         None if path is None else str(path),
-    )  # fmt: skip
+    )
 
 
 @lru_cache(maxsize=32)
 def _table(
-    scenario: str, rewards: EnvRewards, slip: float, stall: float, overshoot: float,
+    scenario: str,
+    rewards: EnvRewards,
+    slip: float,
+    stall: float,
+    overshoot: float,
     path: str | None,
-) -> TransitionTable:  # fmt: skip
+) -> TransitionTable:
     table = build_table(load_scenario(scenario), rewards)
     if path is not None:
         from dronecoach.core.transition_file import load_distribution
@@ -159,9 +167,19 @@ def run_task(task: AgentTask) -> AgentResult:
     for e in range(task.episodes):
         t0 = time.perf_counter()
         stats = run_episode(
-            env, q, rng, task.max_steps, task.learning, trainer, channel, policy, reward,
-            task.shaping, episode=e, steps_before=steps,
-        )  # fmt: skip
+            env,
+            q,
+            rng,
+            task.max_steps,
+            task.learning,
+            trainer,
+            channel,
+            policy,
+            reward,
+            task.shaping,
+            episode=e,
+            steps_before=steps,
+        )
         episodes.append(stats)
         steps += stats.steps
         walls.append(time.perf_counter() - t0)

@@ -41,10 +41,22 @@ def plot_fit(setting: Setting, path: Path, title: str) -> None:
         rs = [r for r in table if r.name.endswith(what)]
         for r in rs:
             color = "tab:blue" if r.name.startswith("open") else "tab:orange"
-            ax.errorbar(r.paper, r.ours, yerr=[[r.ours - r.low], [r.high - r.ours]], fmt="o",
-                        color=color, capsize=3, mfc="white" if not r.inside else color)  # fmt: skip
-            ax.annotate(r.name.split(" / ")[1].replace("_", " ")[:18], (r.paper, r.ours),
-                        fontsize=6, xytext=(3, 3), textcoords="offset points")  # fmt: skip
+            ax.errorbar(
+                r.paper,
+                r.ours,
+                yerr=[[r.ours - r.low], [r.high - r.ours]],
+                fmt="o",
+                color=color,
+                capsize=3,
+                mfc="white" if not r.inside else color,
+            )
+            ax.annotate(
+                r.name.split(" / ")[1].replace("_", " ")[:18],
+                (r.paper, r.ours),
+                fontsize=6,
+                xytext=(3, 3),
+                textcoords="offset points",
+            )
         lo = min(min(r.low for r in rs), min(r.paper for r in rs))
         hi = max(max(r.high for r in rs), max(r.paper for r in rs))
         ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
@@ -68,8 +80,15 @@ def write_fit_report(spec: FitSpec, plan: Plan, settings: list[Setting], out: Pa
     }
     rows = []
     for rank, s in enumerate(settings, 1):
-        rows.append({"rank": rank, **s.values, "score": s.score.score,
-                     "inside": s.score.inside, "cells": len(s.score.table_residuals)})  # fmt: skip
+        rows.append(
+            {
+                "rank": rank,
+                **s.values,
+                "score": s.score.score,
+                "inside": s.score.inside,
+                "cells": len(s.score.table_residuals),
+            }
+        )
     write_csv(paths["settings"], rows, ["rank", *axes, "score", "inside", "cells"])
     best = settings[0]
     res_rows = [r.__dict__ | {"inside": r.inside} for r in best.score.residuals]
@@ -136,15 +155,27 @@ def write_fit_report(spec: FitSpec, plan: Plan, settings: list[Setting], out: Pa
         ]
     else:
         lines += ["Every Table value lies inside our 95 % interval at the best setting.", ""]
-    lines += ["## Sensitivity", "",
-              "The best score reachable with one axis held at each value (the others free):", ""]  # fmt: skip
+    lines += [
+        "## Sensitivity",
+        "",
+        "The best score reachable with one axis held at each value (the others free):",
+        "",
+    ]
     for axis, prof in sensitivity(plan, settings).items():
         lines += [f"- `{axis}`: " + ", ".join(f"{v!r} -> {sc:.2f}" for v, sc in prof)]
     lines += ["", f"## The paper's claims at the best setting ({reading.short})", ""]
     lines += _table(
         ["claim", "scenario", "verdict", "margin", "95 % interval"],
-        [[v.claim.text, v.scenario, v.verdict, v.margin, f"[{v.margin_low:.3g}, {v.margin_high:.3g}]"]
-         for v in claims_at(best, reading)],
-    )  # fmt: skip
+        [
+            [
+                v.claim.text,
+                v.scenario,
+                v.verdict,
+                v.margin,
+                f"[{v.margin_low:.3g}, {v.margin_high:.3g}]",
+            ]
+            for v in claims_at(best, reading)
+        ],
+    )
     paths["report"].write_text("\n".join(lines) + "\n")
     return paths

@@ -21,15 +21,21 @@ from dronecoach.experiment.readings import BOOTSTRAP_SAMPLES, LEVEL, CellStatist
 # Ratios of the paper's execution times (hours given in its text).
 PAPER_TIME_RATIOS: dict[str, tuple[tuple[str, str], tuple[str, str], float]] = {
     "open: both / autonomous": (
-        ("open", "policy_and_reward_shaping"), ("open", "autonomous"), 21.6 / 48.5,
+        ("open", "policy_and_reward_shaping"),
+        ("open", "autonomous"),
+        21.6 / 48.5,
     ),
     "pillars: both / autonomous": (
-        ("pillars", "policy_and_reward_shaping"), ("pillars", "autonomous"), 13.1 / 23.8,
+        ("pillars", "policy_and_reward_shaping"),
+        ("pillars", "autonomous"),
+        13.1 / 23.8,
     ),
     "autonomous: pillars / open": (
-        ("pillars", "autonomous"), ("open", "autonomous"), 23.8 / 48.5,
+        ("pillars", "autonomous"),
+        ("open", "autonomous"),
+        23.8 / 48.5,
     ),
-}  # fmt: skip
+}
 
 
 def residual(ours: float, low: float, high: float, paper: float) -> float:
@@ -96,12 +102,22 @@ def score_setting(
         if key not in cells:
             continue
         cell = cells[key]
-        for what, col, value in (("mean", reading.mean_column, p_mean),
-                                 ("std", reading.std_column, p_std)):  # fmt: skip
+        for what, col, value in (
+            ("mean", reading.mean_column, p_mean),
+            ("std", reading.std_column, p_std),
+        ):
             lo, hi = cell.interval(col)
             ours = cell.point[col]
-            residuals.append(Residual(f"{key[0]} / {key[1]} / {what}", value, ours, lo, hi,
-                                      residual(ours, lo, hi, value)))  # fmt: skip
+            residuals.append(
+                Residual(
+                    f"{key[0]} / {key[1]} / {what}",
+                    value,
+                    ours,
+                    lo,
+                    hi,
+                    residual(ours, lo, hi, value),
+                )
+            )
     weights = [1.0] * len(residuals)
     if time_weight > 0:
         reps = step_ratio_replicates({k: v for k, v in steps.items()})
@@ -112,8 +128,16 @@ def score_setting(
                 np.sum(steps[num]) / np.sum(steps[den]) * len(steps[den]) / len(steps[num])
             )
             lo, hi = np.quantile(reps[num] / reps[den], [(1 - LEVEL) / 2, (1 + LEVEL) / 2])
-            residuals.append(Residual(f"time {name}", value, ours, float(lo), float(hi),
-                                      residual(ours, float(lo), float(hi), value)))  # fmt: skip
+            residuals.append(
+                Residual(
+                    f"time {name}",
+                    value,
+                    ours,
+                    float(lo),
+                    float(hi),
+                    residual(ours, float(lo), float(hi), value),
+                )
+            )
             weights.append(time_weight)
     z = np.array([r.z for r in residuals], float)
     w = np.array(weights)

@@ -252,9 +252,14 @@ def run_agent(
 def world_of(table: TransitionTable, start: int | None = None) -> World:
     """The kernel's view of a transition table (optionally from another start state)."""
     return World(
-        table.next_states, table.rewards_k, table.outcomes, table.cdf, table.stochastic,
-        table.terminal, table.start_state if start is None else start,
-    )  # fmt: skip
+        table.next_states,
+        table.rewards_k,
+        table.outcomes,
+        table.cdf,
+        table.stochastic,
+        table.terminal,
+        table.start_state if start is None else start,
+    )
 
 
 def no_advice(q: np.ndarray, episodes: int, shaping: np.ndarray) -> Advising:

@@ -51,9 +51,11 @@ def advice_rate(schedule: Any, episodes: int) -> AdviceRate:
         return AdviceRate(values)
     if schedule.steps:
         return AdviceRate(
-            np.full(episodes, float(schedule.start)), int(schedule.steps),
-            float(schedule.start), float(schedule.end),
-        )  # fmt: skip
+            np.full(episodes, float(schedule.start)),
+            int(schedule.steps),
+            float(schedule.start),
+            float(schedule.end),
+        )
     if episodes == 1:
         return AdviceRate(np.array([float(schedule.start)]))
     return AdviceRate(np.linspace(schedule.start, schedule.end, episodes))

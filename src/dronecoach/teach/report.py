@@ -59,11 +59,18 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
             curves_of(agents), folder / "learning_curve.png", "taught vs. simulated trainer"
         )
         rows = [
-            [r["condition"].replace("_", " "), r["agents"], r["episodes"],
-             f"{r['mean_return']:.1f}", f"{r['std_return']:.1f}", f"{r['mean_received_return']:.1f}",
-             f"{r['mean_steps']:.1f}", f"{100 * r['reached_rate']:.0f} %"]
+            [
+                r["condition"].replace("_", " "),
+                r["agents"],
+                r["episodes"],
+                f"{r['mean_return']:.1f}",
+                f"{r['std_return']:.1f}",
+                f"{r['mean_received_return']:.1f}",
+                f"{r['mean_steps']:.1f}",
+                f"{100 * r['reached_rate']:.0f} %",
+            ]
             for r in summary_rows(agents)
-        ]  # fmt: skip
+        ]
         sections += [
             "## Mean return: the taught agent beside the paper's conditions",
             "Simulated conditions: the paper's protocol (`dronecoach run paper`) on this scenario "

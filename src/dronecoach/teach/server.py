@@ -73,9 +73,16 @@ class HostCheck:
                     await send({"type": "websocket.close", "code": 1008})
                     return
                 body = json.dumps({"detail": f"host {host!r} is not this server"}).encode()
-                await send({"type": "http.response.start", "status": 403, "headers": [
-                    (b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                ]})  # fmt: skip
+                await send(
+                    {
+                        "type": "http.response.start",
+                        "status": 403,
+                        "headers": [
+                            (b"content-type", b"application/json"),
+                            (b"content-length", str(len(body)).encode()),
+                        ],
+                    }
+                )
                 await send({"type": "http.response.body", "body": body})
                 return
         await self.app(scope, receive, send)
@@ -207,19 +214,30 @@ def create_app(
     async def get_dictionary(request: Request) -> JSONResponse:
         guard_read(request)
         return JSONResponse(
-            {"lang": lang, "languages": list(dictionary.languages), "commands": list(COMMANDS),
-             "phrases": {lg: {c: list(p) for c, p in dictionary.phrases[lg].items()}
-                         for lg in dictionary.languages},
-             "takes": takes, "recorded": recorded_counts()},
+            {
+                "lang": lang,
+                "languages": list(dictionary.languages),
+                "commands": list(COMMANDS),
+                "phrases": {
+                    lg: {c: list(p) for c, p in dictionary.phrases[lg].items()}
+                    for lg in dictionary.languages
+                },
+                "takes": takes,
+                "recorded": recorded_counts(),
+            },
             headers=SECURITY_HEADERS,
-        )  # fmt: skip
+        )
 
     def advice_reply(event, **extra) -> dict[str, Any]:
         return {
-            "id": event.id, "command": event.command, "kind": event.kind,
-            "status": event.status, "reason": event.reason,
-            "applied": event.status in ("queued", "applied"), **extra,
-        }  # fmt: skip
+            "id": event.id,
+            "command": event.command,
+            "kind": event.kind,
+            "status": event.status,
+            "reason": event.reason,
+            "applied": event.status in ("queued", "applied"),
+            **extra,
+        }
 
     @app.post("/api/advice")
     async def post_advice(request: Request) -> JSONResponse:
@@ -292,10 +310,13 @@ def create_app(
         name = COMMANDS[COMMANDS.index(command)]  # the dictionary's own string, not the request's
         path = await run_in_threadpool(_save_take, record_dir / lg / name, samples)
         return JSONResponse(
-            {"saved": f"{lg}/{name}/{path.name}", "seconds": round(len(samples) / 16000, 3),
-             "take": int(TAKE_RE.match(path.name).group(1))},
+            {
+                "saved": f"{lg}/{name}/{path.name}",
+                "seconds": round(len(samples) / 16000, 3),
+                "take": int(TAKE_RE.match(path.name).group(1)),
+            },
             headers=SECURITY_HEADERS,
-        )  # fmt: skip
+        )
 
     @app.websocket("/api/live")
     async def live(ws: WebSocket) -> None:

@@ -170,9 +170,13 @@ class TeachSession:
         self.table = table if table is not None else getattr(env, "table", None)
         self.advisor = HumanAdvisor()
         self.learner = Learner(
-            env, config or QLearningConfig(), np.random.default_rng(seed), self.advisor,
-            DirectChannel(), shaping,
-        )  # fmt: skip
+            env,
+            config or QLearningConfig(),
+            np.random.default_rng(seed),
+            self.advisor,
+            DirectChannel(),
+            shaping,
+        )
         self.on_episode = on_episode
         self.physics = "pose" in (env.reset()[1] or {})
         self._cond = threading.Condition(threading.RLock())
@@ -200,9 +204,12 @@ class TeachSession:
         self._thread.start()
 
     def advise(
-        self, command: str, source: str, heard: str | None = None,
+        self,
+        command: str,
+        source: str,
+        heard: str | None = None,
         confidence: float | None = None,
-    ) -> AdviceEvent:  # fmt: skip
+    ) -> AdviceEvent:
         """Hand the learner one command (UserError if unknown); returns its event."""
         with self._cond:
             event = make_event(self._next_id, command, source, heard=heard, confidence=confidence)
@@ -224,9 +231,16 @@ class TeachSession:
         """Log advice that never reached the learner (e.g. speech out of domain)."""
         with self._cond:
             event = AdviceEvent(
-                self._next_id, time.time(), source, None, None, heard, confidence,
-                "rejected", reason,
-            )  # fmt: skip
+                self._next_id,
+                time.time(),
+                source,
+                None,
+                None,
+                heard,
+                confidence,
+                "rejected",
+                reason,
+            )
             self._next_id += 1
             self.log_tail.append(event)
             self._record(event)
@@ -393,9 +407,13 @@ class TeachSession:
 
         with self._cond:
             return AgentResult(
-                self.meta.get("scenario_label", "custom"), condition, 0, list(self.episodes),
-                list(self.walls), self.learner.q.copy(),
-            )  # fmt: skip
+                self.meta.get("scenario_label", "custom"),
+                condition,
+                0,
+                list(self.episodes),
+                list(self.walls),
+                self.learner.q.copy(),
+            )
 
     def snapshot(self) -> dict[str, Any]:
         """The state the page shows (JSON-ready)."""
@@ -449,10 +467,13 @@ class TeachSession:
         """The static map: size, pillars, start and exit cells."""
         g = self.table.grid
         return {
-            "width": g.width, "height": g.height, "start": list(g.start),
-            "target": list(g.target), "pillars": sorted(list(p) for p in g.pillars),
+            "width": g.width,
+            "height": g.height,
+            "start": list(g.start),
+            "target": list(g.target),
+            "pillars": sorted(list(p) for p in g.pillars),
             "name": g.name,
-        }  # fmt: skip
+        }
 
 
 def _greedy_set(q_row: np.ndarray) -> list[int]:
@@ -497,11 +518,16 @@ def open_session(
     max_steps = max_steps or DEFAULT_MAX_STEPS
     env = make_env(backend, scenario, max_steps=max_steps)
     meta = {
-        "scenario": str(scenario), "scenario_label": grid.name, "backend": backend,
-        "lang": lang, "seed": seed, "max_steps": max_steps,
+        "scenario": str(scenario),
+        "scenario_label": grid.name,
+        "backend": backend,
+        "lang": lang,
+        "seed": seed,
+        "max_steps": max_steps,
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
-        "learning": asdict(QLearningConfig()), "shaping": asdict(ShapingRewards()),
-    }  # fmt: skip
+        "learning": asdict(QLearningConfig()),
+        "shaping": asdict(ShapingRewards()),
+    }
     if backend == "physics":
         env.reset(seed=seed)  # the wind and start jitter of this session
     return TeachSession(env, session_folder(out), meta, seed=seed, speed=speed)
