@@ -185,7 +185,9 @@ def _distribution(
     outcomes = np.take_along_axis(outcomes, order, axis=2)
     probs = np.take_along_axis(probs, order, axis=2)
     keep = int((probs > 0).sum(axis=2).max())
-    next_states, outcomes, probs = next_states[..., :keep], outcomes[..., :keep], probs[..., :keep]
+    next_states, outcomes, probs = (
+        np.ascontiguousarray(a[..., :keep]) for a in (next_states, outcomes, probs)
+    )
     cdf = np.cumsum(probs, axis=2)
     cdf[..., -1] = 1.0  # the last outcome takes any rounding left over
     # Padding (probability 0) repeats the last real outcome so nothing can pick a stray state.
