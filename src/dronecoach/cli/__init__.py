@@ -16,6 +16,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="dronecoach",
         description="Interactive reinforcement learning of drone control, advised by voice.",
     )
+    from dronecoach import __version__
+
+    parser.add_argument("--version", action="version", version=f"dronecoach {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in (run, speech, sweep, fit, physics, teach):
         module.add_commands(sub)

@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 from dronecoach.errors import UserError
+from dronecoach.output_folder import check_writable
 from dronecoach.parallel import EXECUTORS, make_executor
 
 
@@ -70,6 +71,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     console = _console()
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be at least 1")
+    check_writable(Path(args.out), 1 << 20)
     spec, plan = load_fit(args.file)
     workers = args.workers or (os.cpu_count() or 1 if args.executor == "process" else None)
     console.print(f"fit [bold]{spec.name}[/]: {len(plan.runs)} runs -> {args.out}", highlight=False)
@@ -91,6 +93,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
     console = _console()
     config = load_config(args.experiment)
     seeds = parse_seeds(args.seeds)
+    check_writable(Path(args.out), 1 << 20)
     with make_executor(args.workers) as executor:
         rows = claims_across_seeds(config, seeds, executor)
     path = write_claim_shares(rows, args.out, config.name, seeds)

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from dronecoach.errors import UserError
+from dronecoach.output_folder import check_writable
 
 DEFAULT_TRAIN_EPISODES = 300
 
@@ -59,6 +60,7 @@ def fly(args: argparse.Namespace) -> int:
 
     if args.max_steps < 1 or args.fps < 1 or args.speed <= 0 or args.train_episodes < 1:
         raise UserError("--max-steps, --fps, --train-episodes must be >= 1 and --speed > 0")
+    check_writable(args.out, 16 << 20)
     table = build_table(load_scenario(args.scenario))
     if args.trainer is not None:
         q = load_q(args.trainer, table)
@@ -82,7 +84,6 @@ def fly(args: argparse.Namespace) -> int:
         problem = renderer_error()
         if problem is not None:
             raise UserError(f"cannot render the animation: {problem}; or pass --no-animation")
-    args.out.mkdir(parents=True, exist_ok=True)
     env = UAVPhysicsEnv(
         table=table,
         max_steps=args.max_steps,

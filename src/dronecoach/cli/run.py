@@ -81,6 +81,8 @@ def _checked_run(args: argparse.Namespace, painter) -> int:
         config = config.model_copy(update={"backend": args.backend})
     if args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
+    if args.address and args.executor != "ray":
+        raise UserError("--address is for --executor ray; add --executor ray or drop --address")
     out = args.out or Path("runs") / config.name
     # The folder is checked, locked and started before any work, and keeps each agent as it
     # finishes: an interrupted or failed run loses only the agents in flight.
@@ -203,7 +205,7 @@ def _print_summary(console, result) -> None:
 
     config = result.config
     table = Table(title=f"{config.name} ({config.backend}, {result.channel_name} channel)")
-    for col in ("scenario", "condition", "mean return", "std", "95 % CI", "steps/ep", "wall s"):
+    for col in ("scenario", "condition", "env return", "std", "95 % CI", "received", "steps/ep"):
         table.add_column(col, justify="left" if col in ("scenario", "condition") else "right")
     for r in result.summary:
         table.add_row(
@@ -212,7 +214,7 @@ def _print_summary(console, result) -> None:
             f"{r['mean_return']:.1f}",
             f"{r['std_return']:.1f}",
             f"{r['ci95_low']:.1f}–{r['ci95_high']:.1f}",
+            f"{r['mean_received']:.1f}",
             f"{r['mean_steps']:.1f}",
-            f"{r['wall_seconds']:.3f}",
         )
     console.print(table)

@@ -84,7 +84,8 @@ def execution_time(summary: list[dict], path: Path) -> Path:
         ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.2, top=0.96, wspace=0.25)
+    fig.suptitle("Execution time per scenario and condition", fontsize=11)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.2, top=0.9, wspace=0.25)
     return save(fig, path)
 
 

@@ -395,6 +395,9 @@ def write_report(
         ),
         *readings_sections(result.cells),
         "## Learning curves (paper Fig. 5)",
+        "Mean return over the agents per episode; the band is one standard deviation over the "
+        "agents. Top: the environment's return; bottom: the return the agents received (the "
+        "trainer's evaluations in place of rewards).",
         "![learning curves](learning_curves.png)",
         "## Execution time (paper Fig. 7)",
         "The paper reports hours of simulator time (autonomous 48.5 h open / 23.8 h pillars; "

@@ -98,8 +98,10 @@ def load_q(path: str | Path, table: TransitionTable) -> np.ndarray:
     except FileNotFoundError:
         raise UserError(f"trainer file {path} does not exist") from None
     except (OSError, ValueError, KeyError) as exc:
+        why = f"it lacks {exc}" if isinstance(exc, KeyError) else "it is not an .npz archive"
         raise UserError(
-            f"trainer file {path} is not a dronecoach trainer (.npz with q, map_digest, cells): {exc}"
+            f"trainer file {path} is not a dronecoach trainer ({why}); give an .npz written by "
+            "dronecoach run (runs/NAME/trainer_SCENARIO.npz)"
         ) from None
     if digest != table.grid.digest or not np.array_equal(cells, table.cells):
         raise UserError(

@@ -26,8 +26,12 @@ def resolved_toml(plan: Plan) -> str:
 
 
 def check_resumable(file: Path | None, out: Path, resume: bool) -> None:
-    """Without a sweep file there must be --resume and a sweep in `out` (checked first, before
-    the folder is created or locked)."""
+    """Without a sweep file there must be --resume and a sweep in `out`; a folder that holds a
+    `dronecoach run` is never a sweep's (checked first, before the folder is created or locked)."""
+    from dronecoach.experiment.run_folder import JOURNAL
+
+    if (out / JOURNAL).exists() or (out / "config.toml").exists():
+        raise UserError(f"{out} holds a run (dronecoach run), not a sweep; choose another --out")
     if file is None:
         if not resume:
             raise UserError("give a sweep file, or --resume with --out DIR to finish DIR's sweep")
