@@ -85,9 +85,17 @@ def _sweep(args: argparse.Namespace, console) -> int:
     workers = args.workers
     if workers is None and args.executor == "process":
         workers = os.cpu_count() or 1
+    distinct = len({r.key for r in plan.runs})
+    pool_agents = sum(len(p.members) for p in plan.pools.values())
+    shared = (
+        f", {len(plan.runs) - distinct} of them shared by cells"
+        if distinct < len(plan.runs)
+        else ""
+    )
     console.print(
         f"sweep [bold]{plan.spec.name}[/]: {len(plan.runs)} runs ({plan.cells} cells x "
-        f"{plan.spec.seeds} seeds), {len(plan.pools)} trainer pools -> {args.out}",
+        f"{plan.spec.seeds} seeds{shared}) and {len(plan.pools)} trainer pools of "
+        f"{pool_agents} agents in all: {distinct + pool_agents} trainings -> {args.out}",
         highlight=False,
     )
     if len(plan.base.conditions) > 1 and not {
@@ -113,7 +121,7 @@ def _sweep(args: argparse.Namespace, console) -> int:
         )
     rate = summary.ran / summary.run_seconds if summary.run_seconds else 0.0
     console.print(
-        f"done: {summary.ran} runs in {summary.run_seconds:.1f} s ({rate:.0f} runs/s), "
+        f"done: {summary.ran} trainings in {summary.run_seconds:.1f} s ({rate:.0f}/s), "
         f"{summary.skipped} already in the store, {summary.failed} failed; "
         f"report: {summary.outputs['report']}",
         highlight=False,
