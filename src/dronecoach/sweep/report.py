@@ -288,9 +288,15 @@ def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> di
         lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
     done_cells = [c for c in cells if c.get("runs")]
     if done_cells:
-        best = sorted(done_cells, key=lambda c: -c["mean_return"])[:10]
+        # Per scenario (returns are not comparable across maps), cells with the same numbers
+        # (an unadvised run shared by advice settings) shown once.
+        by_scenario: dict = {}
+        for c in sorted(done_cells, key=lambda c: -c["mean_return"]):
+            seen = by_scenario.setdefault(c.get("scenario"), {})
+            seen.setdefault(tuple(c[m] for m in CELL_METRICS[:6]), c)
+        best = [c for group in by_scenario.values() for c in list(group.values())[:5]]
         lines += [
-            "## Best cells by mean return",
+            "## Best cells by mean return" + (", per scenario" if len(by_scenario) > 1 else ""),
             "",
             md_table(cols := [*axis_cols, *CELL_METRICS[:6]], _cells(best, cols)),
             "",
