@@ -46,6 +46,8 @@ def parse_seeds(text: str) -> list[int]:
     try:
         if "-" in text:
             a, b = (int(x) for x in text.split("-", 1))
+            if b < a:
+                raise UserError(f"--seeds: the range {text!r} runs backwards; write {b}-{a}")
             seeds = list(range(a, b + 1))
         else:
             seeds = [int(x) for x in text.split(",") if x.strip()]
