@@ -28,8 +28,8 @@ from dronecoach.envs.uav_physics import UAVPhysicsEnv
 from dronecoach.learning.kernel import run_agent
 from dronecoach.learning.qlearning import QLearningConfig, run_episode
 from dronecoach.learning.trainer import Trainer
-from dronecoach.physics.agreement import all_pairs, sweep
-from dronecoach.physics.executor import Executor
+from dronecoach.physics.agreement import all_pairs, measure
+from dronecoach.physics.executor import ActionFlyer
 
 KINDS = {
     "move": (Action.FORWARD, Action.BACK, Action.LEFT, Action.RIGHT),
@@ -39,7 +39,7 @@ KINDS = {
 }
 
 
-def mj_step_cost(ex: Executor, n: int = 4000, repeats: int = 7) -> float:
+def mj_step_cost(ex: ActionFlyer, n: int = 4000, repeats: int = 7) -> float:
     """CPU seconds per mj_step of this model hovering in the open (best of `repeats` runs)."""
     m, d, step = ex.model, ex.data, mujoco.mj_step
     best = float("inf")
@@ -54,12 +54,12 @@ def mj_step_cost(ex: Executor, n: int = 4000, repeats: int = 7) -> float:
 
 
 def per_action(table) -> None:
-    ex = Executor(table.grid)
-    sweep(table, all_pairs(table)[:50], executor=ex)  # warm-up: Numba compile / cache load
+    ex = ActionFlyer(table.grid)
+    measure(table, all_pairs(table)[:50], flyer=ex)  # warm-up: Numba compile / cache load
     step_cost = mj_step_cost(ex)
     pairs = all_pairs(table)
     t = time.process_time()
-    res = sweep(table, pairs, executor=ex)
+    res = measure(table, pairs, flyer=ex)
     cpu = time.process_time() - t
     flown = pairs  # all, blocked ones included (they cost ~0)
     ms = cpu / len(flown) * 1e3
@@ -76,7 +76,7 @@ def per_action(table) -> None:
         if kind == "move":  # only the moves that are flown
             sub = [(s, a) for s, a in sub if table.outcome[s, a] != 0]
         t = time.process_time()
-        r = sweep(table, sub, executor=ex)
+        r = measure(table, sub, flyer=ex)
         c = (time.process_time() - t) / len(sub) * 1e3
         st = r.sim_steps / len(sub)
         print(
@@ -143,11 +143,11 @@ def paper_estimate(table, ms_per_step: float, agents: int = 20, episodes: int = 
 
 
 def full_sweep(table) -> None:
-    ex = Executor(table.grid)
+    ex = ActionFlyer(table.grid)
     for wind in (0.0, 0.05):
         for level in (0, 1, 2):
             t = time.process_time()
-            r = sweep(table, all_pairs(table), level=level, executor=ex, wind=wind, seed=level)
+            r = measure(table, all_pairs(table), level=level, flyer=ex, wind=wind, seed=level)
             print(
                 f"  sweep level {level} wind {wind:.2f} N: {r.checked} pairs, "
                 f"agreement {r.rate:.4%}, {len(r.mismatches)} mismatches, {r.unsettled} "

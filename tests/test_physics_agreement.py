@@ -13,8 +13,8 @@ from dronecoach.core.actions import Action, Heading
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
 from dronecoach.physics import executor as executor_mod
-from dronecoach.physics.agreement import all_pairs, sample_pairs, sweep
-from dronecoach.physics.executor import Executor
+from dronecoach.physics.agreement import all_pairs, measure, sample_pairs
+from dronecoach.physics.executor import ActionFlyer
 
 MIN_RATE = 0.99  # the issue's floor; docs/physics.md lists every mismatch (none so far)
 
@@ -25,7 +25,7 @@ def table(request):
 
 
 def test_full_table_agrees_at_start_altitude(table):
-    result = sweep(table, all_pairs(table), level=1)
+    result = measure(table, all_pairs(table), level=1)
     report = "\n".join(str(m) for m in result.mismatches)
     assert result.checked == (table.n_states - 4) * 9
     assert result.rate >= MIN_RATE, report
@@ -37,12 +37,12 @@ def test_full_table_agrees_at_start_altitude(table):
 def test_seeded_subset_agrees_at_altitude_limits(table, level):
     pairs = sample_pairs(table, 300, seed=level)
     pairs += [(s, a) for s in range(0, 40, 4) for a in (Action.UP, Action.DOWN)]
-    result = sweep(table, pairs, level=level)
+    result = measure(table, pairs, level=level)
     assert not result.mismatches, "\n".join(str(m) for m in result.mismatches)
 
 
 def test_altitude_limit_is_not_executed():
-    ex = Executor(load_scenario("open"))
+    ex = ActionFlyer(load_scenario("open"))
     ex.place(3, 3, Heading.E, 2)
     flight = ex.execute(Action.UP)
     assert flight.level == 2 and not flight.collided
@@ -52,7 +52,7 @@ def test_altitude_limit_is_not_executed():
 
 
 def test_blocked_move_is_not_flown():
-    ex = Executor(load_scenario("pillars"))
+    ex = ActionFlyer(load_scenario("pillars"))
     ex.place(4, 4, Heading.N, 1)  # pillar (4, 5) straight ahead
     before = ex.pose()
     flight = ex.execute(Action.FORWARD)
@@ -67,7 +67,7 @@ def test_blocked_move_is_not_flown():
 def test_real_contact_counts_as_collision_and_returns_to_cell(monkeypatch, cell, heading, obstacle):
     # With the sensors' veto switched off the drone flies into the obstacle.
     monkeypatch.setattr(executor_mod, "BLOCK_DISTANCE", -1.0)
-    ex = Executor(load_scenario("pillars"))
+    ex = ActionFlyer(load_scenario("pillars"))
     ex.place(*cell, heading, 1)
     flight = ex.execute(Action.FORWARD)
     assert flight.contact and flight.collided and not flight.blocked

@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
+from dronecoach.cli import physics as cli
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
 from dronecoach.errors import UserError
 from dronecoach.learning.kernel import run_agent
 from dronecoach.learning.trainer import save_q
-from dronecoach.cli import physics as cli
 from dronecoach.physics.gl import renderer_error
 
 RENDER_ERROR = renderer_error()

@@ -71,7 +71,7 @@ def _fly(seed, actions, **kwargs):
     trace = []
     for a in actions:
         s, r, *_, info = env.step(a)
-        trace.append((s, r, info["pose"], env.executor.data.qpos.tobytes()))
+        trace.append((s, r, info["pose"], env.flyer.data.qpos.tobytes()))
     return trace
 
 
@@ -144,10 +144,10 @@ def test_long_random_flight_in_wind_never_loses_the_drone():
     rng = np.random.default_rng(4)
     for _ in range(300):
         *_, terminated, _, info = env.step(int(rng.integers(9)))
-        assert not info["contact"], env.executor.last_contact
+        assert not info["contact"], env.flyer.last_contact
         assert info["settled"] or info["blocked"]
         pose = info["pose"]
-        assert abs(pose["position"][2] - (0.5, 1.5, 2.5)[env.executor.level]) < 0.05
+        assert abs(pose["position"][2] - (0.5, 1.5, 2.5)[env.flyer.level]) < 0.05
         if terminated:
             env.reset()
 
@@ -156,7 +156,7 @@ def test_stepping_at_the_exit_mirrors_the_table():
     env = UAVPhysicsEnv("open")
     env.reset(seed=0)
     target = env.table.state_index(*env.grid.target, 0)
-    env.executor.place(*env.grid.target, 0, 1)
+    env.flyer.place(*env.grid.target, 0, 1)
     env.state = target
     s, r, terminated, truncated, info = env.step(Action.FORWARD)
     assert (s, r, terminated, truncated) == (target, 0.0, True, False)

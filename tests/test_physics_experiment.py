@@ -41,7 +41,7 @@ def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
 
     def noise_state_after(tasks):
         result = run_tasks(tasks)[-1]
-        return result, env.np_random.bit_generator.state["state"], env.executor.data.qpos.tobytes()
+        return result, env.np_random.bit_generator.state["state"], env.flyer.data.qpos.tobytes()
 
     alone, state_alone, pose_alone = noise_state_after([second])
     after, state_after, pose_after = noise_state_after([first, second])

@@ -10,13 +10,13 @@ from dronecoach.core.grid import PILLAR_DIAMETER, GridMap, load_scenario
 from dronecoach.core.sensors import proximity
 from dronecoach.core.transitions import build_table
 from dronecoach.physics.controller import mixing_matrix
-from dronecoach.physics.executor import Executor, heading_yaw, yaw_heading
+from dronecoach.physics.executor import ActionFlyer, heading_yaw, yaw_heading
 from dronecoach.physics.model import Quadrotor, build_mjcf, exit_side
 
 
 @pytest.fixture(scope="module", params=["open", "pillars"])
 def executor(request):
-    return Executor(load_scenario(request.param))
+    return ActionFlyer(load_scenario(request.param))
 
 
 def _ray(model, data, origin, direction):

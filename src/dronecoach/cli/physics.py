@@ -90,12 +90,12 @@ def fly(args: argparse.Namespace) -> int:
     every = max(1, round(args.speed / (args.fps * TIMESTEP)))
 
     def sample() -> None:
-        path.append(tuple(float(v) for v in env.executor.data.qpos[:3]))
+        path.append(tuple(float(v) for v in env.flyer.data.qpos[:3]))
         if not args.no_animation and len(path) % every_path == 0:
             frames.append(env.render())
 
     # Sample the path every 10 physics steps; a frame every `every` physics steps.
-    env.executor.hook, env.executor.hook_every = sample, 10
+    env.flyer.hook, env.flyer.hook_every = sample, 10
     every_path = max(1, round(every / 10))
     s, info = env.reset(seed=args.seed)
     sample()

@@ -63,7 +63,7 @@ from dronecoach.core.rewards import EnvRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS, TransitionTable, build_table, classify
 
 # Imports mujoco after `dronecoach.physics` has set the MUJOCO_GL default.
-from dronecoach.physics.executor import START_LEVEL, Executor
+from dronecoach.physics.executor import START_LEVEL, ActionFlyer
 
 DEFAULT_WIND = 0.02  # N, standard deviation per horizontal axis, drawn per action
 DEFAULT_JITTER = 0.02  # m, start offset bound
@@ -98,7 +98,7 @@ class UAVPhysicsEnv(gym.Env):
         self.render_size = render_size
         self.observation_space = gym.spaces.Discrete(self.table.n_states)
         self.action_space = gym.spaces.Discrete(self.table.n_actions)
-        self.executor = Executor(self.grid)
+        self.flyer = ActionFlyer(self.grid)
         # Deterministic even if reset() is never given a seed (Gymnasium would seed from OS
         # entropy): an unseeded run repeats exactly; reset(seed=...) still reseeds.
         self._np_random, self._np_random_seed = gym.utils.seeding.np_random(0)
@@ -121,7 +121,7 @@ class UAVPhysicsEnv(gym.Env):
         self._last.update(flags)
 
     def _info(self) -> dict[str, Any]:
-        ex = self.executor
+        ex = self.flyer
         x, y = ex.cell
         pose = ex.pose()
         return {
@@ -146,7 +146,7 @@ class UAVPhysicsEnv(gym.Env):
         dx, dy = (float(v) for v in self.np_random.uniform(-j, j, size=2))
         dyaw = float(self.np_random.uniform(-1.0, 1.0)) * math.radians(1.0) * (j > 0)
         sx, sy, sh = self.table.pose(self.table.start_state)
-        self.executor.place(sx, sy, sh, START_LEVEL, offset=(dx, dy, dyaw))
+        self.flyer.place(sx, sy, sh, START_LEVEL, offset=(dx, dy, dyaw))
         self.state = self.table.start_state
         self.steps = 0
         self._reset_last(Outcome.FURTHER)
@@ -161,9 +161,9 @@ class UAVPhysicsEnv(gym.Env):
             # As the table: the exit is absorbing, nothing is flown, no reward.
             self._reset_last(Outcome.TARGET)
             return self.state, 0.0, True, False, self._info()
-        before = self.executor.cell
+        before = self.flyer.cell
         wind = tuple(float(v) for v in self.np_random.normal(0.0, self.wind, size=2))
-        flight = self.executor.execute(a, wind if self.wind > 0 else (0.0, 0.0))
+        flight = self.flyer.execute(a, wind if self.wind > 0 else (0.0, 0.0))
         outcome = classify(self.grid, before, flight.cell, flight.collided)
         self._reset_last(
             outcome,
@@ -185,8 +185,8 @@ class UAVPhysicsEnv(gym.Env):
         if self._renderer is None:
             import mujoco
 
-            self._renderer = mujoco.Renderer(self.executor.model, *self.render_size)
-        self._renderer.update_scene(self.executor.data, camera=self.camera)
+            self._renderer = mujoco.Renderer(self.flyer.model, *self.render_size)
+        self._renderer.update_scene(self.flyer.data, camera=self.camera)
         return self._renderer.render()
 
     def close(self):

@@ -14,7 +14,7 @@ import numpy as np
 
 from dronecoach.core.actions import ACTION_NAMES, OUTCOME_NAMES
 from dronecoach.core.transitions import TransitionTable, classify
-from dronecoach.physics.executor import START_LEVEL, Executor
+from dronecoach.physics.executor import START_LEVEL, ActionFlyer
 
 
 @dataclass(frozen=True)
@@ -67,11 +67,11 @@ def sample_pairs(table: TransitionTable, n: int, seed: int) -> list[tuple[int, i
     return [pairs[i] for i in pick]
 
 
-def sweep(
+def measure(
     table: TransitionTable,
     pairs: Iterable[tuple[int, int]],
     level: int = START_LEVEL,
-    executor: Executor | None = None,
+    flyer: ActionFlyer | None = None,
     wind: float = 0.0,
     seed: int = 0,
 ) -> Agreement:
@@ -79,7 +79,7 @@ def sweep(
 
     `wind` > 0 adds a steady horizontal force per flight (normal, N per axis, seeded).
     """
-    ex = executor or Executor(table.grid)
+    ex = flyer or ActionFlyer(table.grid)
     rng = np.random.default_rng(seed)
     result = Agreement()
     for s, a in pairs:

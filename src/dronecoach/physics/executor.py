@@ -1,6 +1,6 @@
 """Flying one discrete action with the controller, until settled or timed out.
 
-`Executor` owns the MuJoCo model and data of one arena. `execute` turns a discrete action at
+`ActionFlyer` owns the MuJoCo model and data of one arena. `execute` turns a discrete action at
 a cell pose into a flight: a 1 m move to the neighbouring cell centre, a 90 degree yaw turn,
 a 1 m climb or descent between the altitude levels 0.5, 1.5 and 2.5 m, or a hover for stop
 (and for a climb or descent past a limit, which is not executed, as in the grid world).
@@ -65,7 +65,7 @@ class Flight:
     sim_steps: int
 
 
-class Executor:
+class ActionFlyer:
     """The MuJoCo simulation of one arena and the flights of discrete actions in it."""
 
     def __init__(
