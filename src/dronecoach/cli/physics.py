@@ -1,4 +1,5 @@
-"""`dronecoach fly`: a greedy policy flown by the simulated quadrotor, as a GIF and a plot."""
+"""`dronecoach fly` (a greedy policy flown by the simulated quadrotor, as a GIF and a plot) and
+`dronecoach calibrate` (the physics backend's outcome distribution as a transition file)."""
 
 from __future__ import annotations
 
@@ -16,10 +17,15 @@ from dronecoach.core.transitions import build_table
 from dronecoach.errors import UserError
 
 DEFAULT_TRAIN_EPISODES = 300
+DEFAULT_ROLLOUTS = 200
+# Kept here rather than imported so `dronecoach --help` does not import numba and mujoco;
+# tests/test_calibrate.py checks it against physics.disturbance.LEVEL_NAMES.
+WIND_LEVELS = ("calm", "breeze", "gusty")
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
-    """Register the `fly` sub-command."""
+    """Register the `fly` and `calibrate` sub-commands."""
+    add_calibrate(subparsers)
     p = subparsers.add_parser(
         "fly",
         help="fly a greedy policy on the MuJoCo physics backend; write an animation and a plot",
@@ -145,5 +151,93 @@ def fly(args: argparse.Namespace) -> int:
         f"{table.grid.name}: {steps} actions, "
         f"{'reached the exit' if terminated else 'did not reach the exit'}, "
         f"{len(collisions)} collisions; wrote {', '.join(outputs.values())}"
+    )
+    return 0
+
+
+def add_calibrate(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "calibrate",
+        help="measure the physics backend's outcome distribution under wind as a transition file",
+        description=(
+            "Fly --rollouts flights of every state x action of a map with the MuJoCo backend "
+            "under a wind level and write the measured distribution of (next state, outcome) "
+            'as a transition file for the grid engine ([world] transitions = "FILE.npz").'
+        ),
+    )
+    p.add_argument("--wind", required=True, choices=WIND_LEVELS, help="disturbance level")
+    p.add_argument("--scenario", default="open", help='"open", "pillars" or a map file')
+    p.add_argument(
+        "--rollouts",
+        type=int,
+        default=DEFAULT_ROLLOUTS,
+        help=f"flights per state x action (default {DEFAULT_ROLLOUTS})",
+    )
+    p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.npz", help="file to write")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=calibrate)
+
+
+def calibrate(args: argparse.Namespace) -> int:
+    import os
+
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    if args.rollouts < 1:
+        raise UserError(f"--rollouts must be >= 1, got {args.rollouts}")
+    if args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    if args.out.suffix != ".npz":
+        raise UserError(f"--out must name a .npz file, got {args.out}")
+    if not args.out.parent.is_dir():
+        raise UserError(f"--out: folder {args.out.parent} does not exist")
+    if not os.access(args.out.parent, os.W_OK):
+        raise UserError(f"--out: folder {args.out.parent} is not writable")
+    grid = load_scenario(args.scenario)
+
+    from dronecoach.parallel.local import make_executor
+    from dronecoach.physics.agreement import all_pairs
+    from dronecoach.physics.calibrate import calibrate as measure_distribution
+
+    table = build_table(grid)
+    n_pairs = len(all_pairs(table))
+    console = Console(stderr=True)
+    progress = Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("state x action"), TimeElapsedColumn(), TimeRemainingColumn(),
+        console=console, disable=args.quiet,
+    )  # fmt: skip
+    t0 = time.perf_counter()
+    with progress, make_executor(args.workers) as executor:
+        bar = progress.add_task(f"{grid.name} {args.wind}", total=n_pairs)
+        cal = measure_distribution(
+            grid, args.wind, args.rollouts, args.seed, executor,
+            on_pairs=lambda n: progress.advance(bar, n),
+        )  # fmt: skip
+    wall = time.perf_counter() - t0
+    # Written beside the target, then renamed: an interrupted run leaves no half file.
+    partial = args.out.with_name(args.out.name + ".partial")
+    cal.save(partial)
+    partial.replace(args.out)
+    k = cal.prob.shape[2]
+    live = cal.samples > 0
+    top = cal.prob[:, :, 0][live]
+    print(
+        f"{grid.name}, wind {args.wind}: {n_pairs} state x action pairs x {args.rollouts} "
+        f"rollouts in {wall:.1f} s ({args.workers} workers); up to {k} outcomes per pair, "
+        f"most likely outcome {top.mean():.1%} on average (min {top.min():.1%}); "
+        f"wrote {args.out}"
     )
     return 0

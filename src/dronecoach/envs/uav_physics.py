@@ -37,6 +37,12 @@ seed gives the same trajectory bit for bit on one machine and MuJoCo version; se
 for a deterministic world whatever the seed. A new env that is never given a seed behaves as
 if seeded with 0 (not from OS entropy), so unseeded experiments repeat exactly too.
 
+`wind` may instead name a disturbance level of `dronecoach.physics.disturbance`: "calm" (the
+default numbers above), "breeze" or "gusty": gusty wind with drag, position-estimate error
+and rotor lag drawn per action from the seeded stream, so a move sometimes ends in a
+neighbour cell, stalls or overshoots (then `start_jitter` is unused: an episode starts where
+a settled action would leave the drone).
+
 ## Info
 As UAVGrid-v0: `x`, `y`, `heading` ("N"/"E"/"S"/"W"), `altitude` (measured, m), `sensors`
 (the four rangefinders front/right/back/left, metres or inf beyond 1 m), `collided`,
@@ -63,6 +69,7 @@ from dronecoach.core.rewards import EnvRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS, TransitionTable, build_table, classify
 
 # Imports mujoco after `dronecoach.physics` has set the MUJOCO_GL default.
+from dronecoach.physics.disturbance import Disturbance, disturbance_level
 from dronecoach.physics.executor import START_LEVEL, ActionFlyer
 
 DEFAULT_WIND = 0.02  # N, standard deviation per horizontal axis, drawn per action
@@ -81,7 +88,7 @@ class UAVPhysicsEnv(gym.Env):
         max_steps: int = DEFAULT_MAX_STEPS,
         rewards: EnvRewards | None = None,
         table: TransitionTable | None = None,
-        wind: float = DEFAULT_WIND,
+        wind: float | str | Disturbance = DEFAULT_WIND,
         start_jitter: float = DEFAULT_JITTER,
         camera: str = "overview",
         render_size: tuple[int, int] = (480, 640),
@@ -92,13 +99,18 @@ class UAVPhysicsEnv(gym.Env):
         self.grid = self.table.grid
         self.render_mode = render_mode
         self.max_steps = max_steps
+        if isinstance(wind, str | Disturbance):
+            self.disturbance = disturbance_level(wind)
+            wind = self.disturbance.steady_force
+        else:
+            self.disturbance = disturbance_level("calm")
         self.wind = float(wind)
         self.start_jitter = float(start_jitter)
         self.camera = camera
         self.render_size = render_size
         self.observation_space = gym.spaces.Discrete(self.table.n_states)
         self.action_space = gym.spaces.Discrete(self.table.n_actions)
-        self.flyer = ActionFlyer(self.grid)
+        self.flyer = ActionFlyer(self.grid, disturbance=self.disturbance)
         # Deterministic even if reset() is never given a seed (Gymnasium would seed from OS
         # entropy): an unseeded run repeats exactly; reset(seed=...) still reseeds.
         self._np_random, self._np_random_seed = gym.utils.seeding.np_random(0)
@@ -142,9 +154,12 @@ class UAVPhysicsEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        j = self.start_jitter
-        dx, dy = (float(v) for v in self.np_random.uniform(-j, j, size=2))
-        dyaw = float(self.np_random.uniform(-1.0, 1.0)) * math.radians(1.0) * (j > 0)
+        if self.disturbance.stochastic:
+            dx, dy, dyaw = self.disturbance.start_offset(self.np_random)
+        else:
+            j = self.start_jitter
+            dx, dy = (float(v) for v in self.np_random.uniform(-j, j, size=2))
+            dyaw = float(self.np_random.uniform(-1.0, 1.0)) * math.radians(1.0) * (j > 0)
         sx, sy, sh = self.table.pose(self.table.start_state)
         self.flyer.place(sx, sy, sh, START_LEVEL, offset=(dx, dy, dyaw))
         self.state = self.table.start_state
@@ -162,8 +177,11 @@ class UAVPhysicsEnv(gym.Env):
             self._reset_last(Outcome.TARGET)
             return self.state, 0.0, True, False, self._info()
         before = self.flyer.cell
-        wind = tuple(float(v) for v in self.np_random.normal(0.0, self.wind, size=2))
-        flight = self.flyer.execute(a, wind if self.wind > 0 else (0.0, 0.0))
+        if self.disturbance.stochastic:
+            flight = self.flyer.execute(a, rng=self.np_random)
+        else:
+            wind = tuple(float(v) for v in self.np_random.normal(0.0, self.wind, size=2))
+            flight = self.flyer.execute(a, wind if self.wind > 0 else (0.0, 0.0))
         outcome = classify(self.grid, before, flight.cell, flight.collided)
         self._reset_last(
             outcome,

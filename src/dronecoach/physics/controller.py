@@ -28,7 +28,8 @@ REF_SIZE = 9
     P_MASS, P_JX, P_JY, P_JZ, P_KX, P_KXZ, P_KV, P_KVZ, P_KR, P_KRZ, P_KW, P_KWZ, P_FMAX,
     P_TOL_POS, P_TOL_VEL, P_TOL_YAW, P_TOL_RATE,
 ) = range(17)  # fmt: skip
-PAR_SIZE = 17 + 16  # then the 4x4 inverse mixing matrix, row-major
+P_YAW_PRIORITY = 33  # after the 4x4 inverse mixing matrix (17..32, row-major)
+PAR_SIZE = 34
 
 
 @dataclass(frozen=True)
@@ -73,9 +74,17 @@ def mixing_matrix(quad: Quadrotor) -> np.ndarray:
 
 
 def parameters(
-    quad: Quadrotor, gains: Gains | None = None, tol: Tolerances | None = None
+    quad: Quadrotor,
+    gains: Gains | None = None,
+    tol: Tolerances | None = None,
+    yaw_priority: bool = False,
 ) -> np.ndarray:
-    """The flat parameter array the compiled controller reads."""
+    """The flat parameter array the compiled controller reads.
+
+    `yaw_priority` gives up yaw moment before roll and pitch when a rotor would saturate
+    (the disturbed levels need it: in strong wind a descent at low thrust otherwise loses
+    attitude control); off, each rotor is clipped on its own, as calm always did.
+    """
     g, t = gains or Gains(), tol or Tolerances()
     jx, jy, jz = quad.inertia
     m = quad.mass
@@ -85,13 +94,31 @@ def parameters(
         g.attitude, g.attitude_z, g.rate, g.rate_z, quad.max_thrust,
         t.position, t.velocity, t.yaw, t.rate,
     )  # fmt: skip
-    par[17:] = np.linalg.inv(mixing_matrix(quad)).ravel()
+    par[17:33] = np.linalg.inv(mixing_matrix(quad)).ravel()
+    par[P_YAW_PRIORITY] = float(yaw_priority)
     return par
 
 
 @njit(cache=True, inline="always")
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True, inline="always")
+def _yaw_within_limits(thrust, mx, my, mz, par, fmax):
+    """The yaw moment nearest to mz that leaves every rotor in [0, fmax] (0 if none does)."""
+    lo, hi = -math.inf, math.inf
+    for i in range(4):
+        o = 17 + 4 * i
+        a = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my
+        b = par[o + 3]
+        if b > 0.0:
+            lo, hi = max(lo, -a / b), min(hi, (fmax - a) / b)
+        elif b < 0.0:
+            lo, hi = max(lo, (fmax - a) / b), min(hi, -a / b)
+    if lo > hi:
+        return 0.0
+    return lo if mz < lo else (hi if mz > hi else mz)
 
 
 @njit(cache=True)
@@ -170,6 +197,8 @@ def control(qpos, qvel, t, ref, par, ctrl):
     my = jy * (-par[P_KR] * ery - par[P_KW] * ewy) + (jx - jz) * wz * wx
     mz = jz * (-par[P_KRZ] * erz - par[P_KWZ] * ewz) + (jy - jx) * wx * wy
     fmax = par[P_FMAX]
+    if par[P_YAW_PRIORITY] > 0.0:
+        mz = _yaw_within_limits(thrust, mx, my, mz, par, fmax)
     for i in range(4):
         o = 17 + 4 * i
         u = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my + par[o + 3] * mz
@@ -186,3 +215,23 @@ def control(qpos, qvel, t, ref, par, ctrl):
         and w2 <= par[P_TOL_RATE] ** 2
     )
     return 1 if ok else 0
+
+
+@njit(cache=True)
+def disturbed_control(qpos, qvel, t, n, ref, par, ctrl, est, error, wind, drag, force):
+    """`control` on an estimated position (qpos + error[n] in x, y, written into `est`); also
+    write the drag of the air velocity wind[n] relative to the drone into `force` (x, y).
+
+    In this module, not `physics.disturbance`: Numba's cache of a function is not refreshed
+    when a compiled function it calls from another file changes.
+    """
+    for k in range(7):
+        est[k] = qpos[k]
+    est[0] += error[n, 0]
+    est[1] += error[n, 1]
+    rx = wind[n, 0] - qvel[0]
+    ry = wind[n, 1] - qvel[1]
+    c = drag * math.sqrt(rx * rx + ry * ry)
+    force[0] = c * rx
+    force[1] = c * ry
+    return control(est, qvel, t, ref, par, ctrl)

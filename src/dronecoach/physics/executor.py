@@ -9,6 +9,9 @@ a 1 m climb or descent between the altitude levels 0.5, 1.5 and 2.5 m, or a hove
   `BLOCK_DISTANCE`, i.e. inside the next cell) is not flown: a collision, as in the paper.
 - Any contact of the drone with the arena (wall, pillar, floor) during a flight is a
   collision too: the drone is put back, hovering, at the centre of the cell it started from.
+- Under a disturbance level other than calm (`physics.disturbance`), `execute(..., rng=...)`
+  draws the action's wind, position-estimate error and rotor lag, and the controller flies on
+  the estimate.
 - After a flight the cell is read from the measured position (floor of x and y) and the
   heading from the measured yaw (nearest quarter turn), so the discrete result is what the
   physics did, not what was asked.
@@ -26,6 +29,11 @@ import numpy as np
 from dronecoach.core.actions import MOVE_OFFSETS, SENSOR_NAMES, Action, Heading
 from dronecoach.core.grid import CELL_SIZE, GridMap
 from dronecoach.physics import controller as ctl
+from dronecoach.physics.disturbance import (
+    ActionDisturbance,
+    Disturbance,
+    disturbance_level,
+)
 from dronecoach.physics.model import GRAVITY, SENSOR_CUTOFF, TIMESTEP, Quadrotor, build_mjcf
 
 ALTITUDES = (0.5, 1.5, 2.5)  # m, the grid world's altitude levels
@@ -35,6 +43,12 @@ MOVE_TIME = 1.0  # s, duration of the reference of a 1 m move or climb
 TURN_TIME = 0.8  # s, of a 90 degree turn
 HOVER_TIME = 0.1  # s, of a stop (hold the point)
 TIMEOUT_MARGIN = 3.0  # s after the reference ends without settling: give up
+# Under a disturbance the drone starts off its cell centre and flies on an estimate, so a
+# reference gets at least the time that keeps its peak acceleration at this (a stop would
+# otherwise have 0.1 s to fly up to half a metre); calm keeps the fixed durations above.
+MAX_REFERENCE_ACCELERATION = 5.0  # m/s^2
+MIN_JERK_PEAK = 10.0 / math.sqrt(3.0)  # peak acceleration of a unit min-jerk move in unit time
+LONGEST_REFERENCE = 1.6  # s
 
 
 def heading_yaw(heading: int) -> float:
@@ -45,6 +59,11 @@ def heading_yaw(heading: int) -> float:
 def yaw_heading(yaw: float) -> int:
     """The compass heading nearest to a world yaw."""
     return round((math.pi / 2 - yaw) / (math.pi / 2)) % 4
+
+
+def flight_steps(duration: float) -> int:
+    """Physics steps at most of a flight whose reference lasts `duration` s."""
+    return round((duration + TIMEOUT_MARGIN) / TIMESTEP)
 
 
 def cell_centre(x: int, y: int) -> tuple[float, float]:
@@ -74,19 +93,25 @@ class ActionFlyer:
         quad: Quadrotor | None = None,
         gains: ctl.Gains | None = None,
         tolerances: ctl.Tolerances | None = None,
+        disturbance: str | Disturbance = "calm",
     ):
         self.grid = grid
         self.quad = quad or Quadrotor()
-        self.tolerances = tolerances or ctl.Tolerances()
+        self.disturbance = disturbance_level(disturbance)
+        self.tolerances = tolerances or self.disturbance.tolerances
         self.model = mujoco.MjModel.from_xml_string(build_mjcf(grid, self.quad))
         self.data = mujoco.MjData(self.model)
-        self.par = ctl.parameters(self.quad, gains, self.tolerances)
+        self.par = ctl.parameters(
+            self.quad, gains, self.tolerances, yaw_priority=self.disturbance.stochastic
+        )
         self.ref = np.zeros(ctl.REF_SIZE)
         self.body = self.model.body("drone").id
         # Views into MjData stay valid for its lifetime; fetching them once saves time per step.
         self._qpos, self._qvel = self.data.qpos, self.data.qvel
         self._ctrl, self._act = self.data.ctrl, self.data.act
         self._force = self.data.xfrc_applied[self.body]
+        self._est = np.zeros(7)  # the estimated qpos under a disturbance
+        self._reachable = frozenset(grid.reachable_cells())
         self.hook: Callable[[], None] | None = None  # called every `hook_every` steps
         self.hook_every = 20
         self.sim_steps = 0  # total since construction
@@ -141,9 +166,17 @@ class ActionFlyer:
 
     # -- flying ------------------------------------------------------------------------------
     def fly(
-        self, goal: tuple[float, float, float], yaw_goal: float, duration: float, wind=(0.0, 0.0)
+        self,
+        goal: tuple[float, float, float],
+        yaw_goal: float,
+        duration: float,
+        wind=(0.0, 0.0),
+        noise: ActionDisturbance | None = None,
     ) -> tuple[bool, bool, int]:
-        """Track a minimum-jerk reference to (goal, yaw_goal): (settled, contact, steps)."""
+        """Track a minimum-jerk reference to (goal, yaw_goal): (settled, contact, steps).
+
+        `wind` is a steady force (N, x and y); `noise` the disturbances of a level instead.
+        """
         m, d, ref, par = self.model, self.data, self.ref, self.par
         qpos, qvel, ctrl = self._qpos, self._qvel, self._ctrl
         yaw0 = self.yaw()
@@ -153,12 +186,24 @@ class ActionFlyer:
         ref[7] = yaw0 + (yaw_goal - yaw0 + math.pi) % (2 * math.pi) - math.pi
         ref[8] = duration
         self._force[0], self._force[1] = wind
-        limit = round((duration + TIMEOUT_MARGIN) / TIMESTEP)
+        limit = flight_steps(duration)
         control, step, hook, every = ctl.control, mujoco.mj_step, self.hook, self.hook_every
         settled = contact = False
         n = 0
+        if noise is not None:
+            ref[0:2] += noise.error[0]  # the reference starts where the drone thinks it is
+            m.actuator_dynprm[:, 0] = noise.lag
+            m.actuator_gainprm[:, 0] = noise.gain
+            est, error, air, force = self._est, noise.error, noise.wind, self._force
+            drag = self.disturbance.drag
         while n < limit:
-            if control(qpos, qvel, n * TIMESTEP, ref, par, ctrl):
+            if noise is None:
+                if control(qpos, qvel, n * TIMESTEP, ref, par, ctrl):
+                    settled = True
+                    break
+            elif ctl.disturbed_control(
+                qpos, qvel, n * TIMESTEP, n, ref, par, ctrl, est, error, air, drag, force
+            ):
                 settled = True
                 break
             step(m, d)
@@ -175,8 +220,25 @@ class ActionFlyer:
         self.sim_steps += n
         return settled, contact, n
 
-    def execute(self, action: int, wind: tuple[float, float] = (0.0, 0.0)) -> Flight:
-        """Fly one discrete action from the current cell pose; update and return the result."""
+    def _reference_time(self, goal: tuple[float, float, float], error: np.ndarray) -> float:
+        """Duration of a minimum-jerk reference from the estimated position to `goal` whose
+        peak acceleration is `MAX_REFERENCE_ACCELERATION` (at most `LONGEST_REFERENCE`)."""
+        q = self._qpos
+        d2 = (goal[0] - q[0] - error[0]) ** 2 + (goal[1] - q[1] - error[1]) ** 2
+        d2 += (goal[2] - q[2]) ** 2
+        t = math.sqrt(MIN_JERK_PEAK * math.sqrt(d2) / MAX_REFERENCE_ACCELERATION)
+        return min(t, LONGEST_REFERENCE)
+
+    def execute(
+        self,
+        action: int,
+        wind: tuple[float, float] = (0.0, 0.0),
+        rng: np.random.Generator | None = None,
+    ) -> Flight:
+        """Fly one discrete action from the current cell pose; update and return the result.
+
+        `wind` is calm's steady force; under another level, `rng` draws the disturbances.
+        """
         action = Action(action)
         (x, y), h, level = self.cell, self.heading, self.level
         cx, cy = cell_centre(x, y)
@@ -199,10 +261,16 @@ class ActionFlyer:
             new_level, duration = level - 1, MOVE_TIME
         if new_level != level:
             goal = (cx, cy, ALTITUDES[new_level])
-        settled, contact, n = self.fly(goal, yaw_goal, duration, wind)
+        noise = None
+        if self.disturbance.stochastic:
+            if rng is None:
+                raise ValueError(f"{self.disturbance.name!r} needs an rng for its disturbances")
+            noise = self.disturbance.draw(rng, flight_steps(LONGEST_REFERENCE))
+            duration = max(duration, self._reference_time(goal, noise.error[0]))
+        settled, contact, n = self.fly(goal, yaw_goal, duration, wind, noise)
         px, py = float(self._qpos[0]), float(self._qpos[1])
         cell = (math.floor(px / CELL_SIZE), math.floor(py / CELL_SIZE))
-        if contact or not self.grid.is_free(*cell):
+        if contact or cell not in self._reachable:
             self.place(x, y, h, level)
             return Flight((x, y), h, level, True, False, True, False, n)
         self.cell, self.heading, self.level = cell, yaw_heading(self.yaw()), new_level
