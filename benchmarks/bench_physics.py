@@ -91,8 +91,8 @@ def experiment(table, agents: int = 2, episodes: int = 3, max_steps: int = 500) 
     trainer = Trainer(teacher, availability=0.47, accuracy=0.95)
     conditions = {
         "autonomous": {},
-        "policy shaping (L_a=0.3)": {"l_a": 0.3},
-        "reward shaping (L_rho=0.3)": {"l_rho": 0.3},
+        "policy shaping (L_a=0.3)": {"policy_shaping": 0.3},
+        "reward shaping (L_rho=0.3)": {"reward_shaping": 0.3},
     }
     env = UAVPhysicsEnv(table=table, max_steps=max_steps)
     total_wall = total_cpu = 0.0
@@ -161,7 +161,7 @@ def paper_both_backends(workers: int = 2) -> None:
     """The paper preset on grid and physics through `run_experiment`; compare every episode."""
     from dronecoach.experiment.config import load_config
     from dronecoach.experiment.protocol import run_experiment
-    from dronecoach.parallel.local import ProcessExecutor
+    from dronecoach.parallel import ProcessExecutor
 
     config = load_config("paper")
     episodes = {}

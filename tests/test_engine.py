@@ -9,20 +9,28 @@ from dronecoach.channels import NOTHING, ChannelTable, DirectChannel, TableChann
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.envs.uav_grid import UAVGridEnv
 from dronecoach.learning import kernel as engine
-from dronecoach.learning.qlearning import QLearningConfig, run_episode
+from dronecoach.learning.qlearning import RETURN, STATS, STEPS, QLearningConfig, run_episode
 from dronecoach.learning.trainer import Trainer
 
 CFG = QLearningConfig()
 
 
 def reference(
-    table, seed, episodes, max_steps, cfg, trainer=None, channel=None, l_a=0.0, l_rho=0.0
+    table,
+    seed,
+    episodes,
+    max_steps,
+    cfg,
+    trainer=None,
+    channel=None,
+    policy_shaping=0.0,
+    reward_shaping=0.0,
 ):
     env = UAVGridEnv(table=table, max_steps=max_steps)
     rng = np.random.default_rng(seed)
     q = np.full((table.n_states, table.n_actions), cfg.q_init)
     stats = [
-        run_episode(env, q, rng, max_steps, cfg, trainer, channel, l_a, l_rho)
+        run_episode(env, q, rng, max_steps, cfg, trainer, channel, policy_shaping, reward_shaping)
         for _ in range(episodes)
     ]
     return q, stats
@@ -72,15 +80,18 @@ def test_advised_engine_equals_reference(
     np.testing.assert_array_equal(run.q, q)
     for fast, ref in zip(run.episodes, stats, strict=True):
         assert fast.received_return == pytest.approx(ref.received_return, abs=1e-9)
-        assert (fast.ps_intended, fast.ps_delivered, fast.ps_different) == (
-            ref.ps_intended, ref.ps_delivered, ref.ps_different
+        assert (fast.action_advice_intended, fast.action_advice_delivered, fast.action_advice_different) == (
+            ref.action_advice_intended, ref.action_advice_delivered, ref.action_advice_different
         )  # fmt: skip
-        assert (fast.rs_intended, fast.rs_delivered, fast.rs_different) == (
-            ref.rs_intended, ref.rs_delivered, ref.rs_different
+        assert (fast.reward_advice_intended, fast.reward_advice_delivered, fast.reward_advice_different) == (
+            ref.reward_advice_intended, ref.reward_advice_delivered, ref.reward_advice_different
         )  # fmt: skip
         np.testing.assert_array_equal(fast.action_confusion, ref.action_confusion)
         np.testing.assert_array_equal(fast.evaluation_confusion, ref.evaluation_confusion)
-    assert sum(e.ps_intended for e in stats) > 0 and sum(e.rs_intended for e in stats) > 0
+    assert (
+        sum(e.action_advice_intended for e in stats) > 0
+        and sum(e.reward_advice_intended for e in stats) > 0
+    )
 
 
 def test_engine_and_env_read_the_same_table(open_table):
@@ -119,17 +130,19 @@ def test_single_update_is_the_q_learning_rule(open_table):
     q[s2, :] = 1.0
     q[s2, 3] = 3.0
     expected = 2.0 + 0.5 * (table.reward[s, 4] + 0.9 * 3.0 - 2.0)
-    stats = np.zeros((1, engine.N_STATS))
+    world = engine.World(table.next_state, table.reward, table.outcome, table.terminal, s)
+    learner = engine.Learner(cfg.alpha, cfg.gamma, cfg.epsilon)
+    advice = engine.Advising(0.0, 0.0, 1.0, 1.0, q, 0, np.array(ShapingRewards().by_class()))
     ident = DirectChannel().table()
-    engine.episode(
-        q, table.next_state, table.reward, table.outcome, table.terminal, s, rng, 1,
-        cfg.alpha, cfg.gamma, cfg.epsilon, 0.0, 0.0, 1.0, 1.0, q, 0,
-        np.array(ShapingRewards().by_class()), ident.actions, ident.action_counts,
-        ident.evaluations, ident.evaluation_counts, stats, np.zeros((1, 9, 10), np.int64),
-        np.zeros((1, 4, 5), np.int64), 0,
-    )  # fmt: skip
+    wires = engine.Channel(
+        ident.actions, ident.action_counts, ident.evaluations, ident.evaluation_counts
+    )
+    out = engine.Record(
+        np.zeros((1, len(STATS))), np.zeros((1, 9, 10), np.int64), np.zeros((1, 4, 5), np.int64)
+    )
+    engine.episode(q, world, learner, advice, wires, out, rng, 1, 0)
     assert q[s, 4] == pytest.approx(expected)
-    assert stats[0, engine.STEPS] == 1 and stats[0, engine.RET] == table.reward[s, 4]
+    assert out.stats[0, STEPS] == 1 and out.stats[0, RETURN] == table.reward[s, 4]
 
 
 def test_greedy_ties_are_broken_at_random(open_table):

@@ -19,12 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach.learning.qlearning import EpisodeStats
+from dronecoach.learning.qlearning import STATS, EpisodeStats
 
-EPISODE_FIELDS = (
-    "env_return", "received_return", "steps", "collisions", "reached", "ps_intended",
-    "ps_delivered", "ps_different", "rs_intended", "rs_delivered", "rs_different",
-)  # fmt: skip
+EPISODE_FIELDS = STATS  # the scalar fields of EpisodeStats, in their declared order
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -41,7 +38,7 @@ CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT);
 
 
 @dataclass
-class Outcome:
+class RunOutcome:
     """What a worker sends back for one run: its episodes as compact JSON rows (or an error)
     and, for pool agents, the Q-table. Encoded in the worker, so the driver only stores it."""
 
@@ -66,16 +63,7 @@ def encode_episodes(episodes: Iterable[EpisodeStats]) -> str:
 
 
 def decode_episodes(text: str) -> list[EpisodeStats]:
-    rows = json.loads(text)
-    return [
-        EpisodeStats(
-            **{
-                f: (bool(v) if f == "reached" else v)
-                for f, v in zip(EPISODE_FIELDS, r, strict=True)
-            }
-        )
-        for r in rows
-    ]
+    return [EpisodeStats.from_record(r) for r in json.loads(text)]
 
 
 def _q_bytes(q: np.ndarray | None) -> bytes | None:
@@ -107,7 +95,7 @@ class Store:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def put(self, outcomes: Iterable[Outcome]) -> None:
+    def put(self, outcomes: Iterable[RunOutcome]) -> None:
         """Record outcomes in one transaction; a failure never overwrites a success."""
         now = time.time()
         with self._db:
@@ -135,10 +123,10 @@ class Store:
         """Keys of runs finished successfully."""
         return {k for (k,) in self._db.execute("SELECT key FROM runs WHERE status = 'ok'")}
 
-    def get(self, keys: Iterable[str]) -> dict[str, Outcome]:
+    def get(self, keys: Iterable[str]) -> dict[str, RunOutcome]:
         """Stored outcomes of the keys that have one."""
         keys = list(keys)
-        out: dict[str, Outcome] = {}
+        out: dict[str, RunOutcome] = {}
         for i in range(0, len(keys), 500):
             part = keys[i : i + 500]
             marks = ",".join("?" * len(part))
@@ -146,7 +134,7 @@ class Store:
                 f"SELECT key, status, error, episodes, q, wall_seconds FROM runs WHERE key IN ({marks})",
                 part,
             ):
-                out[key] = Outcome(
+                out[key] = RunOutcome(
                     key,
                     episodes if status == "ok" else None,
                     error,
