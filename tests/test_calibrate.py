@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from dronecoach.cli import main
-from dronecoach.cli.physics import WIND_LEVELS
 from dronecoach.core.actions import Action, Outcome
 from dronecoach.core.grid import GridMap
 from dronecoach.core.transition_file import load_distribution, read_distribution
 from dronecoach.core.transitions import build_table
 from dronecoach.envs.uav_physics import UAVPhysicsEnv
 from dronecoach.errors import UserError
+from dronecoach.physics import WIND_LEVELS
 from dronecoach.physics.agreement import all_pairs
 from dronecoach.physics.calibrate import calibrate
 from dronecoach.physics.disturbance import LEVEL_NAMES, LEVELS

@@ -1,6 +1,10 @@
 """The experiment runner on the physics backend gives the grid backend's results exactly."""
 
-from dronecoach.experiment.config import parse_config
+import tomllib
+
+import pytest
+
+from dronecoach.experiment.config import ConfigError, parse_config
 from dronecoach.experiment.protocol import run_experiment
 from dronecoach.parallel import SerialExecutor
 
@@ -29,7 +33,7 @@ def test_physics_backend_reproduces_grid_results_through_the_runner():
 def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
     """The physics env is reused within a process; its noise (wind, start jitter) is reseeded
     from each task, so a task's flights are the same whatever ran before it."""
-    from dronecoach.experiment import protocol as experiment
+    from dronecoach.experiment import tasks as experiment
     from dronecoach.experiment.tasks import make_tasks, run_tasks
 
     config = parse_config(
@@ -37,7 +41,7 @@ def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
          "conditions": [{"name": "autonomous"}]}
     )  # fmt: skip
     first, second = make_tasks(config, config.conditions)
-    env = experiment._env("physics", "open", 8, second.rewards)
+    env = experiment._env("physics", "open", 8, second.rewards, "calm")  # the env run_task uses
 
     def noise_state_after(tasks):
         result = run_tasks(tasks)[-1]
@@ -48,3 +52,29 @@ def test_physics_task_results_do_not_depend_on_earlier_tasks_in_the_worker():
     assert state_alone == state_after and pose_alone == pose_after
     assert alone.q.tobytes() == after.q.tobytes()
     assert [e.env_return for e in alone.episodes] == [e.env_return for e in after.episodes]
+
+
+def test_physics_wind_from_the_config_reaches_the_env():
+    from dronecoach.experiment import tasks as experiment
+
+    data = {"scenarios": ["open"], "agents": 1, "episodes": 1, "max_steps": 12,
+            "backend": "physics", "physics": {"wind": "gusty"},
+            "conditions": [{"name": "autonomous"}]}  # fmt: skip
+    config = parse_config(data)
+    (task,) = experiment.make_tasks(config, config.conditions)
+    assert task.wind == "gusty"
+    experiment.run_tasks([task])
+    env = experiment._env("physics", "open", 12, task.rewards, "gusty")
+    assert env.disturbance.name == "gusty" and env.flyer.sim_steps > 0
+    assert parse_config(tomllib.loads(config.to_toml())).physics.wind == "gusty"
+
+
+def test_calm_physics_table_is_left_out_of_resolved_configs():
+    """Store keys and resolved files of runs without wind are what they were before."""
+    config = parse_config({"backend": "physics", "physics": {"wind": "calm"}})
+    assert "physics" not in config.model_dump() and "[physics]" not in config.to_toml()
+
+
+def test_wind_on_the_grid_backend_is_refused_with_the_way_to_do_it():
+    with pytest.raises(ConfigError, match="dronecoach calibrate --wind breeze"):
+        parse_config({"physics": {"wind": "breeze"}})

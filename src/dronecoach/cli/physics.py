@@ -15,12 +15,11 @@ from dronecoach.core.actions import ACTION_NAMES
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
 from dronecoach.errors import UserError
+from dronecoach.parallel import EXECUTORS
+from dronecoach.physics import WIND_LEVELS
 
 DEFAULT_TRAIN_EPISODES = 300
 DEFAULT_ROLLOUTS = 200
-# Kept here rather than imported so `dronecoach --help` does not import numba and mujoco;
-# tests/test_calibrate.py checks it against physics.disturbance.LEVEL_NAMES.
-WIND_LEVELS = ("calm", "breeze", "gusty")
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -176,6 +175,11 @@ def add_calibrate(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument(
+        "--executor", choices=EXECUTORS, default=None,
+        help="serial, process (local pool) or ray (default: serial for 1 worker, else process)",
+    )  # fmt: skip
+    p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     p.add_argument("--out", type=Path, required=True, metavar="FILE.npz", help="file to write")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=calibrate)
@@ -200,6 +204,8 @@ def calibrate(args: argparse.Namespace) -> int:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
+    if args.address and args.executor != "ray":
+        raise UserError("--address needs --executor ray")
     if args.out.suffix != ".npz":
         raise UserError(f"--out must name a .npz file, got {args.out}")
     if not args.out.parent.is_dir():
@@ -208,7 +214,7 @@ def calibrate(args: argparse.Namespace) -> int:
         raise UserError(f"--out: folder {args.out.parent} is not writable")
     grid = load_scenario(args.scenario)
 
-    from dronecoach.parallel.local import make_executor
+    from dronecoach.parallel import make_executor
     from dronecoach.physics.agreement import all_pairs
     from dronecoach.physics.calibrate import calibrate as measure_distribution
 
@@ -221,7 +227,7 @@ def calibrate(args: argparse.Namespace) -> int:
         console=console, disable=args.quiet,
     )  # fmt: skip
     t0 = time.perf_counter()
-    with progress, make_executor(args.workers) as executor:
+    with progress, make_executor(args.workers, args.executor, args.address) as executor:
         bar = progress.add_task(f"{grid.name} {args.wind}", total=n_pairs)
         cal = measure_distribution(
             grid, args.wind, args.rollouts, args.seed, executor,
@@ -237,7 +243,7 @@ def calibrate(args: argparse.Namespace) -> int:
     top = cal.prob[:, :, 0][live]
     print(
         f"{grid.name}, wind {args.wind}: {n_pairs} state x action pairs x {args.rollouts} "
-        f"rollouts in {wall:.1f} s ({args.workers} workers); up to {k} outcomes per pair, "
+        f"rollouts in {wall:.1f} s ({executor.workers} workers); up to {k} outcomes per pair, "
         f"most likely outcome {top.mean():.1%} on average (min {top.min():.1%}); "
         f"wrote {args.out}"
     )

@@ -12,12 +12,21 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from dronecoach.core.grid import SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
+from dronecoach.physics import WIND_LEVELS
 from dronecoach.speech.config import VoiceChannelConfig
 
 PRESETS = ("paper",)
@@ -105,6 +114,12 @@ def paper_conditions(p: float = 0.15) -> list[ConditionConfig]:
     ]
 
 
+class PhysicsConfig(_Strict):
+    """The physics backend's flight conditions: a disturbance level (docs/physics.md)."""
+
+    wind: Literal[WIND_LEVELS] = "calm"  # type: ignore[valid-type]
+
+
 ChannelConfig = Annotated[DirectChannelConfig | VoiceChannelConfig, Field(discriminator="kind")]
 
 
@@ -118,6 +133,7 @@ class ExperimentConfig(_Strict):
     episodes: int = Field(20, ge=1)
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
     backend: Backend = "grid"
+    physics: PhysicsConfig = PhysicsConfig()
     agent: AgentConfig = AgentConfig()
     trainer: TrainerConfig = TrainerConfig()
     channel: ChannelConfig = DirectChannelConfig()
@@ -143,6 +159,12 @@ class ExperimentConfig(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self) -> ExperimentConfig:
+        if self.physics.wind != "calm" and self.backend != "physics":
+            raise ValueError(
+                f"physics.wind = {self.physics.wind!r} needs backend = 'physics'; for the grid, "
+                f"calibrate the level (dronecoach calibrate --wind {self.physics.wind}) and use "
+                "the file as [world] transitions"
+            )
         names = [c.name for c in self.conditions]
         if len(set(names)) != len(names):
             raise ValueError(f"condition names must be unique, got {names}")
@@ -163,6 +185,15 @@ class ExperimentConfig(_Strict):
                         f"{', '.join(missing)}"
                     )
         return self
+
+    @model_serializer(mode="wrap")
+    def _calm_physics_left_out(self, handler):
+        # A calm [physics] table is left out of dumps, so resolved configs and sweep store
+        # keys of every run without wind stay what they were before the table existed.
+        data = handler(self)
+        if isinstance(data, dict) and data.get("physics") == {"wind": "calm"}:
+            data.pop("physics")
+        return data
 
     def to_toml(self) -> str:
         """The fully resolved config, loadable again with `parse_config` (unset options left out)."""

@@ -41,6 +41,7 @@ class AgentTask:
     shaping: ShapingRewards
     trainer: Trainer | None = None
     channel: ChannelTable | None = None
+    wind: str = "calm"  # the physics backend's disturbance level
 
     @property
     def seed_sequence(self) -> np.random.SeedSequence:
@@ -88,10 +89,11 @@ def transition_table(scenario: str, rewards: EnvRewards) -> TransitionTable:
 
 
 @lru_cache(maxsize=8)
-def _env(backend: str, scenario: str, max_steps: int, rewards: EnvRewards):
+def _env(backend: str, scenario: str, max_steps: int, rewards: EnvRewards, wind: str = "calm"):
     from dronecoach.envs import make_env
 
-    return make_env(backend, scenario, max_steps=max_steps, rewards=rewards)
+    extra = {"wind": wind} if wind != "calm" else {}
+    return make_env(backend, scenario, max_steps=max_steps, rewards=rewards, **extra)
 
 
 def run_task(task: AgentTask) -> AgentResult:
@@ -108,7 +110,7 @@ def run_task(task: AgentTask) -> AgentResult:
             cond.policy_shaping, cond.reward_shaping, task.shaping,
         )  # fmt: skip
         return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
-    env = _env(task.backend, task.scenario, task.max_steps, task.rewards)
+    env = _env(task.backend, task.scenario, task.max_steps, task.rewards, task.wind)
     # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)
     # from the task's seed so results never depend on which tasks ran before in that worker.
     env.reset(seed=int(task.seed_sequence.spawn(1)[0].generate_state(1)[0]))
@@ -164,6 +166,7 @@ def agent_task(
         shaping=config.shaping.scheme(),
         trainer=trainer if condition.advised else None,
         channel=channel if condition.advised else None,
+        wind=config.physics.wind,
     )
 
 

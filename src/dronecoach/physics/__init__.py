@@ -11,6 +11,10 @@ library is missing (e.g. "osmesa" without libosmesa6) makes `import mujoco` itse
 import ctypes.util
 import os
 
+# The disturbance levels of `physics.disturbance` by name (here so configs and the command
+# line can name them without importing numba or mujoco).
+WIND_LEVELS: tuple[str, ...] = ("calm", "breeze", "gusty")
+
 
 def _default_gl() -> str:
     if ctypes.util.find_library("EGL"):

@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from dronecoach.errors import UserError
+from dronecoach.physics import WIND_LEVELS
 from dronecoach.physics import controller as ctl
 from dronecoach.physics.model import TIMESTEP
 
@@ -130,6 +131,7 @@ LEVELS: dict[str, Disturbance] = {
     ),
 }
 LEVEL_NAMES: tuple[str, ...] = tuple(LEVELS)
+assert LEVEL_NAMES == WIND_LEVELS, "name each level in dronecoach.physics.WIND_LEVELS too"
 
 
 def disturbance_level(level: str | Disturbance) -> Disturbance:
