@@ -8,8 +8,15 @@ Prints, per scenario:
 With --sweep also the full agreement sweep at all three altitudes, with and without wind.
 With --paper the whole paper preset through the experiment runner on both backends (2 workers),
 checking that every agent's per-episode steps, returns and collisions are identical.
+With --levels, what each wind level does to single actions from an open cell (fresh rollouts).
+With --calibrated, the physics backend under a wind level against its calibrated grid: a short
+autonomous experiment on both (the same learner, `run_episode`), their summaries side by side
+with Welch t and Kolmogorov-Smirnov tests, and the speed of the calibrated grid engine against
+stepping the physics env, measured in the same run.
 
 Run: .venv/bin/python benchmarks/bench_physics.py [--sweep] [--paper] [--scenario pillars]
+     .venv/bin/python benchmarks/bench_physics.py --levels --no-table
+     .venv/bin/python benchmarks/bench_physics.py --calibrated --wind gusty [--transitions F.npz]
 """
 
 from __future__ import annotations
@@ -181,15 +188,196 @@ def paper_both_backends(workers: int = 2) -> None:
     print(f"  agents whose episodes differ between backends: {len(differ)} {differ[:5]}")
 
 
+SMALL_MAP = "S....\n..#..\n.....\n..#..\n....T\n"  # 5 x 5, two pillars: short episodes
+
+
+def level_effects(rollouts: int = 400, seed: int = 7) -> None:
+    """Per level, the share of each result of single actions from the open arena's (4, 4)."""
+    from collections import Counter
+
+    from dronecoach.physics.disturbance import LEVEL_NAMES, LEVELS
+
+    table = build_table(load_scenario("open"))
+    actions = (Action.FORWARD, Action.RIGHT, Action.TURN_RIGHT, Action.STOP, Action.UP)
+    print(f"single actions from cell (4, 4) heading N, random altitude, {rollouts} rollouts each")
+    for name in LEVEL_NAMES:
+        level = LEVELS[name]
+        ex = ActionFlyer(table.grid, disturbance=level)
+        rng = np.random.default_rng(seed)
+        for a in actions:
+            want = table.pose(int(table.next_state[table.state_index(4, 4, 0), a]))
+            kinds: Counter = Counter()
+            t, steps = time.process_time(), 0
+            for _ in range(rollouts):
+                ex.place(4, 4, 0, int(rng.integers(3)), offset=level.start_offset(rng))
+                if level.stochastic:
+                    f = ex.execute(a, rng=rng)
+                else:
+                    f = ex.execute(a, tuple(float(v) for v in rng.normal(0, level.steady_force, 2)))
+                steps += f.sim_steps
+                dx, dy = f.cell[0] - want[0], f.cell[1] - want[1]
+                if f.collided:
+                    kind = "collision"
+                elif (dx, dy) == (0, 0):
+                    kind = "as intended" if f.heading == want[2] else "wrong heading"
+                elif a in (Action.FORWARD, Action.RIGHT):
+                    along = (0, 1) if a == Action.FORWARD else (1, 0)
+                    ahead = dx * along[0] + dy * along[1]
+                    side = abs(dx * along[1] - dy * along[0])
+                    kind = {(-1, 0): "stall", (1, 0): "overshoot", (0, 1): "slip"}.get(
+                        (ahead, side), "other"
+                    )
+                else:
+                    kind = "drift 1 cell" if abs(dx) + abs(dy) == 1 else "other"
+                kinds[kind] += 1
+            ms = (time.process_time() - t) / rollouts * 1e3
+            shares = ", ".join(f"{k} {v / rollouts:.1%}" for k, v in kinds.most_common())
+            print(f"  {name:6s} {a.name.lower():10s} {ms:5.2f} ms, {steps / rollouts:4.0f} steps: "
+                  f"{shares}")  # fmt: skip
+
+
+class SampledGrid:
+    """The grid world as a calibrated distribution, with the env interface `run_episode` uses
+    (the benchmark's own sampler, independent of the engine's)."""
+
+    def __init__(self, table, next_state, outcome, prob, max_steps: int, seed: int):
+        from dronecoach.core.actions import OUTCOME_NAMES
+
+        self.table, self.max_steps = table, max_steps
+        self.next_state, self.outcome = next_state, outcome
+        self.cdf = np.cumsum(prob, axis=2)
+        self.reward = np.array(table.rewards.by_outcome(), dtype=np.float64)
+        self.names = OUTCOME_NAMES
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self):
+        self.s, self.steps = self.table.start_state, 0
+        return self.s, {}
+
+    def step(self, a):
+        s, self.steps = self.s, self.steps + 1
+        k = min(int(np.searchsorted(self.cdf[s, a], self.rng.random(), side="right")),
+                self.cdf.shape[2] - 1)  # fmt: skip
+        self.s = int(self.next_state[s, a, k])
+        oc = int(self.outcome[s, a, k])
+        terminated = bool(self.table.terminal[self.s])
+        truncated = not terminated and self.steps >= self.max_steps
+        return self.s, float(self.reward[oc]), terminated, truncated, {"outcome": self.names[oc]}
+
+
+def calibrated_comparison(
+    wind: str, transitions: str | None, rollouts: int, workers: int, agents: int,
+    episodes: int, max_steps: int,
+) -> None:  # fmt: skip
+    """Physics under `wind` against its calibrated grid: summaries, tests, speed ratio."""
+    import tempfile
+    from pathlib import Path
+
+    from scipy import stats
+
+    from dronecoach.core.grid import GridMap
+    from dronecoach.core.transition_file import read_distribution
+    from dronecoach.parallel import make_executor
+    from dronecoach.physics.calibrate import calibrate
+
+    grid = GridMap.from_text(SMALL_MAP, name="small5")
+    table = build_table(grid)
+    if transitions is None:
+        t = time.perf_counter()
+        with make_executor(workers) as ex:
+            cal = calibrate(grid, wind, rollouts, seed=0, executor=ex)
+        transitions = str(Path(tempfile.mkdtemp()) / f"small5_{wind}.npz")
+        cal.save(transitions)
+        print(f"  calibrated small5 {wind}: {rollouts} rollouts x {len(all_pairs(table))} pairs in "
+              f"{time.perf_counter() - t:.0f} s wall ({workers} workers) -> {transitions}")  # fmt: skip
+    f = read_distribution(transitions, table)
+    print(f"  transition file: {f.source}, K = {f.prob.shape[2]}, mean top probability "
+          f"{f.prob[:, :, 0][f.samples > 0].mean():.3f}")  # fmt: skip
+    cfg = QLearningConfig()
+    worlds = {
+        "physics": lambda agent: UAVPhysicsEnv(table=table, wind=wind, max_steps=max_steps),
+        "calibrated grid": lambda agent: SampledGrid(
+            table, f.next_state, f.outcome, f.prob, max_steps, seed=10_000 + agent
+        ),
+    }
+    results, cpu_per_step = {}, {}
+    for name, make in worlds.items():
+        returns, steps, t_cpu = [], [], time.process_time()
+        for agent in range(agents):
+            env = make(agent)
+            if name == "physics":
+                env.reset(seed=20_000 + agent)
+            rng = np.random.default_rng(agent)
+            q = np.zeros((table.n_states, table.n_actions))
+            eps = [run_episode(env, q, rng, max_steps, cfg) for _ in range(episodes)]
+            returns.append([e.env_return for e in eps])
+            steps.append([e.steps for e in eps])
+        cpu = time.process_time() - t_cpu
+        results[name] = (np.array(returns), np.array(steps))
+        cpu_per_step[name] = cpu / np.sum(steps)
+        r, st = results[name]
+        curve = r.mean(axis=0)
+        print(f"  {name:16s} mean return {r.mean():8.1f}  std over agents {r.mean(axis=1).std():6.1f}  "
+              f"std of mean curve {curve.std():6.1f}  steps/episode {st.mean():6.1f}  "
+              f"reached {np.mean(st < max_steps):.0%}  {cpu_per_step[name] * 1e3:.3f} ms CPU/step")  # fmt: skip
+    (rp, sp), (rg, sg) = results["physics"], results["calibrated grid"]
+    for what, a, b in (("return per agent", rp.mean(1), rg.mean(1)),
+                       ("steps per agent", sp.mean(1), sg.mean(1)),
+                       ("return per episode (all)", rp.ravel(), rg.ravel())):  # fmt: skip
+        w = stats.ttest_ind(a, b, equal_var=False)
+        ks = stats.ks_2samp(a, b)
+        print(f"  {what:26s} Welch t p = {w.pvalue:.3f}, KS p = {ks.pvalue:.3f} "
+              f"(physics {a.mean():.1f} vs grid {b.mean():.1f})")  # fmt: skip
+    try:
+        from dronecoach.core.transitions import with_distribution
+    except ImportError:
+        with_distribution = None
+    ratio = cpu_per_step["physics"] / cpu_per_step["calibrated grid"]
+    print(f"  speed: reference loop on the calibrated grid {ratio:.0f}x stepping the physics env")
+    if with_distribution is not None:
+        ctable = with_distribution(table, f.next_state, f.outcome, f.prob, f.source)
+        run_agent(ctable, np.random.default_rng(0), 2, max_steps, cfg)  # compile / warm up
+        t_cpu, n = time.process_time(), 0
+        for agent in range(agents):
+            run = run_agent(ctable, np.random.default_rng(agent), episodes, max_steps, cfg)
+            n += sum(e.steps for e in run.episodes)
+        engine = (time.process_time() - t_cpu) / n
+        print(f"  speed: grid engine (kernel) on the calibrated table {engine * 1e6:.2f} us/step, "
+              f"{cpu_per_step['physics'] / engine:.0f}x stepping the physics env")  # fmt: skip
+    else:
+        print(
+            "  (the grid engine cannot sample a distribution on this branch yet: no "
+            "core.transitions.with_distribution)"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", action="append", help="default: open and pillars")
     parser.add_argument("--sweep", action="store_true", help="full agreement sweep too")
     parser.add_argument("--no-experiment", action="store_true")
     parser.add_argument("--paper", action="store_true", help="paper preset on both backends")
+    parser.add_argument("--no-table", action="store_true", help="skip the per-scenario figures")
+    parser.add_argument("--levels", action="store_true", help="what each wind level does")
+    parser.add_argument("--calibrated", action="store_true", help="physics vs calibrated grid")
+    parser.add_argument("--wind", default="gusty", help="level for --calibrated")
+    parser.add_argument("--transitions", help="calibrated file of the 5x5 map (else made now)")
+    parser.add_argument("--rollouts", type=int, default=150, help="calibration rollouts")
+    parser.add_argument("--workers", type=int, default=2, help="calibration workers")
+    parser.add_argument("--agents", type=int, default=20)
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--max-steps", type=int, default=200)
     args = parser.parse_args()
     print(f"mujoco {mujoco.__version__}")
-    for scenario in args.scenario or ["open", "pillars"]:
+    if args.levels:
+        level_effects()
+    if args.calibrated:
+        print(f"physics ({args.wind}) against its calibrated grid, 5x5 map, autonomous agents:")
+        calibrated_comparison(
+            args.wind, args.transitions, args.rollouts, args.workers, args.agents,
+            args.episodes, args.max_steps,
+        )  # fmt: skip
+    for scenario in [] if args.no_table else args.scenario or ["open", "pillars"]:
         table = build_table(load_scenario(scenario))
         print(f"scenario {scenario}:")
         per_action(table)
