@@ -41,7 +41,8 @@ START_MARGIN = 0.45  # m: start offsets stay this far inside the cell centre's s
 
 @dataclass(frozen=True)
 class Disturbance:
-    """One disturbance level; all zeros but `steady_force` and `start_jitter` is calm."""
+    """One disturbance level. Calm uses only `steady_force` and `start_jitter` (the backend as
+    it always was); every other level uses the rest and flies on a position estimate."""
 
     name: str
     steady_force: float = 0.0  # N, per axis, per action (calm's model)
