@@ -6,7 +6,7 @@ import pytest
 
 from dronecoach.experiment.config import ConfigError, parse_config
 from dronecoach.experiment.protocol import run_experiment
-from dronecoach.parallel import SerialExecutor
+from dronecoach.parallel.local import SerialExecutor
 
 
 def _episodes(backend: str):

@@ -9,11 +9,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
-from dronecoach.core.actions import ACTION_NAMES
-from dronecoach.core.grid import load_scenario
-from dronecoach.core.transitions import build_table
 from dronecoach.errors import UserError
 from dronecoach.parallel import EXECUTORS
 from dronecoach.physics import WIND_LEVELS
@@ -56,6 +51,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def fly(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from dronecoach.core.actions import ACTION_NAMES
+    from dronecoach.core.grid import load_scenario
+    from dronecoach.core.transitions import DEFAULT_MAX_STEPS, build_table
     from dronecoach.envs.uav_physics import UAVPhysicsEnv
     from dronecoach.learning.algorithm import greedy
     from dronecoach.learning.trainer import load_q
@@ -73,7 +73,11 @@ def fly(args: argparse.Namespace) -> int:
         from dronecoach.learning.qlearning import QLearningConfig
 
         run = run_agent(
-            table, np.random.default_rng(args.seed), args.train_episodes, 500, QLearningConfig()
+            table,
+            np.random.default_rng(args.seed),
+            args.train_episodes,
+            DEFAULT_MAX_STEPS,
+            QLearningConfig(),
         )
         q = run.q
         source = f"trained now on the grid: {args.train_episodes} episodes, seed {args.seed}"
@@ -212,6 +216,9 @@ def calibrate(args: argparse.Namespace) -> int:
         raise UserError(f"--out: folder {args.out.parent} does not exist")
     if not os.access(args.out.parent, os.W_OK):
         raise UserError(f"--out: folder {args.out.parent} is not writable")
+    from dronecoach.core.grid import load_scenario
+    from dronecoach.core.transitions import build_table
+
     grid = load_scenario(args.scenario)
 
     from dronecoach.parallel import make_executor
