@@ -149,7 +149,8 @@ def calibrate(
     `executor` is one of `dronecoach.parallel` (serial when None); `on_pairs(n)` is called as
     each chunk of n pairs finishes.
     """
-    from dronecoach.parallel import SerialExecutor, chunked
+    from dronecoach.parallel import chunked
+    from dronecoach.parallel.local import SerialExecutor
 
     level_name = disturbance_level(level).name
     table = build_table(grid)
