@@ -200,3 +200,23 @@ def test_unknown_wind_level_is_refused_by_the_parser(capsys):
         main(["calibrate", "--wind", "storm", "--out", "x.npz"])
     assert exc.value.code == 2
     assert "invalid choice: 'storm'" in capsys.readouterr().err
+
+
+def test_counts_become_rows_most_likely_first_padded_with_zero(small_table):
+    from dronecoach.physics.calibrate import to_distribution
+
+    s = small_table.start_state
+    stay, ahead = s, int(small_table.next_state[s, Action.BACK])
+    counts = {
+        (s, int(Action.BACK)): Counter({(stay, 1): 1, (ahead, 2): 3}),
+        (s, int(Action.STOP)): Counter({(stay, 1): 5}),
+    }
+    next_state, outcome, prob, samples = to_distribution(small_table, counts)
+    assert prob.shape[2] == 2
+    assert list(next_state[s, Action.BACK]) == [ahead, stay]
+    assert list(outcome[s, Action.BACK]) == [2, 1]
+    assert list(prob[s, Action.BACK]) == [0.75, 0.25]
+    assert list(prob[s, Action.STOP]) == [1.0, 0.0] and next_state[s, Action.STOP, 1] == stay
+    assert samples[s, Action.BACK] == 4 and samples[s, Action.UP] == 0
+    # pairs without counts keep the table's entry
+    assert next_state[s, Action.UP, 0] == small_table.next_state[s, Action.UP]
