@@ -22,6 +22,7 @@ Run: .venv/bin/python benchmarks/bench_physics.py [--sweep] [--paper] [--scenari
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import mujoco
@@ -265,6 +266,46 @@ class SampledGrid:
         return self.s, float(self.reward[oc]), terminated, truncated, {"outcome": self.names[oc]}
 
 
+class Recorder:
+    """An env wrapper that keeps every (state, action, next state, outcome) it steps."""
+
+    def __init__(self, env):
+        from dronecoach.core.actions import OUTCOME_NAMES
+
+        self.env, self.seen = env, []
+        self.codes = {n: i for i, n in enumerate(OUTCOME_NAMES)}
+
+    def reset(self, **kw):
+        self.s, info = self.env.reset(**kw)
+        return self.s, info
+
+    def step(self, a):
+        out = self.env.step(a)
+        self.seen.append((self.s, int(a), out[0], self.codes[out[4]["outcome"]]))
+        self.s = out[0]
+        return out
+
+
+def markov_check(f, seen) -> None:
+    """The calibrated table's predictions against the transitions the physics really made."""
+    from dronecoach.core.actions import OUTCOME_NAMES
+
+    s, a, s2, oc = np.array(seen).T
+    top = (f.next_state[s, a, 0] == s2) & (f.outcome[s, a, 0] == oc)
+    p_top = f.prob[s, a, 0]
+    z = (top.sum() - p_top.sum()) / math.sqrt((p_top * (1 - p_top)).sum())
+    print(f"  Markov check on {len(s)} physics transitions: the calibrated most likely outcome "
+          f"happened {top.mean():.3f} of the time, predicted {p_top.mean():.3f} (z = {z:+.1f})")  # fmt: skip
+    match = (f.next_state[s, a] == s2[:, None]) & (f.outcome[s, a] == oc[:, None])
+    p_seen = (f.prob[s, a] * match).sum(axis=1)
+    print(f"    transitions the calibration never saw: {np.mean(p_seen == 0):.4f}")
+    for k, name in enumerate(OUTCOME_NAMES):
+        pk = (f.prob[s, a] * (f.outcome[s, a] == k)).sum(axis=1)
+        n, e = int((oc == k).sum()), pk.sum()
+        sd = math.sqrt(max((pk * (1 - pk)).sum(), 1e-9))
+        print(f"    {name:9s} observed {n:6d}, predicted {e:8.1f} (z = {(n - e) / sd:+.1f})")
+
+
 def calibrated_comparison(
     wind: str, transitions: str | None, rollouts: int, workers: int, agents: int,
     episodes: int, max_steps: int,
@@ -294,22 +335,25 @@ def calibrated_comparison(
     print(f"  transition file: {f.source}, K = {f.prob.shape[2]}, mean top probability "
           f"{f.prob[:, :, 0][f.samples > 0].mean():.3f}")  # fmt: skip
     cfg = QLearningConfig()
-    worlds = {
-        "physics": lambda agent: UAVPhysicsEnv(table=table, wind=wind, max_steps=max_steps),
-        "calibrated grid": lambda agent: SampledGrid(
-            table, f.next_state, f.outcome, f.prob, max_steps, seed=10_000 + agent
-        ),
-    }
+
+    def make(name: str, agent: int):
+        if name == "physics":
+            env = Recorder(UAVPhysicsEnv(table=table, wind=wind, max_steps=max_steps))
+            env.reset(seed=20_000 + agent)
+            return env
+        return SampledGrid(table, f.next_state, f.outcome, f.prob, max_steps, seed=10_000 + agent)
+
+    seen = []
     results, cpu_per_step = {}, {}
-    for name, make in worlds.items():
+    for name in ("physics", "calibrated grid"):
         returns, steps, t_cpu = [], [], time.process_time()
         for agent in range(agents):
-            env = make(agent)
-            if name == "physics":
-                env.reset(seed=20_000 + agent)
+            env = make(name, agent)
             rng = np.random.default_rng(agent)
             q = np.zeros((table.n_states, table.n_actions))
             eps = [run_episode(env, q, rng, max_steps, cfg) for _ in range(episodes)]
+            if name == "physics":
+                seen.extend(env.seen)
             returns.append([e.env_return for e in eps])
             steps.append([e.steps for e in eps])
         cpu = time.process_time() - t_cpu
@@ -320,6 +364,7 @@ def calibrated_comparison(
         print(f"  {name:16s} mean return {r.mean():8.1f}  std over agents {r.mean(axis=1).std():6.1f}  "
               f"std of mean curve {curve.std():6.1f}  steps/episode {st.mean():6.1f}  "
               f"reached {np.mean(st < max_steps):.0%}  {cpu_per_step[name] * 1e3:.3f} ms CPU/step")  # fmt: skip
+    markov_check(f, seen)
     (rp, sp), (rg, sg) = results["physics"], results["calibrated grid"]
     for what, a, b in (("return per agent", rp.mean(1), rg.mean(1)),
                        ("steps per agent", sp.mean(1), sg.mean(1)),
