@@ -17,11 +17,17 @@ def test_paper_preset_is_the_paper_protocol():
         ("policy_and_reward_shaping", 0.15, 0.15),
     ]
     assert (cfg.rewards.collision, cfg.rewards.further, cfg.rewards.closer, cfg.rewards.target) == (
-        -20, -1, 1.5, 1000
-    )  # fmt: skip
+        -20,
+        -1,
+        1.5,
+        1000,
+    )
     assert (cfg.shaping.very_bad, cfg.shaping.bad, cfg.shaping.well, cfg.shaping.perfect) == (
-        -10, -0.5, 1, 800
-    )  # fmt: skip
+        -10,
+        -0.5,
+        1,
+        800,
+    )
 
 
 @pytest.mark.parametrize(
@@ -102,3 +108,14 @@ def test_two_maps_with_one_name_are_refused(tmp_path):
         parse_config(
             {"scenarios": [str(tmp_path / "a" / "arena.txt"), str(tmp_path / "b" / "arena.txt")]}
         )
+
+
+def test_typo_in_the_voice_channel_names_the_path_in_the_file():
+    """pydantic's location holds the union tag (`channel.voice.languge`), not a key of the file."""
+    with pytest.raises(ConfigError) as info:
+        parse_config({"channel": {"kind": "voice", "languge": "en"}})
+    message = str(info.value)
+    assert "unknown key 'channel.languge'; allowed here: " in message
+    assert "language" in message.split("allowed here:")[1] and "channel.voice" not in message
+    with pytest.raises(ConfigError, match=r"unknown key 'channel\.x'; allowed here: kind$"):
+        parse_config({"channel": {"kind": "direct", "x": 1}})

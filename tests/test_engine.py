@@ -80,12 +80,16 @@ def test_advised_engine_equals_reference(
     np.testing.assert_array_equal(run.q, q)
     for fast, ref in zip(run.episodes, stats, strict=True):
         assert fast.received_return == pytest.approx(ref.received_return, abs=1e-9)
-        assert (fast.action_advice_intended, fast.action_advice_delivered, fast.action_advice_different) == (
-            ref.action_advice_intended, ref.action_advice_delivered, ref.action_advice_different
-        )  # fmt: skip
-        assert (fast.reward_advice_intended, fast.reward_advice_delivered, fast.reward_advice_different) == (
-            ref.reward_advice_intended, ref.reward_advice_delivered, ref.reward_advice_different
-        )  # fmt: skip
+        assert (
+            fast.action_advice_intended,
+            fast.action_advice_delivered,
+            fast.action_advice_different,
+        ) == (ref.action_advice_intended, ref.action_advice_delivered, ref.action_advice_different)
+        assert (
+            fast.reward_advice_intended,
+            fast.reward_advice_delivered,
+            fast.reward_advice_different,
+        ) == (ref.reward_advice_intended, ref.reward_advice_delivered, ref.reward_advice_different)
         np.testing.assert_array_equal(fast.action_confusion, ref.action_confusion)
         np.testing.assert_array_equal(fast.evaluation_confusion, ref.evaluation_confusion)
     assert (
@@ -130,9 +134,9 @@ def test_single_update_is_the_q_learning_rule(open_table):
     q[s2, :] = 1.0
     q[s2, 3] = 3.0
     expected = 2.0 + 0.5 * (table.reward[s, 4] + 0.9 * 3.0 - 2.0)
-    world = engine.World(table.next_state, table.reward, table.outcome, table.terminal, s)
+    world = engine.world_of(table, start=s)
     learner = engine.Learner(cfg.alpha, cfg.gamma, cfg.epsilon)
-    advice = engine.Advising(0.0, 0.0, 1.0, 1.0, q, 0, np.array(ShapingRewards().by_class()))
+    advice = engine.no_advice(q, 1, np.array(ShapingRewards().by_class()))
     ident = DirectChannel().table()
     wires = engine.Channel(
         ident.actions, ident.action_counts, ident.evaluations, ident.evaluation_counts
@@ -140,7 +144,7 @@ def test_single_update_is_the_q_learning_rule(open_table):
     out = engine.Record(
         np.zeros((1, len(STATS))), np.zeros((1, 9, 10), np.int64), np.zeros((1, 4, 5), np.int64)
     )
-    engine.episode(q, world, learner, advice, wires, out, rng, 1, 0)
+    engine.episode(q, world, learner, advice, wires, out, rng, rng, 1, 0, 0)
     assert q[s, 4] == pytest.approx(expected)
     assert out.stats[0, STEPS] == 1 and out.stats[0, RETURN] == table.reward[s, 4]
 

@@ -10,14 +10,14 @@ from dronecoach.errors import UserError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dronecoach.cli import physics, run, speech, sweep
+    from dronecoach.cli import fit, physics, run, speech, sweep, teach
 
     parser = argparse.ArgumentParser(
         prog="dronecoach",
         description="Interactive reinforcement learning of drone control, advised by voice.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (run, speech, sweep, physics):
+    for module in (run, speech, sweep, fit, physics, teach):
         module.add_commands(sub)
     return parser
 

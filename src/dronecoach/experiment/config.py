@@ -6,7 +6,10 @@ is allowed. `load_config("paper")` gives the built-in preset of the paper.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import tomllib
+import typing
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -15,7 +18,9 @@ import tomli_w
 from pydantic import (
     BaseModel,
     ConfigDict,
+    Discriminator,
     Field,
+    Tag,
     ValidationError,
     field_validator,
     model_serializer,
@@ -27,6 +32,8 @@ from dronecoach.core.grid import SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
+from dronecoach.learning.judges import Judge
+from dronecoach.learning.qlearning import QLearningConfig
 from dronecoach.physics import WIND_LEVELS
 from dronecoach.presets import PRESETS
 from dronecoach.speech.config import VoiceChannelConfig
@@ -42,65 +49,133 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class AgentConfig(_Strict):
-    """Q-learning hyper-parameters (see `dronecoach.learning.qlearning.QLearningConfig`)."""
-
-    alpha: float = Field(0.1, gt=0.0, le=1.0)
-    gamma: float = Field(0.95, ge=0.0, le=1.0)
-    epsilon: Probability = 0.1
-    q_init: float = 0.0
-
-
 class TrainerConfig(_Strict):
     """Who advises: the best autonomous agent of the same scenario, or Q-tables from files."""
 
     source: Literal["best_autonomous", "files"] = "best_autonomous"
     files: dict[str, Path] = Field(default_factory=dict)
-    judge: Literal["outcome", "q_values"] = "outcome"
+    judge: Judge = "outcome"
     availability: Probability = 1.0
     accuracy: Probability = 1.0
 
 
+class RampSchedule(_Strict):
+    """Advice probability changing linearly from `start` to `end`: over the episodes (first to
+    last) or, with `steps`, over the agent's first `steps` steps (then `end`)."""
+
+    start: Probability
+    end: Probability
+    steps: int | None = Field(None, ge=1)
+
+
+class SchedulePart(_Strict):
+    """A constant advice probability over episodes [from, to] (0-based, both included)."""
+
+    episodes: tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(ge=0)]]
+    value: Probability
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SchedulePart:
+        if self.episodes[0] > self.episodes[1]:
+            raise ValueError(f"episodes = {list(self.episodes)}: from must not exceed to")
+        return self
+
+
+def _schedule_kind(value: Any) -> str:
+    if isinstance(value, dict | RampSchedule):
+        return "ramp"
+    return "parts" if isinstance(value, list) else "constant"
+
+
+# A constant (the paper), a linear ramp, or piecewise parts (episodes no part covers get 0).
+Schedule = Annotated[
+    Annotated[float, Field(ge=0.0, le=1.0), Tag("constant")]
+    | Annotated[RampSchedule, Tag("ramp")]
+    | Annotated[list[SchedulePart], Tag("parts")],
+    Discriminator(_schedule_kind),
+]
+
+
+def schedule_peak(schedule: Schedule) -> float:
+    """The largest advice probability a schedule ever gives."""
+    if isinstance(schedule, RampSchedule):
+        return max(schedule.start, schedule.end)
+    if isinstance(schedule, list):
+        return max((p.value for p in schedule), default=0.0)
+    return float(schedule)
+
+
+def schedule_last_episode(schedule: Schedule) -> int:
+    """The last episode a schedule names (-1 when it names none)."""
+    return max((p.episodes[1] for p in schedule), default=-1) if isinstance(schedule, list) else -1
+
+
 class ConditionConfig(_Strict):
-    """One experimental condition: advice probabilities L_a (policy) and L_rho (reward)."""
+    """One experimental condition: advice probabilities L_a (policy) and L_rho (reward), each a
+    constant or a schedule over the stages of learning."""
 
     name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$")
-    policy_shaping: Probability = 0.0
-    reward_shaping: Probability = 0.0
+    policy_shaping: Schedule = 0.0
+    reward_shaping: Schedule = 0.0
+
+    @field_validator("policy_shaping", "reward_shaping")
+    @classmethod
+    def _parts_apart(cls, value: Schedule) -> Schedule:
+        if isinstance(value, list):
+            spans = sorted(p.episodes for p in value)
+            for (a0, a1), (b0, b1) in itertools.pairwise(spans):
+                if b0 <= a1:
+                    raise ValueError(f"parts {[a0, a1]} and {[b0, b1]} overlap")
+        return value
 
     @property
     def advised(self) -> bool:
-        return self.policy_shaping > 0 or self.reward_shaping > 0
+        return schedule_peak(self.policy_shaping) > 0 or schedule_peak(self.reward_shaping) > 0
+
+
+class WorldConfig(_Strict):
+    """The grid world's dynamics: the paper's exact moves (all 0), actuation noise of moves,
+    or a measured outcome distribution (`dronecoach calibrate`), one per scenario or one file
+    for every scenario. See `dronecoach.core.transitions.with_noise`."""
+
+    slip: Probability = 0.0
+    stall: Probability = 0.0
+    overshoot: Probability = 0.0
+    transitions: Path | dict[str, Path] | None = None
+
+    @model_validator(mode="after")
+    def _one_model(self) -> WorldConfig:
+        if self.slip + self.stall + self.overshoot > 1:
+            raise ValueError(
+                f"slip + stall + overshoot = {self.slip + self.stall + self.overshoot:g} is a "
+                "probability and must not exceed 1"
+            )
+        if self.transitions is not None and self.noisy:
+            raise ValueError(
+                "give either a measured distribution (transitions) or the noise model "
+                "(slip, stall, overshoot), not both"
+            )
+        return self
+
+    @property
+    def noisy(self) -> bool:
+        return bool(self.slip or self.stall or self.overshoot)
+
+    @property
+    def stochastic(self) -> bool:
+        return self.noisy or self.transitions is not None
+
+    def file_for(self, scenario: str) -> Path | None:
+        """The transition file of a scenario (as named in `scenarios`), if any."""
+        if isinstance(self.transitions, dict):
+            return self.transitions.get(scenario)
+        return self.transitions
 
 
 class DirectChannelConfig(_Strict):
     """Lossless advice: the agent gets exactly what the trainer meant."""
 
     kind: Literal["direct"] = "direct"
-
-
-class RewardsConfig(_Strict):
-    """Environment rewards per outcome."""
-
-    collision: float = EnvRewards.collision
-    further: float = EnvRewards.further
-    closer: float = EnvRewards.closer
-    target: float = EnvRewards.target
-
-    def scheme(self) -> EnvRewards:
-        return EnvRewards(**self.model_dump())
-
-
-class ShapingConfig(_Strict):
-    """Rewards that replace the environment's when the trainer evaluates a step."""
-
-    very_bad: float = ShapingRewards.very_bad
-    bad: float = ShapingRewards.bad
-    well: float = ShapingRewards.well
-    perfect: float = ShapingRewards.perfect
-
-    def scheme(self) -> ShapingRewards:
-        return ShapingRewards(**self.model_dump())
 
 
 def paper_conditions(p: float = 0.15) -> list[ConditionConfig]:
@@ -133,11 +208,12 @@ class ExperimentConfig(_Strict):
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
     backend: Backend = "grid"
     physics: PhysicsConfig = PhysicsConfig()
-    agent: AgentConfig = AgentConfig()
+    agent: QLearningConfig = QLearningConfig()
     trainer: TrainerConfig = TrainerConfig()
     channel: ChannelConfig = DirectChannelConfig()
-    rewards: RewardsConfig = RewardsConfig()
-    shaping: ShapingConfig = ShapingConfig()
+    rewards: EnvRewards = EnvRewards()
+    shaping: ShapingRewards = ShapingRewards()
+    world: WorldConfig = WorldConfig()
     conditions: list[ConditionConfig] = Field(default_factory=paper_conditions, min_length=1)
 
     @field_validator("scenarios")
@@ -167,6 +243,23 @@ class ExperimentConfig(_Strict):
         names = [c.name for c in self.conditions]
         if len(set(names)) != len(names):
             raise ValueError(f"condition names must be unique, got {names}")
+        for c in self.conditions:
+            for kind in ("policy_shaping", "reward_shaping"):
+                last = schedule_last_episode(getattr(c, kind))
+                if last >= self.episodes:
+                    raise ValueError(
+                        f"condition {c.name!r}: {kind} names episode {last}, but episodes run "
+                        f"0..{self.episodes - 1}"
+                    )
+        if self.world.stochastic and self.backend != "grid":
+            raise ValueError(
+                "[world] noise and transitions shape the grid world; the physics backend has "
+                "its own disturbances (use backend 'grid', or drop [world])"
+            )
+        if isinstance(self.world.transitions, dict):
+            missing = [s for s in self.scenarios if s not in self.world.transitions]
+            if missing:
+                raise ValueError(f"[world.transitions] has no file for {', '.join(missing)}")
         if any(c.advised for c in self.conditions):
             if self.trainer.source == "best_autonomous" and not any(
                 not c.advised for c in self.conditions
@@ -199,33 +292,65 @@ class ExperimentConfig(_Strict):
         return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))
 
 
-def _describe(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str] | None:
-    """Allowed keys at `loc` (the parent of an unknown key), walking nested models."""
-    current: Any = model
-    for part in loc:
-        if isinstance(part, int):
+def _fields(kind: Any) -> dict[str, Any] | None:
+    """Field name -> annotation of a pydantic model or a dataclass (the schemas here)."""
+    if isinstance(kind, type) and issubclass(kind, BaseModel):
+        return {name: f.annotation for name, f in kind.model_fields.items()}
+    if dataclasses.is_dataclass(kind):
+        hints = typing.get_type_hints(kind)
+        return {f.name: hints[f.name] for f in dataclasses.fields(kind)}
+    return None
+
+
+def _in_file(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], Any]:
+    """An error location as the path the user wrote, and the schema it ends in (or None).
+
+    pydantic puts the tag of a discriminated union in the location (`channel.voice.languge`
+    for `[channel] kind = "voice"`); that tag is not a key of the file, so it is dropped.
+    """
+    current: Any = ExperimentConfig
+    shown: list[Any] = []
+    parts = list(loc)
+    while parts:
+        part = parts.pop(0)
+        shown.append(part)
+        if isinstance(part, int) or current is None:
             continue
-        field = getattr(current, "model_fields", {}).get(part)
-        if field is None:
-            return None
-        annotation = field.annotation
-        args = getattr(annotation, "__args__", ())
-        candidates = [annotation, *args]
-        current = next(
-            (c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)), None
-        )
-        if current is None:
-            return None
-    return sorted(getattr(current, "model_fields", {}))
+        annotation = (_fields(current) or {}).get(part)
+        if annotation is None:
+            current = None
+            continue
+        schemas = [c for c in (annotation, *typing.get_args(annotation)) if _fields(c) is not None]
+        tag_field = getattr(getattr(current, "model_fields", {}).get(part), "discriminator", None)
+        if tag_field and len(schemas) > 1 and parts:
+            tag = parts.pop(0)  # the union member pydantic tried
+            by_tag = {(_defaults(c) or {}).get(tag_field): c for c in schemas}
+            current = by_tag.get(tag)
+        else:
+            current = schemas[0] if schemas else None
+    return tuple(shown), current
+
+
+def _defaults(kind: Any) -> dict[str, Any] | None:
+    if isinstance(kind, type) and issubclass(kind, BaseModel):
+        return {name: f.default for name, f in kind.model_fields.items()}
+    return None
+
+
+def _describe(loc: tuple[Any, ...]) -> list[str] | None:
+    """Allowed keys at `loc` (the parent of an unknown key), walking nested schemas."""
+    _, schema = _in_file(loc)
+    return sorted(_fields(schema) or {}) if schema is not None else None
 
 
 def _format(exc: ValidationError, source: str) -> str:
     lines = [f"{source}: invalid experiment config"]
     for err in exc.errors():
-        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        raw = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        loc, _ = _in_file(raw)
         where = ".".join(str(p) for p in loc) or "(top level)"
-        if err["type"] == "extra_forbidden":
-            allowed = _describe(ExperimentConfig, loc[:-1])
+        if err["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
+            allowed = _describe(raw[:-1])
             hint = f"; allowed here: {', '.join(allowed)}" if allowed else ""
             lines.append(f"  - unknown key '{where}'{hint}")
             continue
@@ -257,6 +382,16 @@ def parse_config(
             # Keys name scenarios (resolved like `scenarios`); values are trainer files.
             trainer["files"] = {resolve(k): resolve(v) for k, v in trainer["files"].items()}
             data["trainer"] = trainer
+        world = data.get("world")
+        if isinstance(world, dict) and world.get("transitions") is not None:
+            world = dict(world)
+            files = world["transitions"]
+            world["transitions"] = (
+                {resolve(k): resolve(v) for k, v in files.items()}
+                if isinstance(files, dict)
+                else resolve(files)
+            )
+            data["world"] = world
         channel = data.get("channel")
         if isinstance(channel, dict):
             channel = dict(channel)

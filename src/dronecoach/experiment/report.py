@@ -10,7 +10,16 @@ import matplotlib.ticker
 import numpy as np
 
 from dronecoach.experiment.protocol import ExperimentResult
+from dronecoach.experiment.readings import (
+    PAPER_CLAIMS,
+    READINGS,
+    CellStatistics,
+    reading_fits,
+    statistics_by_cell,
+    verdicts,
+)
 from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
 from dronecoach.reporting import figure, md_table, plot_confusion, save
@@ -79,9 +88,10 @@ def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str =
             ax.set_ylabel("mean return over agents")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="lower right")
+    top = 0.9 if title else 0.95
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=top, wspace=0.22, hspace=0.32)
     save(fig, path)
 
 
@@ -108,7 +118,7 @@ def plot_execution_time(summary: list[dict], path: Path) -> None:
         ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.2, top=0.96, wspace=0.25)
     save(fig, path)
 
 
@@ -205,6 +215,101 @@ def channel_sections(
     return sections
 
 
+def _ci(cell: CellStatistics, col: str) -> str:
+    lo, hi = cell.interval(col)
+    return f"{cell.point[col]:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
+def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]:
+    """The paper's Table under every reading, which reading fits its pattern, and each claim's
+    verdict under each reading (bootstrap 95 % intervals over agents)."""
+    keys = [k for k in cells if k in PAPER_TABLE] or list(cells)
+    mean_rows = [
+        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][0]:.1f}" if (s, c) in PAPER_TABLE
+         else "–", _ci(cells[(s, c)], "mean_return"), _ci(cells[(s, c)], "mean_received")]
+        for s, c in keys
+    ]  # fmt: skip
+    spread_rows = [
+        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][1]:.1f}" if (s, c) in PAPER_TABLE else "–",
+         *(_ci(cells[(s, c)], r.std_column) for r in READINGS)]
+        for s, c in keys
+    ]  # fmt: skip
+    sections = [
+        "## The paper's Table under each reading",
+        "The paper does not say which return it averages nor which standard deviation it gives. "
+        "*env* is the environment's return, *received* the return after reward shaping replaced "
+        "rewards; the spread is over *agents* (each agent's mean return), over the episodes of "
+        "the mean learning *curve*, or over all *episodes*. Brackets: bootstrap 95 % interval "
+        "over agents (2000 resamples of whole learning histories).",
+        md_table(["scenario", "condition", "paper mean", "env mean", "received mean"], mean_rows),
+        md_table(["scenario", "condition", "paper std", *(r.short for r in READINGS)], spread_rows),
+    ]
+    fits = reading_fits(cells, PAPER_TABLE)
+    if not any(f.claims_tested for f in fits):
+        return sections
+    fit_rows = [
+        [f.reading.short, f.reading.label, f"{f.claims_held} / {f.claims_tested}",
+         f"{f.rank_mean:+.2f}", f"{f.rank_spread:+.2f}", f"{f.spread_ratio:.2f}"]
+        for f in fits
+    ]  # fmt: skip
+    best = fits[0]
+    runner = fits[1] if len(fits) > 1 else None
+    why = (
+        f"**{best.reading.label}** ({best.reading.short}) matches the paper's pattern best "
+        f"here: {best.claims_held} of its {best.claims_tested} scenario x claim cases hold as "
+        f"the paper states them; rank correlation with the paper's cells {best.rank_spread:+.2f} "
+        f"for spreads, {best.rank_mean:+.2f} for means"
+    )
+    if runner is not None:
+        why += (
+            f" (next: {runner.reading.short}, {runner.claims_held} cases, spread rank "
+            f"correlation {runner.rank_spread:+.2f})"
+        )
+    ratios = {f.reading.short: f.spread_ratio for f in fits}
+    why += (
+        ". Sizes: our spreads are "
+        + ", ".join(f"{ratios[r.short]:.2f}x ({r.short})" for r in READINGS if r.measure == "env")
+        + " the paper's (median over cells). The paper's text decides the measure, not these "
+        "numbers: it explains the reward-shaping rows by the trainer's 800 for the target, "
+        "which only the received return shows. The spread it leaves open; a learning curve "
+        "that rises (autonomous) or is held flat by advice gives its 264.6 against 40.5, while "
+        "the spread of per-agent means shrinks as episodes are averaged. Which spread wins "
+        "here depends on this world's curves: compare the readings' rows above."
+    )
+    sections += [
+        "### Which reading matches the paper",
+        "Per reading: how many of the paper's claims (x scenarios) hold here, and the rank "
+        "correlation of our eight cells' means and spreads with the paper's; *ratio* is the "
+        "median of our spread over the paper's.",
+        md_table(
+            ["reading", "meaning", "claims held", "rank corr means", "rank corr spreads", "ratio"],
+            fit_rows,
+        ),
+        why,
+    ]
+    all_v = verdicts(cells)
+    scenarios = list(dict.fromkeys(v.scenario for v in all_v))
+    rows = []
+    for claim in PAPER_CLAIMS:
+        for scenario in scenarios:
+            row = [claim.text, scenario]
+            for r in READINGS:
+                v = next(x for x in all_v if x.claim == claim and x.scenario == scenario
+                         and x.reading == r)  # fmt: skip
+                extra = "" if v.holds else f"; {v.extreme.replace('_', ' ')} is"
+                row.append(f"{v.verdict} ({v.margin:+.1f}{extra})")
+            rows.append(row)
+    sections += [
+        "### The paper's claims under each reading",
+        "*holds*: the claimed condition is extreme and the bootstrap 95 % interval of its "
+        "difference to every other condition excludes 0; *within noise*: the point estimates "
+        "agree (or disagree) but an interval crosses 0. In brackets the margin to the runner-up "
+        "(positive: in the claim's favour).",
+        md_table(["claim", "scenario", *(r.short for r in READINGS)], rows),
+    ]
+    return sections
+
+
 def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
     """The paper's main claims, each with whether our numbers agree and the evidence."""
     by = {(r["scenario"], r["condition"]): r for r in summary}
@@ -293,6 +398,7 @@ def write_report(
         for text, ok, why in claims(summary)
     ]
     trainers = ", ".join(result.trainers) or "none (no advised condition)"
+    warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
     sections = [
         f"# {cfg.name}: results",
         f"Backend **{cfg.backend}**, channel **{result.channel_name}**, seed {cfg.seed}; "
@@ -306,6 +412,7 @@ def write_report(
             if result.channel_seconds > 0.05
             else "."
         ),
+        *([f"> **Warning:** {warning}"] if warning else []),
         "## Average reward: ours beside the paper's",
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
         "paper's Table); *received* is the return after reward shaping replaced rewards.",
@@ -325,6 +432,7 @@ def write_report(
             ],
             ours,
         ),
+        *readings_sections(statistics_by_cell(result.agents)),
         "## Learning curves (paper Fig. 5)",
         "![learning curves](learning_curves.png)",
         "## Execution time (paper Fig. 7)",
@@ -332,7 +440,7 @@ def write_report(
         "policy + reward shaping 21.6 h / 13.1 h). Here the same comparison as wall time of the "
         "agents' training and as total agent steps, the machine-independent measure.",
         "![execution time](execution_time.png)",
-        "## Which of the paper's claims hold here",
+        "## Which of the paper's claims hold here (point estimates, environment return)",
         md_table(["claim", "here", "evidence"], claim_rows)
         if claim_rows
         else "The paper's four conditions are not all in this run; no claim to check.",

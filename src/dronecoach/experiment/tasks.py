@@ -10,18 +10,25 @@ from __future__ import annotations
 
 import time
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
 from dronecoach.channels import ChannelTable, DirectChannel, TableChannel
+from dronecoach.core import draws
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
-from dronecoach.core.transitions import TransitionTable, build_table
-from dronecoach.experiment.config import ConditionConfig, ExperimentConfig
+from dronecoach.core.transitions import (
+    TransitionTable,
+    build_table,
+    with_distribution,
+    with_noise,
+)
+from dronecoach.experiment.config import ConditionConfig, ExperimentConfig, WorldConfig
 from dronecoach.learning import kernel
 from dronecoach.learning.qlearning import EpisodeStats, QLearningConfig, run_episode
+from dronecoach.learning.schedule import advice_rate
 from dronecoach.learning.trainer import Trainer
 
 
@@ -41,6 +48,7 @@ class AgentTask:
     shaping: ShapingRewards
     trainer: Trainer | None = None
     channel: ChannelTable | None = None
+    world: WorldConfig = field(default_factory=WorldConfig)
     wind: str = "calm"  # the physics backend's disturbance level
 
     @property
@@ -82,10 +90,31 @@ def scenario_label(scenario: str) -> str:
     return load_scenario(scenario).name
 
 
+def transition_table(
+    scenario: str, rewards: EnvRewards, world: WorldConfig | None = None
+) -> TransitionTable:
+    """The scenario's table under the config's world (noise or a measured distribution),
+    built once per process."""
+    if world is None or not world.stochastic:
+        return _table(scenario, rewards, 0.0, 0.0, 0.0, None)
+    path = world.file_for(scenario)
+    return _table(
+        scenario, rewards, world.slip, world.stall, world.overshoot,
+        None if path is None else str(path),
+    )  # fmt: skip
+
+
 @lru_cache(maxsize=32)
-def transition_table(scenario: str, rewards: EnvRewards) -> TransitionTable:
-    """The scenario's table, built once per process."""
-    return build_table(load_scenario(scenario), rewards)
+def _table(
+    scenario: str, rewards: EnvRewards, slip: float, stall: float, overshoot: float,
+    path: str | None,
+) -> TransitionTable:  # fmt: skip
+    table = build_table(load_scenario(scenario), rewards)
+    if path is not None:
+        from dronecoach.core.transition_file import load_distribution
+
+        return with_distribution(table, *load_distribution(path, table), source=path)
+    return with_noise(table, slip, stall, overshoot)
 
 
 @lru_cache(maxsize=8)
@@ -102,13 +131,24 @@ def run_task(task: AgentTask) -> AgentResult:
     cond = task.condition
     trainer = task.trainer if cond.advised else None
     label = scenario_label(task.scenario)
+    policy = advice_rate(cond.policy_shaping, task.episodes)
+    reward = advice_rate(cond.reward_shaping, task.episodes)
     if task.backend == "grid":
-        table = transition_table(task.scenario, task.rewards)
+        table = transition_table(task.scenario, task.rewards, task.world)
+        world_rng = draws.world_rng(task.seed_sequence) if table.stochastic else None
         run = kernel.run_agent(
-            table, rng, task.episodes, task.max_steps, task.learning, trainer,
+            table,
+            rng,
+            task.episodes,
+            task.max_steps,
+            task.learning,
+            trainer,
             task.channel if trainer is not None else None,
-            cond.policy_shaping, cond.reward_shaping, task.shaping,
-        )  # fmt: skip
+            policy,
+            reward,
+            task.shaping,
+            world_rng,
+        )
         return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
     env = _env(task.backend, task.scenario, task.max_steps, task.rewards, task.wind)
     # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)
@@ -117,22 +157,15 @@ def run_task(task: AgentTask) -> AgentResult:
     q = np.full((env.observation_space.n, env.action_space.n), task.learning.q_init)
     channel = TableChannel(task.channel) if task.channel is not None else DirectChannel()
     episodes, walls = [], []
-    for _ in range(task.episodes):
+    steps = 0
+    for e in range(task.episodes):
         t0 = time.perf_counter()
-        episodes.append(
-            run_episode(
-                env,
-                q,
-                rng,
-                task.max_steps,
-                task.learning,
-                trainer,
-                channel,
-                cond.policy_shaping,
-                cond.reward_shaping,
-                task.shaping,
-            )
-        )
+        stats = run_episode(
+            env, q, rng, task.max_steps, task.learning, trainer, channel, policy, reward,
+            task.shaping, episode=e, steps_before=steps,
+        )  # fmt: skip
+        episodes.append(stats)
+        steps += stats.steps
         walls.append(time.perf_counter() - t0)
     return AgentResult(label, cond.name, task.agent, episodes, walls, q)
 
@@ -161,11 +194,12 @@ def agent_task(
         episodes=config.episodes,
         max_steps=config.max_steps,
         backend=config.backend,
-        learning=QLearningConfig(**config.agent.model_dump()),
-        rewards=config.rewards.scheme(),
-        shaping=config.shaping.scheme(),
+        learning=config.agent,
+        rewards=config.rewards,
+        shaping=config.shaping,
         trainer=trainer if condition.advised else None,
         channel=channel if condition.advised else None,
+        world=config.world,
         wind=config.physics.wind,
     )
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from dronecoach.core import draws
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES, OUTCOME_NAMES, Outcome
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.learning.algorithm import choose_action, record, update
+from dronecoach.learning.schedule import AdviceRate
 from dronecoach.learning.trainer import Advice, Trainer
 
 OUTCOME_BY_NAME = {name: i for i, name in enumerate(OUTCOME_NAMES)}
@@ -30,12 +32,22 @@ N_ACTIONS, N_EVALUATIONS = len(ACTION_NAMES), len(EVALUATION_NAMES)
 
 @dataclass(frozen=True)
 class QLearningConfig:
-    """Hyper-parameters of the paper (Section "Experimental Setup")."""
+    """Hyper-parameters of the paper (Section "Experimental Setup"); also the schema of the
+    experiment file's `[agent]` table."""
+
+    __pydantic_config__: ClassVar[dict] = {"extra": "forbid"}
 
     alpha: float = 0.1
     gamma: float = 0.95
     epsilon: float = 0.1
     q_init: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.alpha <= 1.0:
+            raise ValueError(f"alpha must be in (0, 1], got {self.alpha}")
+        for name in ("gamma", "epsilon"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 # Confusion matrices: intended advice (rows) x delivered advice, last column "nothing arrived".
@@ -105,8 +117,136 @@ _CASTS = tuple(
 )
 
 
-def _received(advice: Advice | None) -> int:
-    return draws.NOTHING if advice is None or advice.delivered is None else advice.delivered
+@dataclass
+class Held:
+    """Step t between its two halves: taken, not yet learned from."""
+
+    s: int
+    a: int
+    r: float
+    s2: int
+    terminated: bool
+    truncated: bool
+    outcome: int
+    row: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+class Learner:
+    """One agent running Algorithm 1 one step at a time, on any Gymnasium env of ours and any
+    advisor (a simulated `Trainer`, a person) speaking through any channel.
+
+    A step has two halves: `act()` chooses a_t (the advisor's action may replace it) and takes
+    it; `learn()` lets the advisor's evaluation replace r_t and updates Q. `run_episode` calls
+    them back to back; a live session waits between them for a person's evaluation.
+    """
+
+    def __init__(
+        self,
+        env,
+        config: QLearningConfig,
+        rng: np.random.Generator,
+        advisor=None,
+        channel=None,
+        shaping: ShapingRewards | None = None,
+        policy_shaping: float | AdviceRate = 1.0,
+        reward_shaping: float | AdviceRate = 1.0,
+        q: np.ndarray | None = None,
+    ):
+        self.env, self.config, self.rng = env, config, rng
+        self.advisor, self.channel = advisor, channel
+        self.shaping_values = (shaping or ShapingRewards()).by_class()
+        self.policy_shaping, self.reward_shaping = policy_shaping, reward_shaping
+        shape = (env.observation_space.n, env.action_space.n)
+        self.q = q if q is not None else np.full(shape, config.q_init)
+        self.s, self.info = 0, {}
+        self.t = 0
+        self.episode, self.steps_before = 0, 0
+        self.held: Held | None = None
+        self.done = False
+        self._new_stats()
+
+    def _new_stats(self) -> None:
+        self.stats = np.zeros(len(STATS))
+        self.act_conf = np.zeros(ACTION_CONFUSION, np.int64)
+        self.eval_conf = np.zeros(EVALUATION_CONFUSION, np.int64)
+
+    @property
+    def env_return(self) -> float:
+        return float(self.stats[RETURN])
+
+    @property
+    def received_return(self) -> float:
+        return float(self.stats[RECEIVED])
+
+    def episode_stats(self) -> EpisodeStats:
+        """The episode so far, as the reference loop reports it."""
+        return EpisodeStats.from_record(self.stats, self.act_conf.copy(), self.eval_conf.copy())
+
+    def begin_episode(self, episode: int = 0, steps_before: int = 0) -> None:
+        """Start episode `episode`, the agent having made `steps_before` steps (schedules)."""
+        self.episode, self.steps_before = episode, steps_before
+        self._new_stats()
+        self.s, self.info = self.env.reset()
+        self.t, self.held, self.done = 0, None, False
+
+    def rate(self, schedule: float | AdviceRate, step: int | None = None) -> float:
+        """The advice probability now: a constant, or the schedule at this episode and step."""
+        if not isinstance(schedule, AdviceRate):
+            return schedule
+        return schedule.at(self.episode, self.steps_before + (self.t if step is None else step))
+
+    def act(self) -> Held:
+        """First half of step t: a_t (maybe the advisor's), taken in the environment."""
+        return self.take(*self.choose())
+
+    def choose(self) -> tuple[int, np.ndarray]:
+        """a_t and the step's draw row: the agent's choice, or the advisor's action."""
+        row = draws.step_draws(self.rng)
+        a = choose_action(self.q, self.s, row, self.config.epsilon)
+        if self.advisor is not None:
+            rate = self.rate(self.policy_shaping)
+            advice = self.advisor.advise_action(self.s, row, rate, self.channel)
+            if advice is not None:
+                record(self.stats, PS_ADVICE, self.act_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    a = advice.delivered
+        return a, row
+
+    def take(self, a: int, row: np.ndarray) -> Held:
+        """Take a_t in the environment; the step is then held until `learn()`."""
+        s2, r, terminated, truncated, info = self.env.step(a)
+        outcome = OUTCOME_BY_NAME[info["outcome"]]
+        self.stats[RETURN] += r
+        self.stats[COLLISIONS] += outcome == Outcome.COLLISION
+        self.held = Held(self.s, a, float(r), s2, terminated, truncated, outcome, row, info)
+        self.info = info
+        return self.held
+
+    def learn(self) -> None:
+        """Second half of step t: r_t (maybe the advisor's evaluation), then the Q-update."""
+        h, stats, cfg = self.held, self.stats, self.config
+        r = h.r
+        if self.advisor is not None:
+            rate = self.rate(self.reward_shaping, step=self.t)
+            advice = self.advisor.advise_evaluation(h.s, h.a, h.outcome, h.row, rate, self.channel)
+            if advice is not None:
+                record(stats, RS_ADVICE, self.eval_conf, advice.intended, _received(advice))
+                if advice.delivered is not None:
+                    r = self.shaping_values[advice.delivered]
+        stats[RECEIVED] += r
+        update(self.q, h.s, h.a, r, h.s2, h.terminated, cfg.alpha, cfg.gamma)
+        self.s = h.s2
+        self.t += 1
+        stats[STEPS] = self.t
+        if h.terminated:
+            stats[REACHED] = 1
+        self.done = h.terminated or h.truncated
+        self.held = None
+
+
+def _received(advice: Advice) -> int:
+    return draws.NOTHING if advice.delivered is None else advice.delivered
 
 
 def run_episode(
@@ -117,41 +257,22 @@ def run_episode(
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: AdviceChannel | None = None,
-    policy_shaping: float = 0.0,
-    reward_shaping: float = 0.0,
+    policy_shaping: float | AdviceRate = 0.0,
+    reward_shaping: float | AdviceRate = 0.0,
     shaping: ShapingRewards | None = None,
+    episode: int = 0,
+    steps_before: int = 0,
 ) -> EpisodeStats:
-    """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng."""
-    shaping_values = (shaping or ShapingRewards()).by_class()
-    stats = np.zeros(len(STATS))
-    act_conf, eval_conf = _action_confusion(), _evaluation_confusion()
-    s, _ = env.reset()
-    for t in range(max_steps):
-        row = draws.step_draws(rng)
-        a = choose_action(q, s, row, config.epsilon)
-        if trainer is not None:
-            advice = trainer.advise_action(s, row, policy_shaping, channel)
-            if advice is not None:
-                record(stats, PS_ADVICE, act_conf, advice.intended, _received(advice))
-                if advice.delivered is not None:
-                    a = advice.delivered
-        s2, r, terminated, truncated, info = env.step(a)
-        outcome = OUTCOME_BY_NAME[info["outcome"]]
-        stats[RETURN] += r
-        stats[COLLISIONS] += outcome == Outcome.COLLISION
-        if trainer is not None:
-            advice = trainer.advise_evaluation(s, a, outcome, row, reward_shaping, channel)
-            if advice is not None:
-                record(stats, RS_ADVICE, eval_conf, advice.intended, _received(advice))
-                if advice.delivered is not None:
-                    r = shaping_values[advice.delivered]
-        stats[RECEIVED] += r
-        update(q, s, a, r, s2, terminated, config.alpha, config.gamma)
-        s = s2
-        stats[STEPS] = t + 1
-        if terminated:
-            stats[REACHED] = 1
-            break
-        if truncated:
-            break
-    return EpisodeStats.from_record(stats, act_conf, eval_conf)
+    """One episode of Algorithm 1 on `env`, updating q in place; draws come from rng.
+
+    policy_shaping and reward_shaping are constants or `AdviceRate`s of a schedule, read at
+    `episode` and at the agent's step count (`steps_before` this episode plus the steps so
+    far). The env draws its own world noise (its `np_random`)."""
+    learner = Learner(
+        env, config, rng, trainer, channel, shaping, policy_shaping, reward_shaping, q
+    )
+    learner.begin_episode(episode, steps_before)
+    while learner.t < max_steps and not learner.done:
+        learner.act()
+        learner.learn()
+    return learner.episode_stats()

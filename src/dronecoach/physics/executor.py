@@ -271,7 +271,10 @@ class ActionFlyer:
         px, py = float(self._qpos[0]), float(self._qpos[1])
         cell = (math.floor(px / CELL_SIZE), math.floor(py / CELL_SIZE))
         if contact or cell not in self._reachable:
-            self.place(x, y, h, level)
+            # Put back hovering in the cell it left: at its centre in calm, else where a
+            # settled hover there would be (as every other action of the level starts).
+            offset = self.disturbance.start_offset(rng) if noise is not None else (0, 0, 0)
+            self.place(x, y, h, level, offset=offset)
             return Flight((x, y), h, level, True, False, True, False, n)
         self.cell, self.heading, self.level = cell, yaw_heading(self.yaw()), new_level
         return Flight(cell, self.heading, new_level, False, False, False, settled, n)

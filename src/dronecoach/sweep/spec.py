@@ -8,7 +8,9 @@ what is done no matter which sweep (or which order) produced it.
 Axes are dotted paths into the experiment config (`trainer.accuracy`, `agent.alpha`,
 `episodes`, `backend`, `channel.<field>`, ...) plus four special names: `scenario` (one
 scenario per run), `condition` (a condition name of the base), and `policy_shaping` /
-`reward_shaping` (L_a / L_rho of the run's condition). Values are lists or ranges
+`reward_shaping` (L_a / L_rho of the run's condition: numbers or whole schedules, e.g.
+`{start = 0.3, end = 0.0}`; `policy_shaping.start`, `.end`, `.steps` vary one field of the
+condition's ramp). Values are lists or ranges
 `{start, stop, step}` (stop included when it falls on the grid) or `{start, stop, num}`.
 
 Advised runs with `trainer.source = "best_autonomous"` get their trainer from a *trainer
@@ -21,6 +23,7 @@ share a pool.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -39,6 +42,7 @@ from dronecoach.experiment.config import (
     ConditionConfig,
     ConfigError,
     ExperimentConfig,
+    WorldConfig,
     load_config,
     parse_config,
 )
@@ -46,6 +50,8 @@ from dronecoach.experiment.tasks import scenario_label
 
 STORE_VERSION = 1
 SPECIAL_AXES = ("scenario", "condition", "policy_shaping", "reward_shaping")
+SCHEDULE_AXES = ("policy_shaping", "reward_shaping")
+SCHEDULE_FIELDS = ("start", "end", "steps")
 # Config fields a sweep sets itself; varying them directly would be ambiguous.
 RESERVED_PATHS = {
     "scenarios": "use the axis 'scenario'",
@@ -130,7 +136,14 @@ def _flatten_axes(axes: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for name, value in axes.items():
         path = f"{prefix}{name}"
-        if isinstance(value, dict) and value and not set(value) <= RANGE_KEYS | {"values"}:
+        scalars = isinstance(value, dict) and all(
+            not isinstance(v, dict | list) for k, v in value.items() if k != "values"
+        )
+        if (
+            isinstance(value, dict)
+            and value
+            and not (set(value) <= RANGE_KEYS | {"values"} and scalars)
+        ):
             flat.update(_flatten_axes(value, f"{path}."))
         else:
             flat[path] = value
@@ -179,25 +192,38 @@ def _expand_values(path: str, value: Any) -> list[Any]:
     )
 
 
-def _models(annotation: Any) -> list[type[BaseModel]]:
-    """The pydantic models an annotation can hold (unions and Annotated unwrapped)."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+def _models(annotation: Any) -> list[type]:
+    """The config tables an annotation can hold: pydantic models and dataclasses (such as
+    `[agent]` = QLearningConfig), unions and Annotated unwrapped."""
+    if isinstance(annotation, type) and (
+        issubclass(annotation, BaseModel) or dataclasses.is_dataclass(annotation)
+    ):
         return [annotation]
     return [m for arg in typing.get_args(annotation) for m in _models(arg)]
+
+
+def _table_fields(model: type) -> dict[str, Any]:
+    """Field name -> annotation of a config table."""
+    if dataclasses.is_dataclass(model):
+        hints = typing.get_type_hints(model)
+        return {f.name: hints[f.name] for f in dataclasses.fields(model)}
+    return {name: f.annotation for name, f in model.model_fields.items()}
 
 
 def _fields_at(parts: list[str]) -> list[str] | None:
     """Field names under a dotted prefix of ExperimentConfig (union members merged, so
     `channel.<field>` works for every channel kind); None where the prefix is a leaf."""
-    models: list[type[BaseModel]] = [ExperimentConfig]
+    models: list[type] = [ExperimentConfig]
     for part in parts:
         models = [
-            m for model in models if part in model.model_fields
-            for m in _models(model.model_fields[part].annotation)
-        ]  # fmt: skip
+            m
+            for model in models
+            if part in _table_fields(model)
+            for m in _models(_table_fields(model)[part])
+        ]
         if not models:
             return None
-    return sorted({name for model in models for name in model.model_fields})
+    return sorted({name for model in models for name in _table_fields(model)})
 
 
 def _check_path(path: str) -> None:
@@ -205,6 +231,13 @@ def _check_path(path: str) -> None:
     if path in SPECIAL_AXES:
         return
     parts = path.split(".")
+    if parts[0] in SCHEDULE_AXES:
+        if len(parts) != 2 or parts[1] not in SCHEDULE_FIELDS:
+            raise ValueError(
+                f"axes.{path}: a schedule axis is '{parts[0]}' (whole values) or "
+                f"'{parts[0]}.<{'|'.join(SCHEDULE_FIELDS)}>' (one field of its ramp)"
+            )
+        return
     if parts[0] in RESERVED_PATHS:
         raise ValueError(f"axes.{path}: not an axis; {RESERVED_PATHS[parts[0]]}")
     for depth in range(len(parts)):
@@ -285,24 +318,37 @@ def _resolve(
     conditions = {c["name"]: c for c in data["conditions"]}
     if "condition" in cell:
         cond = dict(conditions.get(cell["condition"], {"name": cell["condition"]}))
-    elif "policy_shaping" in cell or "reward_shaping" in cell:
+    elif any(p.partition(".")[0] in SCHEDULE_AXES for p in cell):
         cond = {"name": SWEEP_CONDITION, "policy_shaping": 0.0, "reward_shaping": 0.0}
     else:
         cond = dict(data["conditions"][0])
-    for k in ("policy_shaping", "reward_shaping"):
+    for k in SCHEDULE_AXES:
         if k in cell:
             cond[k] = cell[k]
     for path, value in cell.items():
+        kind, _, part = path.partition(".")
+        if kind in SCHEDULE_AXES and part:
+            current = cond.get(kind, 0.0)
+            # A constant becomes the flat ramp it is, so one field of it can move.
+            ramp = (
+                dict(current) if isinstance(current, dict) else {"start": current, "end": current}
+            )
+            ramp[part] = value
+            cond[kind] = ramp
+    for path, value in cell.items():
         if path == "scenario":
             data["scenarios"] = [value]
-        elif path not in SPECIAL_AXES:
+        elif path not in SPECIAL_AXES and path.partition(".")[0] not in SCHEDULE_AXES:
             _set_path(data, path, value)
     data["agents"] = pool_size
     plain = [
         c for c in base["conditions"] if not c.get("policy_shaping") and not c.get("reward_shaping")
     ]
     pool_cond = plain[0] if plain else {"name": "autonomous"}
-    advised = bool(cond.get("policy_shaping")) or bool(cond.get("reward_shaping"))
+    try:
+        advised = ConditionConfig.model_validate(cond).advised
+    except ValidationError:  # reported with the axis value by _validate
+        advised = bool(cond.get("policy_shaping")) or bool(cond.get("reward_shaping"))
     data["conditions"] = (
         [pool_cond, cond] if advised and cond["name"] != pool_cond["name"] else [cond]
     )
@@ -311,12 +357,25 @@ def _resolve(
 
 def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
     """Axes x seeds -> runs (cell order = axes in file order, last axis fastest), and pools."""
-    errors: list[str] = []
     try:
         base = _load_base(spec.base, base_dir)
     except ConfigError as exc:
         raise SweepError(f"{source}: base experiment: {exc}") from None
     pool_size = spec.trainer_pool or base["agents"]
+    axes, errors = _axes(spec, base, base_dir)
+    if not errors:
+        errors = _value_errors(axes, base, pool_size)
+    if errors:
+        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+    runs, pools = _runs(spec, axes, base, pool_size, source)
+    return Plan(spec, axes, runs, pools, ExperimentConfig.model_validate(base))
+
+
+def _axes(
+    spec: SweepSpec, base: dict[str, Any], base_dir: Path
+) -> tuple[dict[str, list[Any]], list[str]]:
+    """The axes with their values (map files resolved against the sweep file), and errors."""
+    errors: list[str] = []
     axes: dict[str, list[Any]] = {}
     for path, value in _flatten_axes(spec.axes).items():
         try:
@@ -330,7 +389,16 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             if isinstance(v, str) and v not in SCENARIOS and (base_dir / v).is_file()
             else v
             for v in axes["scenario"]
-        ]  # fmt: skip
+        ]
+    if "world.transitions" in axes:  # transition files (calibrated winds) relative to the file
+
+        def here(v: Any) -> Any:
+            if isinstance(v, dict):
+                return {k: here(x) for k, x in v.items()}
+            relative = isinstance(v, str) and not Path(v).is_absolute()
+            return str(base_dir / v) if relative else v
+
+        axes["world.transitions"] = [here(v) for v in axes["world.transitions"]]
     if "condition" in axes:
         names = [c["name"] for c in base["conditions"]]
         bad = [v for v in axes["condition"] if v not in names]
@@ -338,11 +406,13 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             errors.append(f"  - axes.condition: {bad} not among the base's conditions {names}")
     if "scenario" not in axes and len(base["scenarios"]) > 1:
         axes = {"scenario": list(base["scenarios"]), **axes}
-    if errors:
-        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+    return axes, errors
 
-    # Each value alone against the base first: errors then name the axis value at fault.
-    # (with the first scenario, as a run has one; cross-axis problems surface per cell below).
+
+def _value_errors(axes: dict[str, list[Any]], base: dict[str, Any], pool_size: int) -> list[str]:
+    """Each axis value alone against the base, so that errors name the value at fault (with the
+    first scenario, as a run has one; cross-axis problems surface per cell in `_runs`)."""
+    errors: list[str] = []
     first = {"scenario": axes["scenario"][0]} if "scenario" in axes else {}
     for path, values in axes.items():
         for value in values:
@@ -351,9 +421,13 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
                 line = f"  - axes.{path} = {value!r}: {m}"
                 if line not in errors:
                     errors.append(line)
-    if errors:
-        raise SweepError("\n".join([f"{source}: invalid sweep file", *errors]))
+    return errors
 
+
+def _runs(
+    spec: SweepSpec, axes: dict[str, list[Any]], base: dict[str, Any], pool_size: int, source: str
+) -> tuple[list[Run], dict[str, Pool]]:
+    """Every cell's runs (one per replicate) with their store keys, and the trainer pools."""
     runs: list[Run] = []
     pools: dict[str, Pool] = {}
     names = list(axes)
@@ -366,11 +440,8 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             msg = _validate(data)
             if msg:
                 shown = ", ".join(f"{k}={v!r}" for k, v in cell.items())
-                raise SweepError(
-                    "\n".join(
-                        [f"{source}: invalid sweep cell ({shown})", *(f"  - {m}" for m in msg)]
-                    )
-                )
+                lines = [f"{source}: invalid sweep cell ({shown})", *(f"  - {m}" for m in msg)]
+                raise SweepError("\n".join(lines))
             cache[text] = ExperimentConfig.model_validate(data)
         config = cache[text]
         condition = next(c for c in config.conditions if c.name == cond_data["name"])
@@ -379,6 +450,8 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
             pool_key = _pool(config, pools)
         resolved = config.model_dump(mode="json")
         resolved.pop("name")
+        if config.world == WorldConfig():
+            resolved.pop("world")  # the paper's world keeps the store keys it always had
         if not condition.advised:
             # Nothing about advice reaches an unadvised run: such runs of cells that differ
             # only in advice settings are the same run (one key, trained once).
@@ -389,7 +462,7 @@ def expand(spec: SweepSpec, source: str, base_dir: Path) -> Plan:
                 {"v": STORE_VERSION, "config": resolved, "condition": condition.name, "agent": r}
             )
             runs.append(Run(len(runs), tuple(cell.items()), r, config, condition, key, pool_key))
-    return Plan(spec, axes, runs, pools, ExperimentConfig.model_validate(base))
+    return runs, pools
 
 
 def _validate(data: dict[str, Any]) -> list[str]:
@@ -420,6 +493,8 @@ def _pool(config: ExperimentConfig, pools: dict[str, Pool]) -> str:
             "rewards",
         },
     )
+    if config.world != WorldConfig():
+        relevant["world"] = config.world.model_dump(mode="json")
     key = _hash({"v": STORE_VERSION, "pool": relevant, "condition": cond.name})
     if key not in pools:
         members = tuple(
@@ -432,8 +507,20 @@ def _pool(config: ExperimentConfig, pools: dict[str, Pool]) -> str:
 
 
 def cell_label(cell: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
-    """Axis values of a cell as a dict; the scenario shown under its reported name."""
-    return {k: scenario_label(v) if k == "scenario" else v for k, v in cell}
+    """Axis values of a cell as a dict; the scenario shown under its reported name, a
+    schedule under its short label (see `axis_value_label`)."""
+    return {k: axis_value_label(k, v) for k, v in cell}
+
+
+def axis_value_label(axis: str, value: Any) -> Any:
+    """How an axis value appears in tables and plots (hashable)."""
+    if axis == "scenario":
+        return scenario_label(value)
+    if isinstance(value, dict | list):
+        from dronecoach.learning.schedule import schedule_label
+
+        return schedule_label(value)
+    return value
 
 
 __all__ = [
