@@ -237,35 +237,6 @@ def level_effects(rollouts: int = 400, seed: int = 7) -> None:
                   f"{shares}")  # fmt: skip
 
 
-class SampledGrid:
-    """The grid world as a calibrated distribution, with the env interface `run_episode` uses
-    (the benchmark's own sampler, independent of the engine's)."""
-
-    def __init__(self, table, next_state, outcome, prob, max_steps: int, seed: int):
-        from dronecoach.core.actions import OUTCOME_NAMES
-
-        self.table, self.max_steps = table, max_steps
-        self.next_state, self.outcome = next_state, outcome
-        self.cdf = np.cumsum(prob, axis=2)
-        self.reward = np.array(table.rewards.by_outcome(), dtype=np.float64)
-        self.names = OUTCOME_NAMES
-        self.rng = np.random.default_rng(seed)
-
-    def reset(self):
-        self.s, self.steps = self.table.start_state, 0
-        return self.s, {}
-
-    def step(self, a):
-        s, self.steps = self.s, self.steps + 1
-        k = min(int(np.searchsorted(self.cdf[s, a], self.rng.random(), side="right")),
-                self.cdf.shape[2] - 1)  # fmt: skip
-        self.s = int(self.next_state[s, a, k])
-        oc = int(self.outcome[s, a, k])
-        terminated = bool(self.table.terminal[self.s])
-        truncated = not terminated and self.steps >= self.max_steps
-        return self.s, float(self.reward[oc]), terminated, truncated, {"outcome": self.names[oc]}
-
-
 class Recorder:
     """An env wrapper that keeps every (state, action, next state, outcome) it steps."""
 
@@ -306,11 +277,26 @@ def markov_check(f, seen) -> None:
         print(f"    {name:9s} observed {n:6d}, predicted {e:8.1f} (z = {(n - e) / sd:+.1f})")
 
 
+def _summary(name: str, returns: np.ndarray, steps: np.ndarray, max_steps: int) -> None:
+    curve = returns.mean(axis=0)
+    print(f"  {name:16s} mean return {returns.mean():7.1f}, std over agents "
+          f"{returns.mean(axis=1).std(ddof=1):5.1f}, std of the mean curve {curve.std(ddof=1):5.1f}, "
+          f"steps/episode {steps.mean():5.1f}, exit reached {np.mean(steps < max_steps):.1%}")  # fmt: skip
+
+
 def calibrated_comparison(
     wind: str, transitions: str | None, rollouts: int, workers: int, agents: int,
-    episodes: int, max_steps: int,
+    episodes: int, max_steps: int, markov_agents: int = 20,
 ) -> None:  # fmt: skip
-    """Physics under `wind` against its calibrated grid: summaries, tests, speed ratio."""
+    """Physics under `wind` against its calibrated grid on a 5 x 5 map.
+
+    1. The same autonomous experiment through `run_experiment` on `backend = "physics"` with
+       `[physics] wind` and on `backend = "grid"` with `[world] transitions`: summaries and
+       two-sample tests of the per-agent means and of all episode returns.
+    2. A Markov check: the calibrated table's predictions against the transitions the physics
+       made in `markov_agents` agents' runs (reference loop, recorded).
+    3. CPU per step of the grid engine on the calibrated table and of stepping the physics env.
+    """
     import tempfile
     from pathlib import Path
 
@@ -318,82 +304,81 @@ def calibrated_comparison(
 
     from dronecoach.core.grid import GridMap
     from dronecoach.core.transition_file import read_distribution
+    from dronecoach.core.transitions import with_distribution
+    from dronecoach.experiment.config import parse_config
+    from dronecoach.experiment.protocol import run_experiment
     from dronecoach.parallel import make_executor
     from dronecoach.physics.calibrate import calibrate
 
-    grid = GridMap.from_text(SMALL_MAP, name="small5")
+    tmp = Path(tempfile.mkdtemp())
+    map_file = tmp / "small5.txt"
+    map_file.write_text(SMALL_MAP)
+    grid = GridMap.load(map_file)
     table = build_table(grid)
     if transitions is None:
         t = time.perf_counter()
         with make_executor(workers) as ex:
             cal = calibrate(grid, wind, rollouts, seed=0, executor=ex)
-        transitions = str(Path(tempfile.mkdtemp()) / f"small5_{wind}.npz")
+        transitions = str(tmp / f"small5_{wind}.npz")
         cal.save(transitions)
         print(f"  calibrated small5 {wind}: {rollouts} rollouts x {len(all_pairs(table))} pairs in "
               f"{time.perf_counter() - t:.0f} s wall ({workers} workers) -> {transitions}")  # fmt: skip
     f = read_distribution(transitions, table)
     print(f"  transition file: {f.source}, K = {f.prob.shape[2]}, mean top probability "
           f"{f.prob[:, :, 0][f.samples > 0].mean():.3f}")  # fmt: skip
-    cfg = QLearningConfig()
-
-    def make(name: str, agent: int):
-        if name == "physics":
-            env = Recorder(UAVPhysicsEnv(table=table, wind=wind, max_steps=max_steps))
-            env.reset(seed=20_000 + agent)
-            return env
-        return SampledGrid(table, f.next_state, f.outcome, f.prob, max_steps, seed=10_000 + agent)
-
-    seen = []
-    results, cpu_per_step = {}, {}
-    for name in ("physics", "calibrated grid"):
-        returns, steps, t_cpu = [], [], time.process_time()
-        for agent in range(agents):
-            env = make(name, agent)
-            rng = np.random.default_rng(agent)
-            q = np.zeros((table.n_states, table.n_actions))
-            eps = [run_episode(env, q, rng, max_steps, cfg) for _ in range(episodes)]
-            if name == "physics":
-                seen.extend(env.seen)
-            returns.append([e.env_return for e in eps])
-            steps.append([e.steps for e in eps])
-        cpu = time.process_time() - t_cpu
-        results[name] = (np.array(returns), np.array(steps))
-        cpu_per_step[name] = cpu / np.sum(steps)
-        r, st = results[name]
-        curve = r.mean(axis=0)
-        print(f"  {name:16s} mean return {r.mean():8.1f}  std over agents {r.mean(axis=1).std():6.1f}  "
-              f"std of mean curve {curve.std():6.1f}  steps/episode {st.mean():6.1f}  "
-              f"reached {np.mean(st < max_steps):.0%}  {cpu_per_step[name] * 1e3:.3f} ms CPU/step")  # fmt: skip
-    markov_check(f, seen)
-    (rp, sp), (rg, sg) = results["physics"], results["calibrated grid"]
-    for what, a, b in (("return per agent", rp.mean(1), rg.mean(1)),
+    base = {"name": "calibrated-check", "scenarios": [str(map_file)], "agents": agents,
+            "episodes": episodes, "max_steps": max_steps, "seed": 1,
+            "conditions": [{"name": "autonomous"}]}  # fmt: skip
+    configs = {
+        "physics": parse_config({**base, "backend": "physics", "physics": {"wind": wind}}),
+        "calibrated grid": parse_config(
+            {**base, "backend": "grid", "world": {"transitions": transitions}}
+        ),
+    }
+    summaries = {}
+    for name, config in configs.items():
+        t = time.perf_counter()
+        with make_executor(workers) as ex:
+            res = run_experiment(config, ex)
+        returns = np.array([[e.env_return for e in a.episodes] for a in res.agents])
+        steps = np.array([[e.steps for e in a.episodes] for a in res.agents])
+        summaries[name] = (returns, steps)
+        _summary(name, returns, steps, max_steps)
+        print(f"  {'':16s} ({time.perf_counter() - t:.1f} s wall, {workers} workers)")
+    (rp, sp), (rg, sg) = summaries["physics"], summaries["calibrated grid"]
+    for what, x, y in (("return per agent", rp.mean(1), rg.mean(1)),
                        ("steps per agent", sp.mean(1), sg.mean(1)),
                        ("return per episode (all)", rp.ravel(), rg.ravel())):  # fmt: skip
-        w = stats.ttest_ind(a, b, equal_var=False)
-        ks = stats.ks_2samp(a, b)
+        w, ks = stats.ttest_ind(x, y, equal_var=False), stats.ks_2samp(x, y)
         print(f"  {what:26s} Welch t p = {w.pvalue:.3f}, KS p = {ks.pvalue:.3f} "
-              f"(physics {a.mean():.1f} vs grid {b.mean():.1f})")  # fmt: skip
-    try:
-        from dronecoach.core.transitions import with_distribution
-    except ImportError:
-        with_distribution = None
-    ratio = cpu_per_step["physics"] / cpu_per_step["calibrated grid"]
-    print(f"  speed: reference loop on the calibrated grid {ratio:.0f}x stepping the physics env")
-    if with_distribution is not None:
-        ctable = with_distribution(table, f.next_state, f.outcome, f.prob, f.source)
-        run_agent(ctable, np.random.default_rng(0), 2, max_steps, cfg)  # compile / warm up
+              f"(physics {x.mean():.1f} vs grid {y.mean():.1f})")  # fmt: skip
+
+    cfg = QLearningConfig()
+    seen, physics_steps, t_cpu = [], 0, time.process_time()
+    for agent in range(markov_agents):
+        env = Recorder(UAVPhysicsEnv(table=table, wind=wind, max_steps=max_steps))
+        env.reset(seed=20_000 + agent)
+        rng, q = np.random.default_rng(agent), np.zeros((table.n_states, table.n_actions))
+        physics_steps += sum(
+            run_episode(env, q, rng, max_steps, cfg).steps for _ in range(episodes)
+        )
+        seen.extend(env.seen)
+    physics_cpu = (time.process_time() - t_cpu) / physics_steps
+    markov_check(f, seen)
+    ctable = with_distribution(table, f.next_state, f.outcome, f.prob, f.source)
+    run_agent(
+        ctable, np.random.default_rng(0), 2, max_steps, cfg, world_rng=np.random.default_rng(1)
+    )
+    best = float("inf")
+    for _ in range(5):  # best of 5: the machine is shared
         t_cpu, n = time.process_time(), 0
         for agent in range(agents):
-            run = run_agent(ctable, np.random.default_rng(agent), episodes, max_steps, cfg)
+            run = run_agent(ctable, np.random.default_rng(agent), episodes, max_steps, cfg,
+                            world_rng=np.random.default_rng(50_000 + agent))  # fmt: skip
             n += sum(e.steps for e in run.episodes)
-        engine = (time.process_time() - t_cpu) / n
-        print(f"  speed: grid engine (kernel) on the calibrated table {engine * 1e6:.2f} us/step, "
-              f"{cpu_per_step['physics'] / engine:.0f}x stepping the physics env")  # fmt: skip
-    else:
-        print(
-            "  (the grid engine cannot sample a distribution on this branch yet: no "
-            "core.transitions.with_distribution)"
-        )
+        best = min(best, (time.process_time() - t_cpu) / n)
+    print(f"  speed: physics env {physics_cpu * 1e3:.2f} ms CPU/step, grid engine on the calibrated "
+          f"table {best * 1e6:.2f} us/step: {physics_cpu / best:,.0f}x")  # fmt: skip
 
 
 def main() -> None:

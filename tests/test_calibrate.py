@@ -220,3 +220,31 @@ def test_counts_become_rows_most_likely_first_padded_with_zero(small_table):
     assert samples[s, Action.BACK] == 4 and samples[s, Action.UP] == 0
     # pairs without counts keep the table's entry
     assert next_state[s, Action.UP, 0] == small_table.next_state[s, Action.UP]
+
+
+def test_calm_calibrated_file_as_world_gives_the_plain_grid_results(tmp_path):
+    """End to end: `[world] transitions` = a calm calibration of the map runs the grid engine
+    on the measured table, and calm physics measures the deterministic table, so every
+    episode is the one the plain grid gives (which the physics backend also gives at calm)."""
+    from dronecoach.experiment.config import parse_config
+    from dronecoach.experiment.protocol import run_experiment
+
+    map_file = tmp_path / "small.txt"
+    map_file.write_text(SMALL.to_text())
+    path = calibrate(GridMap.load(map_file), "calm", rollouts=1).save(tmp_path / "calm.npz")
+    base = {"scenarios": [str(map_file)], "agents": 3, "episodes": 4, "max_steps": 60,
+            "conditions": [{"name": "autonomous"}]}  # fmt: skip
+
+    def episodes(config):
+        result = run_experiment(parse_config(config))
+        return [[(e.steps, e.env_return) for e in a.episodes] for a in result.agents]
+
+    plain = episodes(base)
+    assert episodes({**base, "world": {"transitions": str(path)}}) == plain
+    # Gusty rows for the start state's actions (the rest stays measured-calm): a new world.
+    table = build_table(GridMap.load(map_file))
+    pairs = [(table.start_state, a) for a in range(table.n_actions)]
+    gusty = calibrate(table.grid, "gusty", rollouts=20, pairs=pairs)
+    assert gusty.prob[table.start_state, :, 0].min() < 1.0
+    gusty_path = gusty.save(tmp_path / "gusty.npz")
+    assert episodes({**base, "world": {"transitions": str(gusty_path)}}) != plain
