@@ -246,6 +246,9 @@ class Recorder:
         self.env, self.seen = env, []
         self.codes = {n: i for i, n in enumerate(OUTCOME_NAMES)}
 
+    def __getattr__(self, name):  # spaces, table, ...: the wrapped env's
+        return getattr(self.env, name)
+
     def reset(self, **kw):
         self.s, info = self.env.reset(**kw)
         return self.s, info

@@ -18,7 +18,7 @@ from dronecoach.errors import UserError
 from dronecoach.physics import WIND_LEVELS
 from dronecoach.physics.agreement import all_pairs
 from dronecoach.physics.calibrate import calibrate
-from dronecoach.physics.disturbance import LEVEL_NAMES, LEVELS
+from dronecoach.physics.disturbance import LEVEL_NAMES
 from dronecoach.physics.executor import ALTITUDES
 
 SMALL = GridMap.from_text("S..\n...\n..T\n", name="small")
@@ -118,12 +118,11 @@ def _env_frequencies(state: int, action: int, rollouts: int, seed: int) -> Count
     does (where a settled action leaves the drone, at a random altitude level)."""
     env = UAVPhysicsEnv(table=build_table(SMALL), wind="gusty")
     env.reset(seed=seed)
-    level = LEVELS["gusty"]
     x, y, h = env.table.pose(state)
     counts: Counter = Counter()
     for _ in range(rollouts):
         altitude = int(env.np_random.integers(len(ALTITUDES)))
-        env.flyer.place(x, y, h, altitude, offset=level.start_offset(env.np_random))
+        env.flyer.place_settled(x, y, h, altitude, env.np_random)
         env.state = state
         s2, _, _, _, info = env.step(action)
         counts[(s2, int(Outcome[info["outcome"].upper()]))] += 1

@@ -154,14 +154,14 @@ class UAVPhysicsEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        sx, sy, sh = self.table.pose(self.table.start_state)
         if self.disturbance.stochastic:
-            dx, dy, dyaw = self.disturbance.start_offset(self.np_random)
+            self.flyer.place_settled(sx, sy, sh, START_LEVEL, self.np_random)
         else:
             j = self.start_jitter
             dx, dy = (float(v) for v in self.np_random.uniform(-j, j, size=2))
             dyaw = float(self.np_random.uniform(-1.0, 1.0)) * math.radians(1.0) * (j > 0)
-        sx, sy, sh = self.table.pose(self.table.start_state)
-        self.flyer.place(sx, sy, sh, START_LEVEL, offset=(dx, dy, dyaw))
+            self.flyer.place(sx, sy, sh, START_LEVEL, offset=(dx, dy, dyaw))
         self.state = self.table.start_state
         self.steps = 0
         self._reset_last(Outcome.FURTHER)

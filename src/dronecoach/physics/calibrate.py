@@ -1,8 +1,8 @@
 """Calibration: the measured outcome distribution of every (state, action) under a wind level.
 
 For each non-terminal state and action the drone is put where a settled action would leave it
-in the state's cell (the level's `start_offset`; calm: at rest at the centre, as the agreement
-sweep), at the state's heading and at an altitude level drawn per rollout (the three levels equally often: altitude is not in the state), the action is flown
+in the state's cell (`ActionFlyer.place_settled`: the level's start offset, clear of walls and
+pillars; calm: at rest at the centre, as the agreement sweep), at the state's heading and at an altitude level drawn per rollout (the three levels equally often: altitude is not in the state), the action is flown
 with the level's disturbances, and the resulting (next state, outcome) is counted. The counts
 become a transition file (`core.transition_file`) that the grid engine samples from.
 
@@ -63,7 +63,7 @@ def fly_pair(
     for _ in range(rollouts):
         altitude = int(rng.integers(len(ALTITUDES)))
         if level.stochastic:
-            flyer.place(x, y, h, altitude, offset=level.start_offset(rng))
+            flyer.place_settled(x, y, h, altitude, rng)
             flight = flyer.execute(action, rng=rng)
         else:  # calm: from a settled hover at the centre, a steady force as the env draws it
             flyer.place(x, y, h, altitude)

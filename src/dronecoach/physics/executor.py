@@ -49,6 +49,7 @@ TIMEOUT_MARGIN = 3.0  # s after the reference ends without settling: give up
 MAX_REFERENCE_ACCELERATION = 5.0  # m/s^2
 MIN_JERK_PEAK = 10.0 / math.sqrt(3.0)  # peak acceleration of a unit min-jerk move in unit time
 LONGEST_REFERENCE = 1.6  # s
+SETTLE_CLEARANCE = 0.03  # m: under a disturbance no action starts closer to the arena than this
 
 
 def heading_yaw(heading: int) -> float:
@@ -112,6 +113,7 @@ class ActionFlyer:
         self._force = self.data.xfrc_applied[self.body]
         self._est = np.zeros(7)  # the estimated qpos under a disturbance
         self._reachable = frozenset(grid.reachable_cells())
+        self._drone_geoms = np.flatnonzero(self.model.geom_bodyid == self.body)
         self.hook: Callable[[], None] | None = None  # called every `hook_every` steps
         self.hook_every = 20
         self.sim_steps = 0  # total since construction
@@ -139,6 +141,26 @@ class ActionFlyer:
         d.ctrl[:] = hover
         mujoco.mj_forward(self.model, d)
         self.cell, self.heading, self.level = (x, y), heading, level
+
+    def place_settled(self, x: int, y: int, heading: int, level: int, rng) -> None:
+        """Hover at rest where a settled action of the level leaves the drone in the cell: an
+        offset from the level's `start_offset`, drawn again while the drone would be within
+        `SETTLE_CLEARANCE` of the arena (a flight that ends there touches it first)."""
+        for _ in range(100):
+            self.place(x, y, heading, level, offset=self.disturbance.start_offset(rng))
+            if not self._near_arena(SETTLE_CLEARANCE):
+                return
+        self.place(x, y, heading, level)
+
+    def _near_arena(self, clearance: float) -> bool:
+        """Whether a drone geom is within `clearance` of another geom (the state is kept)."""
+        m, d = self.model, self.data
+        m.geom_margin[self._drone_geoms] = clearance
+        mujoco.mj_collision(m, d)
+        near = d.ncon > 0
+        m.geom_margin[self._drone_geoms] = 0.0
+        mujoco.mj_forward(m, d)
+        return near
 
     def yaw(self) -> float:
         qw, qz = self._qpos[3], self._qpos[6]
@@ -273,8 +295,10 @@ class ActionFlyer:
         if contact or cell not in self._reachable:
             # Put back hovering in the cell it left: at its centre in calm, else where a
             # settled hover there would be (as every other action of the level starts).
-            offset = self.disturbance.start_offset(rng) if noise is not None else (0, 0, 0)
-            self.place(x, y, h, level, offset=offset)
+            if noise is None:
+                self.place(x, y, h, level)
+            else:
+                self.place_settled(x, y, h, level, rng)
             return Flight((x, y), h, level, True, False, True, False, n)
         self.cell, self.heading, self.level = cell, yaw_heading(self.yaw()), new_level
         return Flight(cell, self.heading, new_level, False, False, False, settled, n)
