@@ -8,7 +8,8 @@ a 1 m climb or descent between the altitude levels 0.5, 1.5 and 2.5 m, or a hove
 - A move whose direction the rangefinders show blocked (an obstacle closer than
   `BLOCK_DISTANCE`, i.e. inside the next cell) is not flown: a collision, as in the paper.
 - Any contact of the drone with the arena (wall, pillar, floor) during a flight is a
-  collision too: the drone is put back, hovering, at the centre of the cell it started from.
+  collision too: the drone is put back, hovering, at the centre of the cell it started from
+  (under wind: where a settled hover in that cell would be, `place_settled`).
 - Under a disturbance level other than calm (`physics.disturbance`), `execute(..., rng=...)`
   draws the action's wind, position-estimate error and rotor lag, and the controller flies on
   the estimate.
@@ -142,7 +143,9 @@ class ActionFlyer:
         mujoco.mj_forward(self.model, d)
         self.cell, self.heading, self.level = (x, y), heading, level
 
-    def place_settled(self, x: int, y: int, heading: int, level: int, rng) -> None:
+    def place_settled(
+        self, x: int, y: int, heading: int, level: int, rng: np.random.Generator
+    ) -> None:
         """Hover at rest where a settled action of the level leaves the drone in the cell: an
         offset from the level's `start_offset`, drawn again while the drone would be within
         `SETTLE_CLEARANCE` of the arena (a flight that ends there touches it first)."""
