@@ -3,26 +3,21 @@ beside the paper's Table, and a check of which of the paper's claims hold here."
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib.ticker
 import numpy as np
 
-from dronecoach.experiment.protocol import ExperimentResult
 from dronecoach.experiment.readings import (
     PAPER_CLAIMS,
     READINGS,
     CellStatistics,
     reading_fits,
-    statistics_by_cell,
     verdicts,
 )
-from dronecoach.experiment.results import summary_rows
+from dronecoach.experiment.results import ExperimentResult, curves_of
 from dronecoach.experiment.step_limit import step_limit_warning
-from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import EpisodeStats
-from dronecoach.reporting import figure, md_table, plot_confusion, save
+from dronecoach.reporting import Painter, md_table
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
 # by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
@@ -44,120 +39,10 @@ PAPER_HOURS = {
     ("open", "policy_and_reward_shaping"): 21.6,
     ("pillars", "policy_and_reward_shaping"): 13.1,
 }
-COLORS = {
-    "autonomous": "tab:blue",
-    "policy_shaping": "tab:orange",
-    "reward_shaping": "tab:green",
-    "policy_and_reward_shaping": "tab:red",
-}
-
-
-def _color(condition: str, i: int) -> str:
-    return COLORS.get(condition, f"C{i + 4}")
-
-
-def _groups(agents: Sequence[AgentResult]) -> dict[str, dict[str, list[AgentResult]]]:
-    out: dict[str, dict[str, list[AgentResult]]] = {}
-    for a in agents:
-        out.setdefault(a.scenario, {}).setdefault(a.condition, []).append(a)
-    return out
-
-
-def plot_learning_curves(agents: Sequence[AgentResult], path: Path, title: str = "") -> None:
-    """Mean return per episode per condition, band = one standard deviation over agents.
-
-    Top row: the environment's return; bottom row: the return the agents received (after
-    reward shaping), which is what the paper's reward-shaping curves show.
-    """
-    groups = _groups(agents)
-    fig = figure(figsize=(5.5 * len(groups), 7))
-    axes = fig.subplots(2, len(groups), squeeze=False)
-    for col, (scenario, conds) in enumerate(groups.items()):
-        for row, attr in enumerate(("env_return", "received_return")):
-            ax = axes[row, col]
-            for i, (cond, group) in enumerate(conds.items()):
-                values = np.array([[getattr(e, attr) for e in a.episodes] for a in group])
-                mean, std = values.mean(axis=0), values.std(axis=0)
-                x = np.arange(1, values.shape[1] + 1)
-                ax.plot(x, mean, color=_color(cond, i), label=cond.replace("_", " "), lw=1.8)
-                ax.fill_between(x, mean - std, mean + std, color=_color(cond, i), alpha=0.15)
-            kind = "environment return" if row == 0 else "received return (after shaping)"
-            ax.set_title(f"{scenario}: {kind}", fontsize=10)
-            ax.set_xlabel("episode")
-            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-            ax.set_ylabel("mean return over agents")
-            ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8, loc="lower right")
-    top = 0.9 if title else 0.95
-    if title:
-        fig.suptitle(title)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=top, wspace=0.22, hspace=0.32)
-    save(fig, path)
-
-
-def plot_execution_time(summary: list[dict], path: Path) -> None:
-    """Wall time and total agent steps per condition and scenario (the paper's Fig. 7)."""
-    scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
-    conditions = list(dict.fromkeys(r["condition"] for r in summary))
-    by = {(r["scenario"], r["condition"]): r for r in summary}
-    fig = figure(figsize=(11, 4.2))
-    axes = fig.subplots(1, 2)
-    width = 0.8 / len(conditions)
-    wall_max = max((r["wall_seconds"] for r in summary), default=0)
-    scale, unit = (1000.0, "ms") if wall_max < 1 else (1.0, "s")
-    for ax, key, factor, label in (
-        (axes[0], "wall_seconds", scale, f"wall time of the agents' training ({unit})"),
-        (axes[1], "total_steps", 1, "total agent steps"),
-    ):
-        for i, cond in enumerate(conditions):
-            vals = [by[(s, cond)][key] * factor if (s, cond) in by else 0 for s in scenarios]
-            ax.bar(np.arange(len(scenarios)) + i * width, vals, width, color=_color(cond, i),
-                   label=cond.replace("_", " "))  # fmt: skip
-        ax.set_xticks(np.arange(len(scenarios)) + width * (len(conditions) - 1) / 2, scenarios)
-        ax.set_ylabel(label)
-        ax.grid(axis="y", alpha=0.3)
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.2, top=0.96, wspace=0.25)
-    save(fig, path)
-
-
-def plot_channel_comparison(
-    voice: Sequence[AgentResult], direct: Sequence[AgentResult], path: Path, channel: str
-) -> None:
-    """Learning curves of the advised conditions through this channel (solid) and through the
-    lossless direct channel with the same seeds (dashed)."""
-    groups_v, groups_d = _groups(voice), _groups(direct)
-    fig = figure(figsize=(5.5 * len(groups_v), 3.8))
-    axes = fig.subplots(1, len(groups_v), squeeze=False)
-    for ax, (scenario, conds) in zip(axes[0], groups_v.items(), strict=True):
-        for i, (cond, group) in enumerate(conds.items()):
-            if not any(
-                e.action_advice_intended + e.reward_advice_intended
-                for a in group
-                for e in a.episodes
-            ):
-                continue
-            for agents, style, label in (
-                (group, "-", channel),
-                (groups_d[scenario][cond], "--", "direct"),
-            ):
-                values = np.array([[e.env_return for e in a.episodes] for a in agents])
-                x = np.arange(1, values.shape[1] + 1)
-                ax.plot(x, values.mean(axis=0), style, color=_color(cond, i), lw=1.6,
-                        label=f"{cond.replace('_', ' ')} ({label})")  # fmt: skip
-        ax.set_title(scenario, fontsize=10)
-        ax.set_xlabel("episode")
-        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-        ax.set_ylabel("mean environment return")
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    save(fig, path)
 
 
 def channel_sections(
-    result: ExperimentResult, out: Path, baseline: ExperimentResult | None = None
+    result: ExperimentResult, out: Path, painter: Painter, baseline: ExperimentResult | None = None
 ) -> list[str]:
     """The channel's observed confusion, its expected delivery rates, and (with a baseline run
     through the direct channel) how much learning the channel's errors cost."""
@@ -169,7 +54,7 @@ def channel_sections(
     act = sum((e.action_confusion for e in episodes), empty.action_confusion)
     ev = sum((e.evaluation_confusion for e in episodes), empty.evaluation_confusion)
     expected = result.channel.confusion() if result.channel is not None else None
-    rows = []
+    rows, drawn = [], []
     for kind, m, labels, exp in (
         ("action advice", act, ACTION_NAMES, None if expected is None else expected[0]),
         ("evaluations", ev, EVALUATION_NAMES, None if expected is None else expected[1]),
@@ -178,13 +63,26 @@ def channel_sections(
         right = int(np.trace(m[:, : len(labels)]))
         rejected = int(m[:, -1].sum())
         exp_right = "–" if exp is None else f"{100 * np.mean(np.diag(exp[:, : len(labels)])):.1f} %"
-        rows.append([kind, n, f"{100 * right / max(n, 1):.1f} %",
-                     f"{100 * (n - right - rejected) / max(n, 1):.1f} %",
-                     f"{100 * rejected / max(n, 1):.1f} %", exp_right])  # fmt: skip
+        rows.append(
+            [
+                kind,
+                n,
+                f"{100 * right / max(n, 1):.1f} %",
+                f"{100 * (n - right - rejected) / max(n, 1):.1f} %",
+                f"{100 * rejected / max(n, 1):.1f} %",
+                exp_right,
+            ]
+        )
         if n:
-            fname = f"channel_{kind.split()[0]}.png"
-            plot_confusion(m, labels, [*labels, "nothing"], out / fname,
-                           f"{name}: {kind} (counts over the run)")  # fmt: skip
+            drawn.append(kind.split()[0])
+            painter.draw(
+                "dronecoach.reporting:plot_confusion",
+                m,
+                labels,
+                [*labels, "nothing"],
+                out / f"channel_{drawn[-1]}.png",
+                f"{name}: {kind} (counts over the run)",
+            )
     sections = [
         f"## The advice channel: {name}",
         "What the agents received against what the trainer meant, counted over every piece of "
@@ -192,19 +90,35 @@ def channel_sections(
         "command, averaged over commands (each recording equally likely).",
         md_table(["advice", "given", "as intended", "misheard", "rejected", "expected"], rows),
     ]
-    sections += [f"![{k}](channel_{k}.png)" for k in ("action", "evaluations")
-                 if (out / f"channel_{k}.png").exists()]  # fmt: skip
+    sections += [f"![{k}](channel_{k}.png)" for k in drawn]
     if baseline is not None:
-        plot_channel_comparison(result.agents, baseline.agents, out / "channel_vs_direct.png", name)
-        ours = {(r["scenario"], r["condition"]): r for r in summary_rows(result.agents)}
-        base = {(r["scenario"], r["condition"]): r for r in summary_rows(baseline.agents)}
+        advised = {
+            (a.scenario, a.condition)
+            for a in result.agents
+            if any(e.action_advice_intended + e.reward_advice_intended for e in a.episodes)
+        }
+        painter.draw(
+            "dronecoach.experiment.figures:channel_comparison",
+            curves_of(result.agents),
+            curves_of(baseline.agents),
+            advised,
+            out / "channel_vs_direct.png",
+            name,
+        )
+        ours = {(r["scenario"], r["condition"]): r for r in result.summary}
+        base = {(r["scenario"], r["condition"]): r for r in baseline.summary}
         cmp_rows = [
-            [s, c.replace("_", " "), f"{base[(s, c)]['mean_return']:.1f}",
-             f"{ours[(s, c)]['mean_return']:.1f}",
-             f"{ours[(s, c)]['mean_return'] - base[(s, c)]['mean_return']:+.1f}",
-             f"[{ours[(s, c)]['ci95_low']:.1f}, {ours[(s, c)]['ci95_high']:.1f}]"]
-            for (s, c) in ours if (s, c) in base
-        ]  # fmt: skip
+            [
+                s,
+                c.replace("_", " "),
+                f"{base[(s, c)]['mean_return']:.1f}",
+                f"{ours[(s, c)]['mean_return']:.1f}",
+                f"{ours[(s, c)]['mean_return'] - base[(s, c)]['mean_return']:+.1f}",
+                f"[{ours[(s, c)]['ci95_low']:.1f}, {ours[(s, c)]['ci95_high']:.1f}]",
+            ]
+            for (s, c) in ours
+            if (s, c) in base
+        ]
         sections += [
             "### Learning through this channel against the direct channel",
             "The same config and seeds with the lossless direct channel (the autonomous "
@@ -225,15 +139,24 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
     verdict under each reading (bootstrap 95 % intervals over agents)."""
     keys = [k for k in cells if k in PAPER_TABLE] or list(cells)
     mean_rows = [
-        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][0]:.1f}" if (s, c) in PAPER_TABLE
-         else "–", _ci(cells[(s, c)], "mean_return"), _ci(cells[(s, c)], "mean_received")]
+        [
+            s,
+            c.replace("_", " "),
+            f"{PAPER_TABLE[(s, c)][0]:.1f}" if (s, c) in PAPER_TABLE else "–",
+            _ci(cells[(s, c)], "mean_return"),
+            _ci(cells[(s, c)], "mean_received"),
+        ]
         for s, c in keys
-    ]  # fmt: skip
+    ]
     spread_rows = [
-        [s, c.replace("_", " "), f"{PAPER_TABLE[(s, c)][1]:.1f}" if (s, c) in PAPER_TABLE else "–",
-         *(_ci(cells[(s, c)], r.std_column) for r in READINGS)]
+        [
+            s,
+            c.replace("_", " "),
+            f"{PAPER_TABLE[(s, c)][1]:.1f}" if (s, c) in PAPER_TABLE else "–",
+            *(_ci(cells[(s, c)], r.std_column) for r in READINGS),
+        ]
         for s, c in keys
-    ]  # fmt: skip
+    ]
     sections = [
         "## The paper's Table under each reading",
         "The paper does not say which return it averages nor which standard deviation it gives. "
@@ -248,10 +171,16 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
     if not any(f.claims_tested for f in fits):
         return sections
     fit_rows = [
-        [f.reading.short, f.reading.label, f"{f.claims_held} / {f.claims_tested}",
-         f"{f.rank_mean:+.2f}", f"{f.rank_spread:+.2f}", f"{f.spread_ratio:.2f}"]
+        [
+            f.reading.short,
+            f.reading.label,
+            f"{f.claims_held} / {f.claims_tested}",
+            f"{f.rank_mean:+.2f}",
+            f"{f.rank_spread:+.2f}",
+            f"{f.spread_ratio:.2f}",
+        ]
         for f in fits
-    ]  # fmt: skip
+    ]
     best = fits[0]
     runner = fits[1] if len(fits) > 1 else None
     why = (
@@ -294,8 +223,11 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
         for scenario in scenarios:
             row = [claim.text, scenario]
             for r in READINGS:
-                v = next(x for x in all_v if x.claim == claim and x.scenario == scenario
-                         and x.reading == r)  # fmt: skip
+                v = next(
+                    x
+                    for x in all_v
+                    if x.claim == claim and x.scenario == scenario and x.reading == r
+                )
                 extra = "" if v.holds else f"; {v.extreme.replace('_', ' ')} is"
                 row.append(f"{v.verdict} ({v.margin:+.1f}{extra})")
             rows.append(row)
@@ -322,77 +254,106 @@ def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
     paper4 = ("autonomous", "policy_shaping", "reward_shaping", "policy_and_reward_shaping")
     if have(*paper4):
         best = {s: max(paper4, key=lambda c: by[(s, c)]["mean_return"]) for s in scenarios}
-        out.append((
-            "Policy shaping gives the highest average reward in both scenarios.",
-            all(b == "policy_shaping" for b in best.values()),
-            "highest here: " + ", ".join(f"{s}: {b}" for s, b in best.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Policy shaping gives the highest average reward in both scenarios.",
+                all(b == "policy_shaping" for b in best.values()),
+                "highest here: " + ", ".join(f"{s}: {b}" for s, b in best.items()),
+            )
+        )
         low = {s: min(paper4, key=lambda c: by[(s, c)]["std_return"]) for s in scenarios}
-        out.append((
-            "Policy and reward shaping together give the lowest standard deviation.",
-            all(b == "policy_and_reward_shaping" for b in low.values()),
-            "lowest here: " + ", ".join(f"{s}: {b}" for s, b in low.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Policy and reward shaping together give the lowest standard deviation.",
+                all(b == "policy_and_reward_shaping" for b in low.values()),
+                "lowest here: " + ", ".join(f"{s}: {b}" for s, b in low.items()),
+            )
+        )
     if have("autonomous", "reward_shaping"):
         diffs = {
             s: by[(s, "reward_shaping")]["mean_received_return"]
             - by[(s, "autonomous")]["mean_return"]
             for s in scenarios
         }
-        out.append((
-            "Reward-shaping agents collect less reward than autonomous ones (perfect = 800 < 1000).",
-            all(d < 0 for d in diffs.values()),
-            "received (reward shaping) minus autonomous: "
-            + ", ".join(f"{s}: {d:+.1f}" for s, d in diffs.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Reward-shaping agents collect less reward than autonomous ones (perfect = 800 < 1000).",
+                all(d < 0 for d in diffs.values()),
+                "received (reward shaping) minus autonomous: "
+                + ", ".join(f"{s}: {d:+.1f}" for s, d in diffs.items()),
+            )
+        )
     if have("autonomous", "policy_and_reward_shaping"):
         ratio = {
             s: by[(s, "policy_and_reward_shaping")]["total_steps"]
             / by[(s, "autonomous")]["total_steps"]
             for s in scenarios
         }
-        out.append((
-            "Policy plus reward shaping trains faster than autonomous (paper: 55.5 % and 45.0 % "
-            "shorter).",
-            all(r < 1 for r in ratio.values()),
-            "total steps vs autonomous: " + ", ".join(f"{s}: {100 * (1 - r):.1f} % shorter"
-                                                     for s, r in ratio.items()),
-        ))  # fmt: skip
+        out.append(
+            (
+                "Policy plus reward shaping trains faster than autonomous (paper: 55.5 % and 45.0 % "
+                "shorter).",
+                all(r < 1 for r in ratio.values()),
+                "total steps vs autonomous: "
+                + ", ".join(f"{s}: {100 * (1 - r):.1f} % shorter" for s, r in ratio.items()),
+            )
+        )
     if have("autonomous") and len(scenarios) == 2:
         o, p = (
             by[("open", "autonomous")]["total_steps"],
             by[("pillars", "autonomous")]["total_steps"],
         )
-        out.append((
-            "Agents need less time in the scenario with obstacles (smaller state space).",
-            p < o,
-            f"autonomous total steps: open {o}, pillars {p}",
-        ))  # fmt: skip
+        out.append(
+            (
+                "Agents need less time in the scenario with obstacles (smaller state space).",
+                p < o,
+                f"autonomous total steps: open {o}, pillars {p}",
+            )
+        )
     return out
 
 
 def write_report(
-    result: ExperimentResult, out: Path, baseline: ExperimentResult | None = None
+    result: ExperimentResult,
+    out: Path,
+    baseline: ExperimentResult | None = None,
+    painter: Painter | None = None,
 ) -> Path:
-    """Figures and report.md in the run folder; returns the report's path."""
+    """report.md in the run folder, its figures through `painter` (default: drawn here, now;
+    the caller closes a painter it passes); returns the report's path."""
     out.mkdir(parents=True, exist_ok=True)
+    own = painter is None
+    painter = painter or Painter()
     cfg = result.config
-    summary = summary_rows(result.agents)
-    plot_learning_curves(result.agents, out / "learning_curves.png",
-                         f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes")  # fmt: skip
-    plot_execution_time(summary, out / "execution_time.png")
+    summary = result.summary
+    painter.draw(
+        "dronecoach.experiment.figures:learning_curves",
+        curves_of(result.agents),
+        out / "learning_curves.png",
+        f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes",
+    )
+    painter.draw(
+        "dronecoach.experiment.figures:execution_time", summary, out / "execution_time.png"
+    )
 
     ours = []
     for r in summary:
         paper = PAPER_TABLE.get((r["scenario"], r["condition"]))
-        ours.append([
-            r["scenario"], r["condition"].replace("_", " "),
-            f"{paper[0]:.1f}" if paper else "–", f"{paper[1]:.1f}" if paper else "–",
-            f"{r['mean_return']:.1f}", f"{r['std_return']:.1f}",
-            f"[{r['ci95_low']:.1f}, {r['ci95_high']:.1f}]", f"{r['mean_received_return']:.1f}",
-            f"{r['mean_steps']:.1f}", f"{100 * r['reached_rate']:.1f} %",
-            f"{r['wall_seconds']:.3f}",
-        ])  # fmt: skip
+        ours.append(
+            [
+                r["scenario"],
+                r["condition"].replace("_", " "),
+                f"{paper[0]:.1f}" if paper else "–",
+                f"{paper[1]:.1f}" if paper else "–",
+                f"{r['mean_return']:.1f}",
+                f"{r['std_return']:.1f}",
+                f"[{r['ci95_low']:.1f}, {r['ci95_high']:.1f}]",
+                f"{r['mean_received_return']:.1f}",
+                f"{r['mean_steps']:.1f}",
+                f"{100 * r['reached_rate']:.1f} %",
+                f"{r['wall_seconds']:.3f}",
+            ]
+        )
     claim_rows = [
         [text, {True: "holds", False: "does not hold", None: "n/a"}[ok], why]
         for text, ok, why in claims(summary)
@@ -432,7 +393,7 @@ def write_report(
             ],
             ours,
         ),
-        *readings_sections(statistics_by_cell(result.agents)),
+        *readings_sections(result.cells),
         "## Learning curves (paper Fig. 5)",
         "![learning curves](learning_curves.png)",
         "## Execution time (paper Fig. 7)",
@@ -448,8 +409,10 @@ def write_report(
         "The grid model is deterministic and much easier than a simulated quadrotor: every agent "
         "reaches the exit within a few hundred steps even in its first episode, so returns sit "
         "close to 1000 and the spread between conditions is small.",
-        *(channel_sections(result, out, baseline) if cfg.channel.kind != "direct" else []),
+        *(channel_sections(result, out, painter, baseline) if cfg.channel.kind != "direct" else []),
     ]
     path = out / "report.md"
     path.write_text("\n\n".join(sections) + "\n")
+    if own:
+        painter.close()
     return path

@@ -13,36 +13,117 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from dronecoach.experiment.protocol import ExperimentResult
-from dronecoach.experiment.readings import READINGS, statistics_by_cell
+from dronecoach.channels import ChannelTable
+from dronecoach.core.transitions import TransitionTable
+from dronecoach.experiment.config import ExperimentConfig
+from dronecoach.experiment.readings import READINGS, CellStatistics, statistics_by_cell
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.trainer import save_q
 
 EPISODE_COLUMNS = (
-    "scenario", "condition", "agent", "episode", "return", "received_return", "steps",
-    "collisions", "reached", "action_advice_intended", "action_advice_delivered",
-    "action_advice_different", "reward_advice_intended", "reward_advice_delivered",
-    "reward_advice_different", "advice_intended", "advice_delivered", "advice_different",
-    "advice_misheard", "advice_rejected", "wall_seconds",
-)  # fmt: skip
+    "scenario",
+    "condition",
+    "agent",
+    "episode",
+    "return",
+    "received_return",
+    "steps",
+    "collisions",
+    "reached",
+    "action_advice_intended",
+    "action_advice_delivered",
+    "action_advice_different",
+    "reward_advice_intended",
+    "reward_advice_delivered",
+    "reward_advice_different",
+    "advice_intended",
+    "advice_delivered",
+    "advice_different",
+    "advice_misheard",
+    "advice_rejected",
+    "wall_seconds",
+)
 SUMMARY_COLUMNS = (
-    "scenario", "condition", "agents", "episodes", "mean_return", "std_return", "ci95_low",
-    "ci95_high", "mean_received_return", "mean_steps", "reached_rate", "total_steps",
-    "advice_intended", "advice_delivered", "advice_different", "wall_seconds",
-)  # fmt: skip
+    "scenario",
+    "condition",
+    "agents",
+    "episodes",
+    "mean_return",
+    "std_return",
+    "ci95_low",
+    "ci95_high",
+    "mean_received_return",
+    "mean_steps",
+    "reached_rate",
+    "total_steps",
+    "advice_intended",
+    "advice_delivered",
+    "advice_different",
+    "wall_seconds",
+)
 # Every reading of the paper's Table (`mean_received` equals `mean_received_return`, kept under
 # its old name): the spreads, then their bootstrap intervals.
 SPREAD_COLUMNS = tuple(r.std_column for r in READINGS)
 READING_COLUMNS = (
-    "mean_received", "ci95_received_low", "ci95_received_high",
+    "mean_received",
+    "ci95_received_low",
+    "ci95_received_high",
     *(c for c in SPREAD_COLUMNS if c != "std_return"),
     *(f"{c}_{end}" for c in SPREAD_COLUMNS for end in ("low", "high")),
-)  # fmt: skip
+)
 SUMMARY_COLUMNS = SUMMARY_COLUMNS + READING_COLUMNS
+
+
+@dataclass
+class ExperimentResult:
+    """All agents of an experiment, the trainers used, and how long each phase took."""
+
+    config: ExperimentConfig
+    agents: list[AgentResult]
+    trainers: dict[str, np.ndarray] = field(default_factory=dict)
+    tables: dict[str, TransitionTable] = field(default_factory=dict)
+    channel: ChannelTable | None = None
+    wall_seconds: float = 0.0
+    channel_name: str = "direct"
+    channel_seconds: float = 0.0
+
+    @cached_property
+    def cells(self) -> dict[tuple[str, str], CellStatistics]:
+        """Every reading's statistics per scenario x condition (bootstrapped once)."""
+        return statistics_by_cell(self.agents)
+
+    @cached_property
+    def summary(self) -> list[dict]:
+        """The summary table's rows (summary.csv)."""
+        return summary_rows(self.agents, self.cells)
+
+
+# Per scenario and condition, in the agents' order: (environment return, received return),
+# each an agents x episodes array. What the learning-curve figures are drawn from.
+Curves = dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
+
+
+def curves_of(agents: Iterable[AgentResult]) -> Curves:
+    """The learning curves of every scenario x condition, agent by agent."""
+    groups: dict[str, dict[str, list[AgentResult]]] = {}
+    for a in agents:
+        groups.setdefault(a.scenario, {}).setdefault(a.condition, []).append(a)
+    return {
+        scenario: {
+            cond: tuple(
+                np.array([[getattr(e, attr) for e in a.episodes] for a in group])
+                for attr in ("env_return", "received_return")
+            )
+            for cond, group in conds.items()
+        }
+        for scenario, conds in groups.items()
+    }
 
 
 def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
@@ -94,12 +175,15 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float,
     return mean, std, mean - half, mean + half
 
 
-def summary_rows(agents: Sequence[AgentResult]) -> list[dict]:
-    """One row per scenario x condition, in the order the agents come."""
+def summary_rows(
+    agents: Sequence[AgentResult], cells: dict[tuple[str, str], CellStatistics] | None = None
+) -> list[dict]:
+    """One row per scenario x condition, in the order the agents come (`cells`: the readings'
+    statistics when already computed)."""
     groups: dict[tuple[str, str], list[AgentResult]] = {}
     for a in agents:
         groups.setdefault((a.scenario, a.condition), []).append(a)
-    stats = statistics_by_cell(agents)
+    stats = cells if cells is not None else statistics_by_cell(agents)
     rows = []
     for (scenario, condition), group in groups.items():
         mean, std, lo, hi = mean_ci([a.mean_return for a in group])
@@ -162,7 +246,7 @@ def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
     }
     paths["config"].write_text(result.config.to_toml())
     write_csv(paths["episodes"], episode_rows(result.agents), EPISODE_COLUMNS)
-    write_csv(paths["summary"], summary_rows(result.agents), SUMMARY_COLUMNS)
+    write_csv(paths["summary"], result.summary, SUMMARY_COLUMNS)
     for label, q in result.trainers.items():
         paths[f"trainer_{label}"] = out / f"trainer_{label}.npz"
         save_q(paths[f"trainer_{label}"], q, result.tables[label])
