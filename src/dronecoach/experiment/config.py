@@ -23,6 +23,7 @@ from pydantic import (
     Tag,
     ValidationError,
     field_validator,
+    model_serializer,
     model_validator,
 )
 
@@ -33,6 +34,7 @@ from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
 from dronecoach.learning.judges import Judge
 from dronecoach.learning.qlearning import QLearningConfig
+from dronecoach.physics import WIND_LEVELS
 from dronecoach.presets import PRESETS
 from dronecoach.speech.config import VoiceChannelConfig
 
@@ -186,6 +188,12 @@ def paper_conditions(p: float = 0.15) -> list[ConditionConfig]:
     ]
 
 
+class PhysicsConfig(_Strict):
+    """The physics backend's flight conditions: a disturbance level (docs/physics.md)."""
+
+    wind: Literal[WIND_LEVELS] = "calm"  # type: ignore[valid-type]
+
+
 ChannelConfig = Annotated[DirectChannelConfig | VoiceChannelConfig, Field(discriminator="kind")]
 
 
@@ -199,6 +207,7 @@ class ExperimentConfig(_Strict):
     episodes: int = Field(20, ge=1)
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
     backend: Backend = "grid"
+    physics: PhysicsConfig = PhysicsConfig()
     agent: QLearningConfig = QLearningConfig()
     trainer: TrainerConfig = TrainerConfig()
     channel: ChannelConfig = DirectChannelConfig()
@@ -225,6 +234,12 @@ class ExperimentConfig(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self) -> ExperimentConfig:
+        if self.physics.wind != "calm" and self.backend != "physics":
+            raise ValueError(
+                f"physics.wind = {self.physics.wind!r} needs backend = 'physics'; for the grid, "
+                f"calibrate the level (dronecoach calibrate --wind {self.physics.wind}) and use "
+                "the file as [world] transitions"
+            )
         names = [c.name for c in self.conditions]
         if len(set(names)) != len(names):
             raise ValueError(f"condition names must be unique, got {names}")
@@ -262,6 +277,15 @@ class ExperimentConfig(_Strict):
                         f"{', '.join(missing)}"
                     )
         return self
+
+    @model_serializer(mode="wrap")
+    def _calm_physics_left_out(self, handler):
+        # A calm [physics] table is left out of dumps, so resolved configs and sweep store
+        # keys of every run without wind stay what they were before the table existed.
+        data = handler(self)
+        if isinstance(data, dict) and data.get("physics") == {"wind": "calm"}:
+            data.pop("physics")
+        return data
 
     def to_toml(self) -> str:
         """The fully resolved config, loadable again with `parse_config` (unset options left out)."""
