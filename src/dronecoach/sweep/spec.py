@@ -42,6 +42,7 @@ from dronecoach.experiment.config import (
     ConditionConfig,
     ConfigError,
     ExperimentConfig,
+    PhysicsConfig,
     WorldConfig,
     load_config,
     parse_config,
@@ -495,6 +496,8 @@ def _pool(config: ExperimentConfig, pools: dict[str, Pool]) -> str:
     )
     if config.world != WorldConfig():
         relevant["world"] = config.world.model_dump(mode="json")
+    if config.physics != PhysicsConfig():  # wind changes what the pool's agents learn
+        relevant["physics"] = config.physics.model_dump(mode="json")
     key = _hash({"v": STORE_VERSION, "pool": relevant, "condition": cond.name})
     if key not in pools:
         members = tuple(
