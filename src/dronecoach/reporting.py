@@ -107,8 +107,8 @@ class Painter:
 
     @classmethod
     def start(cls, warm: Sequence[str] = ()) -> Painter:
-        """A painter with its own process where forking is safe; `warm`: modules it imports
-        at once (the figure modules and matplotlib)."""
+        """A painter with its own process where forking is safe; `warm`: what that process
+        does at once, while it waits for figures ("module" imports, "module:function" calls)."""
         painter = cls()
         if sys.platform.startswith("linux") and threading.active_count() == 1:
             painter._fork(warm)
@@ -123,8 +123,11 @@ class Painter:
             os.close(done_r)
             status = 0
             try:
-                for module in warm:
-                    importlib.import_module(module)
+                for target in warm:  # "module" to import, or "module:function" to call
+                    if ":" in target:
+                        _call(target, ())
+                    else:
+                        importlib.import_module(target)
                 with os.fdopen(jobs_r, "rb") as jobs, os.fdopen(done_w, "wb") as done:
                     while (job := pickle.load(jobs)) is not None:
                         try:

@@ -63,7 +63,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     # First, while this process is light: the figure process imports matplotlib and waits for
     # the figures, in parallel with the imports and the training below.
-    with Painter.start(warm=("dronecoach.experiment.figures",)) as painter:
+    with Painter.start(warm=("dronecoach.experiment.figures:warm_up",)) as painter:
         return _checked_run(args, painter)
 
 
@@ -162,8 +162,10 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
                 baseline_config, executor, on_agent=recorder(BASELINE, bar), done=done
             )
     try:
-        paths = write_results(result, out)
+        # The report first: its figures are drawn in the figure process while the tables are
+        # written here.
         report = write_report(result, out, baseline, painter)
+        paths = write_results(result, out)
         painter.close()
     except OSError as exc:
         raise folder.failure(exc) from None

@@ -113,3 +113,18 @@ def channel_comparison(
     axes[0, 0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     return save(fig, path)
+
+
+def warm_up() -> None:
+    """Draw a small labelled figure into memory: the figure process pays matplotlib's first-draw
+    costs (fonts, text layout, the Agg renderer) before the run's figures arrive."""
+    import io
+
+    fig = figure(figsize=(3, 2))
+    ax = fig.subplots()
+    ax.plot([1, 2], [1, 2], label="warm")
+    ax.fill_between([1, 2], [0, 1], [2, 3], alpha=0.15)
+    ax.set_title("warm")
+    ax.set_xlabel("episode")
+    ax.legend()
+    fig.savefig(io.BytesIO(), format="png")
