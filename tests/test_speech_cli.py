@@ -16,11 +16,15 @@ def test_listen_json_one_object_per_file(capsys):
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r["path"] for r in rows] == [str(f) for f in files]
     for r in rows:
-        assert list(r) == ["path", "text", "command", "kind", "distance", "confidence"]
+        assert list(r) == ["path", "lang", "text", "phonemes", "phrase", "command", "kind",
+                           "distance", "confidence", "reason"]  # fmt: skip
     assert rows[0]["command"] == "turn_left" and rows[0]["kind"] == "action"
     assert rows[1]["command"] == "perfect" and rows[1]["kind"] == "evaluation"
     assert rows[0]["text"] in ("turn left", "rotate left", "spin left")
-    assert rows[0]["distance"] == 0.0 and rows[0]["confidence"] == 1.0
+    assert rows[0]["phrase"] == rows[0]["text"] and rows[0]["reason"] is None
+    # the phone loop's own hypothesis: ARPAbet phones, near (not equal to) the phrase
+    assert len(rows[0]["phonemes"].split()) >= 3 and 0.0 <= rows[0]["distance"] < 1.0
+    assert 0.5 <= rows[0]["confidence"] <= 1.0
 
 
 def test_listen_kind_and_language(capsys):
@@ -46,19 +50,49 @@ def test_listen_rejected_noise_prints_null(tmp_path, capsys):
     assert run_cli(["listen", str(f), "--json"]) == 0
     row = json.loads(capsys.readouterr().out)
     assert row["command"] is None and row["kind"] is None
-    assert row["confidence"] < 0.5
+    assert row["confidence"] < 0.5 and row["reason"]
 
 
-def test_listen_bad_audio_files_exit_2_naming_the_file(tmp_path, capsys):
+def _bad_files(tmp_path):
     garbage = tmp_path / "garbage.wav"
     garbage.write_bytes(b"RIFF1234WAVEnot really")
     empty = tmp_path / "empty.wav"
-    sf.write(empty, np.zeros(0), 16000)
-    for path, what in ((garbage, "cannot read"), (empty, "empty"), (tmp_path / "nope.wav", "does not exist")):  # fmt: skip
-        assert run_cli(["listen", str(path)]) == 2
-        err = "".join(capsys.readouterr().err.split())  # rich wraps long lines
-        assert str(path).replace(" ", "") in err and what.replace(" ", "") in err
-        assert "Traceback" not in err
+    empty.write_bytes(b"")
+    no_samples = tmp_path / "nosamples.wav"
+    sf.write(no_samples, np.zeros(0), 16000)
+    silent = tmp_path / "silent.flac"
+    sf.write(silent, np.zeros(8000), 16000)
+    long = tmp_path / "long.wav"
+    sf.write(long, np.random.default_rng(0).standard_normal(16000 * 11) * 0.1, 16000)
+    return {garbage: "is not audio", empty: "empty (0 bytes)", no_samples: "empty",
+            silent: "silent", long: "at most 10 s"}  # fmt: skip
+
+
+def test_listen_bad_audio_files_are_each_reported_and_the_rest_heard(tmp_path, capsys):
+    bad = _bad_files(tmp_path)
+    good = small_corpus() / "en" / "stop" / "en1-t1.wav"
+    ogg = tmp_path / "good.ogg"  # folder scans take every format the reader decodes
+    sf.write(ogg, sf.read(good)[0], 16000, format="OGG")
+    assert run_cli(["listen", str(tmp_path), str(good), "--json"]) == 1
+    out, err = capsys.readouterr()
+    rows = {json.loads(line)["path"]: json.loads(line) for line in out.splitlines()}
+    assert set(rows) == {str(p) for p in [*bad, ogg, good]}
+    for path, what in bad.items():
+        assert what in rows[str(path)]["error"] and rows[str(path)]["command"] is None
+        assert str(path) in "".join(err.split()) or path.name in err
+    assert rows[str(good)]["command"] == "stop" and rows[str(ogg)]["command"] == "stop"
+    assert "5 of 7 file(s) could not be used" in err and "Traceback" not in err
+
+
+def test_listen_strict_stops_at_the_first_bad_file_and_length_is_configurable(tmp_path, capsys):
+    bad = _bad_files(tmp_path)
+    long = next(p for p in bad if p.name == "long.wav")
+    assert run_cli(["listen", str(long), "--strict"]) == 2
+    assert "at most 10 s" in "".join(capsys.readouterr().err.split("\n"))
+    assert run_cli(["listen", str(long), "--max-seconds", "12", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["path"] == str(long)
+    assert run_cli(["listen", str(tmp_path / "nope.wav")]) == 2  # a missing file: nothing to do
+    assert "does not exist" in capsys.readouterr().err
 
 
 def test_listen_unknown_language(capsys):
@@ -75,7 +109,7 @@ def test_corpus_build_and_speech_report(tmp_path, capsys):
     capsys.readouterr()
     rep = tmp_path / "report"
     argv = ["speech-report", "--corpus", str(out), "--out", str(rep), "--modes", "grammar",
-            "--lang", "es", "--cache-dir", str(tmp_path / "cache")]  # fmt: skip
+            "--lang", "es", "--cache-dir", str(tmp_path / "cache"), "--no-protocol"]  # fmt: skip
     assert run_cli(argv) == 0
     text = (rep / "report.md").read_text()
     rows = json.loads((rep / "results.json").read_text())["rows"]

@@ -90,7 +90,7 @@ def test_user_recordings_are_converted_and_bad_files_skipped_by_name(tmp_path):
     assert len(clip.samples) == 16000
     assert clip.speaker == "ana" and clip.command == "stop"
     assert len(got.skipped) == 2
-    assert "ana-2.wav" in got.skipped[0] and "cannot read" in got.skipped[0]
+    assert "ana-2.wav" in got.skipped[0] and "is not audio" in got.skipped[0]
     assert "ana-3.wav" in got.skipped[1] and "empty" in got.skipped[1]
 
 

@@ -1,11 +1,13 @@
 """The voice channel: every clip of the configured corpus decoded once, compiled to a table.
 
 For each intended command the table holds one entry per clip of that command (in the
-configured language(s) and noise level): the index the recogniser + matcher made of it, or
-NOTHING (-1) when rejected. The engine's uniform draw then picks a recording at random.
+configured language(s) and noise level): the index the speech pipeline
+(`dronecoach.speech.pipeline`, the same code path as `listen`) made of it, or NOTHING (-1)
+when it rejected the clip. The engine's uniform draw then picks a recording at random.
 Recognition results persist in a cache keyed by clip content hash, recogniser fingerprint
-(model files, mode, lexicon, dictionary, trimming) and expected kind; matching is re-run on
-every build (about 0.1 ms per clip) so threshold or matcher changes need no decoding.
+(model files, mode, decoder options, phone loop, lexicon, dictionary, trimming) and expected
+kind; matching and confidence are re-run on every build (well under 1 ms per clip) so
+threshold or matcher changes need no decoding.
 """
 
 from __future__ import annotations
@@ -21,11 +23,12 @@ from pathlib import Path
 from dronecoach.channels import NOTHING, ChannelTable, TableChannel
 from dronecoach.core.actions import Action, Evaluation
 from dronecoach.errors import UserError
+from dronecoach.speech.audio import DEFAULT_MAX_SECONDS
 from dronecoach.speech.config import VoiceChannelConfig
 from dronecoach.speech.corpus import BASE_SNR, Clip, build_corpus, load_clip_set, snr_dir
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of, load_dictionary
-from dronecoach.speech.matcher import Match, make_matcher
-from dronecoach.speech.recognizer import Hypothesis, Recognizer
+from dronecoach.speech.pipeline import PipelineOptions, SpeechPipeline, Understanding
+from dronecoach.speech.recognizer import Hypothesis
 
 Progress = Callable[[str, int, int], None]
 
@@ -53,10 +56,13 @@ class RecognitionCache:
 
     def get(self, key: str) -> Hypothesis | None:
         v = self.data.get(key)
-        return None if v is None else Hypothesis(v[0], tuple(v[1]), v[2])
+        try:
+            return None if v is None else Hypothesis.from_json(v)
+        except (TypeError, IndexError, ValueError):
+            return None  # an entry of another layout: decode again
 
     def put(self, key: str, hyp: Hypothesis) -> None:
-        self.data[key] = [hyp.text, list(hyp.nbest), hyp.text_lang]
+        self.data[key] = hyp.to_json()
         self.dirty = True
 
     def save(self) -> None:
@@ -80,57 +86,65 @@ class ClipResult:
 
     clip: Clip
     hypothesis: Hypothesis
-    match: Match
+    understanding: Understanding
     seconds: float  # CPU seconds decoding took (0.0 when it came from the cache)
 
     @property
+    def command(self) -> str | None:
+        return self.understanding.command
+
+    @property
     def correct(self) -> bool:
-        return self.match.command == self.clip.command
+        return self.understanding.command == self.clip.command
 
 
-_RECOGNIZERS: dict[tuple, Recognizer] = {}
+_DECODERS: dict[tuple, SpeechPipeline] = {}
 
 
-def recognizer_for(dictionary: Dictionary, lang: str, mode: str) -> Recognizer:
-    """One Recognizer per (dictionary, language, mode) per process (decoders are costly)."""
-    key = (dictionary.digest(), lang, mode)
-    if key not in _RECOGNIZERS:
-        _RECOGNIZERS[key] = Recognizer(dictionary, lang, mode)
-    return _RECOGNIZERS[key]
+def pipeline_for(dictionary: Dictionary, lang: str, options: PipelineOptions) -> SpeechPipeline:
+    """A SpeechPipeline with the given options; its decoder is shared per (dictionary,
+    language, mode, decoder options) in this process (decoders are costly to load)."""
+    key = (dictionary.digest(), lang, options.mode, repr(sorted((options.decoder or {}).items())))
+    if key not in _DECODERS:
+        _DECODERS[key] = SpeechPipeline(dictionary, lang, options)
+    return _DECODERS[key].with_options(options)
 
 
 def recognize_clips(
     clips: list[Clip],
     dictionary: Dictionary,
-    mode: str,
+    options: PipelineOptions,
     cache_dir: Path | None,
     progress: Progress | None = None,
+    kinds: list[str] | None = None,
 ) -> list[tuple[Hypothesis, float]]:
-    """(hypothesis, decode CPU seconds) per clip, decoding only what the cache lacks."""
+    """(hypothesis, decode CPU seconds) per clip, decoding only what the cache lacks.
+    Each clip is decoded as its command's kind, or as `kinds[i]` where given."""
     import time
 
     out: list[tuple[Hypothesis, float] | None] = [None] * len(clips)
     caches: dict[str, RecognitionCache] = {}
     todo = []
     for i, clip in enumerate(clips):
-        rec = recognizer_for(dictionary, clip.lang, mode)
+        rec = pipeline_for(dictionary, clip.lang, options)
         cache = caches.get(clip.lang) or caches.setdefault(
             clip.lang, RecognitionCache(cache_dir, rec.fingerprint)
         )
-        hit = cache.get(f"{clip.digest}:{kind_of(clip.command)}")
+        hit = cache.get(f"{clip.digest}:{kinds[i] if kinds else kind_of(clip.command)}")
         if hit is not None:
             out[i] = (hit, 0.0)
         else:
             todo.append(i)
     for n, i in enumerate(todo):
         clip = clips[i]
-        rec = recognizer_for(dictionary, clip.lang, mode)
+        rec = pipeline_for(dictionary, clip.lang, options)
         t0 = time.process_time()
-        hyp = rec.decode(clip.samples, kind_of(clip.command))
+        kind = kinds[i] if kinds else kind_of(clip.command)
+        hyp = rec.hear(clip.samples, kind)
         out[i] = (hyp, time.process_time() - t0)
-        caches[clip.lang].put(f"{clip.digest}:{kind_of(clip.command)}", hyp)
+        caches[clip.lang].put(f"{clip.digest}:{kind}", hyp)
         if progress:
-            progress(f"decoding {mode}", n + 1, len(todo))
+            progress(f"decoding {options.mode}", n + 1, len(todo))
         if (n + 1) % 200 == 0:
             for c in caches.values():
                 c.save()
@@ -147,18 +161,15 @@ def evaluate_clips(
     threshold: float = 0.5,
     cache_dir: Path | None = None,
     progress: Progress | None = None,
+    max_seconds: float = DEFAULT_MAX_SECONDS,
 ) -> list[ClipResult]:
-    """Every clip through recogniser and matcher (restricted to the clip's kind)."""
-    hyps = recognize_clips(clips, dictionary, mode, cache_dir, progress)
-    matchers = {}
+    """Every clip through the speech pipeline (restricted to the clip's kind)."""
+    options = PipelineOptions(mode, matcher, threshold, max_seconds)
+    hyps = recognize_clips(clips, dictionary, options, cache_dir, progress)
     results = []
     for clip, (hyp, secs) in zip(clips, hyps, strict=True):
-        m = matchers.get(clip.lang) or matchers.setdefault(
-            clip.lang, make_matcher(matcher, dictionary, clip.lang, threshold)
-        )
-        results.append(
-            ClipResult(clip, hyp, m.match(hyp.text, kind_of(clip.command), hyp.text_lang), secs)
-        )
+        u = pipeline_for(dictionary, clip.lang, options).judge(hyp, kind_of(clip.command))
+        results.append(ClipResult(clip, hyp, u, secs))
     return results
 
 
@@ -167,7 +178,7 @@ def channel_table(results: Iterable[ClipResult]) -> ChannelTable:
     actions: list[list[int]] = [[] for _ in Action]
     evaluations: list[list[int]] = [[] for _ in Evaluation]
     for r in results:
-        got = NOTHING if r.match.command is None else index_of(r.match.command)
+        got = NOTHING if r.command is None else index_of(r.command)
         rows = actions if kind_of(r.clip.command) == "action" else evaluations
         rows[index_of(r.clip.command)].append(got)
     missing = [Action(i).name.lower() for i, r in enumerate(actions) if not r] + [
@@ -210,6 +221,7 @@ def load_clips(
                 if progress:
                     progress("synthesising corpus", done, total)
 
+            remove_stale_builds(root)
             tmp = root / f".build-{os.getpid()}"
             try:
                 build_corpus(tmp, dictionary, need, (level,), cfg.seed, tick)
@@ -228,11 +240,35 @@ def load_clips(
             corpus, snr = corpus / snr_dir(snr), None
         elif snr is None and (corpus / snr_dir(BASE_SNR)).is_dir():
             corpus = corpus / snr_dir(BASE_SNR)
-        clipset = load_clip_set(corpus, dictionary, langs, cfg.on_bad_audio, snr, cfg.seed)
+        clipset = load_clip_set(
+            corpus, dictionary, langs, cfg.on_bad_audio, snr, cfg.seed, cfg.max_clip_seconds
+        )
     if clipset.skipped and progress:
         for msg in clipset.skipped:
             progress(f"skipped: {msg}", 0, 0)
     return clipset.clips
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def remove_stale_builds(root: Path) -> list[Path]:
+    """Remove `root/.build-PID` folders whose process is gone (a killed corpus build);
+    a build of a live process is left alone. Returns the folders removed."""
+    removed = []
+    for d in root.glob(".build-*") if root.is_dir() else ():
+        pid = d.name.removeprefix(".build-")
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+    return removed
 
 
 def build_voice_channel(
@@ -244,8 +280,9 @@ def build_voice_channel(
     clips = load_clips(cfg, base_dir, dictionary, progress)
     cache_dir = _resolve(cfg.cache_dir, base_dir) or default_cache_dir()
     results = evaluate_clips(
-        clips, dictionary, cfg.decoding, cfg.matcher, cfg.threshold, cache_dir, progress
-    )
+        clips, dictionary, cfg.decoding, cfg.matcher, cfg.threshold, cache_dir, progress,
+        cfg.max_clip_seconds,
+    )  # fmt: skip
     name = f"voice-{cfg.language}-{cfg.decoding}-{cfg.matcher}"
     if cfg.snr_db is not None:
         name += f"-snr{cfg.snr_db:g}"

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from contextlib import contextmanager
@@ -53,12 +52,16 @@ def _corpus_build(args: argparse.Namespace) -> int:
 
 
 def _expand(paths: list[str]) -> list[Path]:
+    """Files named, and every audio file (any format the reader decodes) under folders."""
+    from dronecoach.speech.audio import audio_suffixes, is_audio_file
+
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            found = sorted(p.rglob("*.wav"))
+            found = sorted(f for f in p.rglob("*") if is_audio_file(f))
             if not found:
-                raise UserError(f"folder {p} holds no .wav files")
+                kinds = " ".join(sorted(audio_suffixes()))
+                raise UserError(f"folder {p} holds no audio files ({kinds})")
             out.extend(found)
         elif p.exists():
             out.append(p)
@@ -68,32 +71,40 @@ def _expand(paths: list[str]) -> list[Path]:
 
 
 def _listen(args: argparse.Namespace) -> int:
-    from dronecoach.speech.corpus import read_audio
+    """Every file through the speech pipeline; a bad file is reported (stderr, and a JSON
+    row with its `error`) and the others go on, unless --strict (stop at the first: exit 2).
+    Exit 1 when some file was bad, 0 when all were heard."""
+    from dronecoach.speech.audio import decode_audio
     from dronecoach.speech.dictionary import load_dictionary
-    from dronecoach.speech.matcher import make_matcher
-    from dronecoach.speech.recognizer import Recognizer
+    from dronecoach.speech.pipeline import PipelineOptions, SpeechPipeline
 
     d = load_dictionary(args.dictionary)
     if args.lang is not None:
         d.require(args.lang)
+    options = PipelineOptions(args.mode, args.matcher, args.threshold, args.max_seconds)
     files = _expand(args.paths)
-    audio = [(p, read_audio(p)) for p in files]  # every file checked before decoding starts
-    pipelines: dict[str, tuple] = {}
-
-    def pipeline(path: Path) -> tuple:
-        lang = args.lang or _lang_of(path, d.languages)
-        if lang not in pipelines:
-            pipelines[lang] = (
-                Recognizer(d, lang, args.mode),
-                make_matcher(args.matcher, d, lang, args.threshold),
-            )
-        return pipelines[lang]
-
+    pipelines: dict[str, SpeechPipeline] = {}
+    bad = 0
     try:
-        _print_matches(audio, pipeline, args)
+        for path in files:
+            lang = args.lang or _lang_of(path, d.languages)
+            try:
+                samples = decode_audio(path, args.max_seconds)
+            except UserError as exc:
+                if args.strict:
+                    raise
+                bad += 1
+                _print_bad(path, str(exc), args)
+                continue
+            if lang not in pipelines:
+                pipelines[lang] = SpeechPipeline(d, lang, options)
+            _print_understanding(path, lang, pipelines[lang].understand(samples, args.kind), args)
     except BrokenPipeError:  # `listen ... | head`: the reader left, not an error
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keeps interpreter exit quiet
-    return 0
+        return 0
+    if bad:
+        print(f"{bad} of {len(files)} file(s) could not be used (see above)", file=sys.stderr)
+    return 1 if bad else 0
 
 
 def _lang_of(path: Path, languages) -> str:
@@ -101,21 +112,22 @@ def _lang_of(path: Path, languages) -> str:
     return next((part for part in reversed(Path(path).parts[:-1]) if part in languages), "en")
 
 
-def _print_matches(audio, pipeline, args: argparse.Namespace) -> None:
-    for path, samples in audio:
-        rec, matcher = pipeline(path)
-        hyp = rec.decode(samples, args.kind)
-        m = matcher.match(hyp.text, args.kind, hyp.text_lang)
-        dist = None if math.isinf(m.distance) else m.distance
-        if args.json:
-            row = {"path": str(path), "text": hyp.text, "command": m.command, "kind": m.kind,
-                   "distance": dist, "confidence": round(m.confidence, 4)}  # fmt: skip
-            print(json.dumps(row, ensure_ascii=False))
-        else:
-            cmd = m.command or "(rejected)"
-            print(f"{path}: heard {hyp.text!r} -> {cmd} (distance {dist}, confidence "
-                  f"{m.confidence:.2f})")  # fmt: skip
-        sys.stdout.flush()
+def _print_bad(path: Path, message: str, args: argparse.Namespace) -> None:
+    print(f"skipped: {message}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"path": str(path), "command": None, "error": message}))
+    sys.stdout.flush()
+
+
+def _print_understanding(path: Path, lang: str, u, args: argparse.Namespace) -> None:
+    if args.json:
+        print(json.dumps({"path": str(path), "lang": lang, **u.to_json()}, ensure_ascii=False))
+    else:
+        got = u.command or f"(rejected: {u.reason})"
+        dist = "-" if u.distance is None else f"{u.distance:.2f}"
+        print(f"{path}: heard {u.text!r} [{u.phonemes}] -> {got} (phrase {u.phrase!r}, "
+              f"phoneme distance {dist}, confidence {u.confidence:.2f})")  # fmt: skip
+    sys.stdout.flush()
 
 
 def _speech_report(args: argparse.Namespace) -> int:
@@ -173,6 +185,25 @@ def _command_line(args: argparse.Namespace) -> str:
     return " ".join(parts)
 
 
+def _unit(text: str) -> float:
+    v = float(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text} is not within 0..1")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"{text} is not a positive number")
+    return v
+
+
+# Cheap constants (kept here so that `--help` imports no numpy/pocketsphinx).
+DEFAULT_THRESHOLD = 0.5
+DEFAULT_MAX_SECONDS = 10.0
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Register `corpus`, `listen` and `speech-report`."""
     from dronecoach.speech.corpus import BASE_SNR
@@ -190,7 +221,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     build.set_defaults(func=_corpus_build)
 
     listen = sub.add_parser("listen", help="what the recogniser hears in recordings")
-    listen.add_argument("paths", nargs="+", metavar="PATH", help=".wav files or folders")
+    listen.add_argument(
+        "paths", nargs="+", metavar="PATH",
+        help="audio files (.wav .flac .ogg .mp3 ...) or folders of them",
+    )  # fmt: skip
     listen.add_argument(
         "--lang", default=None,
         help="language of the clips (default: from a LANG/COMMAND/ folder in the path, else en)",
@@ -198,7 +232,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     listen.add_argument("--kind", choices=("action", "evaluation"), default=None)
     listen.add_argument("--mode", choices=("grammar", "free"), default="grammar")
     listen.add_argument("--matcher", choices=("phoneme", "text"), default="phoneme")
-    listen.add_argument("--threshold", type=float, default=0.5)
+    listen.add_argument("--threshold", type=_unit, default=DEFAULT_THRESHOLD,
+                        help=f"minimum acoustic confidence (default {DEFAULT_THRESHOLD:g})")  # fmt: skip
+    listen.add_argument("--max-seconds", type=_positive, default=DEFAULT_MAX_SECONDS,
+                        help=f"longest utterance accepted (default {DEFAULT_MAX_SECONDS:g} s)")  # fmt: skip
+    listen.add_argument("--strict", action="store_true",
+                        help="stop at the first bad file (default: report it, go on)")  # fmt: skip
     listen.add_argument("--dictionary", default=None)
     listen.add_argument("--json", action="store_true", help="one JSON object per line")
     listen.set_defaults(func=_listen)

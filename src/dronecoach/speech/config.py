@@ -31,7 +31,12 @@ class VoiceChannelConfig(BaseModel):
     snr_db: float | None = Field(
         None, description="noise level in dB SNR; None: the corpus as it is (40 dB floor)"
     )
-    threshold: float = Field(0.5, description="reject matches with confidence below this")
+    threshold: float = Field(
+        0.5, description="reject utterances whose acoustic confidence is below this"
+    )
+    max_clip_seconds: float = Field(
+        10.0, gt=0, description="longest utterance accepted; longer recordings are bad audio"
+    )
     cache_dir: Path | None = Field(None, description="default: $DRONECOACH_CACHE or ~/.cache")
     on_bad_audio: Literal["skip", "error"] = "skip"
     seed: int = Field(0, description="seed of synthesis and added noise")

@@ -1,6 +1,7 @@
 """Recordings of the commands: synthesised with espeak-ng, or the user's own.
 
-A *clip set* is a folder laid out `LANG/COMMAND/*.wav`. A synthesised corpus is a root with
+A *clip set* is a folder laid out `LANG/COMMAND/*.wav` (or any other format the reader
+decodes: .flac, .ogg, .mp3, ...). A synthesised corpus is a root with
 one clip set per noise level, `snr40/`, `snr20/`, ... (`build_corpus`). Clips are 16 kHz mono
 int16; user recordings of any rate or channel count are converted on load. Speaker of a clip:
 its file name up to the first '-' (synthesised clips are named `SPEAKER-tTAKE.wav`).
@@ -12,15 +13,15 @@ import hashlib
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from math import gcd
 from pathlib import Path
 
 import numpy as np
 
 from dronecoach.errors import UserError
+from dronecoach.speech.audio import DEFAULT_MAX_SECONDS, SAMPLE_RATE, decode_audio, resample
+from dronecoach.speech.audio import is_audio_file as _is_audio
 from dronecoach.speech.dictionary import COMMANDS, Dictionary
 
-SAMPLE_RATE = 16000
 BASE_SNR = 40.0  # the noise floor of a "clean" clip: pitfall 1 of NOTES (digital silence)
 PAD_SECONDS = (0.35, 0.30)
 
@@ -99,16 +100,6 @@ class ClipSet:
 
 def _seed(*parts: object) -> int:
     return int.from_bytes(hashlib.sha256(repr(parts).encode()).digest()[:8], "little")
-
-
-def resample(x: np.ndarray, rate: int) -> np.ndarray:
-    """Float signal at `rate` Hz -> 16 kHz (polyphase, exact ratio)."""
-    if rate == SAMPLE_RATE:
-        return x
-    from scipy.signal import resample_poly
-
-    g = gcd(SAMPLE_RATE, rate)
-    return resample_poly(x, SAMPLE_RATE // g, rate // g)
 
 
 def noise(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -210,20 +201,10 @@ def snr_dir(snr: float) -> str:
     return f"snr{snr:g}"
 
 
-def read_audio(path: Path) -> np.ndarray:
-    """A sound file as 16 kHz mono int16; UserError naming the file if it cannot be used."""
-    import soundfile as sf
-
-    try:
-        data, rate = sf.read(path, dtype="float64", always_2d=True)
-    except Exception as exc:  # libsndfile reports format problems with several types
-        raise UserError(f"cannot read audio file {path}: {exc}") from None
-    if data.shape[0] == 0:
-        raise UserError(f"audio file {path} is empty (no samples)")
-    x = resample(data.mean(axis=1), rate) * 32768.0
-    if x.size == 0 or not np.any(x):
-        raise UserError(f"audio file {path} is silent (all samples zero)")
-    return to_int16(x)
+def read_audio(path: Path, max_seconds: float | None = DEFAULT_MAX_SECONDS) -> np.ndarray:
+    """A sound file as 16 kHz mono int16; UserError naming the file if it cannot be used
+    (empty, unreadable, longer than `max_seconds`, silent)."""
+    return to_int16(decode_audio(Path(path), max_seconds) * 32768.0)
 
 
 def load_clip_set(
@@ -233,10 +214,12 @@ def load_clip_set(
     on_error: str = "skip",
     snr_db: float | None = None,
     seed: int = 0,
+    max_seconds: float | None = DEFAULT_MAX_SECONDS,
 ) -> ClipSet:
-    """Clips of `root/LANG/COMMAND/*.wav` for the given languages (all of the dictionary's
-    that exist there by default). `on_error`: 'skip' (report the file, go on) or 'error'.
-    With `snr_db`, noise at that SNR is mixed in (seeded per clip), for user recordings."""
+    """Clips of `root/LANG/COMMAND/*` (every audio format the reader decodes) for the given
+    languages (all of the dictionary's that exist there by default). `on_error`: 'skip'
+    (report each bad file, go on with the rest) or 'error' (stop at the first). With
+    `snr_db`, noise at that SNR is mixed in (seeded per clip), for user recordings."""
     root = Path(root)
     if on_error not in ("skip", "error"):
         raise ValueError("on_error must be 'skip' or 'error'")
@@ -255,9 +238,9 @@ def load_clip_set(
                 raise UserError(
                     f"corpus folder {cmd_dir} is not a command; use one of {', '.join(COMMANDS)}"
                 )
-            for path in sorted(cmd_dir.glob("*.wav")):
+            for path in sorted(p for p in cmd_dir.iterdir() if _is_audio(p)):
                 try:
-                    x = read_audio(path)
+                    x = read_audio(path, max_seconds)
                 except UserError as exc:
                     if on_error == "error":
                         raise

@@ -81,6 +81,22 @@ class _Matcher:
 class PhonemeMatcher(_Matcher):
     """Levenshtein over broad phonemes; the hypothesis is phonemised in its own language."""
 
+    def phone_distances(self, phones: tuple[str, ...] | list[str], kind: str | None = None):
+        """(normalised distance, command, phrase) of a phone hypothesis (ARPAbet, e.g. the
+        phone loop's) to every phrase of `kind`, closest first; distance = Levenshtein over
+        broad phonemes / phrase length (0 = identical; 1 = as far as the phrase is long)."""
+        choices, entries = self._choices[kind]
+        code = phonemes.arpabet_to_broad(list(phones))
+        out = [
+            (Levenshtein.distance(code, c) / max(1, len(c)), cmd, phrase)
+            for c, (cmd, phrase) in zip(choices, entries, strict=True)
+        ]
+        out.sort(key=lambda t: t[0])  # stable: ties keep file order
+        return out
+
+    def phrase_code(self, phrase: str) -> str:
+        return self.encode_phrase(phrase)
+
     def encode_phrase(self, phrase: str) -> str:
         return phonemes.broad(phrase, self.dictionary.voices[self.lang])
 

@@ -7,6 +7,13 @@ Modes:
   setting: the recogniser knows nothing of the domain; matching does the work). For Spanish
   the hypothesis comes out in English words, which the phoneme matcher reads as English.
 
+Every mode also runs an unconstrained phone loop (pocketsphinx's `allphone` search with the
+wheel's `en-us-phone.lm.bin`) over the same audio: its phone string is the phoneme hypothesis
+the matcher compares with every dictionary phrase, and its acoustic score is the reference
+of the likelihood-ratio confidence (`confidence.py`). Scores come back from pocketsphinx 5 as
+probabilities (`logmath_exp` of the integer log score); they are stored as natural logs, or
+None where the exponential underflowed.
+
 Determinism: `reinit_feat()` before every utterance (NOTES pitfall 2), so a clip's hypothesis
 does not depend on what was decoded before it. Leading/trailing background is trimmed to a
 short margin by an energy detector before decoding (cuts CPU, and cepstral mean normalisation
@@ -16,6 +23,7 @@ sees mostly speech).
 from __future__ import annotations
 
 import hashlib
+import math
 import tempfile
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -44,15 +52,50 @@ DECODER_OPTIONS: dict = {"topn": 8}
 # "move"); the n-best list often holds the complete phrase, which is then preferred.
 NBEST_RESCUE = 10
 RESCUE_VERSION = 2  # bump when the choice among hypotheses changes (invalidates caches)
+# The phone loop: search name, phone bigram file of the wheel, what it records (bump on change).
+PHONE_LOOP = "phones"
+PHONE_LM = "en-us-phone.lm.bin"
+PHONE_LOOP_VERSION = 1
+NBEST_KEEP = 5  # distinct n-best texts kept with their scores (fusion with the phone match)
 
 
 @dataclass(frozen=True)
 class Hypothesis:
-    """What the recogniser heard: best text, the n-best texts, and their words' language."""
+    """What the recogniser heard: best text, the n-best texts, their words' language, and
+    the acoustic evidence: the phone loop's phones, the number of frames decoded, and natural
+    log scores (acoustic and total) of the best path and of the phone loop."""
 
     text: str
     nbest: tuple[str, ...]
     text_lang: str
+    phones: tuple[str, ...] = ()
+    frames: int = 0
+    path_ascore: float | None = None
+    path_score: float | None = None
+    loop_ascore: float | None = None
+    loop_score: float | None = None
+
+    def to_json(self) -> list:
+        return [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
+                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score]  # fmt: skip
+
+    @classmethod
+    def from_json(cls, v: list) -> Hypothesis:
+        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:9])
+
+
+def _ln(p: float) -> float | None:
+    """Natural log of a pocketsphinx probability (None where `logmath_exp` underflowed)."""
+    return math.log(p) if p > 0 else None
+
+
+def _sum_ln(values) -> float | None:
+    out = 0.0
+    for v in values:
+        if v is None:
+            return None
+        out += v
+    return out
 
 
 def trim(samples: np.ndarray, margin: int = MARGIN_FRAMES, level: float = LEVEL) -> np.ndarray:
@@ -107,7 +150,7 @@ class Recognizer:
         import pocketsphinx as ps
 
         if self.mode == "free":
-            return _free_decoder()
+            return _free_decoder()[0]
         d = self.dictionary
         prons = lexicon.pronunciations(d.words(self.lang), self.lang, d.voices[self.lang])
         with tempfile.TemporaryDirectory() as tmp:
@@ -120,6 +163,7 @@ class Recognizer:
         for kind in (*KINDS, "any"):
             entries = d.entries(self.lang, None if kind == "any" else kind)
             dec.add_jsgf_string(kind, jsgf([p for _, p in entries]))
+        dec.add_allphone_file(PHONE_LOOP, str(model_dir() / PHONE_LM))
         return dec
 
     @cached_property
@@ -131,9 +175,10 @@ class Recognizer:
         version = getattr(pocketsphinx, "__version__", "")
         h.update(
             f"pocketsphinx {version} {self.mode} trim={self.use_trim} {self.trim_params} "
-            f"{sorted(self.options.items())}".encode()
+            f"{sorted(self.options.items())} loop-v{PHONE_LOOP_VERSION} nbest{NBEST_KEEP}".encode()
         )
         files = ["en-us/mdef", "en-us/means", "en-us/variances", "en-us/transition_matrices"]
+        files.append(PHONE_LM)
         files += ["en-us.lm.bin", "cmudict-en-us.dict"] if self.mode == "free" else []
         for name in files:
             p = model_dir() / name
@@ -151,17 +196,18 @@ class Recognizer:
 
         In grammar mode a prefix-only best path ("go", "move") is replaced by the first
         complete phrase of the n-best list (`NBEST_RESCUE` entries), if any; an empty best
-        path stays empty (background noise must not become advice)."""
+        path stays empty (background noise must not become advice). The phone loop then
+        decodes the same audio."""
         dec = self._decoder
-        if self.mode == "grammar":
-            dec.activate_search(kind or "any")
+        dec.activate_search((kind or "any") if self.mode == "grammar" else _free_decoder()[1])
         x = trim(samples, *self.trim_params) if self.use_trim else samples
-        dec.reinit_feat()
-        dec.start_utt()
-        dec.process_raw(np.ascontiguousarray(x, dtype=np.int16).tobytes(), full_utt=True)
-        dec.end_utt()
+        raw = np.ascontiguousarray(x, dtype=np.int16).tobytes()
+        _run(dec, raw)
         hyp = dec.hyp()
         text = _clean(hyp.hypstr if hyp is not None else "")
+        path_score = _ln(hyp.score) if hyp is not None else None
+        path_ascore = _sum_ln(_ln(s.ascore) for s in dec.seg()) if hyp is not None else None
+        frames = dec.n_frames()
         phrases = set()
         if self.mode == "grammar" and text:  # empty: nothing heard, nothing to rescue
             phrases = self._phrases[kind or "any"]
@@ -176,7 +222,16 @@ class Recognizer:
                     alts.append(t)
         if phrases and text not in phrases:
             text = next((a for a in alts if a in phrases), text)
-        return Hypothesis(text, tuple(alts[:nbest]), self.text_lang)
+        dec.activate_search(PHONE_LOOP)
+        _run(dec, raw)
+        segs = list(dec.seg() or ()) if dec.hyp() is not None else []
+        loop = dec.hyp()
+        phones = tuple(s.word for s in segs if s.word != "SIL" and not s.word.startswith("+"))
+        return Hypothesis(
+            text, tuple(alts[:nbest]), self.text_lang, phones, frames, path_ascore, path_score,
+            _sum_ln(_ln(s.ascore) for s in segs) if segs else None,
+            _ln(loop.score) if loop is not None else None,
+        )  # fmt: skip
 
     @cached_property
     def _phrases(self) -> dict[str, set[str]]:
@@ -188,15 +243,27 @@ class Recognizer:
 
 @lru_cache(maxsize=1)
 def _free_decoder():
-    """The general-LM decoder (loads the 130k-word dictionary: seconds), shared by languages."""
+    """(decoder, name of its LM search): the general-LM decoder (loads the 130k-word
+    dictionary: seconds), shared by languages."""
     import pocketsphinx as ps
 
-    return ps.Decoder(
+    dec = ps.Decoder(
         hmm=str(model_dir() / "en-us"),
         lm=str(model_dir() / "en-us.lm.bin"),
         dict=str(lexicon.cmudict_path()),
         loglevel="FATAL",
     )
+    name = dec.current_search()
+    dec.add_allphone_file(PHONE_LOOP, str(model_dir() / PHONE_LM))
+    return dec, name
+
+
+def _run(dec, raw: bytes) -> None:
+    """One utterance through the active search (feature state reset first: NOTES pitfall 2)."""
+    dec.reinit_feat()
+    dec.start_utt()
+    dec.process_raw(raw, full_utt=True)
+    dec.end_utt()
 
 
 def _clean(text: str) -> str:

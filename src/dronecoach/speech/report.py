@@ -30,7 +30,7 @@ def confusion_counts(results: Sequence[ClipResult], kind: str) -> np.ndarray:
     for r in results:
         if kind_of(r.clip.command) != kind:
             continue
-        got = n if r.match.command is None else index_of(r.match.command)
+        got = n if r.command is None else index_of(r.command)
         m[index_of(r.clip.command), got] += 1
     return m
 
@@ -63,7 +63,7 @@ def write_report(
             "clips": len(res), "recogniser_alone": recogniser_alone(res, dictionary),
             "accuracy": accuracy(res),
             "accuracy_no_rejection": accuracy(open_runs[key]) if key in open_runs else None,
-            "rejected": 100.0 * sum(r.match.command is None for r in res) / max(1, len(res)),
+            "rejected": 100.0 * sum(r.command is None for r in res) / max(1, len(res)),
         })  # fmt: skip
         for spk in sorted({r.clip.speaker for r in res}):
             sub = [r for r in res if r.clip.speaker == spk]

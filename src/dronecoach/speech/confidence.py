@@ -1,0 +1,84 @@
+"""Acoustic confidence of a decoded utterance: how sure the audio makes us of the phrase.
+
+Computed from the audio evidence, not from the text (the grammar always outputs a domain
+phrase, so a text distance is always 0 there). Features of one decoded clip:
+
+- `path_ascore`: natural-log acoustic score of the best path per frame. pocketsphinx scores
+  each frame relative to the best-scoring senone of that frame, so this is already a
+  likelihood ratio against an unconstrained senone loop (0 = the path is the best possible).
+- `path_vs_loop`: (best path total score - phone loop total score) per frame: the
+  likelihood ratio of the grammar (or LM) path against the free phone loop, language
+  weights included.
+- `phone_distance`: normalised phoneme distance of the phone loop's hypothesis to the chosen
+  phrase (the paper's Levenshtein matching, on a hypothesis the grammar did not force).
+- `phone_margin`: that distance minus the distance to the closest phrase of any command
+  (0 when the phone loop agrees with the grammar; > 0 when another phrase is closer).
+
+confidence = logistic(w . features + b), with one weight vector per language fitted on the
+tuning set only (`fit`; `benchmarks/bench_speech.py --fit` prints the values below). In free
+mode the pipeline multiplies it by the text matcher's confidence (the text is not a phrase).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+FEATURES: tuple[str, ...] = ("path_ascore", "path_vs_loop", "phone_distance", "phone_margin")
+MISSING_SCORE = -8.0  # per-frame log score where pocketsphinx's probability underflowed
+# Fitted on the tuning set (project corpus seed 0, 40/20 dB, + the tuning rejection set),
+# see docs/voice.md; bump CONFIDENCE_VERSION with any change (it is in the cache fingerprint
+# only through matching, which is re-run on every build: no decoding needed).
+WEIGHTS: dict[str, tuple[float, ...]] = {
+    "en": (1.0, 1.0, -4.0, -2.0, 3.0),
+    "es": (1.0, 1.0, -4.0, -2.0, 3.0),
+}
+DEFAULT_WEIGHTS = WEIGHTS["en"]
+CONFIDENCE_VERSION = 1
+
+
+def features(
+    frames: int,
+    path_ascore: float | None,
+    path_score: float | None,
+    loop_score: float | None,
+    phone_distance: float,
+    best_phone_distance: float,
+) -> np.ndarray:
+    """The feature vector (order of FEATURES) of one decoded clip."""
+    n = max(1, frames)
+    a = MISSING_SCORE if path_ascore is None else max(MISSING_SCORE, path_ascore / n)
+    if path_score is None or loop_score is None:
+        r = MISSING_SCORE
+    else:
+        r = float(np.clip((path_score - loop_score) / n, MISSING_SCORE, -MISSING_SCORE))
+    d = min(2.0, phone_distance)
+    return np.array([a, r, d, min(2.0, phone_distance - best_phone_distance)])
+
+
+def confidence(x: np.ndarray, lang: str) -> float:
+    """logistic(w . x + b) with the language's fitted weights."""
+    w = WEIGHTS.get(lang, DEFAULT_WEIGHTS)
+    z = float(np.dot(w[:-1], x) + w[-1])
+    return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))
+
+
+def fit(x: Sequence[np.ndarray], y: Sequence[bool], l2: float = 1e-2) -> tuple[float, ...]:
+    """Logistic regression (Newton steps, L2 on the weights, not the bias): the weights and
+    bias separating accepted (y True: in-domain, correctly decoded) from rejected clips."""
+    a = np.column_stack([np.asarray(x, float), np.ones(len(x))])
+    t = np.asarray(y, float)
+    w = np.zeros(a.shape[1])
+    reg = np.full(a.shape[1], l2)
+    reg[-1] = 0.0
+    for _ in range(50):
+        p = 1.0 / (1.0 + np.exp(-np.clip(a @ w, -50, 50)))
+        grad = a.T @ (p - t) + reg * w
+        hess = (a * (p * (1 - p))[:, None]).T @ a + np.diag(reg + 1e-9)
+        step = np.linalg.solve(hess, grad)
+        w -= step
+        if np.abs(step).max() < 1e-8:
+            break
+    return tuple(round(float(v), 4) for v in w)

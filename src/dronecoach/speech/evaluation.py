@@ -1,0 +1,245 @@
+"""The honest evaluation sets of the voice pipeline (issue 10).
+
+- *tuning*: the project's espeak-ng corpus (`corpus.build_corpus`), plus a tuning rejection
+  set (`TUNING_OOD` sentences by the corpus's own speakers, noise with tuning seeds). Every
+  decoder setting, the confidence weights and the default threshold were chosen on it.
+- *held-out*: voices and engines never used for tuning: for English the Debian `flite`
+  voices (kal, kal16, awb, rms, slt) and `festival` voices (kal_diphone, ked_diphone,
+  cmu_us_slt_arctic_hts); for Spanish, where neither Debian nor PyPI offer a second engine
+  here, espeak-ng's Klatt synthesisers and named voice variants that the corpus never uses,
+  at rates outside the corpus's range. Each voice says every phrasing of every command once.
+- *conditions*: the held-out clips as a person at a laptop sounds: a room (reverberation,
+  RT60 about 0.4 s), a band-limited microphone (300-3400 Hz), pitch shifted up and down
+  (other speakers).
+- *rejection*: out-of-domain speech (`HELD_OUT_OOD`, other sentences than the tuning ones,
+  by held-out voices), noise of three colours at three levels, mains hum, clicks/claps,
+  near-silence. Each clip is decoded as an action and as an evaluation: accepting either is
+  a false acceptance.
+
+Engines that are not installed are skipped, and the report says which.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dronecoach.speech.audio import SAMPLE_RATE, resample
+from dronecoach.speech.corpus import SPEAKERS, Clip, add_noise, noise, to_int16
+from dronecoach.speech.dictionary import COMMANDS, Dictionary
+
+
+@dataclass(frozen=True)
+class Voice:
+    """A synthetic voice of some engine: name, engine, its voice id, rate (wpm) and pitch."""
+
+    name: str
+    engine: str  # "flite" | "festival" | "espeak"
+    voice: str
+    rate: int = 160
+    pitch: int = 50
+
+
+HELD_OUT: dict[str, tuple[Voice, ...]] = {
+    "en": (
+        Voice("flite-kal", "flite", "kal"),
+        Voice("flite-kal16", "flite", "kal16"),
+        Voice("flite-awb", "flite", "awb"),
+        Voice("flite-rms", "flite", "rms"),
+        Voice("flite-slt", "flite", "slt"),
+        Voice("fest-kal", "festival", "kal_diphone"),
+        Voice("fest-ked", "festival", "ked_diphone"),
+        Voice("fest-slt", "festival", "cmu_us_slt_arctic_hts"),
+    ),
+    "es": (
+        Voice("esk-klatt", "espeak", "es+klatt", 150, 50),
+        Voice("esk-klatt2", "espeak", "es-419+klatt2", 185, 40),
+        Voice("esk-klatt4", "espeak", "es+klatt4", 130, 60),
+        Voice("esv-pablo", "espeak", "es+pablo", 195, 45),
+        Voice("esv-miguel", "espeak", "es-419+miguel", 125, 35),
+        Voice("esv-antonio", "espeak", "es+antonio", 170, 55),
+        Voice("esv-alicia", "espeak", "es-419+Alicia", 145, 70),
+        Voice("esv-anika", "espeak", "es+anika", 180, 80),
+    ),
+}
+# Out-of-domain sentences: the tuning ones are used for fitting the confidence; the held-out
+# ones only for measuring it.
+TUNING_OOD: dict[str, tuple[str, ...]] = {
+    "en": ("banana", "what time is it", "hello there", "open the door please",
+           "I like coffee", "the weather is nice today", "seven", "computer",
+           "thank you very much", "where is my phone", "music", "yesterday",
+           "go to sleep", "do it again", "a cup of tea", "my name is Anna"),
+    "es": ("plátano", "qué hora es", "hola amigo", "abre la puerta por favor",
+           "me gusta el café", "hace buen tiempo", "siete", "computadora",
+           "muchas gracias", "dónde está mi teléfono", "música", "ayer",
+           "vamos a comer", "otra vez", "una taza de té", "me llamo Ana"),
+}  # fmt: skip
+HELD_OUT_OOD: dict[str, tuple[str, ...]] = {
+    "en": ("good morning everyone", "please pass the salt", "the train is late",
+           "how are you", "I need a new keyboard", "turn on the radio", "it is raining",
+           "let me think about it", "where did you park", "the meeting starts at noon",
+           "pizza", "wonderful", "elephant", "can you hear me", "okay", "table"),
+    "es": ("buenos días a todos", "pásame la sal por favor", "el tren llega tarde",
+           "cómo estás", "necesito un teclado nuevo", "enciende la radio", "está lloviendo",
+           "déjame pensarlo", "dónde aparcaste", "la reunión empieza a mediodía",
+           "pizza", "maravilloso", "elefante", "me oyes", "vale", "mesa"),
+}  # fmt: skip
+CONDITIONS = ("room", "phone-mic", "pitch-up", "pitch-down")
+
+
+def _seed(*parts: object) -> int:
+    return int.from_bytes(hashlib.sha256(repr(parts).encode()).digest()[:8], "little")
+
+
+def engine_available(engine: str) -> bool:
+    if engine == "espeak":
+        return True
+    return shutil.which("flite" if engine == "flite" else "text2wave") is not None
+
+
+def synthesize(text: str, voice: Voice) -> np.ndarray:
+    """Float samples at 16 kHz (full scale +-32768) of `text` spoken by `voice`."""
+    import soundfile as sf
+
+    if voice.engine == "espeak":
+        from dronecoach.speech import espeak
+
+        raw, sr = espeak.synthesize(text, voice.voice, voice.rate, voice.pitch)
+        return resample(raw.astype(np.float64), sr)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "x.wav"
+        if voice.engine == "flite":
+            cmd = ["flite", "-voice", voice.voice, "-t", text, "-o", str(out)]
+            subprocess.run(cmd, check=True, capture_output=True, timeout=60)
+        else:
+            cmd = ["text2wave", "-eval", f"(voice_{voice.voice})", "-o", str(out)]
+            subprocess.run(cmd, input=text.encode(), check=True, capture_output=True, timeout=60)
+        data, sr = sf.read(out, dtype="float64", always_2d=True)
+    return resample(data.mean(axis=1) * 32768.0, sr)
+
+
+def _pad(x: np.ndarray, rng: np.random.Generator, snr_db: float = 40.0) -> np.ndarray:
+    """Lead-in, tail and a background noise floor, as the corpus's clips have."""
+    x = x * (10 ** (rng.uniform(-6, 0) / 20)) * (8000.0 / (np.abs(x).max() + 1e-9))
+    lead, tail = int(SAMPLE_RATE * rng.uniform(0.3, 0.5)), int(SAMPLE_RATE * 0.3)
+    return add_noise(np.concatenate([np.zeros(lead), x, np.zeros(tail)]), snr_db, rng)
+
+
+def held_out_clips(
+    dictionary: Dictionary, lang: str, seed: int = 0, voices: tuple[Voice, ...] | None = None
+) -> tuple[list[Clip], list[str]]:
+    """(clips, names of voices skipped because their engine is missing). Every held-out voice
+    says every phrasing of every command once."""
+    clips, skipped = [], []
+    for v in voices or HELD_OUT.get(lang, ()):
+        if not engine_available(v.engine):
+            skipped.append(v.name)
+            continue
+        for cmd in COMMANDS:
+            for i, phrase in enumerate(dictionary.phrases[lang][cmd]):
+                rng = np.random.default_rng(_seed(seed, lang, v.name, phrase))
+                x = to_int16(_pad(synthesize(phrase, v), rng))
+                clips.append(
+                    Clip(Path(f"held-out/{lang}/{cmd}/{v.name}-p{i + 1}.wav"), lang, cmd, x)
+                )
+    return clips, skipped
+
+
+def apply_condition(x: np.ndarray, condition: str, rng: np.random.Generator) -> np.ndarray:
+    """int16 samples as heard in a room / through a phone-band mic / from another speaker."""
+    from scipy.signal import butter, fftconvolve, sosfilt
+
+    y = x.astype(np.float64)
+    if condition == "room":
+        t = np.arange(int(0.5 * SAMPLE_RATE)) / SAMPLE_RATE
+        rir = rng.standard_normal(t.size) * np.exp(-6.9 * t / 0.4)  # RT60 0.4 s
+        rir[0] = 8.0  # direct path stronger than the tail
+        out = fftconvolve(y, rir)[: y.size]
+        out *= np.abs(y).max() / (np.abs(out).max() + 1e-9)
+    elif condition == "phone-mic":
+        sos = butter(4, [300, 3400], btype="bandpass", fs=SAMPLE_RATE, output="sos")
+        out = sosfilt(sos, y)
+    elif condition in ("pitch-up", "pitch-down"):
+        from scipy.signal import resample_poly
+
+        up, down = (17, 16) if condition == "pitch-down" else (15, 16)  # about +-1 semitone
+        out = resample_poly(y, up, down)  # played back at 16 kHz: pitch and tempo shift
+    else:
+        raise ValueError(f"unknown condition {condition!r}; use one of {CONDITIONS}")
+    return to_int16(add_noise(out, 40.0, rng))
+
+
+def condition_clips(clips: list[Clip], seed: int = 0) -> dict[str, list[Clip]]:
+    """The held-out clips under each of CONDITIONS."""
+    out: dict[str, list[Clip]] = {}
+    for cond in CONDITIONS:
+        out[cond] = []
+        for c in clips:
+            rng = np.random.default_rng(_seed(seed, cond, str(c.path)))
+            path = Path(str(c.path).replace("held-out/", f"{cond}/"))
+            out[cond].append(Clip(path, c.lang, c.command, apply_condition(c.samples, cond, rng)))
+    return out
+
+
+def _colour(n: int, colour: str, rng: np.random.Generator) -> np.ndarray:
+    """Unit-power noise: white, pink (1/f) or brown (1/f^2)."""
+    spec = np.fft.rfft(rng.standard_normal(n))
+    f = np.maximum(np.fft.rfftfreq(n), 1.0 / n)
+    spec *= {"white": 1.0, "pink": f**-0.5, "brown": f**-1.0}[colour]
+    x = np.fft.irfft(spec, n)
+    return x / (x.std() + 1e-12)
+
+
+def non_speech(lang: str, seed: int) -> list[Clip]:
+    """Noise of three colours at three levels, hum, clicks and claps, near-silence."""
+    out = []
+    rng = np.random.default_rng(_seed(seed, lang, "non-speech"))
+    n = int(1.5 * SAMPLE_RATE)
+    for colour in ("white", "pink", "brown"):
+        for level in (300.0, 1500.0, 6000.0):
+            out.append((f"{colour}-noise-{level:g}", _colour(n, colour, rng) * level))
+    t = np.arange(n) / SAMPLE_RATE
+    for mains in (50, 60):
+        hum = sum(np.sin(2 * np.pi * mains * k * t) / k for k in (1, 2, 3, 5))
+        out.append((f"hum-{mains}", hum * 3000 + noise(n, rng) * 30))
+    for kind in ("clicks", "claps"):
+        x = noise(n, rng) * 30
+        for start in rng.integers(0, n - 2000, 4 if kind == "clicks" else 3):
+            length = 80 if kind == "clicks" else 1600
+            env = np.exp(-np.arange(length) / (length / 6))
+            x[start : start + length] += rng.standard_normal(length) * env * 12000
+        out.append((kind, x))
+    for level in (3.0, 15.0):
+        out.append((f"near-silence-{level:g}", noise(n, rng) * level))
+    return [
+        Clip(Path(f"rejection/{lang}/noise/{name}.wav"), lang, "", to_int16(x)) for name, x in out
+    ]
+
+
+def rejection_clips(lang: str, which: str, seed: int = 0) -> tuple[list[Clip], list[str]]:
+    """(clips, skipped voices) of the tuning or held-out rejection set (command "")."""
+    if which == "tuning":
+        texts, voices = (
+            TUNING_OOD[lang],
+            [Voice(s.name, "espeak", s.voice, s.rate, s.pitch) for s in SPEAKERS[lang]],
+        )
+        seed += 1000
+    elif which == "held-out":
+        texts, voices = HELD_OUT_OOD[lang], list(HELD_OUT[lang])
+    else:
+        raise ValueError("which must be 'tuning' or 'held-out'")
+    skipped = sorted({v.name for v in voices if not engine_available(v.engine)})
+    voices = [v for v in voices if engine_available(v.engine)]
+    clips = []
+    for i, text in enumerate(texts):
+        for v in voices[i % max(1, len(voices)) :][:2] if voices else ():
+            rng = np.random.default_rng(_seed(seed, lang, v.name, text))
+            x = to_int16(_pad(synthesize(text, v), rng))
+            clips.append(Clip(Path(f"rejection/{lang}/speech/{v.name}-{i + 1}.wav"), lang, "", x))
+    return clips + non_speech(lang, seed), skipped

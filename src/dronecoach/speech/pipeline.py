@@ -1,0 +1,222 @@
+"""One utterance -> what the trainer meant, or a reasoned rejection: the voice pipeline.
+
+    pipeline = SpeechPipeline(load_dictionary(), "es")
+    u = pipeline.understand(samples)          # 16 kHz mono float in [-1, 1] (or int16)
+    u.command, u.kind, u.confidence, u.reason  # "left", "action", 0.93, None
+
+Steps: (1) the audio is checked (length limit, silence); (2) pocketsphinx decodes it with the
+dictionary's grammar (or the free language model) *and* with an unconstrained phone loop
+(`recognizer`); (3) the grammar's text is matched to a phrase (`matcher`), and the phone
+loop's phonemes are matched by Levenshtein distance to every phrase of the kind (the paper's
+phoneme matching, on a hypothesis the grammar did not force); (4) the acoustic confidence
+(`confidence`) fuses the path's likelihood ratio against the phone loop with the phoneme
+distances; below `threshold` the utterance is rejected with a `reason`.
+
+`listen`, `speech-report` and the voice channel all go through `SpeechPipeline` (decoding is
+cached by the channel through `hear`; `judge` is cheap and re-run on every build).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from dronecoach.errors import UserError
+from dronecoach.speech import confidence as conf
+from dronecoach.speech.audio import DEFAULT_MAX_SECONDS, SAMPLE_RATE, decode_audio, to_int16
+from dronecoach.speech.dictionary import KINDS, Dictionary, kind_of
+from dronecoach.speech.matcher import PhonemeMatcher, make_matcher
+from dronecoach.speech.recognizer import MODES, Hypothesis, Recognizer
+
+DEFAULT_THRESHOLD = 0.5
+QUIET_DBFS = -65.0  # loudest 10 ms below this: nothing to decode (a quiet room, a muted mic)
+
+__all__ = [
+    "DEFAULT_THRESHOLD",
+    "PipelineOptions",
+    "SpeechPipeline",
+    "Understanding",
+    "decode_audio_bytes",
+]
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    """How utterances are decoded and judged.
+
+    mode: "grammar" (JSGF of the phrases) or "free" (general English LM, the paper's setting);
+    matcher: "phoneme" or "text" matching of the recognised text; threshold: minimum
+    acoustic confidence to accept; max_seconds: longest utterance accepted;
+    decoder: pocketsphinx options (None: the tuned defaults of `recognizer.DECODER_OPTIONS`).
+    """
+
+    mode: str = "grammar"
+    matcher: str = "phoneme"
+    threshold: float = DEFAULT_THRESHOLD
+    max_seconds: float = DEFAULT_MAX_SECONDS
+    decoder: dict | None = field(default=None, hash=False)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise UserError(f"decoding mode {self.mode!r} must be one of {', '.join(MODES)}")
+        if self.matcher not in ("phoneme", "text"):
+            raise UserError(f"matcher {self.matcher!r} must be 'phoneme' or 'text'")
+        if not 0.0 <= self.threshold <= 1.0:
+            raise UserError(f"threshold {self.threshold} must be within 0..1")
+        if not self.max_seconds > 0:
+            raise UserError(f"max_seconds {self.max_seconds} must be positive")
+
+
+@dataclass(frozen=True)
+class Understanding:
+    """What one utterance was taken for. `command` None = rejected, and `reason` says why.
+
+    text: the recogniser's words; phonemes: the phone loop's ARPAbet phones; phrase: the
+    dictionary phrase the text matched; distance: normalised phoneme distance of the phone
+    hypothesis to that phrase (0 = identical); confidence: acoustic confidence in [0, 1]."""
+
+    text: str
+    phonemes: str
+    phrase: str | None
+    command: str | None
+    kind: str | None
+    distance: float | None
+    confidence: float
+    reason: str | None
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["confidence"] = round(self.confidence, 4)
+        d["distance"] = None if self.distance is None else round(self.distance, 4)
+        return d
+
+
+def decode_audio_bytes(data: bytes, max_seconds: float = DEFAULT_MAX_SECONDS) -> np.ndarray:
+    """Bytes of a sound file (WAV, FLAC, OGG, MP3, ...) -> 16 kHz mono float in [-1, 1].
+
+    UserError with a clear message for empty, non-audio, too long or silent input."""
+    return decode_audio(bytes(data), max_seconds, "audio data")
+
+
+def loudest_dbfs(x: np.ndarray) -> float:
+    """Level of the loudest 10 ms of int16 samples, dB relative to full scale."""
+    n = len(x) // 160
+    if n == 0:
+        return -120.0
+    e = (x[: n * 160].astype(np.float64).reshape(n, 160) ** 2).mean(axis=1).max()
+    return float(10 * np.log10(e / 32768.0**2 + 1e-12))
+
+
+class SpeechPipeline:
+    """Recogniser + matchers + confidence for one dictionary language."""
+
+    def __init__(self, dictionary: Dictionary, lang: str, options: PipelineOptions | None = None):
+        dictionary.require(lang)
+        self.dictionary, self.lang = dictionary, lang
+        self.options = options or PipelineOptions()
+        self.recognizer = Recognizer(
+            dictionary, lang, self.options.mode, options=self.options.decoder
+        )
+
+    def with_options(self, options: PipelineOptions) -> SpeechPipeline:
+        """The same pipeline judging with other options (shares the loaded decoder when the
+        mode and decoder options are the same)."""
+        if options == self.options:
+            return self
+        same = (options.mode, options.decoder) == (self.options.mode, self.options.decoder)
+        if not same:
+            return SpeechPipeline(self.dictionary, self.lang, options)
+        p = SpeechPipeline.__new__(SpeechPipeline)
+        p.dictionary, p.lang, p.options, p.recognizer = (
+            self.dictionary, self.lang, options, self.recognizer,
+        )  # fmt: skip
+        return p
+
+    @property
+    def fingerprint(self) -> str:
+        """What decides `hear`'s output besides the audio (the recognition cache key)."""
+        return self.recognizer.fingerprint
+
+    @cached_property
+    def _text_matcher(self):
+        # In free mode the text is not a phrase: its match must be close enough on its own.
+        t = 0.5 if self.options.mode == "free" else 0.0
+        return make_matcher(self.options.matcher, self.dictionary, self.lang, t)
+
+    @cached_property
+    def _phone_matcher(self) -> PhonemeMatcher:
+        return PhonemeMatcher(self.dictionary, self.lang, 0.0)
+
+    def check(self, samples: np.ndarray) -> np.ndarray:
+        """int16 samples of an utterance; UserError if it is longer than `max_seconds`."""
+        x = to_int16(np.asarray(samples))
+        if x.ndim != 1:
+            raise UserError(f"audio must be mono samples (got an array of shape {x.shape})")
+        if len(x) > self.options.max_seconds * SAMPLE_RATE:
+            raise UserError(
+                f"utterance is {len(x) / SAMPLE_RATE:.1f} s long; at most "
+                f"{self.options.max_seconds:g} s are accepted"
+            )
+        return x
+
+    def hear(self, samples: np.ndarray, kind: str | None = None) -> Hypothesis:
+        """Decode (the expensive part, cached by the voice channel). Nothing is decoded from
+        audio quieter than QUIET_DBFS: an empty hypothesis with 0 frames."""
+        x = self.check(samples)
+        if loudest_dbfs(x) < QUIET_DBFS:
+            return Hypothesis("", (), self.recognizer.text_lang)
+        return self.recognizer.decode(x, kind)
+
+    def judge(self, hyp: Hypothesis, kind: str | None = None) -> Understanding:
+        """Match and score a decoded utterance (cheap: re-run whenever options change)."""
+        if kind is not None and kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS} or None")
+        phones = " ".join(hyp.phones)
+        if not hyp.text:
+            why = "too quiet: no sound to decode" if hyp.frames == 0 else "no speech heard"
+            return Understanding(hyp.text, phones, None, None, None, None, 0.0, why)
+        m, x = self.evidence(hyp, kind)
+        if m.phrase is None:
+            return Understanding(hyp.text, phones, None, None, None, None, 0.0, "no words heard")
+        d_phrase = float(x[conf.FEATURES.index("phone_distance")])
+        c = conf.confidence(x, self.lang)
+        if self.options.mode == "free":
+            c *= m.confidence
+        if m.command is None:
+            return Understanding(
+                hyp.text, phones, m.phrase, None, None, d_phrase, c,
+                f"words far from every phrase (text match {m.confidence:.2f} < 0.5)",
+            )  # fmt: skip
+        if c < self.options.threshold:
+            return Understanding(
+                hyp.text, phones, m.phrase, None, None, d_phrase, c,
+                f"low confidence {c:.2f} < threshold {self.options.threshold:g}",
+            )  # fmt: skip
+        return Understanding(
+            hyp.text, phones, m.phrase, m.command, kind_of(m.command), d_phrase, c, None
+        )
+
+    def evidence(self, hyp: Hypothesis, kind: str | None = None):
+        """(text match, confidence feature vector or None) of a non-empty hypothesis."""
+        m = self._text_matcher.match(hyp.text, kind, hyp.text_lang)
+        if m.phrase is None:
+            return m, None
+        dists = self._phone_matcher.phone_distances(hyp.phones, kind)
+        d_phrase = next(d for d, _, p in dists if p == m.phrase)
+        x = conf.features(
+            hyp.frames, hyp.path_ascore, hyp.path_score, hyp.loop_score, d_phrase, dists[0][0]
+        )
+        return m, x
+
+    def understand(self, samples: np.ndarray, kind: str | None = None) -> Understanding:
+        """One utterance (16 kHz mono, float in [-1, 1] or int16) -> its Understanding;
+        `kind` restricts it to actions or evaluations. UserError if it is too long."""
+        return self.judge(self.hear(samples, kind), kind)
+
+    def understand_file(self, path, kind: str | None = None) -> Understanding:
+        """A sound file through `understand` (UserError for a bad file, naming it)."""
+        from pathlib import Path
+
+        return self.understand(decode_audio(Path(path), self.options.max_seconds), kind)

@@ -1,0 +1,149 @@
+"""The evaluation protocol of issue 10: tuning, held-out, conditions and rejection sets
+(`evaluation`), decoded once (cached), judged at any threshold; the confidence is fitted and
+the default threshold chosen on the tuning sets only.
+
+Per language and set: accuracy on accepted clips, false rejection (in-domain clips
+rejected), correct (delivered right / all in-domain clips), and false acceptance (rejection
+clips that became advice, decoded as either kind).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dronecoach.speech import confidence as conf
+from dronecoach.speech.corpus import Clip, build_corpus, load_clip_set, snr_dir
+from dronecoach.speech.dictionary import Dictionary, kind_of
+from dronecoach.speech.pipeline import PipelineOptions, Understanding
+from dronecoach.speech.recognizer import Hypothesis
+
+Progress = Callable[[str, int, int], None]
+THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 2)
+
+
+@dataclass
+class Decoded:
+    """One set of one language: clips, the kind each was decoded as, hypotheses."""
+
+    name: str
+    lang: str
+    in_domain: bool
+    clips: list[Clip]
+    kinds: list[str]
+    hyps: list[Hypothesis] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+
+
+def build_sets(
+    dictionary: Dictionary,
+    langs: list[str],
+    cache_dir: Path,
+    snrs: tuple[float, ...] = (40.0, 20.0),
+    conditions_every: int = 2,
+    progress: Progress | None = None,
+) -> tuple[list[Decoded], list[str]]:
+    """All sets of the protocol, decoded (grammar mode); (sets, skipped voices)."""
+    from dronecoach.channels.voice import recognize_clips
+    from dronecoach.speech import evaluation as ev
+
+    root = cache_dir / f"corpus-{dictionary.digest()}-seed0"
+    missing = [s for s in snrs if not all((root / snr_dir(s) / lg).is_dir() for lg in langs)]
+    if missing:
+        tick = (lambda a, b: progress("synthesising corpus", a, b)) if progress else None
+        build_corpus(root, dictionary, langs, missing, 0, tick)
+    sets: list[Decoded] = []
+    skipped: list[str] = []
+    for lang in langs:
+        for snr in snrs:
+            clips = load_clip_set(root / snr_dir(snr), dictionary, [lang]).clips
+            sets.append(Decoded(f"tuning {snr:g} dB", lang, True, clips, []))
+        held, skip = ev.held_out_clips(dictionary, lang)
+        skipped += skip
+        sets.append(Decoded("held-out", lang, True, held, []))
+        for cond, clips in ev.condition_clips(held[::conditions_every]).items():
+            sets.append(Decoded(f"held-out + {cond}", lang, True, clips, []))
+        for which in ("tuning", "held-out"):
+            clips, skip = ev.rejection_clips(lang, which)
+            skipped += skip
+            both = [c for c in clips for _ in (0, 1)]
+            kinds = ["action", "evaluation"] * len(clips)
+            sets.append(Decoded(f"rejection ({which})", lang, False, both, kinds))
+    options = PipelineOptions()
+    for s in sets:
+        if not s.kinds:
+            s.kinds = [kind_of(c.command) for c in s.clips]
+        out = recognize_clips(s.clips, dictionary, options, cache_dir, progress, s.kinds)
+        s.hyps = [h for h, _ in out]
+        s.seconds = [t for _, t in out]
+    return sets, sorted(set(skipped))
+
+
+def judge(s: Decoded, dictionary: Dictionary, threshold: float = 0.0) -> list[Understanding]:
+    from dronecoach.channels.voice import pipeline_for
+
+    p = pipeline_for(dictionary, s.lang, PipelineOptions(threshold=threshold))
+    return [p.judge(h, k) for h, k in zip(s.hyps, s.kinds, strict=True)]
+
+
+def metrics(s: Decoded, us: list[Understanding], threshold: float) -> dict:
+    """Figures of one set at a threshold (from understandings judged at threshold 0)."""
+    ok = [u.command is not None and u.confidence >= threshold for u in us]
+    n = max(1, len(us))
+    if not s.in_domain:
+        return {"clips": len(us), "false_acceptance": 100.0 * sum(ok) / n}
+    right = [a and u.command == c.command for a, u, c in zip(ok, us, s.clips, strict=True)]
+    return {
+        "clips": len(us),
+        "accuracy_on_accepted": 100.0 * sum(right) / max(1, sum(ok)),
+        "false_rejection": 100.0 * (len(us) - sum(ok)) / n,
+        "correct": 100.0 * sum(right) / n,
+    }
+
+
+def training_data(sets: list[Decoded], dictionary: Dictionary, lang: str):
+    """(features, labels) of the tuning sets of a language: label True = in-domain clip
+    whose decoded phrase is the intended command; False = wrong decode or rejection clip."""
+    from dronecoach.channels.voice import pipeline_for
+
+    p = pipeline_for(dictionary, lang, PipelineOptions(threshold=0.0))
+    xs, ys = [], []
+    for s in sets:
+        if s.lang != lang or not (s.name.startswith("tuning") or s.name == "rejection (tuning)"):
+            continue
+        for c, h, k in zip(s.clips, s.hyps, s.kinds, strict=True):
+            if not h.text:
+                continue
+            m, x = p.evidence(h, k)
+            if x is None:
+                continue
+            xs.append(x)
+            ys.append(s.in_domain and m.command == c.command)
+    return xs, ys
+
+
+def fit_weights(sets: list[Decoded], dictionary: Dictionary) -> dict[str, tuple[float, ...]]:
+    """Confidence weights per language, fitted on the tuning sets only."""
+    return {
+        lang: conf.fit(*training_data(sets, dictionary, lang)) for lang in {s.lang for s in sets}
+    }
+
+
+def choose_threshold(sets: list[Decoded], dictionary: Dictionary, lang: str) -> float:
+    """The threshold minimising false rejection + false acceptance on the tuning sets."""
+    tuning = [
+        s
+        for s in sets
+        if s.lang == lang and (s.name.startswith("tuning") or s.name == "rejection (tuning)")
+    ]
+    judged = [(s, judge(s, dictionary)) for s in tuning]
+    best, best_cost = 0.5, float("inf")
+    for t in THRESHOLDS:
+        fr = np.mean([metrics(s, u, t)["false_rejection"] for s, u in judged if s.in_domain])
+        fa = np.mean([metrics(s, u, t)["false_acceptance"] for s, u in judged if not s.in_domain])
+        if fr + fa < best_cost - 1e-9:
+            best, best_cost = float(t), fr + fa
+    return best
