@@ -1,12 +1,19 @@
-"""Benchmark of the voice pipeline: accuracy, decoding and matching cost, channel cold/warm.
+"""Benchmark of the voice pipeline: the issue-10 protocol, decoding cost, channel cold/warm.
 
-    python benchmarks/bench_speech.py [--quick] [--free-speakers N]
+    python benchmarks/bench_speech.py [--quick] [--fit] [--free] [--cache DIR]
 
-Every figure is printed beside a baseline measured in the same run on the same clips: the
-NOTES starting point (pocketsphinx defaults: topn 4, no trimming, no n-best rescue).
-Targets (issue 3): accuracy >= 93 % per language at >= 20 dB; free-form + phoneme matching
-beats free-form + text matching; grammar decoding <= 50 ms CPU per clip; matching <= 0.2 ms
-per hypothesis; channel cold <= 60 s, warm <= 2 s.
+Every figure is printed beside a baseline measured in the same run on the same clips:
+- accuracy: the grammar alone (no confidence, no rejection: what `listen` did before issue
+  10) against the pipeline (grammar + phone loop + phoneme matching + confidence);
+- CPU per clip: the grammar search alone against grammar + phone loop.
+The protocol (`dronecoach.speech.protocol`): tuning = the project corpus (seed 0) at 40 and
+20 dB + the tuning rejection set; held-out = flite / festival / unused espeak-ng voices;
+conditions = held-out voices in a room, through a phone-band mic, pitch-shifted; rejection =
+held-out out-of-domain speech, noise, hum, clicks, near-silence. `--fit` refits the
+confidence weights and the threshold on the tuning sets (and prints them; nothing else is
+fitted). `--cache DIR` keeps decodings between runs (default: a fresh temporary folder).
+Targets (issue 10): held-out >= 95 % per language; rejection >= 90 % with <= 5 % false
+rejection; tuning >= 93 % at 40 dB; <= 60 ms CPU per clip; channel cold <= 60 s, warm <= 2 s.
 """
 
 from __future__ import annotations
@@ -19,89 +26,81 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.channels.voice import build_voice_channel
-from dronecoach.speech import phonemes
+from dronecoach.speech import protocol
 from dronecoach.speech.config import VoiceChannelConfig
-from dronecoach.speech.corpus import build_corpus, load_clip_set
-from dronecoach.speech.dictionary import kind_of, load_dictionary
-from dronecoach.speech.matcher import PhonemeMatcher, TextMatcher
-from dronecoach.speech.recognizer import Recognizer
+from dronecoach.speech.dictionary import load_dictionary
+from dronecoach.speech.recognizer import Recognizer, _run, trim
 
 
-def run(clips, rec: Recognizer, matchers, use_rescue: bool = True):
-    """(accuracy per matcher, CPU ms per clip)."""
-    import dronecoach.speech.recognizer as r
+def decode_cost(clips, d) -> tuple[float, float]:
+    """(grammar ms, grammar + phone loop ms) CPU per clip on the same clips."""
+    from dronecoach.speech.dictionary import kind_of
+    from dronecoach.speech.recognizer import PHONE_LOOP
 
-    saved = r.NBEST_RESCUE
-    r.NBEST_RESCUE = saved if use_rescue else 0
-    ok = dict.fromkeys(matchers, 0)
-    t0 = time.process_time()
-    hyps = [rec.decode(c.samples, kind_of(c.command)) for c in clips]
-    cpu = (time.process_time() - t0) / max(1, len(clips)) * 1000
-    r.NBEST_RESCUE = saved
-    for c, h in zip(clips, hyps, strict=True):
-        for name, m in matchers.items():
-            ok[name] += m.match(h.text, kind_of(c.command), h.text_lang).command == c.command
-    return {k: 100.0 * v / max(1, len(clips)) for k, v in ok.items()}, cpu, hyps
+    recs = {lang: Recognizer(d, lang) for lang in {c.lang for c in clips}}
+    g = both = 0.0
+    for c in clips:
+        r = recs[c.lang]
+        dec = r._decoder
+        x = trim(c.samples, *r.trim_params).tobytes()
+        t0 = time.process_time()
+        dec.activate_search(kind_of(c.command))
+        _run(dec, x)
+        dec.hyp()
+        t1 = time.process_time()
+        dec.activate_search(PHONE_LOOP)
+        _run(dec, x)
+        list(dec.seg())
+        t2 = time.process_time()
+        g += t1 - t0
+        both += t2 - t0
+    n = max(1, len(clips))
+    return 1000 * g / n, 1000 * both / n
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="40 and 20 dB only, 2 speakers")
-    ap.add_argument("--free-speakers", type=int, default=2, help="speakers for free-form runs")
+    ap.add_argument("--quick", action="store_true", help="40 dB tuning set only")
+    ap.add_argument("--fit", action="store_true", help="refit confidence weights (tuning sets)")
+    ap.add_argument("--cache", default=None, help="decoding cache folder (default: fresh)")
     args = ap.parse_args()
     d = load_dictionary()
-    tmp = Path(tempfile.mkdtemp(prefix="bench-speech-"))
-    snrs = (40.0, 20.0) if args.quick else (40.0, 20.0, 10.0)
+    cache = Path(args.cache or tempfile.mkdtemp(prefix="bench-speech-"))
+    snrs = (40.0,) if args.quick else (40.0, 20.0)
     t0 = time.perf_counter()
-    build_corpus(tmp / "corpus", d, None, snrs, 0, None, 2 if args.quick else None)
-    print(f"corpus synthesis: {time.perf_counter() - t0:.1f} s ({tmp / 'corpus'})")
-    print("\n## Grammar decoding: command accuracy % (phoneme matching), CPU ms per clip")
-    print("| language | SNR dB | clips | baseline acc | acc | ratio | baseline ms | ms | ratio |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for snr in snrs:
-        for lang in ("en", "es"):
-            clips = load_clip_set(tmp / "corpus" / f"snr{snr:g}", d, [lang]).clips
-            pm = {"phoneme": PhonemeMatcher(d, lang)}
-            base, base_ms, _ = run(clips, Recognizer(d, lang, trim=False, options={}), pm, False)
-            ours, ms, _ = run(clips, Recognizer(d, lang), pm)
-            print(f"| {lang} | {snr:g} | {len(clips)} | {base['phoneme']:.1f} | "
-                  f"{ours['phoneme']:.1f} | {ours['phoneme'] / max(base['phoneme'], 1e-9):.2f} | "
-                  f"{base_ms:.1f} | {ms:.1f} | {ms / base_ms:.2f} |")  # fmt: skip
-    print(f"\n## Free-form decoding ({args.free_speakers} speakers): text vs phoneme matching %")
-    print("(threshold 0.5 as in the channel; in brackets threshold 0: never reject)")
-    print("| language | SNR dB | clips | text matching | phoneme matching | ratio | CPU ms/clip |")
-    print("|---|---|---|---|---|---|---|")
-    all_hyps = []
-    for snr in snrs[:2]:
-        for lang in ("en", "es"):
-            clips = load_clip_set(tmp / "corpus" / f"snr{snr:g}", d, [lang]).clips
-            clips = [c for c in clips if int(c.speaker[len(lang) :]) <= args.free_speakers]
-            ms_ = {"text": TextMatcher(d, lang), "phoneme": PhonemeMatcher(d, lang),
-                   "text0": TextMatcher(d, lang, 0.0), "phoneme0": PhonemeMatcher(d, lang, 0.0)}  # fmt: skip
-            acc, ms, hyps = run(clips, Recognizer(d, lang, "free"), ms_)
-            all_hyps += [(lang, h) for h in hyps]
-            ratio = f"{acc['phoneme'] / acc['text']:.2f}" if acc["text"] else "inf"
-            print(f"| {lang} | {snr:g} | {len(clips)} | {acc['text']:.1f} ({acc['text0']:.1f}) | "
-                  f"{acc['phoneme']:.1f} ({acc['phoneme0']:.1f}) | {ratio} | {ms:.0f} |")  # fmt: skip
-    print("\n## Matching cost per hypothesis (free-form hypotheses, distinct texts)")
-    for name, cls in (("text", TextMatcher), ("phoneme", PhonemeMatcher)):
-        ms = {lang: cls(d, lang) for lang in ("en", "es")}
-        phonemes.broad.cache_clear()
-        phonemes.arpabet.cache_clear()
-        t0 = time.perf_counter()
-        for lang, h in all_hyps:
-            ms[lang].match(h.text, None, h.text_lang)
-        cold = (time.perf_counter() - t0) / max(1, len(all_hyps)) * 1000
-        t0 = time.perf_counter()
-        for _ in range(5):
-            for lang, h in all_hyps:
-                ms[lang].match(h.text, None, h.text_lang)
-        warm = (time.perf_counter() - t0) / max(1, 5 * len(all_hyps)) * 1000
-        print(f"- {name}: {cold:.3f} ms first time (espeak-ng phonemisation), {warm:.3f} ms "
-              f"repeated (baseline: text matching)")  # fmt: skip
+    sets, skipped = protocol.build_sets(d, ["en", "es"], cache, snrs)
+    print(f"sets built and decoded in {time.perf_counter() - t0:.0f} s ({cache})")
+    if skipped:
+        print(f"held-out voices skipped (engine missing): {', '.join(skipped)}")
+    if args.fit:
+        print("\n## Fitted on the tuning sets (put into speech/confidence.py)")
+        print("weights:", protocol.fit_weights(sets, d))
+    print("\n## Protocol at the default threshold 0.5 (baseline: grammar alone, never rejects)")
+    print("| language | set | clips | baseline correct % | correct % | accuracy on accepted % "
+          "| false rejection % | false acceptance % (baseline) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
+    for s in sets:
+        base = protocol.metrics(s, protocol.judge(s, d, 0.0), 0.0)
+        u = protocol.judge(s, d)
+        m = protocol.metrics(s, u, 0.5)
+        if s.in_domain:
+            print(f"| {s.lang} | {s.name} | {m['clips']} | {base['correct']:.1f} | "
+                  f"{m['correct']:.1f} | {m['accuracy_on_accepted']:.1f} | "
+                  f"{m['false_rejection']:.1f} | - |")  # fmt: skip
+        else:
+            print(f"| {s.lang} | {s.name} | {m['clips']} | - | - | - | - | "
+                  f"{m['false_acceptance']:.1f} ({base['false_acceptance']:.1f}) |")  # fmt: skip
+    for lang in ("en", "es"):
+        print(f"- threshold chosen on the tuning sets ({lang}): "
+              f"{protocol.choose_threshold(sets, d, lang):g}")  # fmt: skip
+    print("\n## CPU per clip (tuning 40 dB clips, every 4th)")
+    clips = [c for s in sets if s.name == "tuning 40 dB" for c in s.clips[::4]]
+    g, both = decode_cost(clips, d)
+    print(f"- grammar alone (baseline): {g:.1f} ms; grammar + phone loop: {both:.1f} ms "
+          f"(ratio {both / g:.2f})")  # fmt: skip
     print("\n## Voice channel build (default synthesised corpus, grammar, language mix)")
-    cache = Path(tempfile.mkdtemp(prefix="bench-speech-cache-"))
-    cfg = VoiceChannelConfig(language="mix", cache_dir=cache)
+    ccache = Path(tempfile.mkdtemp(prefix="bench-speech-cache-"))
+    cfg = VoiceChannelConfig(language="mix", cache_dir=ccache)
     t0 = time.perf_counter()
     build_voice_channel(cfg, Path("."))
     cold = time.perf_counter() - t0
@@ -112,7 +111,8 @@ def main() -> None:
     print(f"- cold (empty cache: synthesise 2 x 234 clips + decode): {cold:.1f} s")
     print(f"- warm (cache hit): {warm:.2f} s  (ratio warm/cold {warm / cold:.3f})")
     print(f"- delivered correctly: actions {100 * np.trace(a[:, :9]) / 9:.1f} %, "
-          f"evaluations {100 * np.trace(e[:, :4]) / 4:.1f} %")  # fmt: skip
+          f"evaluations {100 * np.trace(e[:, :4]) / 4:.1f} %; rejected: actions "
+          f"{100 * a[:, 9].mean():.1f} %, evaluations {100 * e[:, 4].mean():.1f} %")  # fmt: skip
 
 
 if __name__ == "__main__":

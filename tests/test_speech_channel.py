@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 from speech_helpers import small_corpus
 
-from dronecoach.channels import NOTHING
+from dronecoach.channels import NOTHING, voice
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.transitions import build_table
 from dronecoach.errors import UserError
 from dronecoach.learning.kernel import run_agent
 from dronecoach.learning.qlearning import QLearningConfig
 from dronecoach.learning.trainer import Trainer
-from dronecoach.channels import voice
 from dronecoach.speech.config import VoiceChannelConfig
+from dronecoach.speech.dictionary import load_dictionary
 from dronecoach.speech.recognizer import Recognizer
 
 
@@ -162,3 +162,43 @@ def test_voice_experiment_end_to_end(tmp_path):
     assert "against the direct channel" in report
     assert (out / "channel_action.png").exists() and (out / "channel_vs_direct.png").exists()
     assert 'kind = "voice"' in (out / "config.toml").read_text()
+
+
+def test_a_killed_corpus_build_leaves_nothing_behind_after_the_next_build(tmp_path, monkeypatch):
+    """A cold channel build killed mid-synthesis leaves `corpus-*/.build-PID`; the next build
+    removes it (its process is dead) but never the folder of a build still running."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cache = tmp_path / "cache"
+    code = (
+        "from pathlib import Path; from dronecoach.channels.voice import load_clips;"
+        "from dronecoach.speech.config import VoiceChannelConfig as C;"
+        "from dronecoach.speech.dictionary import load_dictionary as L;"
+        f"load_clips(C(cache_dir={str(cache)!r}), Path('.'), L())"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    deadline = time.time() + 60
+    while not list(cache.glob("corpus-*/.build-*/snr40/en/*/*.wav")) and time.time() < deadline:
+        time.sleep(0.1)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    (stale,) = cache.glob("corpus-*/.build-*")
+    assert stale.name == f".build-{proc.pid}"
+    running = stale.parent / f".build-{os.getppid()}"  # a live process's build: kept
+    running.mkdir()
+    seen = []
+
+    def next_build(tmp, *a, **k):  # the next cold build, stopped as soon as it starts
+        seen.append(sorted(p.name for p in stale.parent.glob(".build-*")))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(voice, "build_corpus", next_build)
+    with pytest.raises(KeyboardInterrupt):
+        voice.load_clips(VoiceChannelConfig(cache_dir=cache), tmp_path, load_dictionary())
+    assert seen == [[running.name]]  # the dead build was gone before the new one began
+    assert not stale.exists() and running.exists()
+    assert voice.remove_stale_builds(stale.parent) == []

@@ -88,11 +88,11 @@ def test_listen_strict_stops_at_the_first_bad_file_and_length_is_configurable(tm
     bad = _bad_files(tmp_path)
     long = next(p for p in bad if p.name == "long.wav")
     assert run_cli(["listen", str(long), "--strict"]) == 2
-    assert "at most 10 s" in "".join(capsys.readouterr().err.split("\n"))
+    assert "atmost10s" in "".join(capsys.readouterr().err.split())
     assert run_cli(["listen", str(long), "--max-seconds", "12", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["path"] == str(long)
     assert run_cli(["listen", str(tmp_path / "nope.wav")]) == 2  # a missing file: nothing to do
-    assert "does not exist" in capsys.readouterr().err
+    assert "doesnotexist" in "".join(capsys.readouterr().err.split())
 
 
 def test_listen_unknown_language(capsys):

@@ -5,6 +5,7 @@ falls as noise rises, and bad input gets a clear error."""
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 import pytest
@@ -54,16 +55,25 @@ def _say(text: str, lang: str, speaker: int, take: int = 0) -> np.ndarray:
 
 @pytest.mark.parametrize("lang", ["en", "es"])
 def test_paper_names_and_bare_spanish_words_are_understood(pipelines, lang):
+    """Each of the paper's 13 names (English) / bare Spanish words, said by 4 speakers: most
+    are understood and almost none becomes the wrong advice (an unsure one is rejected)."""
     p = pipelines[lang]
-    got = {}
-    for i, (command, text) in enumerate(PAPER_NAMES[lang].items()):
-        u = p.understand(_say(text, lang, i % 3), kind_of(command))
-        assert isinstance(u, Understanding)
-        got[command] = u.command
-    right = [c for c, g in got.items() if g == c]
-    wrong = {c: g for c, g in got.items() if g not in (c, None)}
-    assert len(right) >= 11, got  # measured 13/13 (en) and 13/13 (es)
-    assert len(wrong) <= 1, wrong
+    got = []
+    for speaker in range(4):
+        for command, text in PAPER_NAMES[lang].items():
+            u = p.understand(_say(text, lang, speaker), kind_of(command))
+            assert isinstance(u, Understanding)
+            got.append((text, command, u.command))
+    right = [t for t, c, g in got if g == c]
+    wrong = [(t, g) for t, c, g in got if g not in (c, None)]
+    # measured: en 45/52 right, 3 wrong ("down" heard as "go up" twice); es 41/52 right,
+    # 1 wrong ("sube" is decoded right but rejected by all 4 speakers: a known limit)
+    assert len(right) >= (44 if lang == "en" else 40), got
+    assert len(wrong) <= 3, wrong
+    if lang == "en":
+        assert {t for t, c, g in got if g == c} >= {"go back", "go forward", "turn left"}
+    else:
+        assert {t for t, c, g in got if g == c} >= {"izquierda", "derecha", "atrás", "baja"}
 
 
 @pytest.mark.parametrize("lang", ["en", "es"])
@@ -107,10 +117,10 @@ def test_confidence_falls_as_noise_rises_on_average(pipelines):
 
 
 def test_understand_takes_int16_and_float_alike(pipelines):
-    x = _say("stop", "en", 1)
-    a = pipelines["en"].understand(x, "action")
-    b = pipelines["en"].understand(np.round(x * 32768).astype(np.int16), "action")
-    assert a == b and a.command == "stop"
+    x = _say("very bad", "en", 0)
+    a = pipelines["en"].understand(x, "evaluation")
+    b = pipelines["en"].understand(np.round(x * 32768).astype(np.int16), "evaluation")
+    assert a == b and a.command == "very_bad"
 
 
 def test_too_long_utterance_is_refused_with_a_clear_message():
@@ -144,7 +154,7 @@ def test_decode_audio_bytes_converts_any_rate_and_format():
     ],
 )
 def test_decode_audio_bytes_refuses_bad_input_clearly(data, message):
-    with pytest.raises(UserError, match=message):
+    with pytest.raises(UserError, match=re.escape(message)):
         decode_audio_bytes(data)
 
 

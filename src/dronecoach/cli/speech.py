@@ -166,6 +166,16 @@ def _speech_report(args: argparse.Namespace) -> int:
                         runs[key] = [r for r in res if r.clip.lang == lang]
                         open_runs[key] = [r for r in res0 if r.clip.lang == lang]
     path = write_report(runs, d, Path(args.out), _command_line(args), open_runs)
+    if args.protocol:
+        from dronecoach.speech import protocol
+        from dronecoach.speech.evaluation import HELD_OUT
+        from dronecoach.speech.report import write_protocol_report
+
+        plangs = [lg for lg in langs if lg in HELD_OUT]
+        with rich_progress() as progress:
+            psets, skipped = protocol.build_sets(d, plangs, cache, progress=progress)
+        extra = write_protocol_report(psets, d, Path(args.out), args.threshold, skipped)
+        path.write_text(path.read_text("utf-8") + "\n" + "\n".join(extra), "utf-8")
     print(path.read_text("utf-8"))
     return 0
 
@@ -180,6 +190,8 @@ def _command_line(args: argparse.Namespace) -> str:
     if args.lang:
         parts.append("--lang " + " ".join(args.lang))
     parts.append(f"--threshold {args.threshold:g}")
+    if not args.protocol:
+        parts.append("--no-protocol")
     if args.dictionary:
         parts.append(f"--dictionary {args.dictionary}")
     return " ".join(parts)
@@ -247,10 +259,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--out", required=True)
     rep.add_argument("--snr", type=float, nargs="+", default=[40.0, 20.0, 10.0],
                      help="noise levels of the synthesised corpus (default: 40 20 10)")  # fmt: skip
-    rep.add_argument("--modes", nargs="+", choices=("grammar", "free"), default=["grammar", "free"])
+    rep.add_argument("--modes", nargs="+", choices=("grammar", "free"), default=["grammar"],
+                     help="decoding modes of the corpus table (default: grammar; free is slow)")  # fmt: skip
     rep.add_argument("--lang", nargs="+", default=None)
     rep.add_argument("--threshold", type=float, default=0.5)
     rep.add_argument("--dictionary", default=None)
     rep.add_argument("--cache-dir", default=None)
     rep.add_argument("--on-bad-audio", choices=("skip", "error"), default="skip")
+    rep.add_argument(
+        "--no-protocol", dest="protocol", action="store_false",
+        help="skip the held-out / conditions / rejection protocol (default: run it for en, es)",
+    )  # fmt: skip
     rep.set_defaults(func=_speech_report)

@@ -1,7 +1,10 @@
 """The voice channel: spoken advice through offline recognition and domain matching.
 
-Modules: `dictionary` (the domain phrases), `espeak`/`phonemes` (text to phonemes),
-`matcher` (hypothesis to command), `corpus` (recordings), `recognizer` (pocketsphinx),
-`channel` (the ChannelTable an experiment uses), `report` and `cli`. `config` holds the
-experiment-file model and imports nothing heavy.
+Modules: `pipeline` (one utterance -> `Understanding`: the API `listen`, the channel and the
+browser use), `audio` (reading and checking audio), `dictionary` (the domain phrases),
+`espeak`/`phonemes` (text to phonemes), `lexicon` (pronunciations), `recognizer`
+(pocketsphinx: grammar or free LM, plus the phone loop), `matcher` (text and phone
+hypotheses to phrases), `confidence` (acoustic confidence), `corpus` (recordings),
+`evaluation`/`protocol` (tuning, held-out, conditions and rejection sets), `report`.
+`config` holds the experiment-file model and imports nothing heavy.
 """

@@ -13,6 +13,8 @@ phrase, so a text distance is always 0 there). Features of one decoded clip:
   phrase (the paper's Levenshtein matching, on a hypothesis the grammar did not force).
 - `phone_margin`: that distance minus the distance to the closest phrase of any command
   (0 when the phone loop agrees with the grammar; > 0 when another phrase is closer).
+- `length_mismatch`: |ln((phones heard + 1) / (phones of the phrase + 1))|, broad phonemes:
+  a sentence decoded as a two-word command is much longer than the command.
 
 confidence = logistic(w . features + b), with one weight vector per language fitted on the
 tuning set only (`fit`; `benchmarks/bench_speech.py --fit` prints the values below). In free
@@ -26,17 +28,21 @@ from collections.abc import Sequence
 
 import numpy as np
 
-FEATURES: tuple[str, ...] = ("path_ascore", "path_vs_loop", "phone_distance", "phone_margin")
+FEATURES: tuple[str, ...] = (
+    "path_ascore", "path_vs_loop", "phone_distance", "phone_margin", "length_mismatch",
+)  # fmt: skip
 MISSING_SCORE = -8.0  # per-frame log score where pocketsphinx's probability underflowed
-# Fitted on the tuning set (project corpus seed 0, 40/20 dB, + the tuning rejection set),
-# see docs/voice.md; bump CONFIDENCE_VERSION with any change (it is in the cache fingerprint
-# only through matching, which is re-run on every build: no decoding needed).
+# Fitted on the tuning sets only (project corpus seed 0 at 40 and 20 dB + the tuning rejection
+# set; `speech.protocol.fit_weights`), see docs/voice.md. Each bias is then shifted by
+# -logit(t), t = the threshold minimising false rejection + false acceptance on the tuning
+# sets (en 0.55, es 0.69: `protocol.choose_threshold`), so that the default threshold 0.5
+# is that tuned operating point in every language. Confidence is computed at judging time
+# (re-run on every build), so a change here needs no decoding.
 WEIGHTS: dict[str, tuple[float, ...]] = {
-    "en": (1.0, 1.0, -4.0, -2.0, 3.0),
-    "es": (1.0, 1.0, -4.0, -2.0, 3.0),
+    "en": (1.6535, 0.1138, -4.4379, 1.114, -1.0468, 10.5389 - 0.2007),
+    "es": (1.8042, -0.6311, -4.7558, -1.8903, -0.4746, 13.3641 - 0.8001),
 }
 DEFAULT_WEIGHTS = WEIGHTS["en"]
-CONFIDENCE_VERSION = 1
 
 
 def features(
@@ -46,6 +52,8 @@ def features(
     loop_score: float | None,
     phone_distance: float,
     best_phone_distance: float,
+    heard_length: int,
+    phrase_length: int,
 ) -> np.ndarray:
     """The feature vector (order of FEATURES) of one decoded clip."""
     n = max(1, frames)
@@ -55,7 +63,8 @@ def features(
     else:
         r = float(np.clip((path_score - loop_score) / n, MISSING_SCORE, -MISSING_SCORE))
     d = min(2.0, phone_distance)
-    return np.array([a, r, d, min(2.0, phone_distance - best_phone_distance)])
+    m = abs(math.log((heard_length + 1) / (phrase_length + 1)))
+    return np.array([a, r, d, min(2.0, phone_distance - best_phone_distance), min(3.0, m)])
 
 
 def confidence(x: np.ndarray, lang: str) -> float:

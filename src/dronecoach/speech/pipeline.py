@@ -25,6 +25,7 @@ import numpy as np
 
 from dronecoach.errors import UserError
 from dronecoach.speech import confidence as conf
+from dronecoach.speech import phonemes
 from dronecoach.speech.audio import DEFAULT_MAX_SECONDS, SAMPLE_RATE, decode_audio, to_int16
 from dronecoach.speech.dictionary import KINDS, Dictionary, kind_of
 from dronecoach.speech.matcher import PhonemeMatcher, make_matcher
@@ -32,6 +33,7 @@ from dronecoach.speech.recognizer import MODES, Hypothesis, Recognizer
 
 DEFAULT_THRESHOLD = 0.5
 QUIET_DBFS = -65.0  # loudest 10 ms below this: nothing to decode (a quiet room, a muted mic)
+MIN_PHONES = 2  # a phone loop that hears fewer phones heard noise, claps or a click
 
 __all__ = [
     "DEFAULT_THRESHOLD",
@@ -180,6 +182,11 @@ class SpeechPipeline:
         m, x = self.evidence(hyp, kind)
         if m.phrase is None:
             return Understanding(hyp.text, phones, None, None, None, None, 0.0, "no words heard")
+        if len(hyp.phones) < MIN_PHONES:
+            return Understanding(
+                hyp.text, phones, m.phrase, None, None, None, 0.0,
+                f"no speech sounds: the phone loop heard {len(hyp.phones)} phone(s)",
+            )  # fmt: skip
         d_phrase = float(x[conf.FEATURES.index("phone_distance")])
         c = conf.confidence(x, self.lang)
         if self.options.mode == "free":
@@ -205,9 +212,11 @@ class SpeechPipeline:
             return m, None
         dists = self._phone_matcher.phone_distances(hyp.phones, kind)
         d_phrase = next(d for d, _, p in dists if p == m.phrase)
+        heard = len(phonemes.arpabet_to_broad(list(hyp.phones)))
         x = conf.features(
-            hyp.frames, hyp.path_ascore, hyp.path_score, hyp.loop_score, d_phrase, dists[0][0]
-        )
+            hyp.frames, hyp.path_ascore, hyp.path_score, hyp.loop_score, d_phrase, dists[0][0],
+            heard, len(self._phone_matcher.phrase_code(m.phrase)),
+        )  # fmt: skip
         return m, x
 
     def understand(self, samples: np.ndarray, kind: str | None = None) -> Understanding:

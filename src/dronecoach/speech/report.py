@@ -114,3 +114,84 @@ def write_report(
     (out / "report.md").write_text("\n".join(lines), "utf-8")
     (out / "results.json").write_text(json.dumps({"rows": rows, "reference": REFERENCE}, indent=1))
     return out / "report.md"
+
+
+def write_protocol_report(
+    sets: list, dictionary: Dictionary, out: Path, threshold: float, skipped: Sequence[str] = ()
+) -> list[str]:
+    """The issue-10 protocol (`speech.protocol`): per language and set, accuracy on accepted
+    clips, false rejection, correct, false acceptance; the threshold chosen on the tuning
+    sets; the FA-vs-FR curve (`threshold-curve-LANG.png`). Returns the markdown lines and
+    writes `protocol.json`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dronecoach.speech import protocol as pr
+
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["## Evaluation protocol (tuning / held-out / conditions / rejection)", ""]
+    lines += [
+        f"Threshold {threshold:g} (the default is the operating point chosen on the tuning "
+        "sets only). Accuracy on accepted = delivered right / accepted; false rejection = "
+        "in-domain clips rejected; correct = delivered right / all in-domain clips; false "
+        "acceptance = rejection-set decodes (each clip as an action and as an evaluation) "
+        "that became advice.",
+        "",
+        "| language | set | clips | accuracy on accepted % | false rejection % | correct % | false acceptance % | CPU ms/clip |",
+        "|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    rows = []
+    for lang in sorted({s.lang for s in sets}):
+        mine = [s for s in sets if s.lang == lang]
+        judged = [(s, pr.judge(s, dictionary)) for s in mine]
+        for s, us in judged:
+            m = pr.metrics(s, us, threshold)
+            secs = [t for t in s.seconds if t > 0]
+            ms = f"{1000 * statistics.fmean(secs):.0f}" if secs else "cached"
+            rows.append({"language": lang, "set": s.name, **m})
+
+            def f(key: str, m=m) -> str:
+                return f"{m[key]:.1f}" if key in m else "-"
+
+            lines.append(
+                f"| {lang} | {s.name} | {m['clips']} | {f('accuracy_on_accepted')} | "
+                f"{f('false_rejection')} | {f('correct')} | {f('false_acceptance')} | {ms} |"
+            )
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for pos, neg, style in (
+            ("tuning 40 dB", "rejection (tuning)", "--"),
+            ("held-out", "rejection (held-out)", "-"),
+        ):
+            p = next((x for x in judged if x[0].name == pos), None)
+            n = next((x for x in judged if x[0].name == neg), None)
+            if p is None or n is None or not p[0].clips:
+                continue
+            fr = [pr.metrics(p[0], p[1], t)["false_rejection"] for t in pr.THRESHOLDS]
+            fa = [pr.metrics(n[0], n[1], t)["false_acceptance"] for t in pr.THRESHOLDS]
+            ax.plot(fa, fr, style, label=f"{pos} vs {neg}")
+            i = int(np.argmin(np.abs(pr.THRESHOLDS - threshold)))
+            ax.plot([fa[i]], [fr[i]], "o", color=ax.lines[-1].get_color())
+        ax.set_xlabel("false acceptance % (rejection set)")
+        ax.set_ylabel("false rejection % (in-domain)")
+        ax.set_title(f"{lang}: threshold 0..1 (dot: {threshold:g})")
+        ax.set_xlim(0, 100)
+        ax.set_ylim(0, 100)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / f"threshold-curve-{lang}.png", dpi=110)
+        plt.close(fig)
+    chosen = {lang: pr.choose_threshold(sets, dictionary, lang) for lang in {s.lang for s in sets}}
+    lines += [
+        "",
+        "Threshold minimising false rejection + false acceptance on the tuning sets: "
+        + ", ".join(f"{k} {v:g}" for k, v in sorted(chosen.items()))
+        + ". Curves: `threshold-curve-LANG.png`.",
+    ]
+    if skipped:
+        lines.append(f"Held-out voices skipped (engine not installed): {', '.join(skipped)}.")
+    (out / "protocol.json").write_text(
+        json.dumps({"threshold": threshold, "chosen": chosen, "rows": rows}, indent=1)
+    )
+    return [*lines, ""]
