@@ -92,3 +92,20 @@ def test_fingerprint_covers_trimming_and_decoder_options(monkeypatch):
     assert Recognizer(D, "en", options={"topn": 4}).fingerprint != base
     monkeypatch.setitem(r.TRIM, "en", (25, 0.35))
     assert Recognizer(D, "en").fingerprint != base
+
+
+def test_fingerprint_covers_the_phone_loop(monkeypatch):
+    import dronecoach.speech.recognizer as r
+
+    base = Recognizer(D, "es").fingerprint
+    monkeypatch.setattr(r, "PHONE_LOOP_VERSION", r.PHONE_LOOP_VERSION + 1)
+    assert Recognizer(D, "es").fingerprint != base
+
+
+def test_the_phone_loop_gives_a_phoneme_hypothesis_and_scores(clips):
+    rec = Recognizer(D, "en", "grammar")
+    c = next(c for c in clips if c.lang == "en" and c.command == "turn_left")
+    h = rec.decode(c.samples, "action")
+    assert h.text and len(h.phones) >= 3 and all(p.isupper() for p in h.phones)
+    assert h.frames > 30 and h.path_ascore is not None and h.path_ascore < 0
+    assert h.path_score is not None and h.loop_score is not None

@@ -56,7 +56,7 @@ RESCUE_VERSION = 2  # bump when the choice among hypotheses changes (invalidates
 PHONE_LOOP = "phones"
 PHONE_LM = "en-us-phone.lm.bin"
 PHONE_LOOP_VERSION = 1
-NBEST_KEEP = 5  # distinct n-best texts kept with their scores (fusion with the phone match)
+NBEST_KEEP = 5  # unused by decoding (an n-best fusion was not kept); part of the fingerprint
 
 
 @dataclass(frozen=True)
