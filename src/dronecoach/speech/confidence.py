@@ -35,11 +35,11 @@ MISSING_SCORE = -8.0  # per-frame log score where pocketsphinx's probability und
 # Fitted on the tuning sets only (project corpus seed 0 at 40 and 20 dB + the tuning rejection
 # set; `speech.protocol.fit_weights`), see docs/voice.md. Each bias is then shifted by
 # -logit(t), t = the threshold minimising false rejection + false acceptance on the tuning
-# sets (en 0.55, es 0.69: `protocol.choose_threshold`), so that the default threshold 0.5
+# sets (en 0.56, es 0.69: `protocol.choose_threshold`), so that the default threshold 0.5
 # is that tuned operating point in every language. Confidence is computed at judging time
 # (re-run on every build), so a change here needs no decoding.
 WEIGHTS: dict[str, tuple[float, ...]] = {
-    "en": (1.6535, 0.1138, -4.4379, 1.114, -1.0468, 10.5389 - 0.2007),
+    "en": (1.6592, 0.1158, -4.5851, 1.2474, -0.9488, 10.6567 - 0.2412),
     "es": (1.8042, -0.6311, -4.7558, -1.8903, -0.4746, 13.3641 - 0.8001),
 }
 DEFAULT_WEIGHTS = WEIGHTS["en"]
