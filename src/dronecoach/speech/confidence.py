@@ -6,9 +6,9 @@ phrase, so a text distance is always 0 there). Features of one decoded clip:
 - `path_ascore`: natural-log acoustic score of the best path per frame. pocketsphinx scores
   each frame relative to the best-scoring senone of that frame, so this is already a
   likelihood ratio against an unconstrained senone loop (0 = the path is the best possible).
-- `path_vs_loop`: (best path total score - phone loop total score) per frame: the
-  likelihood ratio of the grammar (or LM) path against the free phone loop, language
-  weights included.
+- `path_vs_loop`: best path total score per frame - phone loop total score per frame (the
+  loop hears a tighter cut of the same audio): the likelihood ratio of the grammar (or LM)
+  path against the free phone loop, language weights included.
 - `phone_distance`: normalised phoneme distance of the phone loop's hypothesis to the chosen
   phrase (the paper's Levenshtein matching, on a hypothesis the grammar did not force).
 - `phone_margin`: that distance minus the distance to the closest phrase of any command
@@ -35,12 +35,12 @@ MISSING_SCORE = -8.0  # per-frame log score where pocketsphinx's probability und
 # Fitted on the tuning sets only (project corpus seed 0 at 40 and 20 dB + the tuning rejection
 # set; `speech.protocol.fit_weights`), see docs/voice.md. Each bias is then shifted by
 # -logit(t), t = the threshold minimising false rejection + false acceptance on the tuning
-# sets (en 0.56, es 0.69: `protocol.choose_threshold`), so that the default threshold 0.5
+# sets (en 0.60, es 0.63: `protocol.choose_threshold`), so that the default threshold 0.5
 # is that tuned operating point in every language. Confidence is computed at judging time
 # (re-run on every build), so a change here needs no decoding.
 WEIGHTS: dict[str, tuple[float, ...]] = {
-    "en": (1.6592, 0.1158, -4.5851, 1.2474, -0.9488, 10.6567 - 0.2412),
-    "es": (1.8042, -0.6311, -4.7558, -1.8903, -0.4746, 13.3641 - 0.8001),
+    "en": (1.7885, 1.3868, -3.8518, 0.6722, 0.2411, 10.2309 - 0.4055),
+    "es": (1.7408, -0.315, -4.2273, -1.1697, -0.8649, 12.6561 - 0.5322),
 }
 DEFAULT_WEIGHTS = WEIGHTS["en"]
 
@@ -50,6 +50,7 @@ def features(
     path_ascore: float | None,
     path_score: float | None,
     loop_score: float | None,
+    loop_frames: int,
     phone_distance: float,
     best_phone_distance: float,
     heard_length: int,
@@ -61,7 +62,8 @@ def features(
     if path_score is None or loop_score is None:
         r = MISSING_SCORE
     else:
-        r = float(np.clip((path_score - loop_score) / n, MISSING_SCORE, -MISSING_SCORE))
+        r = path_score / n - loop_score / max(1, loop_frames)
+        r = float(np.clip(r, MISSING_SCORE, -MISSING_SCORE))
     d = min(2.0, phone_distance)
     m = abs(math.log((heard_length + 1) / (phrase_length + 1)))
     return np.array([a, r, d, min(2.0, phone_distance - best_phone_distance), min(3.0, m)])

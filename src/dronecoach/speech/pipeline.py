@@ -214,7 +214,8 @@ class SpeechPipeline:
         d_phrase = next(d for d, _, p in dists if p == m.phrase)
         heard = len(phonemes.arpabet_to_broad(list(hyp.phones)))
         x = conf.features(
-            hyp.frames, hyp.path_ascore, hyp.path_score, hyp.loop_score, d_phrase, dists[0][0],
+            hyp.frames, hyp.path_ascore, hyp.path_score, hyp.loop_score, hyp.loop_frames,
+            d_phrase, dists[0][0],
             heard, len(self._phone_matcher.phrase_code(m.phrase)),
         )  # fmt: skip
         return m, x

@@ -55,7 +55,10 @@ RESCUE_VERSION = 2  # bump when the choice among hypotheses changes (invalidates
 # The phone loop: search name, phone bigram file of the wheel, what it records (bump on change).
 PHONE_LOOP = "phones"
 PHONE_LM = "en-us-phone.lm.bin"
-PHONE_LOOP_VERSION = 1
+PHONE_LOOP_VERSION = 2
+# The phone loop hears only the speech core: 8 frames of margin instead of the grammar's 25-35
+# (it scores every senone in every frame: 55 -> 35 ms per clip, same phones on the corpus).
+LOOP_MARGIN_FRAMES = 8
 NBEST_KEEP = 5  # unused by decoding (an n-best fusion was not kept); part of the fingerprint
 
 
@@ -74,14 +77,16 @@ class Hypothesis:
     path_score: float | None = None
     loop_ascore: float | None = None
     loop_score: float | None = None
+    loop_frames: int = 0
 
     def to_json(self) -> list:
         return [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
-                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score]  # fmt: skip
+                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score,
+                self.loop_frames]  # fmt: skip
 
     @classmethod
     def from_json(cls, v: list) -> Hypothesis:
-        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:9])
+        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:10])
 
 
 def _ln(p: float) -> float | None:
@@ -223,6 +228,9 @@ class Recognizer:
         if phrases and text not in phrases:
             text = next((a for a in alts if a in phrases), text)
         dec.activate_search(PHONE_LOOP)
+        if self.use_trim:
+            core = trim(samples, LOOP_MARGIN_FRAMES, self.trim_params[1])
+            raw = np.ascontiguousarray(core, dtype=np.int16).tobytes()
         _run(dec, raw)
         segs = list(dec.seg() or ()) if dec.hyp() is not None else []
         loop = dec.hyp()
@@ -230,7 +238,7 @@ class Recognizer:
         return Hypothesis(
             text, tuple(alts[:nbest]), self.text_lang, phones, frames, path_ascore, path_score,
             _sum_ln(_ln(s.ascore) for s in segs) if segs else None,
-            _ln(loop.score) if loop is not None else None,
+            _ln(loop.score) if loop is not None else None, dec.n_frames(),
         )  # fmt: skip
 
     @cached_property
