@@ -33,9 +33,9 @@ from dronecoach.speech.recognizer import Recognizer, _run, trim
 
 
 def decode_cost(clips, d) -> tuple[float, float]:
-    """(grammar ms, grammar + phone loop ms) CPU per clip on the same clips."""
+    """(grammar search alone, full `Recognizer.decode`: grammar + phone loop) CPU ms per clip
+    on the same clips."""
     from dronecoach.speech.dictionary import kind_of
-    from dronecoach.speech.recognizer import PHONE_LOOP
 
     recs = {lang: Recognizer(d, lang) for lang in {c.lang for c in clips}}
     g = both = 0.0
@@ -48,12 +48,10 @@ def decode_cost(clips, d) -> tuple[float, float]:
         _run(dec, x)
         dec.hyp()
         t1 = time.process_time()
-        dec.activate_search(PHONE_LOOP)
-        _run(dec, x)
-        list(dec.seg())
+        r.decode(c.samples, kind_of(c.command))
         t2 = time.process_time()
         g += t1 - t0
-        both += t2 - t0
+        both += t2 - t1
     n = max(1, len(clips))
     return 1000 * g / n, 1000 * both / n
 
