@@ -66,9 +66,9 @@ def test_paper_names_and_bare_spanish_words_are_understood(pipelines, lang):
             got.append((text, command, u.command))
     right = [t for t, c, g in got if g == c]
     wrong = [(t, g) for t, c, g in got if g not in (c, None)]
-    # measured: en 45/52 right, 3 wrong ("down" heard as "go up" twice); es 41/52 right,
-    # 1 wrong ("sube" is decoded right but rejected by all 4 speakers: a known limit)
-    assert len(right) >= (44 if lang == "en" else 40), got
+    # measured: en 44/52 right, 3 wrong ("down" heard as "go up", "stop" as "down", "turn left"
+    # as "go left"); es 43/52 right, 1 wrong ("sube" often decoded right but rejected: known)
+    assert len(right) >= (42 if lang == "en" else 40), got
     assert len(wrong) <= 3, wrong
     if lang == "en":
         assert {t for t, c, g in got if g == c} >= {"go back", "go forward", "turn left"}

@@ -84,15 +84,19 @@ class PhonemeMatcher(_Matcher):
     def phone_distances(self, phones: tuple[str, ...] | list[str], kind: str | None = None):
         """(normalised distance, command, phrase) of a phone hypothesis (ARPAbet, e.g. the
         phone loop's) to every phrase of `kind`, closest first; distance = Levenshtein over
-        broad phonemes / phrase length (0 = identical; 1 = as far as the phrase is long)."""
+        broad phonemes / phrase length (0 = identical; 1 = as far as the phrase is long).
+        Closest = fewest edits (as the paper's argmin), then the smaller normalised distance,
+        then file order: normalising first would let a long phrase beat a short one that is
+        fewer edits away ("mmal": 1 edit from "mal", 2 from "muy mal", both 1/3)."""
         choices, entries = self._choices[kind]
         code = phonemes.arpabet_to_broad(list(phones))
+        raw = [Levenshtein.distance(code, c) for c in choices]
         out = [
-            (Levenshtein.distance(code, c) / max(1, len(c)), cmd, phrase)
-            for c, (cmd, phrase) in zip(choices, entries, strict=True)
+            (r, r / max(1, len(c)), cmd, phrase)
+            for r, c, (cmd, phrase) in zip(raw, choices, entries, strict=True)
         ]
-        out.sort(key=lambda t: t[0])  # stable: ties keep file order
-        return out
+        out.sort(key=lambda t: (t[0], t[1]))  # stable: ties keep file order
+        return [(d, cmd, phrase) for _, d, cmd, phrase in out]
 
     def phrase_code(self, phrase: str) -> str:
         return self.encode_phrase(phrase)

@@ -215,7 +215,7 @@ class SpeechPipeline:
         heard = len(phonemes.arpabet_to_broad(list(hyp.phones)))
         x = conf.features(
             hyp.frames, hyp.path_ascore, hyp.path_score, hyp.loop_score, hyp.loop_frames,
-            d_phrase, dists[0][0],
+            d_phrase, min(d for d, _, _ in dists),
             heard, len(self._phone_matcher.phrase_code(m.phrase)),
         )  # fmt: skip
         return m, x
