@@ -79,9 +79,10 @@ def test_accuracy_floors_on_pinned_clips(clips):
     assert acc["es"] >= FLOORS["es"], acc
 
 
-# measured: en 0.987 (77/78; 0.949 before the English trim and "back"/"down" phrasings),
-# es 0.974 (76/78); floors = measured minus one clip, never lowered
-FLOORS = {"en": 0.97, "es": 0.95}
+# measured through the issue-10 pipeline (a rejection counts as a miss; before it, with
+# nothing ever rejected and a smaller dictionary: en 0.987, es 0.974): en 0.910 (71/78),
+# es 0.846 (66/78); floors = measured minus one clip, never lowered
+FLOORS = {"en": 0.897, "es": 0.833}
 
 
 def test_fingerprint_covers_trimming_and_decoder_options(monkeypatch):
@@ -91,3 +92,20 @@ def test_fingerprint_covers_trimming_and_decoder_options(monkeypatch):
     assert Recognizer(D, "en", options={"topn": 4}).fingerprint != base
     monkeypatch.setitem(r.TRIM, "en", (25, 0.35))
     assert Recognizer(D, "en").fingerprint != base
+
+
+def test_fingerprint_covers_the_phone_loop(monkeypatch):
+    import dronecoach.speech.recognizer as r
+
+    base = Recognizer(D, "es").fingerprint
+    monkeypatch.setattr(r, "PHONE_LOOP_VERSION", r.PHONE_LOOP_VERSION + 1)
+    assert Recognizer(D, "es").fingerprint != base
+
+
+def test_the_phone_loop_gives_a_phoneme_hypothesis_and_scores(clips):
+    rec = Recognizer(D, "en", "grammar")
+    c = next(c for c in clips if c.lang == "en" and c.command == "turn_left")
+    h = rec.decode(c.samples, "action")
+    assert h.text and len(h.phones) >= 3 and all(p.isupper() for p in h.phones)
+    assert h.frames > 30 and h.path_ascore is not None and h.path_ascore < 0
+    assert h.path_score is not None and h.loop_score is not None

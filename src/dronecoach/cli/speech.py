@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -29,12 +28,16 @@ def _corpus_build(args: argparse.Namespace) -> int:
 
 
 def _expand(paths: list[str]) -> list[Path]:
+    """Files named, and every audio file (any format the reader decodes) under folders."""
+    from dronecoach.speech.audio import audio_suffixes, is_audio_file
+
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            found = sorted(p.rglob("*.wav"))
+            found = sorted(f for f in p.rglob("*") if is_audio_file(f))
             if not found:
-                raise UserError(f"folder {p} holds no .wav files")
+                kinds = " ".join(sorted(audio_suffixes()))
+                raise UserError(f"folder {p} holds no audio files ({kinds})")
             out.extend(found)
         elif p.exists():
             out.append(p)
@@ -44,32 +47,40 @@ def _expand(paths: list[str]) -> list[Path]:
 
 
 def _listen(args: argparse.Namespace) -> int:
-    from dronecoach.speech.corpus import read_audio
+    """Every file through the speech pipeline; a bad file is reported (stderr, and a JSON
+    row with its `error`) and the others go on, unless --strict (stop at the first: exit 2).
+    Exit 1 when some file was bad, 0 when all were heard."""
+    from dronecoach.speech.audio import decode_audio
     from dronecoach.speech.dictionary import load_dictionary
-    from dronecoach.speech.matcher import make_matcher
-    from dronecoach.speech.recognizer import Recognizer
+    from dronecoach.speech.pipeline import PipelineOptions, SpeechPipeline
 
     d = load_dictionary(args.dictionary)
     if args.lang is not None:
         d.require(args.lang)
+    options = PipelineOptions(args.mode, args.matcher, args.threshold, args.max_seconds)
     files = _expand(args.paths)
-    audio = [(p, read_audio(p)) for p in files]  # every file checked before decoding starts
-    pipelines: dict[str, tuple] = {}
-
-    def pipeline(path: Path) -> tuple:
-        lang = args.lang or _lang_of(path, d.languages)
-        if lang not in pipelines:
-            pipelines[lang] = (
-                Recognizer(d, lang, args.mode),
-                make_matcher(args.matcher, d, lang, args.threshold),
-            )
-        return pipelines[lang]
-
+    pipelines: dict[str, SpeechPipeline] = {}
+    bad = 0
     try:
-        _print_matches(audio, pipeline, args)
+        for path in files:
+            lang = args.lang or _lang_of(path, d.languages)
+            try:
+                samples = decode_audio(path, args.max_seconds)
+            except UserError as exc:
+                if args.strict:
+                    raise
+                bad += 1
+                _print_bad(path, str(exc), args)
+                continue
+            if lang not in pipelines:
+                pipelines[lang] = SpeechPipeline(d, lang, options)
+            _print_understanding(path, lang, pipelines[lang].understand(samples, args.kind), args)
     except BrokenPipeError:  # `listen ... | head`: the reader left, not an error
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keeps interpreter exit quiet
-    return 0
+        return 0
+    if bad:
+        print(f"{bad} of {len(files)} file(s) could not be used (see above)", file=sys.stderr)
+    return 1 if bad else 0
 
 
 def _lang_of(path: Path, languages) -> str:
@@ -77,21 +88,22 @@ def _lang_of(path: Path, languages) -> str:
     return next((part for part in reversed(Path(path).parts[:-1]) if part in languages), "en")
 
 
-def _print_matches(audio, pipeline, args: argparse.Namespace) -> None:
-    for path, samples in audio:
-        rec, matcher = pipeline(path)
-        hyp = rec.decode(samples, args.kind)
-        m = matcher.match(hyp.text, args.kind, hyp.text_lang)
-        dist = None if math.isinf(m.distance) else m.distance
-        if args.json:
-            row = {"path": str(path), "text": hyp.text, "command": m.command, "kind": m.kind,
-                   "distance": dist, "confidence": round(m.confidence, 4)}  # fmt: skip
-            print(json.dumps(row, ensure_ascii=False))
-        else:
-            cmd = m.command or "(rejected)"
-            print(f"{path}: heard {hyp.text!r} -> {cmd} (distance {dist}, confidence "
-                  f"{m.confidence:.2f})")  # fmt: skip
-        sys.stdout.flush()
+def _print_bad(path: Path, message: str, args: argparse.Namespace) -> None:
+    print(f"skipped: {message}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"path": str(path), "command": None, "error": message}))
+    sys.stdout.flush()
+
+
+def _print_understanding(path: Path, lang: str, u, args: argparse.Namespace) -> None:
+    if args.json:
+        print(json.dumps({"path": str(path), "lang": lang, **u.to_json()}, ensure_ascii=False))
+    else:
+        got = u.command or f"(rejected: {u.reason})"
+        dist = "-" if u.distance is None else f"{u.distance:.2f}"
+        print(f"{path}: heard {u.text!r} [{u.phonemes}] -> {got} (phrase {u.phrase!r}, "
+              f"phoneme distance {dist}, confidence {u.confidence:.2f})")  # fmt: skip
+    sys.stdout.flush()
 
 
 def _speech_report(args: argparse.Namespace) -> int:
@@ -130,6 +142,16 @@ def _speech_report(args: argparse.Namespace) -> int:
                         runs[key] = [r for r in res if r.clip.lang == lang]
                         open_runs[key] = [r for r in res0 if r.clip.lang == lang]
     path = write_report(runs, d, Path(args.out), _command_line(args), open_runs)
+    if args.protocol:
+        from dronecoach.speech import protocol
+        from dronecoach.speech.evaluation import HELD_OUT
+        from dronecoach.speech.report import write_protocol_report
+
+        plangs = [lg for lg in langs if lg in HELD_OUT]
+        with rich_progress() as progress:
+            psets, skipped = protocol.build_sets(d, plangs, cache, progress=progress)
+        extra = write_protocol_report(psets, d, Path(args.out), args.threshold, skipped)
+        path.write_text(path.read_text("utf-8") + "\n" + "\n".join(extra), "utf-8")
     print(path.read_text("utf-8"))
     return 0
 
@@ -144,9 +166,30 @@ def _command_line(args: argparse.Namespace) -> str:
     if args.lang:
         parts.append("--lang " + " ".join(args.lang))
     parts.append(f"--threshold {args.threshold:g}")
+    if not args.protocol:
+        parts.append("--no-protocol")
     if args.dictionary:
         parts.append(f"--dictionary {args.dictionary}")
     return " ".join(parts)
+
+
+def _unit(text: str) -> float:
+    v = float(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text} is not within 0..1")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"{text} is not a positive number")
+    return v
+
+
+# Cheap constants (kept here so that `--help` imports no numpy/pocketsphinx).
+DEFAULT_THRESHOLD = 0.5
+DEFAULT_MAX_SECONDS = 10.0
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -165,7 +208,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     build.set_defaults(func=_corpus_build)
 
     listen = sub.add_parser("listen", help="what the recogniser hears in recordings")
-    listen.add_argument("paths", nargs="+", metavar="PATH", help=".wav files or folders")
+    listen.add_argument(
+        "paths", nargs="+", metavar="PATH",
+        help="audio files (.wav .flac .ogg .mp3 ...) or folders of them",
+    )  # fmt: skip
     listen.add_argument(
         "--lang", default=None,
         help="language of the clips (default: from a LANG/COMMAND/ folder in the path, else en)",
@@ -173,7 +219,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     listen.add_argument("--kind", choices=("action", "evaluation"), default=None)
     listen.add_argument("--mode", choices=("grammar", "free"), default="grammar")
     listen.add_argument("--matcher", choices=("phoneme", "text"), default="phoneme")
-    listen.add_argument("--threshold", type=float, default=0.5)
+    listen.add_argument("--threshold", type=_unit, default=DEFAULT_THRESHOLD,
+                        help=f"minimum acoustic confidence (default {DEFAULT_THRESHOLD:g})")  # fmt: skip
+    listen.add_argument("--max-seconds", type=_positive, default=DEFAULT_MAX_SECONDS,
+                        help=f"longest utterance accepted (default {DEFAULT_MAX_SECONDS:g} s)")  # fmt: skip
+    listen.add_argument("--strict", action="store_true",
+                        help="stop at the first bad file (default: report it, go on)")  # fmt: skip
     listen.add_argument("--dictionary", default=None)
     listen.add_argument("--json", action="store_true", help="one JSON object per line")
     listen.set_defaults(func=_listen)
@@ -183,10 +234,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--out", required=True)
     rep.add_argument("--snr", type=float, nargs="+", default=[40.0, 20.0, 10.0],
                      help="noise levels of the synthesised corpus (default: 40 20 10)")  # fmt: skip
-    rep.add_argument("--modes", nargs="+", choices=("grammar", "free"), default=["grammar", "free"])
+    rep.add_argument("--modes", nargs="+", choices=("grammar", "free"), default=["grammar"],
+                     help="decoding modes of the corpus table (default: grammar; free is slow)")  # fmt: skip
     rep.add_argument("--lang", nargs="+", default=None)
     rep.add_argument("--threshold", type=float, default=0.5)
     rep.add_argument("--dictionary", default=None)
     rep.add_argument("--cache-dir", default=None)
     rep.add_argument("--on-bad-audio", choices=("skip", "error"), default="skip")
+    rep.add_argument(
+        "--no-protocol", dest="protocol", action="store_false",
+        help="skip the held-out / conditions / rejection protocol (default: run it for en, es)",
+    )  # fmt: skip
     rep.set_defaults(func=_speech_report)
