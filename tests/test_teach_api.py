@@ -151,9 +151,9 @@ def test_spoken_command_becomes_advice(app):
 
 
 def test_spanish_speech_with_lang_es(app):
-    clip, _ = spoken("gira a la derecha", "es", tail_seconds=0.3)
+    clip, _ = spoken("gira a la izquierda", "es", tail_seconds=0.3)
     r = speech(app, wav_bytes(clip), lang="es")
-    assert r.status_code == 200 and r.json()["command"] == "turn_right"
+    assert r.status_code == 200 and r.json()["command"] == "turn_left"
 
 
 def test_speech_resampled_from_48k_stereo(app):
@@ -177,12 +177,6 @@ def test_silence_and_noise_give_no_advice(app):
     assert all(e["status"] == "rejected" for e in app.session_.snapshot()["advice"])
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="today's recogniser (JSGF grammar of the domain phrases) maps any speech onto a "
-    "domain phrase with confidence 1; rejection of out-of-domain speech comes with the "
-    "speech pipeline of the voice-confidence issue",
-)
 def test_out_of_domain_speech_is_rejected(app):
     clip, _ = spoken(OUT_OF_DOMAIN, tail_seconds=0.3)
     r = speech(app, wav_bytes(clip))

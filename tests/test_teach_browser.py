@@ -171,12 +171,6 @@ def test_spoken_command_through_the_microphone(playwright, server, tmp_path):
         browser.close()
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="today's recogniser (JSGF grammar of the domain phrases) maps any speech onto a "
-    "domain phrase with confidence 1; rejection of out-of-domain speech comes with the "
-    "speech pipeline of the voice-confidence issue",
-)
 def test_out_of_domain_speech_through_the_microphone_is_rejected(playwright, server, tmp_path):
     base, _, _ = server
     samples, speech_seconds = spoken(OUT_OF_DOMAIN)

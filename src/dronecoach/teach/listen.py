@@ -1,8 +1,9 @@
 """Push-to-talk: a WAV recording from the page -> what was heard and which command, if any.
 
-The one adapter between live teaching and the speech pipeline: `hear(wav, lang)`. It runs the
-project's recogniser (grammar mode) and phoneme matcher, as `dronecoach listen` does; a
-hypothesis the matcher rejects, or nothing heard, gives no command.
+The one adapter between live teaching and the speech pipeline: `hear(wav, lang)` checks the
+request body and hands the samples to `dronecoach.speech.pipeline.SpeechPipeline`, as
+`dronecoach listen` does: an utterance below the acoustic confidence threshold, out of domain
+or nothing but noise, gives no command and says why.
 """
 
 from __future__ import annotations
@@ -47,49 +48,35 @@ def decode_wav(data: bytes, max_seconds: float = MAX_SECONDS) -> np.ndarray:
 
 
 class Listener:
-    """Recogniser and matcher per language, built on first use; one utterance at a time."""
+    """One `SpeechPipeline` per language, built on first use; one utterance at a time (a
+    pipeline holds one pocketsphinx decoder)."""
 
     def __init__(self, dictionary: Dictionary, mode: str = "grammar", threshold: float = 0.5):
-        self.dictionary, self.mode, self.threshold = dictionary, mode, threshold
-        self._pipes: dict[str, tuple] = {}
+        from dronecoach.speech.pipeline import PipelineOptions
+
+        self.dictionary = dictionary
+        self.options = PipelineOptions(mode=mode, threshold=threshold, max_seconds=MAX_SECONDS)
+        self._pipes: dict[str, Any] = {}
         self._lock = threading.Lock()
 
-    def _pipeline(self, lang: str) -> tuple:
-        from dronecoach.speech.matcher import make_matcher
-        from dronecoach.speech.recognizer import Recognizer
+    def _pipeline(self, lang: str):
+        from dronecoach.speech.pipeline import SpeechPipeline
 
         if lang not in self._pipes:
-            self.dictionary.require(lang)
-            self._pipes[lang] = (
-                Recognizer(self.dictionary, lang, self.mode),
-                make_matcher("phoneme", self.dictionary, lang, self.threshold),
-            )
+            self._pipes[lang] = SpeechPipeline(self.dictionary, lang, self.options)
         return self._pipes[lang]
 
     def hear(self, wav: bytes, lang: str) -> dict[str, Any]:
-        """{text, command (None: rejected), confidence, reason}; UserError for bad audio."""
+        """{text, phonemes, phrase, command (None: rejected), kind, confidence, reason};
+        UserError for a body that is not usable audio."""
         samples = decode_wav(wav)
         if not np.any(samples):
             return {"text": "", "command": None, "confidence": 0.0, "reason": "silence"}
         with self._lock:
-            rec, matcher = self._pipeline(lang)
-            hyp = rec.decode(samples)
-            m = matcher.match(hyp.text, None, hyp.text_lang)
-        if not hyp.text:
-            reason = "nothing recognised"
-        elif m.command is None:
-            reason = f"out of domain (confidence {m.confidence:.2f} < {self.threshold:g})"
-        else:
-            reason = None
-        return {
-            "text": hyp.text,
-            "command": m.command,
-            "confidence": round(float(m.confidence), 4),
-            "reason": reason,
-        }
+            understood = self._pipeline(lang).understand(samples)
+        return understood.to_json()
 
     def warm_up(self, lang: str) -> None:
         """Build the language's decoder now (the first utterance would otherwise wait)."""
         with self._lock:
-            rec, _ = self._pipeline(lang)
-            rec.decode(np.zeros(1600, np.int16))
+            self._pipeline(lang).understand(np.zeros(1600, np.int16))
