@@ -129,7 +129,13 @@ def _speech_report(args: argparse.Namespace) -> int:
         else:
             root = Path(args.corpus)
             subs = sorted(p for p in root.glob("snr*") if p.is_dir()) if root.is_dir() else []
-            sets = {p.name.removeprefix("snr") + " dB": p for p in subs} or {"as recorded": root}
+            sets = {p.name.removeprefix("snr") + " dB": p for p in subs} or {"recorded": root}
+            if not args.lang:  # the languages the recordings are in, not every dictionary one
+                first = next(iter(sets.values()))
+                found = (
+                    [lg for lg in d.languages if (first / lg).is_dir()] if first.is_dir() else []
+                )
+                langs = found or langs
         runs, open_runs = {}, {}
         for noise, folder in sets.items():
             clips = load_clip_set(folder, d, langs, args.on_bad_audio).clips
@@ -161,7 +167,8 @@ def _command_line(args: argparse.Namespace) -> str:
     parts = ["dronecoach speech-report", f"--out {args.out}"]
     if args.corpus:
         parts.append(f"--corpus {args.corpus}")
-    parts.append("--snr " + " ".join(f"{s:g}" for s in args.snr))
+    else:  # --snr only shapes the synthesised corpus
+        parts.append("--snr " + " ".join(f"{s:g}" for s in args.snr))
     parts.append("--modes " + " ".join(args.modes))
     if args.lang:
         parts.append("--lang " + " ".join(args.lang))
@@ -207,7 +214,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--speakers", type=int, default=None, help="first N speakers only")
     build.set_defaults(func=_corpus_build)
 
-    listen = sub.add_parser("listen", help="what the recogniser hears in recordings")
+    listen = sub.add_parser(
+        "listen",
+        help="what the recogniser hears in recordings",
+        description="Decode each recording and say which command it is taken for, with the "
+        "recognised text, the phone hypothesis, the matched phrase, its phoneme distance and "
+        "the acoustic confidence; a rejected utterance gives command null and a reason.",
+    )
     listen.add_argument(
         "paths", nargs="+", metavar="PATH",
         help="audio files (.wav .flac .ogg .mp3 ...) or folders of them",
@@ -216,31 +229,46 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--lang", default=None,
         help="language of the clips (default: from a LANG/COMMAND/ folder in the path, else en)",
     )  # fmt: skip
-    listen.add_argument("--kind", choices=("action", "evaluation"), default=None)
-    listen.add_argument("--mode", choices=("grammar", "free"), default="grammar")
-    listen.add_argument("--matcher", choices=("phoneme", "text"), default="phoneme")
+    listen.add_argument(
+        "--kind", choices=("action", "evaluation"), default=None,
+        help="only commands of this kind (default: actions and evaluations)",
+    )  # fmt: skip
+    listen.add_argument("--mode", choices=("grammar", "free"), default="grammar",
+                        help="grammar of the phrases, or the free language model (default grammar)")  # fmt: skip
+    listen.add_argument("--matcher", choices=("phoneme", "text"), default="phoneme",
+                        help="match the recognised text by phonemes or letters (default phoneme)")  # fmt: skip
     listen.add_argument("--threshold", type=_unit, default=DEFAULT_THRESHOLD,
                         help=f"minimum acoustic confidence (default {DEFAULT_THRESHOLD:g})")  # fmt: skip
     listen.add_argument("--max-seconds", type=_positive, default=DEFAULT_MAX_SECONDS,
                         help=f"longest utterance accepted (default {DEFAULT_MAX_SECONDS:g} s)")  # fmt: skip
     listen.add_argument("--strict", action="store_true",
                         help="stop at the first bad file (default: report it, go on)")  # fmt: skip
-    listen.add_argument("--dictionary", default=None)
+    listen.add_argument("--dictionary", default=None, help="extra dictionary TOML")
     listen.add_argument("--json", action="store_true", help="one JSON object per line")
     listen.set_defaults(func=_listen)
 
-    rep = sub.add_parser("speech-report", help="accuracy of the voice pipeline on a corpus")
-    rep.add_argument("--corpus", default=None, help="corpus root or clip set (default: synth)")
-    rep.add_argument("--out", required=True)
+    rep = sub.add_parser(
+        "speech-report",
+        help="accuracy of the voice pipeline on a corpus",
+        description="Command accuracy, rejections and confusion matrices on a corpus (default: "
+        "the synthesised espeak-ng one), then the held-out, conditions and rejection protocol "
+        "with its threshold curves; writes report.md, results.json and figures to --out.",
+    )
+    rep.add_argument("--corpus", default=None,
+                     help="recordings LANG/COMMAND/*.wav or a built corpus (default: synthesised)")  # fmt: skip
+    rep.add_argument("--out", required=True, metavar="DIR", help="report folder")
     rep.add_argument("--snr", type=float, nargs="+", default=[40.0, 20.0, 10.0],
                      help="noise levels of the synthesised corpus (default: 40 20 10)")  # fmt: skip
     rep.add_argument("--modes", nargs="+", choices=("grammar", "free"), default=["grammar"],
                      help="decoding modes of the corpus table (default: grammar; free is slow)")  # fmt: skip
-    rep.add_argument("--lang", nargs="+", default=None)
-    rep.add_argument("--threshold", type=float, default=0.5)
-    rep.add_argument("--dictionary", default=None)
-    rep.add_argument("--cache-dir", default=None)
-    rep.add_argument("--on-bad-audio", choices=("skip", "error"), default="skip")
+    rep.add_argument("--lang", nargs="+", default=None,
+                     help="languages (default: those of --corpus, else the dictionary's)")  # fmt: skip
+    rep.add_argument("--threshold", type=_unit, default=DEFAULT_THRESHOLD,
+                     help=f"minimum acoustic confidence (default {DEFAULT_THRESHOLD:g})")  # fmt: skip
+    rep.add_argument("--dictionary", default=None, help="extra dictionary TOML")
+    rep.add_argument("--cache-dir", default=None, help="decoding cache (default: DRONECOACH_CACHE)")
+    rep.add_argument("--on-bad-audio", choices=("skip", "error"), default="skip",
+                     help="report a bad file and go on, or stop (default skip)")  # fmt: skip
     rep.add_argument(
         "--no-protocol", dest="protocol", action="store_false",
         help="skip the held-out / conditions / rejection protocol (default: run it for en, es)",

@@ -230,7 +230,13 @@ def load_clip_set(
     for lang in langs:
         dictionary.require(lang)
         if not (root / lang).is_dir():
-            raise UserError(f"corpus {root} has no recordings for language {lang} ({root / lang})")
+            present = sorted(d.name for d in root.iterdir() if d.is_dir())
+            hint = (
+                f"; it has {', '.join(present)}: pass --lang {' '.join(present)}" if present else ""
+            )
+            raise UserError(
+                f"corpus {root} has no recordings for language {lang} ({root / lang}){hint}"
+            )
         for cmd_dir in sorted((root / lang).iterdir()):
             if not cmd_dir.is_dir():
                 continue
