@@ -44,7 +44,7 @@ def save(fig: Figure, path: str | Path) -> Path:
     """Write the figure as a PNG (parent folders made) and return its path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 3})
     return path
 
 
