@@ -51,5 +51,6 @@ def step_limit_warning(
     return (
         f"the step limit (max_steps = {max_steps}) ended episodes before the exit in {where}; "
         f"their returns reflect the limit, not what the agents learn. Try max_steps = {suggest} "
-        "(set max_steps in the experiment file)."
+        "(set max_steps in the experiment file), unless the limit is part of the experiment, "
+        "as in the paper-fitted preset."
     )
