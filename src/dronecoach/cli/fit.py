@@ -4,12 +4,12 @@
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
+from dronecoach.cli.options import add_executor_options, executor_settings
 from dronecoach.errors import UserError
 from dronecoach.output_folder import check_writable
-from dronecoach.parallel import EXECUTORS, make_executor
+from dronecoach.parallel import make_executor
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -22,9 +22,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("file", type=Path, help="fit TOML file")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
-    p.add_argument("--executor", choices=EXECUTORS, default="process", help="default: process")
-    p.add_argument("--workers", type=int, default=None, help="workers (default: all CPUs)")
-    p.add_argument("--address", default=None, help="address of an existing Ray cluster")
+    add_executor_options(p, many=True)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_fit)
 
@@ -38,7 +36,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("experiment", help="preset name or experiment .toml")
     c.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 1,4,7 (default 0-9)")
     c.add_argument("--out", type=Path, required=True, metavar="DIR")
-    c.add_argument("--workers", type=int, default=1)
+    add_executor_options(c)
     c.set_defaults(func=cmd_claims)
 
 
@@ -71,13 +69,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from dronecoach.fit.runner import load_fit
 
     console = _console()
-    if args.workers is not None and args.workers < 1:
-        raise UserError("--workers must be at least 1")
+    settings = executor_settings(args)
     check_writable(Path(args.out), 1 << 20)
     spec, plan = load_fit(args.file)
-    workers = args.workers or (os.cpu_count() or 1 if args.executor == "process" else None)
     console.print(f"fit [bold]{spec.name}[/]: {len(plan.runs)} runs -> {args.out}", highlight=False)
-    with make_executor(workers, args.executor, args.address) as executor:
+    with make_executor(*settings) as executor:
         settings, paths = run_fit(spec, plan, args.out, executor, progress=not args.no_progress)
     best = settings[0]
     console.print(
@@ -96,7 +92,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
     config = load_config(args.experiment)
     seeds = parse_seeds(args.seeds)
     check_writable(Path(args.out), 1 << 20)
-    with make_executor(args.workers) as executor:
+    with make_executor(*executor_settings(args)) as executor:
         rows = claims_across_seeds(config, seeds, executor)
     path = write_claim_shares(rows, args.out, config.name, seeds)
     console.print(f"{len(seeds)} seeds; wrote {path}", highlight=False)

@@ -9,9 +9,9 @@ import math
 import time
 from pathlib import Path
 
+from dronecoach.cli.options import add_executor_options, executor_settings
 from dronecoach.errors import UserError
 from dronecoach.output_folder import check_writable
-from dronecoach.parallel import EXECUTORS
 from dronecoach.physics import WIND_LEVELS
 
 DEFAULT_TRAIN_EPISODES = 300
@@ -179,12 +179,7 @@ def add_calibrate(subparsers: argparse._SubParsersAction) -> None:
         help=f"flights per state x action (default {DEFAULT_ROLLOUTS})",
     )
     p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    p.add_argument(
-        "--executor", choices=EXECUTORS, default=None,
-        help="serial, process (local pool) or ray (default: serial for 1 worker, else process)",
-    )  # fmt: skip
-    p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+    add_executor_options(p)
     p.add_argument("--out", type=Path, required=True, metavar="FILE.npz", help="file to write")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=calibrate)
@@ -205,12 +200,9 @@ def calibrate(args: argparse.Namespace) -> int:
 
     if args.rollouts < 1:
         raise UserError(f"--rollouts must be >= 1, got {args.rollouts}")
-    if args.workers < 1:
-        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    settings = executor_settings(args)
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
-    if args.address and args.executor != "ray":
-        raise UserError("--address needs --executor ray")
     if args.out.suffix != ".npz":
         raise UserError(f"--out must name a .npz file, got {args.out}")
     if not args.out.parent.is_dir():
@@ -235,7 +227,7 @@ def calibrate(args: argparse.Namespace) -> int:
         console=console, disable=args.quiet,
     )  # fmt: skip
     t0 = time.perf_counter()
-    with progress, make_executor(args.workers, args.executor, args.address) as executor:
+    with progress, make_executor(*settings) as executor:
         bar = progress.add_task(f"{grid.name} {args.wind}", total=n_pairs)
         cal = measure_distribution(
             grid, args.wind, args.rollouts, args.seed, executor,

@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 from dronecoach.backends import BACKEND_NAMES
+from dronecoach.cli.options import add_executor_options, executor_settings
 from dronecoach.errors import UserError
-from dronecoach.parallel import EXECUTORS
 from dronecoach.presets import PRESETS
 
 
@@ -19,14 +19,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("experiment", help="preset name or path to an experiment .toml")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    p.add_argument(
-        "--executor",
-        choices=EXECUTORS,
-        default=None,
-        help="serial, process (local pool) or ray (default: serial for 1 worker, else process)",
-    )
-    p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+    add_executor_options(p)
     p.add_argument("--seed", type=int, default=None, help="override the config's root seed")
     p.add_argument(
         "--backend", choices=BACKEND_NAMES, default=None, help="override the config's backend"
@@ -79,10 +72,7 @@ def _checked_run(args: argparse.Namespace, painter) -> int:
         config = config.model_copy(update={"seed": args.seed})
     if args.backend is not None:
         config = config.model_copy(update={"backend": args.backend})
-    if args.workers < 1:
-        raise UserError(f"--workers must be >= 1, got {args.workers}")
-    if args.address and args.executor != "ray":
-        raise UserError("--address is for --executor ray; add --executor ray or drop --address")
+    executor_settings(args)
     out = args.out or Path("runs") / config.name
     # The folder is checked, locked and started before any work, and keeps each agent as it
     # finishes: an interrupted or failed run loses only the agents in flight.
@@ -142,7 +132,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
 
         return on_agent
 
-    with progress, make_executor(args.workers, args.executor, args.address) as executor:
+    with progress, make_executor(*executor_settings(args)) as executor:
         done = folder.done[MAIN]
         bar = progress.add_task(f"{config.name}", total=total, completed=len(done))
         result = run_experiment(

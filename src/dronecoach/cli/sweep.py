@@ -10,11 +10,10 @@ and --repair keeps its verified rows.
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
+from dronecoach.cli.options import add_executor_options, executor_settings
 from dronecoach.errors import UserError
-from dronecoach.parallel import EXECUTORS
 
 
 def _console():
@@ -32,9 +31,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("file", nargs="?", type=Path, help="sweep TOML file (optional with --resume)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="sweep folder")
-    p.add_argument("--executor", choices=EXECUTORS, default="process", help="default: process")
-    p.add_argument("--workers", type=int, default=None, help="workers (default: all CPUs)")
-    p.add_argument("--address", default=None, help="address of an existing Ray cluster")
+    add_executor_options(p, many=True)
     p.add_argument("--resume", action="store_true", help="continue the sweep held in DIR")
     p.add_argument(
         "--repair",
@@ -52,10 +49,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     console = _console()
 
-    if args.workers is not None and args.workers < 1:
-        raise UserError("--workers must be at least 1")
-    if args.address and args.executor != "ray":
-        raise UserError("--address is for --executor ray")
+    executor_settings(args)  # checked before the folder is touched
     check_resumable(args.file, args.out, args.resume)
     check_writable(args.out, 1_000_000)
     with FolderLock(args.out, "sweep") as lock:
@@ -82,9 +76,6 @@ def _sweep(args: argparse.Namespace, console) -> int:
     plan = prepare(args.file, args.out, args.resume, notes)
     for note in notes:
         console.print(f"[yellow]note:[/] {note}", highlight=False)
-    workers = args.workers
-    if workers is None and args.executor == "process":
-        workers = os.cpu_count() or 1
     distinct = len({r.key for r in plan.runs})
     pool_agents = sum(len(p.members) for p in plan.pools.values())
     shared = (
@@ -109,7 +100,7 @@ def _sweep(args: argparse.Namespace, console) -> int:
             "add e.g. condition = \\[...] under \\[axes]",
             highlight=False,
         )
-    with make_executor(workers, args.executor, args.address) as executor:
+    with make_executor(*executor_settings(args)) as executor:
         summary = run_sweep(
             plan,
             args.out,

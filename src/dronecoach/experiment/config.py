@@ -411,12 +411,16 @@ def load_config(name_or_path: str | Path) -> ExperimentConfig:
         text = resources.files("dronecoach.presets").joinpath(f"{name_or_path}.toml").read_text()
         return parse_config(tomllib.loads(text), source=f"preset {name_or_path}")
     path = Path(name_or_path)
-    if not path.exists():
-        raise ConfigError(
-            f"{path}: no such experiment file; give a TOML file or a preset ({', '.join(PRESETS)})"
-        )
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    hint = f"give a TOML file or a preset ({', '.join(PRESETS)})"
+    data = read_toml(path, f"experiment file; {hint}")
     return parse_config(data, source=str(path), base_dir=path.parent.resolve())
+
+
+def read_toml(path: Path, what: str, error: type[UserError] = ConfigError) -> dict[str, Any]:
+    """The table of a TOML file (experiment, sweep or fit file); `error` names what is wrong."""
+    if not path.exists():
+        raise error(f"{path}: no such {what}")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import copy
 import json
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from dronecoach.errors import UserError
+from dronecoach.experiment.config import read_toml
 from dronecoach.experiment.readings import (
     PAPER_CONDITIONS,
     READINGS,
@@ -71,12 +71,7 @@ def parse_reading(text: str) -> Reading:
 def load_fit(path: str | Path) -> tuple[FitSpec, Plan]:
     """Read a fit file and expand it into the sweep that runs it."""
     path = Path(path)
-    if not path.exists():
-        raise UserError(f"{path}: no such fit file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "fit file", UserError)
     return parse_fit(data, str(path), path.parent.resolve())
 
 

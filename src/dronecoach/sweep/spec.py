@@ -28,7 +28,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +45,7 @@ from dronecoach.experiment.config import (
     WorldConfig,
     load_config,
     parse_config,
+    read_toml,
 )
 from dronecoach.experiment.tasks import scenario_label
 
@@ -302,12 +302,7 @@ def parse_sweep(
 def load_sweep(path: str | Path) -> Plan:
     """Read and expand a sweep TOML file."""
     path = Path(path)
-    if not path.exists():
-        raise SweepError(f"{path}: no such sweep file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "sweep file", SweepError)
     return parse_sweep(data, source=str(path), base_dir=path.parent.resolve())
 
 

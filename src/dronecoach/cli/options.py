@@ -1,0 +1,38 @@
+"""Options several command groups share: where the work runs."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from dronecoach.errors import UserError
+from dronecoach.parallel import EXECUTORS
+
+
+def add_executor_options(p: argparse.ArgumentParser, many: bool = False) -> None:
+    """--executor, --workers, --address. many: the default is a process pool on every CPU
+    (sweeps, fits); otherwise one serial worker unless --workers asks for more."""
+    if many:
+        p.add_argument("--executor", choices=EXECUTORS, default="process", help="default: process")
+        p.add_argument("--workers", type=int, default=None, help="workers (default: all CPUs)")
+    else:
+        p.add_argument(
+            "--executor",
+            choices=EXECUTORS,
+            default=None,
+            help="serial, process (local pool) or ray (default: serial for 1 worker, else process)",
+        )
+        p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+
+
+def executor_settings(args: argparse.Namespace) -> tuple[int | None, str | None, str | None]:
+    """(workers, executor kind, address) from the options above, checked before any work."""
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    if args.address and args.executor != "ray":
+        raise UserError("--address is for --executor ray; add --executor ray or drop --address")
+    workers = args.workers
+    if workers is None and args.executor == "process":
+        workers = os.cpu_count() or 1
+    return workers, args.executor, args.address
