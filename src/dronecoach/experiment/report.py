@@ -376,7 +376,8 @@ def write_report(
         *([f"> **Warning:** {warning}"] if warning else []),
         "## Average reward: ours beside the paper's",
         "Mean and standard deviation over agents of each agent's mean episode return (as in the "
-        "paper's Table); *received* is the return after reward shaping replaced rewards.",
+        "paper's Table), with its Student-t 95 % interval (the readings below use bootstrap "
+        "intervals); *received* is the return after reward shaping replaced rewards.",
         md_table(
             [
                 "scenario",
