@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dronecoach.experiment.config import WorldConfig
 from dronecoach.experiment.readings import (
     PAPER_CLAIMS,
     READINGS,
@@ -325,13 +326,13 @@ def write_report(
     own = painter is None
     painter = painter or Painter()
     cfg = result.config
-    summary = result.summary
-    painter.draw(
+    painter.draw(  # first: it needs no statistics, so it is drawn while they are computed
         "dronecoach.experiment.figures:learning_curves",
         curves_of(result.agents),
         out / "learning_curves.png",
         f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes",
     )
+    summary = result.summary
     painter.draw(
         "dronecoach.experiment.figures:execution_time", summary, out / "execution_time.png"
     )
@@ -409,10 +410,15 @@ def write_report(
         md_table(["claim", "here", "evidence"], claim_rows)
         if claim_rows
         else "The paper's four conditions are not all in this run; no claim to check.",
-        "Caveat: differences smaller than the 95 % intervals above are not evidence either way. "
-        "The grid model is deterministic and much easier than a simulated quadrotor: every agent "
-        "reaches the exit within a few hundred steps even in its first episode, so returns sit "
-        "close to 1000 and the spread between conditions is small.",
+        "Caveat: differences smaller than the 95 % intervals above are not evidence either way."
+        + (
+            " The exact grid world is much easier than a simulated quadrotor: every agent "
+            "reaches the exit within a few hundred steps even in its first episode, so returns "
+            "sit close to 1000 and the spread between conditions is small ([world] adds "
+            "actuation noise)."
+            if cfg.backend == "grid" and cfg.world == WorldConfig()
+            else ""
+        ),
         *(channel_sections(result, out, painter, baseline) if cfg.channel.kind != "direct" else []),
     ]
     path = out / "report.md"
