@@ -82,11 +82,8 @@ def save_distribution(
             outcome=outcome,
             prob=prob,
             samples=samples,
-            map_digest=np.array(table.grid.digest),
-            map_text=np.array(table.grid.to_text()),
-            scenario=np.array(table.grid.name),
-            cells=table.cells,
             source=np.array(source),
+            **table.map_stamp(),
         )
     return path
 
@@ -111,9 +108,7 @@ def read_distribution(path: str | Path, table: TransitionTable) -> TransitionFil
     except (OSError, ValueError, EOFError) as exc:
         raise UserError(f"{what} is not a readable .npz transition file: {exc}") from None
     scenario = str(arrays["scenario"])
-    if str(arrays["map_digest"]) != table.grid.digest or not np.array_equal(
-        arrays["cells"], table.cells
-    ):
+    if not table.has_stamp(arrays):
         raise UserError(
             f"{what} was measured on map {scenario!r}, which differs from {table.grid.name!r}; "
             f"calibrate this map (dronecoach calibrate --scenario ...)"

@@ -121,6 +121,22 @@ class TransitionTable:
     def n_actions(self) -> int:
         return self.next_state.shape[1]
 
+    def map_stamp(self) -> dict[str, np.ndarray]:
+        """The arrays a file made for this table carries (trainer and transition files), so
+        that a file made for another map or state layout is recognised."""
+        return {
+            "scenario": np.array(self.grid.name),
+            "map_digest": np.array(self.grid.digest),
+            "map_text": np.array(self.grid.to_text()),
+            "cells": self.cells,
+        }
+
+    def has_stamp(self, arrays) -> bool:
+        """Whether `arrays` (a loaded .npz) carry this table's map and state layout."""
+        return str(arrays["map_digest"]) == self.grid.digest and np.array_equal(
+            arrays["cells"], self.cells
+        )
+
     def state_index(self, x: int, y: int, heading: int) -> int:
         """State of a pose; KeyError for a cell that is not a reachable free cell."""
         return self._cell_rank[(x, y)] * N_HEADINGS + heading

@@ -78,14 +78,7 @@ class Trainer:
 
 def save_q(path: str | Path, q: np.ndarray, table: TransitionTable) -> None:
     """Write a trainer Q-table with the map layout it belongs to."""
-    np.savez(
-        path,
-        q=q,
-        scenario=np.array(table.grid.name),
-        map_digest=np.array(table.grid.digest),
-        map_text=np.array(table.grid.to_text()),
-        cells=table.cells,
-    )
+    np.savez(path, q=q, **table.map_stamp())
 
 
 def load_q(path: str | Path, table: TransitionTable) -> np.ndarray:
@@ -93,8 +86,7 @@ def load_q(path: str | Path, table: TransitionTable) -> np.ndarray:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
-            q, digest, cells = data["q"], str(data["map_digest"]), data["cells"]
-            scenario = str(data["scenario"])
+            q, scenario, same_map = data["q"], str(data["scenario"]), table.has_stamp(data)
     except FileNotFoundError:
         raise UserError(f"trainer file {path} does not exist") from None
     except (OSError, ValueError, KeyError) as exc:
@@ -103,7 +95,7 @@ def load_q(path: str | Path, table: TransitionTable) -> np.ndarray:
             f"trainer file {path} is not a dronecoach trainer ({why}); give an .npz written by "
             "dronecoach run (runs/NAME/trainer_SCENARIO.npz)"
         ) from None
-    if digest != table.grid.digest or not np.array_equal(cells, table.cells):
+    if not same_map:
         raise UserError(
             f"trainer file {path} was trained on map {scenario!r}, which differs from "
             f"{table.grid.name!r}; use a trainer of the same map"
