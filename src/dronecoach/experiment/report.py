@@ -15,7 +15,7 @@ from dronecoach.experiment.readings import (
     reading_fits,
     verdicts,
 )
-from dronecoach.experiment.results import ExperimentResult, curves_of
+from dronecoach.experiment.results import ExperimentResult
 from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.learning.qlearning import EpisodeStats
 from dronecoach.reporting import Painter, md_table
@@ -100,8 +100,8 @@ def channel_sections(
         }
         painter.draw(
             "dronecoach.experiment.figures:channel_comparison",
-            curves_of(result.agents),
-            curves_of(baseline.agents),
+            result.curves,
+            baseline.curves,
             advised,
             out / "channel_vs_direct.png",
             name,
@@ -328,7 +328,7 @@ def write_report(
     cfg = result.config
     painter.draw(  # first: it needs no statistics, so it is drawn while they are computed
         "dronecoach.experiment.figures:learning_curves",
-        curves_of(result.agents),
+        result.curves,
         out / "learning_curves.png",
         f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes",
     )

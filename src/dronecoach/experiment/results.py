@@ -80,6 +80,11 @@ READING_COLUMNS = (
 SUMMARY_COLUMNS = SUMMARY_COLUMNS + READING_COLUMNS
 
 
+# Per scenario and condition, in the agents' order: (environment return, received return),
+# each an agents x episodes array. What the learning-curve figures are drawn from.
+Curves = dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
+
+
 @dataclass
 class ExperimentResult:
     """All agents of an experiment, the trainers used, and how long each phase took."""
@@ -99,14 +104,14 @@ class ExperimentResult:
         return statistics_by_cell(self.agents)
 
     @cached_property
+    def curves(self) -> Curves:
+        """The learning curves of every scenario x condition (what the figures draw)."""
+        return curves_of(self.agents)
+
+    @cached_property
     def summary(self) -> list[dict]:
         """The summary table's rows (summary.csv)."""
         return summary_rows(self.agents, self.cells)
-
-
-# Per scenario and condition, in the agents' order: (environment return, received return),
-# each an agents x episodes array. What the learning-curve figures are drawn from.
-Curves = dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
 
 
 def curves_of(agents: Iterable[AgentResult]) -> Curves:
