@@ -188,7 +188,7 @@ def test_out_of_domain_speech_is_rejected(app):
     "make, content_type, status, message",
     [
         (lambda: b"", "audio/wav", 400, "empty"),
-        (lambda: b"this is not audio at all" * 10, "audio/wav", 400, "not audio"),
+        (lambda: b"this is not audio at all" * 10, "audio/wav", 400, "not a WAV"),
         (lambda: wav_bytes(np.zeros(16000 * 11, np.int16)), "audio/wav", 400, "at most 10"),
         (lambda: wav_bytes(np.zeros(100, np.int16)), "audio/wav", 400, "at least"),
         (lambda: b"\0" * (MAX_AUDIO_BYTES + 1), "audio/wav", 413, "over"),

@@ -222,3 +222,27 @@ def test_recording_tab_writes_a_clip_set_that_loads_as_a_corpus(playwright, serv
     # What the microphone heard is what was saved: the recogniser's words, whatever its
     # confidence in a clip cut by the page's timing (accuracy is the voice protocol's to judge).
     assert heard["text"] == "stop"
+
+
+def test_a_failed_learner_shows_on_the_page_and_advice_is_refused(playwright, server):
+    base, session, _ = server
+
+    def broken_learn():
+        raise RuntimeError("simulated fault in the learner")
+
+    session.learner.learn = broken_learn  # the next step's update fails
+    browser, page, errors = open_page(playwright, base)
+    try:
+        expect(page.locator("#error")).to_be_hidden()
+        page.click("#step")  # takes step 0; its update waits for the next tick
+        page.click("#step")
+        expect(page.locator("#error")).to_be_visible(timeout=5000)
+        expect(page.locator("#error")).to_contain_text("The learner stopped")
+        expect(page.locator("#error")).to_contain_text("simulated fault in the learner")
+        page.click("button[data-command=turn_right]")
+        expect(page.locator("#heard")).to_contain_text("error: the learner stopped")
+        r = httpx.post(f"{base}/api/advice", json={"command": "left"}, headers=AUTH)
+        assert r.status_code == 409 and "simulated fault" in r.json()["detail"]
+        assert not errors
+    finally:
+        browser.close()

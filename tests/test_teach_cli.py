@@ -86,8 +86,11 @@ def test_teach_serves_saves_and_survives_a_restart(tmp_path):
         assert page.status_code == 200 and "dronecoach" in page.text
     finally:
         out = stop(proc)
-    assert "report.md" in out
     (folder,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    wrote = out.strip().splitlines()[-1]
+    assert wrote.startswith("wrote ")
+    for p in folder.iterdir():  # every file of the session is named in the "wrote" line
+        assert p.name in wrote, (p.name, wrote)
     # A second server on the same --out: a new session folder; the first stays as it was.
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
     proc, base, token = start(tmp_path)
@@ -111,6 +114,7 @@ def test_teach_serves_saves_and_survives_a_restart(tmp_path):
         (["--lang", "fr"], "unknown language"),
         (["--speed", "0"], "speed"),
         (["--takes", "0"], "--takes"),
+        (["--max-takes", "0"], "--max-takes"),
         (["--port", "70000"], "--port"),
     ],
 )

@@ -22,7 +22,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default="pillars", help="open, pillars or a map file")
     p.add_argument("--lang", default="en", help="speech language (en, es; default en)")
     p.add_argument("--port", type=int, default=8765, help="port (0: any free one)")
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind (default 127.0.0.1; 0.0.0.0 or :: for every interface)",
+    )
+    p.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="one more Host name the page may be reached by (repeatable); the machine's own "
+        "names and addresses are allowed already",
+    )
     p.add_argument(
         "--out",
         type=Path,
@@ -40,6 +52,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="where the recording tab saves LANG/COMMAND/NN.wav (default OUT/recordings)",
     )
     p.add_argument("--takes", type=int, default=3, help="recordings per command (default 3)")
+    p.add_argument(
+        "--max-takes",
+        type=int,
+        default=None,
+        help="most recordings kept per language and command; more are refused (default 20)",
+    )
     p.add_argument("--dictionary", default=None, help="extra dictionary TOML")
     p.add_argument(
         "--no-baseline",
@@ -79,6 +97,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
     dictionary.require(args.lang)
     if args.takes < 1:
         raise UserError(f"--takes must be >= 1, got {args.takes}")
+    from dronecoach.teach.server import MAX_TAKES
+
+    max_takes = MAX_TAKES if args.max_takes is None else args.max_takes
+    if max_takes < 1:
+        raise UserError(f"--max-takes must be >= 1, got {max_takes}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     if args.max_steps is not None and args.max_steps < 1:
@@ -93,7 +116,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
     from dronecoach.teach.listen import Listener
     from dronecoach.teach.report import baseline_curves, simulated_baseline, write_report
-    from dronecoach.teach.server import allowed_hosts, create_app, new_token
+    from dronecoach.teach.server import LOOPBACK, allowed_hosts, create_app, new_token, urls
     from dronecoach.teach.session import open_session
 
     session = open_session(
@@ -101,16 +124,16 @@ def cmd_teach(args: argparse.Namespace) -> int:
     )
     listener = Listener(dictionary)
     token = new_token()
-    host = f"[{args.host}]" if ":" in args.host else args.host
     app = create_app(
         session,
         listener,
         dictionary,
         args.lang,
         token,
-        allowed_hosts(host, port),
+        allowed_hosts(args.host, port, args.allow_host),
         args.record_dir or args.out / "recordings",
         args.takes,
+        max_takes,
     )
     session.baseline_result = None
 
@@ -127,11 +150,16 @@ def cmd_teach(args: argparse.Namespace) -> int:
     # session is saved either way (also when the signal comes before uvicorn starts).
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        if args.host not in ("127.0.0.1", "localhost", "::1"):
+        links = urls(args.host, port, token, args.allow_host)
+        if args.host.strip("[]") not in LOOPBACK:
             print(
-                f"warning: listening on {args.host}, reachable from other machines", file=sys.stderr
+                f"warning: listening on {args.host}, reachable from other machines (the page "
+                "still needs its token)",
+                file=sys.stderr,
             )
-        print(f"dronecoach teach: open http://{host}:{port}/?token={token}", flush=True)
+        print(f"dronecoach teach: open {links[0]}", flush=True)
+        for link in links[1:]:
+            print(f"  or {link}", flush=True)
         print(f"saving the session to {session.folder}/ (Ctrl-C to end)", flush=True)
         config = uvicorn.Config(
             app,
@@ -140,6 +168,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
             timeout_graceful_shutdown=2,
             lifespan="off",
             access_log=False,
+            limit_concurrency=64,  # more open connections at once get 503
+            timeout_keep_alive=5,
         )
         uvicorn.Server(config).run(sockets=[sock])
     except KeyboardInterrupt:
@@ -150,5 +180,10 @@ def cmd_teach(args: argparse.Namespace) -> int:
         if not args.no_baseline:
             helper.join(timeout=120)
         path = write_report(session)
-        print(f"wrote {path.parent}/: advice.jsonl, episodes.csv, q.npz, {path.name}", flush=True)
+        print(f"wrote {path.parent}/: {', '.join(written_files(path.parent))}", flush=True)
     return 0
+
+
+def written_files(folder: Path) -> list[str]:
+    """Every file a session wrote into its folder, by name (the "wrote" line)."""
+    return sorted(p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith("."))

@@ -19,16 +19,22 @@ from dronecoach.speech.dictionary import Dictionary
 
 MAX_SECONDS = 10.0
 MIN_SECONDS = 0.1
+# The pipeline's reasons for an utterance that holds no speech (speech/pipeline.py judge()).
+NON_SPEECH = ("too quiet", "no speech", "no words")
 
 
 def decode_wav(data: bytes, max_seconds: float = MAX_SECONDS) -> np.ndarray:
-    """A WAV (or other libsndfile) body as 16 kHz mono int16; UserError if it cannot be used."""
+    """A WAV body as 16 kHz mono int16; UserError (or HTTPError 400) if it cannot be used.
+    Its header is checked first (`limits.wav_header`: WAV only, 8-48 kHz, <= 2 channels,
+    <= max_seconds), which bounds what decoding and resampling cost."""
     import soundfile as sf
 
     from dronecoach.speech.corpus import resample, to_int16
+    from dronecoach.teach.limits import wav_header
 
     if not data:
         raise UserError("the audio body is empty")
+    wav_header(data, max_seconds, MIN_SECONDS)
     try:
         info = sf.info(io.BytesIO(data))
     except Exception:  # libsndfile reports format problems with several types
@@ -75,6 +81,17 @@ class Listener:
         with self._lock:
             understood = self._pipeline(lang).understand(samples)
         return understood.to_json()
+
+    def non_speech(self, samples: np.ndarray, lang: str) -> str | None:
+        """Why a recording holds no speech, by the pipeline's own rules (too quiet, nothing
+        decoded, fewer phones than a word has); None when it does hold speech."""
+        if not np.any(samples):
+            return "silence: every sample is zero"
+        with self._lock:
+            understood = self._pipeline(lang).understand(samples)
+        if not understood.text or (understood.reason or "").startswith(NON_SPEECH):
+            return understood.reason or "no speech heard"
+        return None
 
     def warm_up(self, lang: str) -> None:
         """Build the language's decoder now (the first utterance would otherwise wait)."""

@@ -8,7 +8,7 @@ from collections import Counter
 from pathlib import Path
 
 from dronecoach.experiment.results import ExperimentResult
-from dronecoach.teach.session import TeachSession
+from dronecoach.teach.session import ERROR_FILE, TeachSession, atomic_write
 
 BASELINE_AGENTS = 20
 
@@ -38,7 +38,13 @@ def baseline_curves(result: ExperimentResult) -> dict[str, list[float]]:
 
 
 def write_report(session: TeachSession, baseline: ExperimentResult | None = None) -> Path:
-    """report.md (and learning_curve.png when there is anything to draw) in the session folder."""
+    """report.md (and learning_curve.png when there is anything to draw) in the session folder;
+    one writer at a time per session (the figure and the report are not shared files)."""
+    with session.report_lock:
+        return _write_report(session, baseline)
+
+
+def _write_report(session: TeachSession, baseline: ExperimentResult | None) -> Path:
     from dronecoach.experiment.figures import learning_curves
     from dronecoach.experiment.results import curves_of, summary_rows
     from dronecoach.reporting import md_table
@@ -54,6 +60,11 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
         f"{len(taught.episodes)} complete episode(s), "
         f"{sum(e.steps for e in taught.episodes)} steps.",
     ]
+    if session.error is not None:
+        sections.append(
+            f"**The learner stopped with an error** ({session.error}; traceback in "
+            f"`{ERROR_FILE}`): this report holds the episodes completed before it."
+        )
     if agents:
         learning_curves(
             curves_of(agents), folder / "learning_curve.png", "taught vs. simulated trainer"
@@ -132,9 +143,8 @@ def write_report(session: TeachSession, baseline: ExperimentResult | None = None
             ),
         ]
     path = folder / "report.md"
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text("\n\n".join(sections) + "\n", encoding="utf-8")
-    tmp.replace(path)
+    text = "\n\n".join(sections) + "\n"
+    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     return path
 
 

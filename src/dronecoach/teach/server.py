@@ -5,7 +5,11 @@ Security for a server on a person's machine (docs/teach.md):
 - every state-changing request (POST) and the WebSocket must come from this page's `Origin`
   (or from no browser page at all: scripts send no Origin) and carry the session token, in
   the `X-Dronecoach-Token` header (WebSocket: `?token=`); reads need the token too;
-- bodies are size-limited before they are read in full (JSON 4 kB, audio 5 MB);
+- bodies are size-limited before they are read in full (JSON 4 kB, audio 5 MB), must arrive
+  within `limits.BODY_SECONDS` (408), and are checked before they cost anything: JSON depth
+  and number range, a WAV header's rate, channels and length (`limits`); audio work runs in a
+  bounded pool (503 with Retry-After when it is full);
+- a learner that failed stops the session visibly: advice answers 409 with the reason;
 - no request-given string becomes a path: static files come from a fixed table, recordings are
   saved under names built from the dictionary's own language and command names.
 """
@@ -13,9 +17,11 @@ Security for a server on a person's machine (docs/teach.md):
 from __future__ import annotations
 
 import asyncio
+import ipaddress
 import json
 import re
 import secrets
+import socket
 import threading
 from collections.abc import Iterable
 from importlib import resources
@@ -29,11 +35,13 @@ from starlette.websockets import WebSocketDisconnect
 
 from dronecoach.errors import UserError
 from dronecoach.speech.dictionary import COMMANDS, Dictionary
+from dronecoach.teach.limits import BODY_SECONDS, BodyTimeout, HTTPError, WorkPool, parse_json
 from dronecoach.teach.listen import Listener, decode_wav
-from dronecoach.teach.session import TeachSession
+from dronecoach.teach.session import SessionStopped, TeachSession
 
 MAX_JSON_BYTES = 4096
 MAX_AUDIO_BYTES = 5 * 1024 * 1024
+MAX_TAKES = 20  # recordings kept per language and command (--max-takes)
 AUDIO_TYPES = ("audio/wav", "audio/x-wav", "audio/wave", "audio/vnd.wave")
 LIVE_INTERVAL = 0.05  # s between WebSocket checks for a new state (at most 20 updates/s)
 STATIC = {"app.js": "text/javascript", "style.css": "text/css", "recorder.js": "text/javascript"}
@@ -46,17 +54,67 @@ SECURITY_HEADERS = {
 }
 
 
-class HTTPError(Exception):
-    def __init__(self, status: int, message: str):
-        self.status, self.message = status, message
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+WILDCARD = ("0.0.0.0", "::", "")
 
 
-def allowed_hosts(host: str, port: int) -> set[str]:
-    """The Host header values this server answers to."""
-    names = {"127.0.0.1", "localhost"} if host in ("127.0.0.1", "localhost") else {host}
-    if host in ("::1", "[::1]"):
-        names = {"[::1]", "localhost"}
-    return {f"{n}:{port}" for n in names}
+def _bracket(name: str) -> str:
+    return f"[{name}]" if ":" in name and not name.startswith("[") else name
+
+
+def _addresses(name: str) -> set[str]:
+    try:
+        return {info[4][0].split("%")[0] for info in socket.getaddrinfo(name, None)}
+    except (OSError, UnicodeError):
+        return set()
+
+
+def host_names(host: str, extra: Iterable[str] = ()) -> list[str]:
+    """The names and addresses that reach a server bound to `host`: loopback's own names; for
+    a wildcard (0.0.0.0, ::) also loopback and this machine's names and addresses; for another
+    address that address and the machine's names that resolve to it; and `extra`
+    (`--allow-host`). The first is the one to print first."""
+    host = host.strip("[]")
+    machine = [socket.gethostname(), socket.getfqdn()]
+    if host in ("127.0.0.1", "localhost"):
+        names = ["127.0.0.1", "localhost"]
+    elif host == "::1":
+        names = ["::1", "localhost"]
+    elif host in WILDCARD:
+        names = ["127.0.0.1", "localhost", *(["::1"] if host == "::" else [])]
+        names += machine
+        for m in machine:
+            names += sorted(a for a in _addresses(m) if host == "::" or "." in a)
+    else:
+        names = [host]
+        names += [m for m in machine if host in _addresses(m)]
+    names += list(extra)
+    out = []
+    for n in names:
+        n = n.strip().strip("[]").lower()
+        if n and n not in out:
+            out.append(n)
+    return out
+
+
+def allowed_hosts(host: str, port: int, extra: Iterable[str] = ()) -> set[str]:
+    """The Host header values this server answers to ("name:port", IPv6 in brackets)."""
+    return {f"{_bracket(n)}:{port}" for n in host_names(host, extra)}
+
+
+def urls(host: str, port: int, token: str, extra: Iterable[str] = ()) -> list[str]:
+    """The page's URLs that work for a server bound to `host` (addresses before names that
+    may not resolve elsewhere: loopback first, then the machine's)."""
+    names = host_names(host, extra)
+
+    def rank(n: str) -> tuple[int, int]:
+        try:
+            ip = ipaddress.ip_address(n)
+            return (0 if ip.is_loopback else 1, 0)
+        except ValueError:
+            return (0 if n == "localhost" else 2, 0)
+
+    return [f"http://{_bracket(n)}:{port}/?token={token}" for n in sorted(names, key=rank)]
 
 
 class HostCheck:
@@ -97,8 +155,13 @@ def create_app(
     hosts: Iterable[str],
     record_dir: Path,
     takes: int = 3,
+    max_takes: int = MAX_TAKES,
+    body_seconds: float = BODY_SECONDS,
+    pool: WorkPool | None = None,
 ) -> Any:
-    """The ASGI app (FastAPI wrapped in the Host check) serving one teaching session."""
+    """The ASGI app (FastAPI wrapped in the Host check and the body deadline) serving one
+    teaching session. Audio work runs in `pool` (default: 2 workers, 4 waiting)."""
+    pool = pool or WorkPool()
     hosts = set(hosts)
     origins = {f"http://{h}" for h in hosts}
     page = resources.files("dronecoach.teach").joinpath("static", "index.html").read_text("utf-8")
@@ -115,7 +178,14 @@ def create_app(
 
     @app.exception_handler(HTTPError)
     async def _http_error(request: Request, exc: HTTPError) -> JSONResponse:
-        return JSONResponse({"detail": exc.message}, exc.status, headers=SECURITY_HEADERS)
+        headers = {**SECURITY_HEADERS, **exc.headers}
+        if exc.status == 408:
+            headers["Connection"] = "close"
+        return JSONResponse({"detail": exc.message}, exc.status, headers=headers)
+
+    @app.exception_handler(SessionStopped)
+    async def _stopped(request: Request, exc: SessionStopped) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, 409, headers=SECURITY_HEADERS)
 
     @app.exception_handler(UserError)
     async def _user_error(request: Request, exc: UserError) -> JSONResponse:
@@ -157,14 +227,7 @@ def create_app(
         ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
         if ctype != "application/json":
             raise HTTPError(415, "send JSON with Content-Type: application/json")
-        body = await read_body(request, MAX_JSON_BYTES)
-        try:
-            data = json.loads(body)
-        except (ValueError, UnicodeDecodeError):
-            raise HTTPError(400, "the body is not valid JSON") from None
-        if not isinstance(data, dict):
-            raise HTTPError(400, "the body must be a JSON object")
-        return data
+        return parse_json(await read_body(request, MAX_JSON_BYTES))
 
     async def read_audio_body(request: Request) -> bytes:
         ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
@@ -173,6 +236,10 @@ def create_app(
         body = await read_body(request, MAX_AUDIO_BYTES)
         if not body:
             raise HTTPError(400, "the audio body is empty")
+        from dronecoach.teach.limits import wav_header
+        from dronecoach.teach.listen import MAX_SECONDS, MIN_SECONDS
+
+        wav_header(body, MAX_SECONDS, MIN_SECONDS)  # microseconds: before the pool's queue
         return body
 
     def language(request: Request) -> str:
@@ -256,8 +323,9 @@ def create_app(
     async def post_speech(request: Request) -> JSONResponse:
         guard(request)
         lg = language(request)
+        session.check_running()  # before the audio costs anything
         body = await read_audio_body(request)
-        heard = await run_in_threadpool(listener.hear, body, lg)
+        heard = await pool.run(listener.hear, body, lg)
         if heard["command"] is not None:
             event = session.advise(heard["command"], "voice", heard["text"], heard["confidence"])
         else:
@@ -305,10 +373,20 @@ def create_app(
         command = request.query_params.get("command")
         if command not in COMMANDS:
             raise HTTPError(400, f"unknown command {command!r}; use one of {', '.join(COMMANDS)}")
-        body = await read_audio_body(request)
-        samples = await run_in_threadpool(decode_wav, body)
         name = COMMANDS[COMMANDS.index(command)]  # the dictionary's own string, not the request's
-        path = await run_in_threadpool(_save_take, record_dir / lg / name, samples)
+        folder = record_dir / lg / name
+        _check_cap(folder, max_takes)
+        body = await read_audio_body(request)
+
+        def decode_and_check():
+            samples = decode_wav(body)
+            why = listener.non_speech(samples, lg)
+            if why is not None:
+                raise HTTPError(422, f"not saved: no speech in the take ({why}); record it again")
+            return samples
+
+        samples = await pool.run(decode_and_check)
+        path = await run_in_threadpool(_save_take, folder, samples, max_takes)
         return JSONResponse(
             {
                 "saved": f"{lg}/{name}/{path.name}",
@@ -347,7 +425,7 @@ def create_app(
         finally:
             pusher.cancel()
 
-    return HostCheck(app, hosts)
+    return HostCheck(BodyTimeout(app, body_seconds), hosts)
 
 
 def _takes(folder: Path) -> list[int]:
@@ -359,11 +437,23 @@ def _takes(folder: Path) -> list[int]:
 _SAVE_LOCK = threading.Lock()
 
 
-def _save_take(folder: Path, samples) -> Path:
-    """Save the next take NN.wav of a command (numbers continue across sessions)."""
+def _check_cap(folder: Path, max_takes: int) -> None:
+    n = len(_takes(folder))
+    if n >= max_takes:
+        raise HTTPError(
+            409,
+            f"{folder.parent.name}/{folder.name} already has {n} takes, the most kept "
+            f"(--max-takes {max_takes}); delete some under {folder} to record more",
+        )
+
+
+def _save_take(folder: Path, samples, max_takes: int = MAX_TAKES) -> Path:
+    """Save the next take NN.wav of a command (numbers continue across sessions), unless the
+    command already has `max_takes`."""
     from dronecoach.speech.corpus import write_wav
 
     with _SAVE_LOCK:
+        _check_cap(folder, max_takes)
         taken = _takes(folder)
         path = folder / f"{(taken[-1] if taken else 0) + 1:02d}.wav"
         write_wav(path, samples)

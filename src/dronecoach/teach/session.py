@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 import threading
 import time
+import traceback
 from collections import deque
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
@@ -50,6 +52,24 @@ MIN_SPEED, MAX_SPEED = 0.1, 1000.0  # steps per second
 TRAIL_POINTS = 500
 LOG_TAIL = 30
 TAUGHT = "taught"  # the condition name of a taught agent in episodes.csv
+ERROR_FILE = "error.txt"  # the learner's traceback, when it failed
+
+
+class SessionStopped(Exception):
+    """The learner thread failed: the session takes no more advice (the server answers 409)."""
+
+
+def atomic_write(path: Path, write) -> None:
+    """`write(tmp)` to a temporary file of a unique name beside `path`, then rename it over
+    `path`: a crash leaves the previous file, and two writers never share a temporary file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 @dataclass
@@ -198,6 +218,7 @@ class TeachSession:
         self._episode_t0 = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name="dronecoach-teach", daemon=True)
         self._error: BaseException | None = None
+        self.report_lock = threading.Lock()  # one report.md / figure writer at a time
 
     # -- control, from any thread ------------------------------------------------------------
     def start(self) -> None:
@@ -210,8 +231,10 @@ class TeachSession:
         heard: str | None = None,
         confidence: float | None = None,
     ) -> AdviceEvent:
-        """Hand the learner one command (UserError if unknown); returns its event."""
+        """Hand the learner one command (UserError if unknown, SessionStopped after a
+        failure); returns its event."""
         with self._cond:
+            self.check_running()
             event = make_event(self._next_id, command, source, heard=heard, confidence=confidence)
             self._next_id += 1
             # While a step is being taken (flown), an evaluation judges that step.
@@ -230,6 +253,7 @@ class TeachSession:
     ) -> AdviceEvent:
         """Log advice that never reached the learner (e.g. speech out of domain)."""
         with self._cond:
+            self.check_running()
             event = AdviceEvent(
                 self._next_id,
                 time.time(),
@@ -252,6 +276,7 @@ class TeachSession:
         if action not in (None, "pause", "resume", "step", "reset"):
             raise UserError(f"unknown control action {action!r}; use pause, resume, step or reset")
         with self._cond:
+            self.check_running()
             if speed is not None:
                 self._speed = _check_speed(speed)
             if action == "pause":
@@ -277,6 +302,19 @@ class TeachSession:
                 e.status, e.reason = "dropped", "the session ended before its step"
                 self._record(e)
             self._log.close()
+
+    @property
+    def error(self) -> str | None:
+        """Why the learner stopped (None while it runs)."""
+        exc = self._error
+        return None if exc is None else f"{type(exc).__name__}: {exc}"
+
+    def check_running(self) -> None:
+        if self._error is not None:
+            raise SessionStopped(
+                f"the learner stopped with an error ({self.error}); the session is saved up "
+                f"to its last complete episode in {self.folder}; end it with Ctrl-C"
+            )
 
     def wait_version(self, version: int, timeout: float) -> int:
         """Block until the state changes past `version` (or timeout); the new version."""
@@ -323,9 +361,27 @@ class TeachSession:
                     if lrn.done or gate == "reset":
                         self._end_episode()
                         break
-        except BaseException as exc:  # surfaced by snapshot(); the server keeps answering
-            self._error = exc
-            raise
+        except BaseException as exc:
+            self._failed(exc)
+
+    def _failed(self, exc: BaseException) -> None:
+        """The learner died: keep what it learned, and stop the session visibly (snapshot's
+        `error`, SessionStopped for advice) instead of freezing with the server answering."""
+        with self._cond:
+            self._error, self._paused = exc, True
+            for e in self.advisor.drain():
+                e.status, e.reason = "dropped", f"the learner stopped: {self.error}"
+                self._record(e)
+            self._changed()
+        text = "".join(traceback.format_exception(exc))
+        try:
+            (self.folder / ERROR_FILE).write_text(text, encoding="utf-8")
+            self.save()
+        except OSError:
+            pass
+        import sys
+
+        print(f"dronecoach teach: the learner stopped:\n{text}", file=sys.stderr, flush=True)
 
     def _gate(self) -> str:
         """Wait for the next tick: 'go', 'reset' or 'stop'."""
@@ -389,16 +445,27 @@ class TeachSession:
         return [info["x"] + 0.5, info["y"] + 0.5]
 
     def save(self) -> None:
-        """Write episodes.csv and q.npz (atomically: a crash leaves the previous files)."""
+        """Write episodes.csv and q.npz: under the session's lock (one save at a time, and the
+        learner waits, so the files hold one moment), each through a uniquely named temporary
+        file renamed into place (a crash leaves the previous files)."""
         from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows, write_csv
         from dronecoach.learning.trainer import save_q
 
-        agent = self.agent()
-        write_csv(self.folder / "episodes.csv", episode_rows([agent]), EPISODE_COLUMNS)
-        if self.table is not None:
-            tmp = self.folder / "q.tmp.npz"
-            save_q(tmp, agent.q, self.table)
-            os.replace(tmp, self.folder / "q.npz")
+        with self._cond:
+            agent = self.agent()
+            rows = episode_rows([agent])
+            atomic_write(
+                self.folder / "episodes.csv", lambda tmp: write_csv(tmp, rows, EPISODE_COLUMNS)
+            )
+            if self.table is not None:
+                # np.savez appends ".npz" to a name without it: the temporary name ends in it.
+                fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".q.npz.", suffix=".npz")
+                os.close(fd)
+                try:
+                    save_q(Path(tmp), agent.q, self.table)
+                    os.replace(tmp, self.folder / "q.npz")
+                finally:
+                    Path(tmp).unlink(missing_ok=True)
 
     def agent(self, condition: str = TAUGHT) -> Any:
         """The complete episodes so far as an `experiment.tasks.AgentResult` (the row type
@@ -457,7 +524,7 @@ class TeachSession:
                 "advice": [e.to_json() for e in list(self.log_tail)[-12:]],
                 "advice_counts": dict(self.counts),
                 "physics": self.physics,
-                "error": None if self._error is None else repr(self._error),
+                "error": self.error,
             }
             if self.physics and info.get("pose"):
                 out["yaw"] = float(info["pose"]["yaw"])

@@ -41,6 +41,11 @@ function connect() {
 
 function render(s) {
   state = s;
+  const banner = document.getElementById("error");
+  banner.hidden = !s.error;
+  banner.textContent = s.error
+    ? `The learner stopped: ${s.error}. Advice is no longer taken; the session is saved up to its last complete episode — end it with Ctrl-C.`
+    : "";
   document.getElementById("s-episode").textContent = s.episode;
   document.getElementById("s-step").textContent = s.step;
   document.getElementById("s-return").textContent = s.return.toFixed(1);
