@@ -316,7 +316,7 @@ def test_run_killed_with_sigkill_resumes_on_two_workers(tiny, tmp_path, uninterr
     cmd = [sys.executable, "-c", KILL_AFTER, "8", "run", str(tiny), "--out", str(out), "--quiet"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == -9, proc.stderr
-    dead = int((out / LOCK_NAME).read_text())  # the killed process left its lock file
+    dead = int((out / LOCK_NAME).read_text().split()[0])  # the killed process left its lock file
     with pytest.raises(ProcessLookupError):
         os.kill(dead, 0)
     kept, torn = read_journal(out / JOURNAL)

@@ -1,9 +1,10 @@
-"""An output folder of `run` or `sweep`: checked before the work, and locked while it runs.
+"""An output folder of `run`, `sweep`, `fit` or `claims`: checked before the work, and locked
+while it runs.
 
 `check_writable` makes sure the folder can be written (not a file, not read-only, room for
 what the command writes) before any expensive work. `FolderLock` keeps a second process
 off a folder in use. The lock is a POSIX record lock (`fcntl.lockf`) on `DIR/.dronecoach.lock`, which also holds
-the owner's PID for the error message. The kernel drops such a lock when its process dies,
+the owner's PID and command for the error message. The kernel drops such a lock when its process dies,
 however it dies, so a lock file left by a killed process is simply taken over; and unlike
 `flock`, a record lock is not inherited by forked worker processes, so workers that outlive
 a killed driver never keep its folder locked.
@@ -93,6 +94,15 @@ def _recorded_pid(path: Path) -> int | None:
         return None
 
 
+def _recorded_what(path: Path) -> str | None:
+    """The command that holds the lock (`run`, `sweep`, ...), as its holder wrote it."""
+    try:
+        words = path.read_text().split()
+    except OSError:
+        return None
+    return words[1] if len(words) > 1 else None
+
+
 class FolderLock:
     """`with FolderLock(folder, "sweep"):` holds the folder or raises `FolderLocked`.
 
@@ -133,7 +143,7 @@ class FolderLock:
         if previous is not None and previous != os.getpid() and not _pid_alive(previous):
             self.stale_pid = previous
         os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
+        os.write(fd, f"{os.getpid()} {self.what}\n".encode())
         _held[self.folder] = (fd, 1)
         return self
 
@@ -145,8 +155,9 @@ class FolderLock:
                 break
             time.sleep(0.05)
         who = f"process {holder}" if holder is not None else "another process"
+        what = _recorded_what(self.path) or self.what  # the holder's command, not ours
         return FolderLocked(
-            f"{self.folder} is in use by {who} (another dronecoach {self.what}); wait for it "
+            f"{self.folder} is in use by {who} (another dronecoach {what}); wait for it "
             "to finish or stop it, or choose another --out"
         )
 
@@ -159,3 +170,65 @@ class FolderLock:
         with contextlib.suppress(OSError):  # the lock is released on close all the same
             self.path.unlink(missing_ok=True)
         os.close(fd)
+
+
+# The files that say which command a folder belongs to: a command refuses another's folder.
+FOLDER_KINDS = {
+    "run": ("agents.jsonl", "config.toml"),
+    "sweep": ("store.sqlite", "sweep.toml"),
+    "fit": ("fit.toml",),
+    "claims": ("claims.toml",),
+}
+
+
+def prepare_folder(
+    out: Path,
+    what: str,
+    spec_text: str,
+    outputs: tuple[str, ...],
+    force: bool = False,
+    resume: bool = False,
+    resume_changed: bool = False,
+) -> bool:
+    """Check a `claims` or `fit` output folder before any work, as `run` and `sweep` do.
+
+    The folder's spec file (`FOLDER_KINDS[what][0]`) holds what it was made from: a folder of
+    another command is refused; a folder that already holds this command's results is
+    refused unless `resume` (finish it) or `force` (the command's own `outputs` and spec file
+    are removed first, nothing else); a different spec is refused, also with `resume` unless
+    `resume_changed` (a fit's store keeps every run, so an edited fit may reuse them).
+    Writes nothing; returns True when resuming."""
+    for kind, names in FOLDER_KINDS.items():
+        if kind != what and any((out / n).exists() for n in names):
+            raise UserError(f"{out} holds a dronecoach {kind}, not a {what}; choose another --out")
+    spec = out / FOLDER_KINDS[what][0]
+    used = spec.exists() or any((out / n).exists() for n in outputs)
+    if not used:
+        if resume:
+            raise UserError(f"{out}: no {what} to resume here (no {spec.name})")
+        return False
+    if force:
+        return False
+    old = spec.read_text() if spec.exists() else None
+    if old != spec_text and not (resume and resume_changed):
+        also = ", --resume to reuse its finished runs" if resume_changed else ""
+        raise UserError(
+            f"{out} holds a {what} of another spec than this one ({spec.name} differs); "
+            f"choose another --out, or pass --force to replace it{also}"
+        )
+    if not resume:
+        raise UserError(
+            f"{out} already holds this {what}; pass --resume to finish it or --force to "
+            "replace it, or choose another --out"
+        )
+    return True
+
+
+def clear_outputs(out: Path, what: str, outputs: tuple[str, ...]) -> None:
+    """`--force`: remove exactly the files (and folders) `what` writes, nothing else."""
+    for name in (FOLDER_KINDS[what][0], *outputs):
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)

@@ -24,6 +24,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     add_executor_options(p, many=True)
     p.add_argument("--no-progress", action="store_true")
+    _again_options(
+        p,
+        "finish the fit DIR holds (stored runs are kept); with an edited fit file, reuse its "
+        "finished runs",
+    )
     p.set_defaults(func=cmd_fit)
 
     c = sub.add_parser(
@@ -37,7 +42,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 1,4,7 (default 0-9)")
     c.add_argument("--out", type=Path, required=True, metavar="DIR")
     add_executor_options(c)
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _again_options(c, "finish the claims DIR holds (same experiment): finished seeds are kept")
     c.set_defaults(func=cmd_claims)
+
+
+def _again_options(p: argparse.ArgumentParser, resume_help: str) -> None:
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help=resume_help)
+    again.add_argument(
+        "--force",
+        action="store_true",
+        help="replace what DIR holds (this command's own files are removed first)",
+    )
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -64,17 +81,44 @@ def _console():
     return Console(stderr=True, soft_wrap=True)
 
 
+FIT_OUTPUTS = (
+    "sweep",
+    "settings.csv",
+    "residuals.csv",
+    "paper-fitted.toml",
+    "fit.png",
+    "report.md",
+)
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     from dronecoach.fit import run_fit
-    from dronecoach.fit.runner import load_fit
+    from dronecoach.fit.runner import fit_spec_text, load_fit
+    from dronecoach.output_folder import FolderLock, clear_outputs, prepare_folder
 
     console = _console()
+    out = Path(args.out)
+    # Everything checkable is checked before the folder is created or written.
     settings = executor_settings(args)
-    check_writable(Path(args.out), 1 << 20)
     spec, plan = load_fit(args.file)
-    console.print(f"fit [bold]{spec.name}[/]: {len(plan.runs)} runs -> {args.out}", highlight=False)
-    with make_executor(*settings) as executor:
-        settings, paths = run_fit(spec, plan, args.out, executor, progress=not args.no_progress)
+    text = fit_spec_text(spec, plan)
+    prepare_folder(out, "fit", text, FIT_OUTPUTS, args.force, args.resume, resume_changed=True)
+    check_writable(out, 1 << 20)
+    with FolderLock(out, "fit"):
+        resuming = prepare_folder(
+            out, "fit", text, FIT_OUTPUTS, args.force, args.resume, resume_changed=True
+        )
+        if args.force:
+            clear_outputs(out, "fit", FIT_OUTPUTS)
+        (out / "fit.toml").write_text(text)
+        how = "resuming" if resuming else "fit"
+        console.print(
+            f"{how} [bold]{spec.name}[/]: {len(plan.runs)} runs -> {args.out}", highlight=False
+        )
+        with make_executor(*settings) as executor:
+            settings, paths = run_fit(
+                spec, plan, out, executor, progress=not args.no_progress, what="fit"
+            )
     best = settings[0]
     console.print(
         f"best: {best.values} score {best.score.score:.2f}, {best.score.inside} of "
@@ -85,15 +129,77 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_claims(args: argparse.Namespace) -> int:
-    from dronecoach.experiment.claims import claims_across_seeds, write_claim_shares
+    from dronecoach.experiment import claims
     from dronecoach.experiment.config import load_config
+    from dronecoach.output_folder import FolderLock, clear_outputs, prepare_folder
+    from dronecoach.presets import PRESETS
 
     console = _console()
+    out = Path(args.out)
+    # Everything checkable is checked before the folder is created or written.
     config = load_config(args.experiment)
     seeds = parse_seeds(args.seeds)
-    check_writable(Path(args.out), 1 << 20)
-    with make_executor(*executor_settings(args)) as executor:
-        rows = claims_across_seeds(config, seeds, executor)
-    path = write_claim_shares(rows, args.out, config.name, seeds)
-    console.print(f"{len(seeds)} seeds; wrote {path}", highlight=False)
+    settings = executor_settings(args)
+    base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
+    spec = claims.claims_spec(config)
+    prepare_folder(out, "claims", spec, claims.OUTPUTS, args.force, args.resume)
+    check_writable(out, 1 << 20)
+    with FolderLock(out, "claims"):
+        resuming = prepare_folder(out, "claims", spec, claims.OUTPUTS, args.force, args.resume)
+        if args.force:
+            clear_outputs(out, "claims", claims.OUTPUTS)
+        (out / claims.SPEC).write_text(spec)
+        journal = out / claims.JOURNAL
+        done = claims.read_journal(journal) if resuming else {}
+        kept = [s for s in seeds if s in done]
+        if resuming:
+            console.print(f"resuming {out}: {len(kept)} of {len(seeds)} seeds already done")
+        try:
+            rows = _claims_with_progress(args, config, seeds, done, settings, base_dir, journal)
+        except KeyboardInterrupt:
+            finished = len(claims.read_journal(journal))
+            console.print(
+                f"[yellow]interrupted:[/] {finished} finished seeds are kept in {journal}; run "
+                "the same command with --resume to finish",
+                highlight=False,
+            )
+            return 130
+        path = claims.write_claim_shares(rows, out, config.name, seeds)
+    written = ", ".join(sorted(p.name for p in out.iterdir() if p.name in claims.OUTPUTS))
+    console.print(
+        f"{len(seeds)} seeds ({len(seeds) - len(kept)} run now); wrote {path.parent}/: "
+        f"{written}, {claims.SPEC}",
+        highlight=False,
+    )
     return 0
+
+
+def _claims_with_progress(args, config, seeds, done, settings, base_dir, journal) -> list[dict]:
+    """Run the seeds not in `done`, each journaled as it finishes, under a progress bar of
+    agents."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from dronecoach.experiment import claims
+
+    per_seed = len(config.scenarios) * len(config.conditions) * config.agents
+    todo = [s for s in seeds if s not in done]
+    progress = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("agents"),
+        TimeElapsedColumn(),
+        console=_console(),
+        disable=args.no_progress,
+    )
+    with progress, make_executor(*settings) as executor:
+        bar = progress.add_task(f"{config.name}: {len(todo)} seeds", total=per_seed * len(todo))
+        return claims.claims_across_seeds(
+            config,
+            seeds,
+            executor,
+            done=done,
+            on_seed=lambda seed, rows: claims.append_journal(journal, seed, rows),
+            on_agent=lambda _agent: progress.advance(bar),
+            base_dir=base_dir,
+        )

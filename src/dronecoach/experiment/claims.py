@@ -4,7 +4,8 @@ which it holds."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import json
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from dronecoach.experiment.config import ExperimentConfig
@@ -14,17 +15,63 @@ from dronecoach.experiment.results import write_csv
 from dronecoach.parallel.base import Executor
 
 COLUMNS = ("seed", "reading", "claim", "scenario", "verdict", "holds", "margin", "low", "high")
+SPEC = "claims.toml"  # the experiment a claims folder was made from (output_folder.FOLDER_KINDS)
+JOURNAL = "claims_seeds.jsonl"  # one line per finished seed: what --resume keeps
+OUTPUTS = (JOURNAL, "claims_by_seed.csv", "claims_share.md")
+
+
+def claims_spec(config: ExperimentConfig) -> str:
+    """What a claims folder is made from: the resolved experiment, its root seed left out
+    (each seed replaces it). A folder made from another experiment is refused."""
+    return config.model_copy(update={"seed": 0}).to_toml()
+
+
+def read_journal(path: Path) -> dict[int, list[dict]]:
+    """The rows of every finished seed in a claims journal; a line cut by an interruption is
+    skipped (its seed runs again)."""
+    done: dict[int, list[dict]] = {}
+    if not path.exists():
+        return done
+    for line in path.read_text("utf-8").splitlines():
+        try:
+            entry = json.loads(line)
+            done[int(entry["seed"])] = list(entry["rows"])
+        except (ValueError, KeyError, TypeError):
+            continue
+    return done
+
+
+def append_journal(path: Path, seed: int, rows: Sequence[dict]) -> None:
+    import os
+
+    with path.open("a", encoding="utf-8") as f:
+        f.write(json.dumps({"seed": seed, "rows": list(rows)}) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def claims_across_seeds(
-    config: ExperimentConfig, seeds: Sequence[int], executor: Executor | None = None
+    config: ExperimentConfig,
+    seeds: Sequence[int],
+    executor: Executor | None = None,
+    done: Mapping[int, list[dict]] | None = None,
+    on_seed: Callable[[int, list[dict]], None] | None = None,
+    on_agent: Callable[[object], None] | None = None,
+    base_dir: Path | None = None,
 ) -> list[dict]:
-    """One row per seed x reading x claim x scenario."""
+    """One row per seed x reading x claim x scenario. Seeds in `done` are taken from it, not
+    run; `on_seed(seed, rows)` is called as each seed finishes, `on_agent` as each agent."""
     rows = []
     for seed in seeds:
-        result = run_experiment(config.model_copy(update={"seed": seed}), executor)
+        if done and seed in done:
+            rows += done[seed]
+            continue
+        result = run_experiment(
+            config.model_copy(update={"seed": seed}), executor, on_agent, base_dir
+        )
+        seed_rows = []
         for v in verdicts(statistics_by_cell(result.agents)):
-            rows.append(
+            seed_rows.append(
                 {
                     "seed": seed,
                     "reading": v.reading.short,
@@ -37,6 +84,9 @@ def claims_across_seeds(
                     "high": v.margin_high,
                 }
             )
+        if on_seed is not None:
+            on_seed(seed, seed_rows)
+        rows += seed_rows
     return rows
 
 

@@ -24,10 +24,11 @@ def run_fit(
     executor: Executor | None = None,
     progress: bool = True,
     target: dict[tuple[str, str], tuple[float, float]] | None = None,
+    what: str = "fit",
 ) -> tuple[list[Setting], dict[str, Path]]:
     """Run (or resume) the fit's sweep in out/sweep, score the settings, write the report."""
     out = Path(out)
-    run_sweep(plan, out / "sweep", executor, progress=progress, plots=False)
+    run_sweep(plan, out / "sweep", executor, progress=progress, plots=False, what=what)
     with Store(out / "sweep" / "store.sqlite") as store:
         settings = collect(plan, store, spec, target)
     if not settings:

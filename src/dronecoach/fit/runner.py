@@ -105,6 +105,15 @@ def parse_fit(data: dict[str, Any], source: str, base_dir: Path) -> tuple[FitSpe
     return spec, expand(sweep, source, base_dir)
 
 
+def fit_spec_text(spec: FitSpec, plan: Plan) -> str:
+    """What a fit folder is made from (its fit.toml): the fit's own keys and the resolved sweep
+    it runs, headed by the sweep's fingerprint. A folder holding another is refused."""
+    from dronecoach.sweep.folder import resolved_toml
+
+    own = tomli_w.dumps({"reading": spec.reading, "time_weight": spec.time_weight})
+    return resolved_toml(plan) + "\n# the fit\n" + own
+
+
 def fitted_axes(plan: Plan) -> list[str]:
     return [a for a in plan.axes if a not in FIT_EXCLUDED]
 
@@ -188,6 +197,7 @@ __all__ = [
     "Setting",
     "claims_at",
     "collect",
+    "fit_spec_text",
     "fitted_config",
     "load_fit",
     "parse_fit",

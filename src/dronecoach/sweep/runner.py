@@ -156,13 +156,15 @@ def run_sweep(
     plots: bool = True,
     repair: bool = False,
     job_runner: Callable[[list[Job]], list[RunOutcome]] = run_jobs,
+    what: str = "sweep",
 ) -> SweepSummary:
     """Do every run of the plan that the store in `out` lacks, then write the outputs.
 
     plots=False writes the tables and report.md without figures (benchmarks, quick checks).
     A damaged store raises `StoreDamaged` (which says what survives) unless `repair`, which
     keeps its verified rows and runs the rest again. `job_runner` is what executors run on
-    each chunk of jobs (tests pass one that injects faults).
+    each chunk of jobs (tests pass one that injects faults). `what` names the command's file
+    in notes ("fit" when `dronecoach fit` runs the sweep).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -178,6 +180,7 @@ def run_sweep(
             plots,
             repair,
             job_runner,
+            what,
         )
 
 
@@ -192,7 +195,7 @@ def expected_runs(plan: Plan) -> dict[str, str]:
     return names
 
 
-def _plan_change(plan: Plan, store: Store) -> str | None:
+def _plan_change(plan: Plan, store: Store, what: str = "sweep") -> str | None:
     """What changed since the plan this folder last ran, or None; records this plan."""
     keys = list(dict.fromkeys(r.key for r in plan.runs))
     before = store.meta("plan")
@@ -208,20 +211,20 @@ def _plan_change(plan: Plan, store: Store) -> str | None:
         f"added, {len(removed)} removed; runs.csv goes from {old['runs']} to {len(plan.runs)} runs"
     )
     if removed:
-        text += " (the removed runs keep their results in store.sqlite; run the old sweep "
+        text += f" (the removed runs keep their results in store.sqlite; run the old {what} "
         text += "file with --resume to list them again)"
     return text
 
 
 def _run_sweep(
-    plan, out, executor, progress, console, chunk, on_chunk, plots, repair, job_runner
+    plan, out, executor, progress, console, chunk, on_chunk, plots, repair, job_runner, what
 ) -> SweepSummary:
     from dronecoach.sweep.report import write_outputs
 
     t0 = time.perf_counter()
     with Store(out / "store.sqlite", expected_runs(plan), repair) as store:
         notes = [f"repaired {out / 'store.sqlite'}: {store.repaired}"] if store.repaired else []
-        change = _plan_change(plan, store)
+        change = _plan_change(plan, store, what)
         if change:
             notes.append(change)
         for note in notes:
