@@ -131,6 +131,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 def cmd_claims(args: argparse.Namespace) -> int:
     from dronecoach.experiment import claims
     from dronecoach.experiment.config import load_config
+    from dronecoach.experiment.protocol import check_inputs
     from dronecoach.output_folder import FolderLock, clear_outputs, prepare_folder
     from dronecoach.presets import PRESETS
 
@@ -141,6 +142,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     settings = executor_settings(args)
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
+    check_inputs(config)
     spec = claims.claims_spec(config)
     prepare_folder(out, "claims", spec, claims.OUTPUTS, args.force, args.resume)
     check_writable(out, 1 << 20)

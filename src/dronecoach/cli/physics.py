@@ -60,15 +60,23 @@ def fly(args: argparse.Namespace) -> int:
     from dronecoach.envs.uav_physics import UAVPhysicsEnv
     from dronecoach.learning.algorithm import greedy
     from dronecoach.learning.trainer import load_q
-    from dronecoach.physics.media import plot_trajectory, write_animation
+    from dronecoach.physics.media import animation_error, plot_trajectory, write_animation
     from dronecoach.physics.model import TIMESTEP
 
     if args.max_steps < 1 or args.fps < 1 or args.speed <= 0 or args.train_episodes < 1:
         raise UserError("--max-steps, --fps, --train-episodes must be >= 1 and --speed > 0")
-    check_writable(args.out, 16 << 20)
+    # Everything checkable before --out is touched: the map, the trainer file, the renderer
+    # and the animation format's dependency.
     table = build_table(load_scenario(args.scenario))
-    if args.trainer is not None:
-        q = load_q(args.trainer, table)
+    q = load_q(args.trainer, table) if args.trainer is not None else None
+    if not args.no_animation:
+        from dronecoach.physics.gl import renderer_error
+
+        problem = animation_error(args.format) or renderer_error()
+        if problem is not None:
+            raise UserError(f"cannot render the animation: {problem}; or pass --no-animation")
+    check_writable(args.out, 16 << 20)
+    if q is not None:
         source = str(args.trainer)
     else:
         from dronecoach.learning.kernel import run_agent
@@ -83,12 +91,6 @@ def fly(args: argparse.Namespace) -> int:
         )
         q = run.q
         source = f"trained now on the grid: {args.train_episodes} episodes, seed {args.seed}"
-    if not args.no_animation:
-        from dronecoach.physics.gl import renderer_error
-
-        problem = renderer_error()
-        if problem is not None:
-            raise UserError(f"cannot render the animation: {problem}; or pass --no-animation")
     env = UAVPhysicsEnv(
         table=table,
         max_steps=args.max_steps,
@@ -152,10 +154,11 @@ def fly(args: argparse.Namespace) -> int:
     (args.out / "flight.json").write_text(
         json.dumps(summary, indent=2, default=lambda v: None if math.isinf(v) else v)
     )
+    written = [*outputs.values(), str(args.out / "flight.json")]
     print(
         f"{table.grid.name}: {steps} actions, "
         f"{'reached the exit' if terminated else 'did not reach the exit'}, "
-        f"{len(collisions)} collisions; wrote {', '.join(outputs.values())}"
+        f"{len(collisions)} collisions; wrote {', '.join(written)}"
     )
     return 0
 

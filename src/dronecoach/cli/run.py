@@ -73,6 +73,9 @@ def _checked_run(args: argparse.Namespace, painter) -> int:
     if args.backend is not None:
         config = config.model_copy(update={"backend": args.backend})
     executor_settings(args)
+    from dronecoach.experiment.protocol import check_inputs
+
+    check_inputs(config)  # maps, transition and trainer files: before any folder is touched
     out = args.out or Path("runs") / config.name
     # The folder is checked, locked and started before any work, and keeps each agent as it
     # finishes: an interrupted or failed run loses only the agents in flight.

@@ -51,6 +51,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     executor_settings(args)  # checked before the folder is touched
     check_resumable(args.file, args.out, args.resume)
+    if args.file is not None:  # an invalid sweep file fails before --out is created
+        from dronecoach.sweep.spec import load_sweep
+
+        load_sweep(args.file)
     check_writable(args.out, 1_000_000)
     with FolderLock(args.out, "sweep") as lock:
         if lock.stale_pid is not None:

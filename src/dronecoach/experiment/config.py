@@ -216,6 +216,15 @@ class ExperimentConfig(_Strict):
     world: WorldConfig = WorldConfig()
     conditions: list[ConditionConfig] = Field(default_factory=paper_conditions, min_length=1)
 
+    @field_validator("conditions")
+    @classmethod
+    def _unique_conditions(cls, value: list[ConditionConfig]) -> list[ConditionConfig]:
+        # A field check, so that it is reported with every other field's problems at once.
+        names = [c.name for c in value]
+        if len(set(names)) != len(names):
+            raise ValueError(f"condition names must be unique, got {names}")
+        return value
+
     @field_validator("scenarios")
     @classmethod
     def _known_scenarios(cls, value: list[str]) -> list[str]:
@@ -240,9 +249,6 @@ class ExperimentConfig(_Strict):
                 f"calibrate the level (dronecoach calibrate --wind {self.physics.wind}) and use "
                 "the file as [world] transitions"
             )
-        names = [c.name for c in self.conditions]
-        if len(set(names)) != len(names):
-            raise ValueError(f"condition names must be unique, got {names}")
         for c in self.conditions:
             for kind in ("policy_shaping", "reward_shaping"):
                 last = schedule_last_episode(getattr(c, kind))

@@ -73,6 +73,17 @@ def _file_q(path: str, scenario: str, rewards: EnvRewards) -> np.ndarray:
     return load_q(Path(path), transition_table(scenario, rewards))
 
 
+def check_inputs(config: ExperimentConfig) -> None:
+    """Read and check every file the config names, now: each scenario's map and measured
+    transition file, and the trainer files (made for the same map). A command calls this
+    before it creates or writes any folder, so a wrong file is a UserError that leaves
+    nothing behind."""
+    for scenario in config.scenarios:
+        transition_table(scenario, config.rewards, config.world)
+        if config.trainer.source == "files" and any(c.advised for c in config.conditions):
+            _file_q(str(config.trainer.files[scenario]), scenario, config.rewards)
+
+
 def trainer_q(
     config: ExperimentConfig, scenario: str, pool: list[AgentResult] | None
 ) -> np.ndarray:

@@ -68,6 +68,19 @@ def plot_trajectory(
     return out
 
 
+def animation_error(fmt: str) -> str | None:
+    """Why an animation in `fmt` ("gif", "mp4") cannot be written here, or None: checked
+    before any flight, so a missing dependency costs nothing."""
+    import importlib.util
+
+    if fmt == "mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        return (
+            "MP4 output needs the imageio-ffmpeg package (pip install 'dronecoach[mp4]' or "
+            "imageio-ffmpeg); or write a .gif (--format gif)"
+        )
+    return None
+
+
 def write_animation(frames: Sequence[np.ndarray], out: str | Path, fps: int) -> Path:
     """Write frames as a GIF (always available) or an MP4 (needs the imageio-ffmpeg package)."""
     import imageio.v3 as iio
