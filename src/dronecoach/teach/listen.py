@@ -29,7 +29,7 @@ def decode_wav(data: bytes, max_seconds: float = MAX_SECONDS) -> np.ndarray:
     <= max_seconds), which bounds what decoding and resampling cost."""
     import soundfile as sf
 
-    from dronecoach.speech.corpus import resample, to_int16
+    from dronecoach.speech.corpus import to_int16
     from dronecoach.teach.limits import wav_header
 
     if not data:
@@ -50,7 +50,28 @@ def decode_wav(data: bytes, max_seconds: float = MAX_SECONDS) -> np.ndarray:
         x, rate = sf.read(io.BytesIO(data), dtype="float64", always_2d=True)
     except Exception as exc:
         raise UserError(f"the audio cannot be decoded: {exc}") from None
-    return to_int16(resample(x.mean(axis=1), rate) * 32768.0)
+    return to_int16(resample_bounded(x.mean(axis=1), rate) * 32768.0)
+
+
+MAX_RATIO_TERM = 500  # 16000/44100 = 160/441 stays exact; odd rates are approximated
+
+
+def resample_bounded(x: np.ndarray, rate: int) -> np.ndarray:
+    """Float signal at `rate` Hz -> 16 kHz by a polyphase filter whose up/down factors are at
+    most MAX_RATIO_TERM: exact for the usual rates (8, 11.025, 16, 22.05, 24, 32, 44.1, 48 kHz),
+    within 1e-5 of the true ratio for any other (a pitch change nobody hears). An exact ratio
+    for a rate such as 47,999 Hz (16000/47999) builds a filter of a million taps: 10 s and
+    120 MB for one 10 s clip, instead of 0.2 s."""
+    from fractions import Fraction
+
+    from scipy.signal import resample_poly
+
+    if rate == 16000:
+        return x
+    ratio = Fraction(16000, rate).limit_denominator(MAX_RATIO_TERM)
+    while ratio.numerator > MAX_RATIO_TERM:  # upsampling from 8 kHz: numerator small anyway
+        ratio = Fraction(16000, rate).limit_denominator(ratio.denominator // 2)
+    return resample_poly(x, ratio.numerator, ratio.denominator)
 
 
 class Listener:
@@ -94,6 +115,10 @@ class Listener:
         return None
 
     def warm_up(self, lang: str) -> None:
-        """Build the language's decoder now (the first utterance would otherwise wait)."""
+        """Build the language's decoder and import the audio readers now (the first utterance
+        would otherwise wait seconds for them)."""
+        import scipy.signal  # noqa: F401  (resampling)
+        import soundfile  # noqa: F401
+
         with self._lock:
             self._pipeline(lang).understand(np.zeros(1600, np.int16))
