@@ -421,3 +421,16 @@ def test_stalled_request_bodies_time_out(tmp_path, listener):
     assert all(r.startswith(b"HTTP/1.1 408") for r in replies), replies[0][:200]
     assert b"did not arrive within 1 s" in replies[0]
     assert waited < 8 and ok.status_code == 200
+
+
+def test_resampling_is_exact_for_usual_rates_and_bounded_for_odd_ones():
+    from fractions import Fraction
+
+    from dronecoach.teach.listen import MAX_RATIO_TERM, resample_bounded
+
+    for rate in (8000, 11025, 22050, 24000, 32000, 44100, 48000):
+        assert Fraction(16000, rate).denominator <= MAX_RATIO_TERM  # exact: no approximation
+        assert len(resample_bounded(np.zeros(rate), rate)) == 16000
+    for rate in (47999, 8001, 8004, 15984, 16001, 33333):
+        y = resample_bounded(np.zeros(rate), rate)
+        assert abs(len(y) - 16000) <= 16000 * 5e-4 + 1

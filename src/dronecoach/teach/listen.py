@@ -53,24 +53,25 @@ def decode_wav(data: bytes, max_seconds: float = MAX_SECONDS) -> np.ndarray:
     return to_int16(resample_bounded(x.mean(axis=1), rate) * 32768.0)
 
 
-MAX_RATIO_TERM = 500  # 16000/44100 = 160/441 stays exact; odd rates are approximated
+MAX_RATIO_TERM = 1000  # 16000/44100 = 160/441 stays exact; odd rates are approximated
 
 
 def resample_bounded(x: np.ndarray, rate: int) -> np.ndarray:
     """Float signal at `rate` Hz -> 16 kHz by a polyphase filter whose up/down factors are at
     most MAX_RATIO_TERM: exact for the usual rates (8, 11.025, 16, 22.05, 24, 32, 44.1, 48 kHz),
-    within 1e-5 of the true ratio for any other (a pitch change nobody hears). An exact ratio
-    for a rate such as 47,999 Hz (16000/47999) builds a filter of a million taps: 10 s and
-    120 MB for one 10 s clip, instead of 0.2 s."""
+    within 0.05 % of the true ratio for any other rate of 8-48 kHz (under a cent of pitch).
+    An exact ratio for a rate such as 47,999 Hz (16000/47999) builds a filter of about a
+    million taps: 1.2 s and 50 MB for one 10 s clip here, instead of 0.15 s."""
     from fractions import Fraction
 
     from scipy.signal import resample_poly
 
     if rate == 16000:
         return x
-    ratio = Fraction(16000, rate).limit_denominator(MAX_RATIO_TERM)
-    while ratio.numerator > MAX_RATIO_TERM:  # upsampling from 8 kHz: numerator small anyway
-        ratio = Fraction(16000, rate).limit_denominator(ratio.denominator // 2)
+    if rate > 16000:  # down: 16000/rate < 1, so the numerator is below the denominator
+        ratio = Fraction(16000, rate).limit_denominator(MAX_RATIO_TERM)
+    else:  # up: bound the denominator of rate/16000 instead
+        ratio = 1 / Fraction(rate, 16000).limit_denominator(MAX_RATIO_TERM)
     return resample_poly(x, ratio.numerator, ratio.denominator)
 
 
