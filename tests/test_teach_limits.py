@@ -434,3 +434,13 @@ def test_resampling_is_exact_for_usual_rates_and_bounded_for_odd_ones():
     for rate in (47999, 8001, 8004, 15984, 16001, 33333):
         y = resample_bounded(np.zeros(rate), rate)
         assert abs(len(y) - 16000) <= 16000 * 5e-4 + 1
+
+
+def test_the_printed_urls_cover_every_allowed_name():
+    printed = urls("127.0.0.1", PORT, TOKEN, ["teach.example"])
+    assert printed == [
+        f"http://127.0.0.1:{PORT}/?token={TOKEN}",
+        f"http://localhost:{PORT}/?token={TOKEN}",
+        f"http://teach.example:{PORT}/?token={TOKEN}",
+    ]
+    assert {u.split("/")[2] for u in printed} == allowed_hosts("127.0.0.1", PORT, ["teach.example"])
