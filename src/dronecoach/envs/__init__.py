@@ -16,6 +16,9 @@ from dronecoach.backends import ENTRY_POINTS, ENV_IDS
 
 GRID_ID = ENV_IDS["grid"]
 PHYSICS_ID = ENV_IDS["physics"]
+# Not a backend of the tabular protocol (its state is continuous): the deep agents' world.
+FLIGHT_ID = "dronecoach/UAVFlight-v0"
+FLIGHT_ENTRY_POINT = "dronecoach.envs.uav_flight:UAVFlightEnv"
 
 
 def register_envs() -> None:
@@ -23,6 +26,8 @@ def register_envs() -> None:
     for name, env_id in ENV_IDS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=ENTRY_POINTS[name])
+    if FLIGHT_ID not in gym.registry:
+        gym.register(id=FLIGHT_ID, entry_point=FLIGHT_ENTRY_POINT)
 
 
 def make_env(backend: str, scenario: str | Path, **kwargs) -> gym.Env:

@@ -1,0 +1,157 @@
+"""Velocity set-point flight: many physics steps of one control step in one compiled call.
+
+The flight environment (`envs.uav_flight`) commands body-frame velocity, climb and yaw rate,
+held for one control step. This module flies such a command: a reference point moves with the
+commanded world velocity (a "carrot"), and the geometric SE(3) controller of
+`physics.controller` (same gains, same parameter array) tracks it with the command as velocity
+feed-forward. The reference never runs more than `CARROT_LEAD` ahead of the drone, so a drone
+held back by a wall or wind does not wind up a large error.
+
+Speed: `mj_step` cannot be called from Numba, so a control step alternates one compiled call
+(`velocity_control`) and one `mj_step` per physics step; everything else (disturbance, drag,
+the reference) is inside the compiled call, no NumPy temporaries (see docs/deep.md for the
+measured cost against bare `mj_step`).
+
+In this one file on purpose: Numba's cache of a function is not refreshed when a compiled
+function it calls from another file changes.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from dronecoach.physics.controller import (
+    P_FMAX,
+    P_JX,
+    P_JY,
+    P_JZ,
+    P_KR,
+    P_KRZ,
+    P_KV,
+    P_KVZ,
+    P_KW,
+    P_KWZ,
+    P_KX,
+    P_KXZ,
+    P_MASS,
+    P_YAW_PRIORITY,
+)
+from dronecoach.physics.model import GRAVITY
+
+# Layout of the work array `w` (float64[W_SIZE]) of one flight: what changes per control step
+# (command, steady force), the carrot (reference position and yaw) and the physics step
+# counter, in one array so that a physics step calls the compiled function with few arguments
+# (Numba's dispatch costs per argument).
+W_CMD = 0  # forward, left, climb (m/s), yaw rate (rad/s)
+W_CAR = 4  # reference x, y, z, yaw
+W_STEADY = 8  # steady force x, y (N)
+W_DT, W_DRAG, W_STEP = 10, 11, 12  # physics step (s), drag coefficient, step counter
+W_SIZE = 13
+CARROT_LEAD = 0.3  # m: the reference stays within this distance of the (estimated) drone
+Z_MIN, Z_MAX = 0.3, 2.7  # m: the reference altitude is kept inside the arena's height
+
+
+@njit(cache=True, inline="always")
+def _clip(v, lo, hi):
+    return lo if v < lo else (hi if v > hi else v)
+
+
+@njit(cache=True)
+def velocity_control(qpos, qvel, ctrl, force, w, par, noise):
+    """Advance the carrot of `w` by one physics step and write rotor thrusts into `ctrl`.
+
+    The command is body-frame (forward, left, climb, yaw rate) in m/s and rad/s, about the
+    reference yaw. noise[k] (k = the step counter, held at the last row) is the estimate
+    error x, y (the controller flies on qpos + error) and the air velocity x, y: the drag
+    `drag |w - v| (w - v)` plus the steady force (N) is written into force[0:2].
+    """
+    m = par[P_MASS]
+    dt = w[W_DT]
+    k = min(int(w[W_STEP]), noise.shape[0] - 1)
+    w[W_STEP] += 1.0
+    ex, ey, wx, wy = noise[k, 0], noise[k, 1], noise[k, 2], noise[k, 3]
+    px, py, pz = qpos[0] + ex, qpos[1] + ey, qpos[2]
+    # Carrot: yaw and position move with the command, held near the drone.
+    yaw_r = w[W_CAR + 3] + w[W_CMD + 3] * dt
+    w[W_CAR + 3] = yaw_r
+    c, s = math.cos(yaw_r), math.sin(yaw_r)
+    vx = c * w[W_CMD] - s * w[W_CMD + 1]
+    vy = s * w[W_CMD] + c * w[W_CMD + 1]
+    vz = w[W_CMD + 2]
+    if (w[W_CAR + 2] >= Z_MAX and vz > 0.0) or (w[W_CAR + 2] <= Z_MIN and vz < 0.0):
+        vz = 0.0
+    rx = w[W_CAR] + vx * dt - px
+    ry = w[W_CAR + 1] + vy * dt - py
+    rz = _clip(w[W_CAR + 2] + vz * dt, Z_MIN, Z_MAX) - pz
+    lead = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if lead > CARROT_LEAD:
+        shrink = CARROT_LEAD / lead
+        rx, ry, rz = rx * shrink, ry * shrink, rz * shrink
+    w[W_CAR], w[W_CAR + 1], w[W_CAR + 2] = px + rx, py + ry, pz + rz
+    # Desired force: PD on the carrot with the command as velocity feed-forward.
+    fx = par[P_KX] * rx - par[P_KV] * (qvel[0] - vx)
+    fy = par[P_KX] * ry - par[P_KV] * (qvel[1] - vy)
+    fz = par[P_KXZ] * rz - par[P_KVZ] * (qvel[2] - vz) + m * GRAVITY
+    # Rotation matrix from the quaternion (w, x, y, z).
+    qw, qx, qy, qz = qpos[3], qpos[4], qpos[5], qpos[6]
+    r00 = 1 - 2 * (qy * qy + qz * qz)
+    r01 = 2 * (qx * qy - qw * qz)
+    r02 = 2 * (qx * qz + qw * qy)
+    r10 = 2 * (qx * qy + qw * qz)
+    r11 = 1 - 2 * (qx * qx + qz * qz)
+    r12 = 2 * (qy * qz - qw * qx)
+    r20 = 2 * (qx * qz - qw * qy)
+    r21 = 2 * (qy * qz + qw * qx)
+    r22 = 1 - 2 * (qx * qx + qy * qy)
+    thrust = fx * r02 + fy * r12 + fz * r22
+    nf = math.sqrt(fx * fx + fy * fy + fz * fz)
+    b3x, b3y, b3z = fx / nf, fy / nf, fz / nf
+    # b2 = b3 x (c, s, 0) / |.|, b1 = b2 x b3
+    b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
+    n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    b1x = b2y * b3z - b2z * b3y
+    b1y = b2z * b3x - b2x * b3z
+    b1z = b2x * b3y - b2y * b3x
+    # eR = 0.5 vee(Rd^T R - R^T Rd)
+    e01 = b1x * r01 + b1y * r11 + b1z * r21
+    e02 = b1x * r02 + b1y * r12 + b1z * r22
+    e10 = b2x * r00 + b2y * r10 + b2z * r20
+    e12 = b2x * r02 + b2y * r12 + b2z * r22
+    e20 = b3x * r00 + b3y * r10 + b3z * r20
+    e21 = b3x * r01 + b3y * r11 + b3z * r21
+    erx = 0.5 * (e21 - e12)
+    ery = 0.5 * (e02 - e20)
+    erz = 0.5 * (e10 - e01)
+    # Desired body rate (0, 0, yaw rate) in the desired frame, seen in the body frame (as in
+    # `controller.control`): the third column of R^T Rd is (e20, e21, e22).
+    e22 = b3x * r02 + b3y * r12 + b3z * r22
+    wbx, wby, wbz = qvel[3], qvel[4], qvel[5]
+    r = w[W_CMD + 3]
+    jx, jy, jz = par[P_JX], par[P_JY], par[P_JZ]
+    mx = jx * (-par[P_KR] * erx - par[P_KW] * (wbx - e20 * r)) + (jz - jy) * wby * wbz
+    my = jy * (-par[P_KR] * ery - par[P_KW] * (wby - e21 * r)) + (jx - jz) * wbz * wbx
+    mz = jz * (-par[P_KRZ] * erz - par[P_KWZ] * (wbz - e22 * r)) + (jy - jx) * wbx * wby
+    fmax = par[P_FMAX]
+    if par[P_YAW_PRIORITY] > 0.5:
+        lo, hi = -math.inf, math.inf
+        for i in range(4):
+            o = 17 + 4 * i
+            a = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my
+            b = par[o + 3]
+            if b > 0.0:
+                lo, hi = max(lo, -a / b), min(hi, (fmax - a) / b)
+            elif b < 0.0:
+                lo, hi = max(lo, (fmax - a) / b), min(hi, -a / b)
+        mz = 0.0 if lo > hi else _clip(mz, lo, hi)
+    for i in range(4):
+        o = 17 + 4 * i
+        u = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my + par[o + 3] * mz
+        ctrl[i] = _clip(u, 0.0, fmax)
+    # Drag of the air velocity relative to the drone.
+    ax, ay = wx - qvel[0], wy - qvel[1]
+    c = w[W_DRAG] * math.sqrt(ax * ax + ay * ay)
+    force[0] = c * ax + w[W_STEADY]
+    force[1] = c * ay + w[W_STEADY + 1]
