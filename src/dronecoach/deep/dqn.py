@@ -1,0 +1,217 @@
+"""Double DQN (van Hasselt et al. 2016) on UAVFlight-v0's discrete commands, CleanRL style.
+
+Read top to bottom: the hyper-parameters (`Config`), the Q-network, the replay buffer, the
+training loop, greedy evaluation. PyTorch on the CPU (the optional extra `dronecoach[deep]`;
+why PyTorch: docs/deep.md). Double DQN: the online network picks the next action, the target
+network (copied every `target_network_frequency` steps) values it; Huber loss; linear
+epsilon decay.
+
+Advice: train it on an env wrapped in `deep.advice.Shaping` (or PolicyShaping /
+RewardShaping) and it stores the *executed* action (`info["action"]`) and the reward it got,
+as the paper's learner updates Q. Everything random comes from `seed` (exploration, replay
+sampling: NumPy; initial weights: torch), so a run repeats on one machine with one thread
+count.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class Config:
+    """Hyper-parameters (CleanRL's dqn.py names where they exist)."""
+
+    total_steps: int = 100_000  # env steps of training
+    learning_rate: float = 5e-4
+    buffer_size: int = 100_000
+    gamma: float = 0.99
+    target_network_frequency: int = 500  # env steps between target copies
+    batch_size: int = 128
+    start_e: float = 1.0
+    end_e: float = 0.05
+    exploration_fraction: float = 0.3  # of total_steps to decay epsilon over
+    learning_starts: int = 1_000
+    train_frequency: int = 4  # env steps per gradient step
+    hidden: int = 128
+    reward_scale: float = 0.01  # the paper's rewards (+1000 at the exit) times this
+    threads: int = 1  # torch intra-op threads
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.total_steps < 1 or self.batch_size < 1 or self.train_frequency < 1:
+            raise ValueError("total_steps, batch_size and train_frequency must be >= 1")
+        if not 0.0 <= self.end_e <= self.start_e <= 1.0:
+            raise ValueError("need 0 <= end_e <= start_e <= 1")
+
+
+class QNetwork(nn.Module):
+    def __init__(self, n_obs: int, n_actions: int, hidden: int):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(n_obs, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, n_actions),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class Replay:
+    """A ring buffer of transitions (observation, action, reward, next observation, done)."""
+
+    def __init__(self, size: int, n_obs: int):
+        self.obs = np.zeros((size, n_obs), np.float32)
+        self.next_obs = np.zeros((size, n_obs), np.float32)
+        self.actions = np.zeros(size, np.int64)
+        self.rewards = np.zeros(size, np.float32)
+        self.dones = np.zeros(size, np.float32)
+        self.size, self.n, self.i = size, 0, 0
+
+    def add(self, o, a, r, o2, done) -> None:
+        i = self.i
+        self.obs[i], self.actions[i], self.rewards[i], self.next_obs[i], self.dones[i] = (
+            o, a, r, o2, done,
+        )  # fmt: skip
+        self.i = (i + 1) % self.size
+        self.n = min(self.n + 1, self.size)
+
+    def sample(self, rng: np.random.Generator, k: int):
+        j = rng.integers(0, self.n, size=k)
+        return (
+            torch.from_numpy(self.obs[j]),
+            torch.from_numpy(self.actions[j]),
+            torch.from_numpy(self.rewards[j]),
+            torch.from_numpy(self.next_obs[j]),
+            torch.from_numpy(self.dones[j]),
+        )
+
+
+def epsilon(cfg: Config, step: int) -> float:
+    span = max(1.0, cfg.exploration_fraction * cfg.total_steps)
+    return max(cfg.end_e, cfg.start_e + (cfg.end_e - cfg.start_e) * step / span)
+
+
+@dataclass
+class Result:
+    """A trained agent and its learning curves."""
+
+    q: nn.Module  # the Q-network (DQN) or the actor (SAC)
+    config: object
+    episodes: list[dict]  # per episode: env_steps (at its end), return, received, reached, ...
+    evaluations: list[dict]  # per evaluation: env_steps, success rate, mean steps
+    env_steps: int
+    wall_s: float
+
+
+def greedy_policy(q: QNetwork) -> Callable[[np.ndarray], int]:
+    def act(obs) -> int:
+        with torch.no_grad():
+            return int(q(torch.as_tensor(obs, dtype=torch.float32)[None]).argmax(1).item())
+
+    return act
+
+
+def train(
+    env: gym.Env,
+    cfg: Config,
+    eval_env: gym.Env | None = None,
+    eval_every: int = 0,
+    eval_episodes: int = 10,
+    progress: Callable[[int, dict], None] | None = None,
+    deadline_s: float | None = None,
+) -> Result:
+    """Train on `env` for cfg.total_steps env steps (or until `deadline_s` of wall time)."""
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    n_obs, n_actions = env.observation_space.shape[0], env.action_space.n
+    q = QNetwork(n_obs, n_actions, cfg.hidden)
+    target = QNetwork(n_obs, n_actions, cfg.hidden)
+    target.load_state_dict(q.state_dict())
+    opt = torch.optim.Adam(q.parameters(), lr=cfg.learning_rate)
+    buf = Replay(min(cfg.buffer_size, cfg.total_steps), n_obs)
+    act = greedy_policy(q)
+    episodes, evaluations = [], []
+    start = time.perf_counter()
+    obs, info = env.reset(seed=cfg.seed)
+    ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
+    for step in range(cfg.total_steps):
+        # Act: epsilon-greedy (an advice wrapper may replace the action).
+        if rng.random() < epsilon(cfg, step):
+            a = int(rng.integers(n_actions))
+        else:
+            a = act(obs)
+        obs2, r, term, trunc, info = env.step(a)
+        executed = int(info.get("action", a))
+        buf.add(obs, executed, r * cfg.reward_scale, obs2, float(term))
+        ep["return"] += info.get("env_reward", r)
+        ep["received"] += r
+        ep["steps"] += 1
+        ep["collisions"] += info.get("outcome") == "collision"
+        ep["advice"] += sum(v is not None for v in info.get("advice", {}).values())
+        obs = obs2
+        if term or trunc:
+            ep.update(
+                episode=len(episodes), env_steps=step + 1, reached=info.get("outcome") == "target"
+            )
+            episodes.append(ep)
+            if progress is not None:
+                progress(step + 1, ep)
+            ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
+            obs, info = env.reset()
+        # Learn: one Double-DQN step every train_frequency env steps.
+        if step >= cfg.learning_starts and step % cfg.train_frequency == 0:
+            o, a_, r_, o2, d = buf.sample(rng, cfg.batch_size)
+            with torch.no_grad():
+                best = q(o2).argmax(1, keepdim=True)
+                y = r_ + cfg.gamma * (1.0 - d) * target(o2).gather(1, best).squeeze(1)
+            pred = q(o).gather(1, a_[:, None]).squeeze(1)
+            loss = nn.functional.smooth_l1_loss(pred, y)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        if step % cfg.target_network_frequency == 0:
+            target.load_state_dict(q.state_dict())
+        if eval_env is not None and eval_every and (step + 1) % eval_every == 0:
+            ev = evaluate(eval_env, act, eval_episodes)
+            ev["env_steps"] = step + 1
+            ev["wall_s"] = time.perf_counter() - start
+            evaluations.append(ev)
+            if progress is not None:
+                progress(step + 1, ev)
+        if deadline_s is not None and time.perf_counter() - start > deadline_s:
+            break
+    return Result(q, cfg, episodes, evaluations, step + 1, time.perf_counter() - start)
+
+
+def evaluate(env: gym.Env, policy: Callable, episodes: int, seed: int = 10_000) -> dict:
+    """Greedy episodes from seeds seed, seed + 1, ...: success rate and mean steps."""
+    reached, steps = 0, []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        n, done = 0, False
+        while not done:
+            obs, _r, term, trunc, info = env.step(policy(obs))
+            n += 1
+            done = term or trunc
+        reached += info["outcome"] == "target"
+        steps.append(n)
+    return {"success": reached / episodes, "mean_steps": float(np.mean(steps))}
+
+
+def throughput(env: gym.Env, cfg: Config, seconds: float) -> tuple[int, float]:
+    """(env steps, wall s) of training for about `seconds` (updates included)."""
+    big = Config(**{**asdict(cfg), "total_steps": 10_000_000})
+    res = train(env, big, deadline_s=seconds)
+    return res.env_steps, res.wall_s

@@ -1,0 +1,87 @@
+"""The deep agents: Double DQN learns to fly out of a tiny map (not timed); seeded runs repeat;
+the deep experiment runs, resumes and writes its table and figure; the default start-up does
+not import the framework."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from dronecoach.core.grid import GridMap  # noqa: E402
+from dronecoach.core.transitions import build_table  # noqa: E402
+from dronecoach.deep import dqn  # noqa: E402
+from dronecoach.envs.uav_flight import UAVFlightEnv  # noqa: E402
+
+TINY = GridMap.from_text("..T\n...\nS..", name="tiny")
+
+
+def tiny_env():
+    return UAVFlightEnv(table=build_table(TINY), time_limit=10.0)
+
+
+def test_dqn_learns_to_reach_the_exit_of_a_tiny_map():
+    cfg = dqn.Config(total_steps=3000, learning_starts=500, seed=0)
+    before = dqn.evaluate(tiny_env(), dqn.greedy_policy(dqn.QNetwork(14, 9, cfg.hidden)), 5)
+    res = dqn.train(tiny_env(), cfg, eval_env=tiny_env(), eval_every=500, eval_episodes=5)
+    best = max(ev["success"] for ev in res.evaluations)
+    assert before["success"] == 0.0
+    assert best >= 0.8, res.evaluations
+    late = [e["reached"] for e in res.episodes[-20:]]
+    early = [e["reached"] for e in res.episodes[:20]]
+    assert np.mean(late) > np.mean(early)
+
+
+def test_seeded_dqn_runs_repeat_exactly():
+    def run():
+        cfg = dqn.Config(total_steps=400, learning_starts=100, batch_size=32, seed=3)
+        res = dqn.train(tiny_env(), cfg)
+        return [p.detach().numpy().copy() for p in res.q.parameters()], res.episodes
+
+    (w1, e1), (w2, e2) = run(), run()
+    assert e1 == e2
+    assert all(np.array_equal(a, b) for a, b in zip(w1, w2, strict=True))
+
+
+def test_sac_trains_on_continuous_commands_and_repeats():
+    from dronecoach.deep import sac
+
+    def run():
+        env = UAVFlightEnv(table=build_table(TINY), time_limit=10.0, action_mode="continuous")
+        cfg = sac.Config(total_steps=300, learning_starts=100, batch_size=32, seed=1)
+        res = sac.train(env, cfg, eval_env=env, eval_every=300, eval_episodes=1)
+        return [p.detach().numpy().copy() for p in res.q.parameters()], res
+
+    (w1, r1), (w2, _r2) = run(), run()
+    assert r1.env_steps == 300 and len(r1.evaluations) == 1
+    assert all(np.array_equal(a, b) for a, b in zip(w1, w2, strict=True))
+
+
+def test_deep_experiment_writes_and_resumes(tmp_path):
+    from dronecoach.deep import experiment
+
+    args = ["--preset", "deep-quick", "--out", str(tmp_path), "--steps", "300",
+            "--eval-every", "150", "--agents", "1",
+            "--conditions", "autonomous", "policy_shaping"]  # fmt: skip
+    assert experiment.main(args) == 0
+    runs = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    assert runs == ["tiny_autonomous_0.json", "tiny_policy_shaping_0.json"]
+    summary = (tmp_path / "summary.csv").read_text().splitlines()
+    assert summary[0].startswith("scenario,condition,agents,final_success_mean")
+    assert len(summary) == 3
+    assert (tmp_path / "learning_curves.png").stat().st_size > 1000
+    stamp = (tmp_path / "runs" / runs[0]).stat().st_mtime_ns
+    assert experiment.main(args) == 0  # again: both kept, not rerun
+    assert (tmp_path / "runs" / runs[0]).stat().st_mtime_ns == stamp
+
+
+def test_import_and_help_do_not_import_the_framework():
+    code = (
+        "import sys, dronecoach, dronecoach.deep, dronecoach.deep.advice;"
+        "from dronecoach.cli import main;"
+        "print('torch' in sys.modules, 'jax' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
