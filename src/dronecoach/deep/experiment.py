@@ -265,7 +265,8 @@ def figure(path: Path, groups: dict) -> None:
             n = np.sum(~np.isnan(ys), axis=0)
             se = np.nanstd(ys, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)) if len(rs) > 1 else 0
             ax.plot(xs, mean, label=f"{condition.replace('_', ' ')} (n={len(rs)})")
-            ax.fill_between(xs, mean - 1.96 * se, mean + 1.96 * se, alpha=0.2)
+            lo, hi = np.clip(mean - 1.96 * se, 0, 1), np.clip(mean + 1.96 * se, 0, 1)
+            ax.fill_between(xs, lo, hi, alpha=0.2)
         ax.set_title(f"Double DQN on UAVFlight-v0, {scenario}")
         ax.set_xlabel("environment steps (0.2 s each)")
         ax.set_ylabel("greedy success rate")
