@@ -75,6 +75,9 @@ def test_deep_experiment_writes_and_resumes(tmp_path):
     stamp = (tmp_path / "runs" / runs[0]).stat().st_mtime_ns
     assert experiment.main(args) == 0  # again: both kept, not rerun
     assert (tmp_path / "runs" / runs[0]).stat().st_mtime_ns == stamp
+    with pytest.raises(SystemExit):  # other settings into the same folder: refused, kept
+        experiment.main([*args[:4], "--steps", "400"])
+    assert (tmp_path / "runs" / runs[0]).stat().st_mtime_ns == stamp
 
 
 def test_import_and_help_do_not_import_the_framework():

@@ -170,9 +170,16 @@ def main(argv: list[str] | None = None) -> int:
                 load_scenario(s)
             except UserError as exc:
                 p.error(str(exc))
+    spec = json.dumps(preset.__dict__, indent=1, default=list)
+    stamp = a.out / "preset.json"
+    if stamp.exists() and _same_runs(stamp.read_text(), spec) is False:
+        p.error(
+            f"{a.out} holds runs of another preset or other settings ({stamp}); "
+            "give a new --out, or the settings it was made with"
+        )
     runs = a.out / "runs"
     runs.mkdir(parents=True, exist_ok=True)
-    (a.out / "preset.json").write_text(json.dumps(preset.__dict__, indent=1, default=list))
+    stamp.write_text(spec)
     results = []
     for scenario in preset.scenarios:
         trainer = None
@@ -198,6 +205,16 @@ def main(argv: list[str] | None = None) -> int:
                 )
     write_outputs(a.out, results)
     return 0
+
+
+def _same_runs(old: str, new: str) -> bool:
+    """Whether two presets train the same runs (scenarios, conditions and agents may differ:
+    a later command may add or collect runs)."""
+    a, b = json.loads(old), json.loads(new)
+    for key in ("scenarios", "conditions", "agents"):
+        a.pop(key, None)
+        b.pop(key, None)
+    return a == b
 
 
 def write_outputs(out: Path, results: list[dict]) -> None:
