@@ -28,6 +28,41 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 DPI = 110
+# The formats every figure is written in (the first is the one reports embed), and the DPI of
+# raster formats: `configure` sets them, before a Painter forks, from --figure-format / --dpi.
+FORMATS: tuple[str, ...] = ("png",)
+FIGURE_FORMATS = ("png", "svg", "pdf")
+# Okabe & Ito's colour-blind-safe palette (Wong, Nature Methods 8:441, 2011), black last.
+PALETTE = (
+    "#0072B2",
+    "#E69F00",
+    "#009E73",
+    "#D55E00",
+    "#CC79A7",
+    "#56B4E9",
+    "#F0E442",
+    "#000000",
+)
+# Confusion matrices: what the channel turned into no advice at all (one name everywhere).
+REJECTED = "rejected"
+
+
+def configure(formats: Sequence[str] = ("png",), dpi: int = 110) -> None:
+    """Set the figure formats (png first is what reports embed) and raster DPI."""
+    global FORMATS, DPI
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or not formats:
+        from dronecoach.errors import UserError
+
+        raise UserError(
+            f"--figure-format {','.join(formats)}: use one or more of {', '.join(FIGURE_FORMATS)}"
+        )
+    if not 20 <= dpi <= 1200:
+        from dronecoach.errors import UserError
+
+        raise UserError(f"--dpi must be between 20 and 1200, got {dpi}")
+    FORMATS = ("png", *(f for f in dict.fromkeys(formats) if f != "png"))
+    DPI = dpi
 
 
 def figure(**kwargs) -> Figure:
@@ -41,10 +76,14 @@ def figure(**kwargs) -> Figure:
 
 
 def save(fig: Figure, path: str | Path) -> Path:
-    """Write the figure as a PNG (parent folders made) and return its path."""
+    """Write the figure as a PNG (parent folders made), and beside it in every other format
+    of FORMATS (same name, other suffix); returns the PNG's path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 3})
+    for fmt in FORMATS:
+        if fmt != "png":
+            fig.savefig(path.with_suffix(f".{fmt}"), dpi=DPI)
     return path
 
 
@@ -62,18 +101,28 @@ def plot_confusion(
     path: str | Path,
     title: str,
 ) -> Path:
-    """Save a confusion matrix (counts or rates; rows = intended) as a PNG heat map."""
+    """Save a confusion matrix (counts or rates; rows = intended) as a heat map: colour is the
+    share of its row (row-normalised, one 0-100 % scale with a colour bar), each cell
+    written as its count (or rate) and share; a last column named "nothing" is shown as
+    REJECTED."""
     m = np.asarray(matrix, dtype=float)
     if m.shape != (len(row_labels), len(col_labels)):
         raise ValueError(f"matrix {m.shape} does not fit {len(row_labels)}x{len(col_labels)}")
+    col_labels = [REJECTED if c == "nothing" else c for c in col_labels]
     fig = figure(
-        figsize=(1.0 + 0.6 * len(col_labels), 1.4 + 0.5 * len(row_labels)), layout="constrained"
+        figsize=(2.0 + 0.75 * len(col_labels), 1.6 + 0.55 * len(row_labels)), layout="constrained"
     )
     ax = fig.subplots()
-    rates = m / np.maximum(m.sum(axis=1, keepdims=True), 1e-12)
-    ax.imshow(rates, cmap="Blues", vmin=0, vmax=1)
+    totals = m.sum(axis=1, keepdims=True)
+    rates = m / np.maximum(totals, 1e-12)
+    image = ax.imshow(100 * rates, cmap="Blues", vmin=0, vmax=100)
+    bar = fig.colorbar(image, ax=ax, shrink=0.85)
+    bar.set_label("% of the row (intended command)")
     ax.set_xticks(range(len(col_labels)), col_labels, rotation=45, ha="right")
-    ax.set_yticks(range(len(row_labels)), row_labels)
+    ax.set_yticks(
+        range(len(row_labels)),
+        [f"{r} (n={t:.0f})" for r, t in zip(row_labels, totals[:, 0], strict=True)],
+    )
     ax.set_xlabel("delivered")
     ax.set_ylabel("intended")
     ax.set_title(title, fontsize=10, wrap=True)
@@ -81,9 +130,17 @@ def plot_confusion(
     for i in range(m.shape[0]):
         for j in range(m.shape[1]):
             if m[i, j]:
-                text = f"{round(m[i, j]):.0f}" if integral else f"{m[i, j]:.2f}"
+                count = f"{round(m[i, j]):.0f}" if integral else f"{m[i, j]:.2f}"
                 color = "white" if rates[i, j] > 0.5 else "black"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7, color=color)
+                ax.text(
+                    j,
+                    i,
+                    f"{count}\n{100 * rates[i, j]:.0f} %",
+                    ha="center",
+                    va="center",
+                    fontsize=6.5,
+                    color=color,
+                )
     return save(fig, path)
 
 

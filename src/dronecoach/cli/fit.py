@@ -84,12 +84,30 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _paper_conditions_or_refuse(config) -> None:
+    """`claims` judges the paper's claims, which are about its four conditions: an experiment
+    without them is refused before any work (it would give an empty table)."""
+    from dronecoach.experiment.readings import PAPER_CONDITIONS
+
+    names = [c.name for c in config.conditions]
+    missing = [c for c in PAPER_CONDITIONS if c not in names]
+    if missing:
+        raise UserError(
+            f"claims checks the paper's claims, which compare its four conditions "
+            f"({', '.join(PAPER_CONDITIONS)}); {config.name!r} has {', '.join(names)} "
+            f"(missing {', '.join(missing)}). To compare your own conditions, read the run "
+            "report's 'Conditions against ...' table, or run twice and use "
+            "`dronecoach compare RUN_A RUN_B --out DIR`; for many seeds, a sweep with seeds."
+        )
+
+
 def cmd_claims(args: argparse.Namespace) -> int:
     from dronecoach.experiment.claims import claims_across_seeds, write_claim_shares
     from dronecoach.experiment.config import load_config
 
     console = _console()
     config = load_config(args.experiment)
+    _paper_conditions_or_refuse(config)
     seeds = parse_seeds(args.seeds)
     check_writable(Path(args.out), 1 << 20)
     with make_executor(*executor_settings(args)) as executor:

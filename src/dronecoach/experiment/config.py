@@ -215,6 +215,9 @@ class ExperimentConfig(_Strict):
     shaping: ShapingRewards = ShapingRewards()
     world: WorldConfig = WorldConfig()
     conditions: list[ConditionConfig] = Field(default_factory=paper_conditions, min_length=1)
+    # "paper": the report sets this run beside the paper's Table and claims even where its
+    # conditions are not the paper's four (by default only the paper's protocol is).
+    compare_to: Literal["paper"] | None = None
 
     @field_validator("scenarios")
     @classmethod
@@ -285,6 +288,8 @@ class ExperimentConfig(_Strict):
         data = handler(self)
         if isinstance(data, dict) and data.get("physics") == {"wind": "calm"}:
             data.pop("physics")
+        if isinstance(data, dict) and data.get("compare_to", 0) is None:
+            data.pop("compare_to")  # a report option: no store key changes for it
         return data
 
     def to_toml(self) -> str:

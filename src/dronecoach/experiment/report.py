@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach.experiment.config import WorldConfig
+from dronecoach.experiment.config import WorldConfig, schedule_peak
 from dronecoach.experiment.readings import (
     PAPER_CLAIMS,
+    PAPER_CONDITIONS,
     READINGS,
     CellStatistics,
     reading_fits,
@@ -17,8 +18,9 @@ from dronecoach.experiment.readings import (
 )
 from dronecoach.experiment.results import ExperimentResult
 from dronecoach.experiment.step_limit import step_limit_warning
+from dronecoach.experiment.tasks import scenario_label
 from dronecoach.learning.qlearning import EpisodeStats
-from dronecoach.reporting import Painter, md_table
+from dronecoach.reporting import REJECTED, Painter, md_table
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
 # by the agents" (../shared/seed/000_94342873eb72d253.txt); scenario "open" is "Without
@@ -80,9 +82,9 @@ def channel_sections(
                 "dronecoach.reporting:plot_confusion",
                 m,
                 labels,
-                [*labels, "nothing"],
+                [*labels, REJECTED],
                 out / f"channel_{drawn[-1]}.png",
-                f"{name}: {kind} (counts over the run)",
+                f"{name}: {kind} (counts over the run; colour: share of the row)",
             )
     sections = [
         f"## The advice channel: {name}",
@@ -106,38 +108,103 @@ def channel_sections(
             out / "channel_vs_direct.png",
             name,
         )
-        ours = {(r["scenario"], r["condition"]): r for r in result.summary}
-        base = {(r["scenario"], r["condition"]): r for r in baseline.summary}
-        cmp_rows = [
-            [
-                s,
-                c.replace("_", " "),
-                f"{base[(s, c)]['mean_return']:.1f}",
-                f"{ours[(s, c)]['mean_return']:.1f}",
-                f"{ours[(s, c)]['mean_return'] - base[(s, c)]['mean_return']:+.1f}",
-                f"[{ours[(s, c)]['ci95_low']:.1f}, {ours[(s, c)]['ci95_high']:.1f}]",
-            ]
-            for (s, c) in ours
-            if (s, c) in base
-        ]
+        from dronecoach.experiment.reliability import difference
+
+        ours, base = agent_scores(result), agent_scores(baseline)
+        cmp_rows = []
+        for s, c in ours:
+            if (s, c) not in base or (s, c) not in advised:
+                continue
+            paired = len(ours[(s, c)]) == len(base[(s, c)])
+            d = difference(base[(s, c)], ours[(s, c)], paired, (s, c, "channel"))
+            cmp_rows.append(
+                [
+                    s,
+                    c.replace("_", " "),
+                    f"{base[(s, c)].mean():.1f}",
+                    f"{ours[(s, c)].mean():.1f}",
+                    d.mean.show(),
+                    d.improvement.show(2),
+                    d.verdict,
+                ]
+            )
         sections += [
             "### Learning through this channel against the direct channel",
             "The same config and seeds with the lossless direct channel (the autonomous "
-            "condition is identical by construction).",
-            md_table(["scenario", "condition", "direct", name, "difference", "95 % CI"], cmp_rows),
+            "condition is identical by construction). *difference*: this channel minus direct, "
+            "the mean of the agents' paired differences (same seeds) with its bootstrap 95 % "
+            "interval; *P(better)*: probability that an agent through this channel beats one "
+            "through the direct channel.",
+            md_table(
+                [
+                    "scenario",
+                    "condition",
+                    "direct",
+                    name,
+                    "difference [95 % CI]",
+                    "P(better)",
+                    "verdict",
+                ],
+                cmp_rows,
+            ),
             "![channel vs direct](channel_vs_direct.png)",
         ]
     return sections
 
 
 def _ci(cell: CellStatistics, col: str) -> str:
+    """A statistic with its bootstrap interval; n/a where one agent cannot give it."""
     lo, hi = cell.interval(col)
+    if cell.returns["env"].shape[0] < 2:  # one agent: no resampling over agents
+        agents_spread = col in ("std_return", "std_received")
+        return "n/a" if agents_spread else f"{cell.point[col]:.1f} [n/a]"
     return f"{cell.point[col]:.1f} [{lo:.1f}, {hi:.1f}]"
 
 
-def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]:
-    """The paper's Table under every reading, which reading fits its pattern, and each claim's
-    verdict under each reading (bootstrap 95 % intervals over agents)."""
+def chosen_reading(cells: dict[tuple[str, str], CellStatistics]):
+    """The reading that fits the paper's pattern best here (None where no claim is testable)."""
+    fits = reading_fits(cells, PAPER_TABLE)
+    return fits[0].reading if fits and fits[0].claims_tested else None
+
+
+def paper_protocol(config) -> bool:
+    """Is this experiment the paper's protocol (its four conditions, by name and by which
+    advice each gives, in its scenarios), or does it name `compare_to = "paper"`? Only then
+    does the report set its numbers beside the paper's Table and claims."""
+    if getattr(config, "compare_to", None) == "paper":
+        return True
+    pattern = {
+        c.name: (schedule_peak(c.policy_shaping) > 0, schedule_peak(c.reward_shaping) > 0)
+        for c in config.conditions
+    }
+    paper = dict(zip(PAPER_CONDITIONS, ((0, 0), (1, 0), (0, 1), (1, 1)), strict=True))
+    scenarios = {scenario_label(s) for s in config.scenarios}
+    return pattern == {k: (bool(a), bool(b)) for k, (a, b) in paper.items()} and scenarios <= {
+        "open",
+        "pillars",
+    }
+
+
+def readings_sections(
+    cells: dict[tuple[str, str], CellStatistics], paper: bool = True
+) -> list[str]:
+    """The paper's Table under every reading, which reading fits its pattern (bootstrap 95 %
+    intervals over agents); with `paper` False, every cell's readings without the paper's."""
+    if not paper:
+        return [
+            "## Spread under each reading",
+            "The spread over *agents* (each agent's mean return), over the episodes of the "
+            "mean learning *curve*, or over all *episodes*, of the environment's return (*env*) "
+            "and of the return received after reward shaping. Brackets: bootstrap 95 % "
+            "interval over agents; n/a where a spread needs more agents.",
+            md_table(
+                ["scenario", "condition", *(r.short for r in READINGS)],
+                [
+                    [s, c, *(_ci(cell, r.std_column) for r in READINGS)]
+                    for (s, c), cell in cells.items()
+                ],
+            ),
+        ]
     keys = [k for k in cells if k in PAPER_TABLE] or list(cells)
     mean_rows = [
         [
@@ -217,34 +284,48 @@ def readings_sections(cells: dict[tuple[str, str], CellStatistics]) -> list[str]
         ),
         why,
     ]
-    all_v = verdicts(cells)
-    scenarios = list(dict.fromkeys(v.scenario for v in all_v))
-    rows = []
-    for claim in PAPER_CLAIMS:
-        for scenario in scenarios:
-            row = [claim.text, scenario]
-            for r in READINGS:
-                v = next(
-                    x
-                    for x in all_v
-                    if x.claim == claim and x.scenario == scenario and x.reading == r
-                )
-                extra = "" if v.holds else f"; {v.extreme.replace('_', ' ')} is"
-                row.append(f"{v.verdict} ({v.margin:+.1f}{extra})")
-            rows.append(row)
-    sections += [
-        "### The paper's claims under each reading",
-        "*holds*: the claimed condition is extreme and the bootstrap 95 % interval of its "
-        "difference to every other condition excludes 0; *within noise*: the point estimates "
-        "agree (or disagree) but an interval crosses 0. In brackets the margin to the runner-up "
-        "(positive: in the claim's favour).",
-        md_table(["claim", "scenario", *(r.short for r in READINGS)], rows),
-    ]
     return sections
 
 
-def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
-    """The paper's main claims, each with whether our numbers agree and the evidence."""
+def claim_sections(cells: dict[tuple[str, str], CellStatistics], summary: list[dict]) -> list[str]:
+    """One table of the paper's claims: those about means and spreads under the reading that
+    fits best (with every reading's verdict beside it), then those about time."""
+    reading = chosen_reading(cells)
+    rows = []
+    all_v = verdicts(cells) if reading is not None else []
+    for claim in PAPER_CLAIMS:
+        for scenario in dict.fromkeys(v.scenario for v in all_v):
+            by = {v.reading: v for v in all_v if v.claim == claim and v.scenario == scenario}
+            v = by[reading]
+            extra = "" if v.holds else f"; {v.extreme.replace('_', ' ')} is"
+            others = ", ".join(
+                f"{r.short}: {by[r].verdict}" for r in READINGS if r != reading and r in by
+            )
+            rows.append([claim.text, scenario, f"{v.verdict} ({v.margin:+.1f}{extra})", others])
+    for text, ok, why in claims(summary, reading_claims=False):
+        rows.append([text, "both", {True: "holds", False: "does not hold", None: "n/a"}[ok], why])
+    if not rows:
+        return [
+            "## Which of the paper's claims hold here",
+            "The paper's four conditions are not all in this run; no claim to check.",
+        ]
+    shown = f"{reading.label} ({reading.short})" if reading is not None else "–"
+    return [
+        f"## Which of the paper's claims hold here (reading: {shown})",
+        "Claims about means and spreads are judged under the reading that fits the paper's "
+        "pattern best (above); the other readings' verdicts stand beside. *holds*: the claimed "
+        "condition is extreme and the bootstrap 95 % interval of its difference to every other "
+        "condition excludes 0; *within noise*: the point estimates agree (or disagree) but an "
+        "interval crosses 0; in brackets the margin to the runner-up (positive: in the "
+        "claim's favour). Claims about time use the total agent steps.",
+        md_table(["claim", "scenario", "here", "other readings"], rows),
+    ]
+
+
+def claims(summary: list[dict], reading_claims: bool = True) -> list[tuple[str, bool | None, str]]:
+    """The paper's main claims on point estimates (environment return, std over agents), each
+    with whether our numbers agree and the evidence; `reading_claims` False leaves out those
+    about means and spreads (the report judges them under a reading, `claim_sections`)."""
     by = {(r["scenario"], r["condition"]): r for r in summary}
     scenarios = [s for s in ("open", "pillars") if any(k[0] == s for k in by)]
     out = []
@@ -253,7 +334,7 @@ def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
         return all((s, c) in by for s in scenarios for c in conds) and bool(scenarios)
 
     paper4 = ("autonomous", "policy_shaping", "reward_shaping", "policy_and_reward_shaping")
-    if have(*paper4):
+    if have(*paper4) and reading_claims:
         best = {s: max(paper4, key=lambda c: by[(s, c)]["mean_return"]) for s in scenarios}
         out.append(
             (
@@ -314,6 +395,99 @@ def claims(summary: list[dict]) -> list[tuple[str, bool | None, str]]:
     return out
 
 
+def _num(x: float, digits: int = 1) -> str:
+    return f"{x:.{digits}f}" if np.isfinite(x) else "n/a"
+
+
+def _interval(lo: float, hi: float) -> str:
+    return f"[{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) and np.isfinite(hi) else "n/a"
+
+
+def per_agent_cost(result: ExperimentResult) -> dict[tuple[str, str], tuple[list, list]]:
+    """(scenario, condition) -> (wall seconds per agent, total steps per agent)."""
+    out: dict[tuple[str, str], tuple[list, list]] = {}
+    for a in result.agents:
+        wall, steps = out.setdefault((a.scenario, a.condition), ([], []))
+        wall.append(float(sum(a.wall_seconds)))
+        steps.append(int(sum(e.steps for e in a.episodes)))
+    return out
+
+
+def agent_scores(result: ExperimentResult) -> dict[tuple[str, str], np.ndarray]:
+    """Each agent's mean environment return per scenario x condition (rliable's run score)."""
+    out: dict[tuple[str, str], list[float]] = {}
+    for a in result.agents:
+        out.setdefault((a.scenario, a.condition), []).append(a.mean_return)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def trainer_curves(result: ExperimentResult) -> dict[str, np.ndarray]:
+    """Per scenario, the environment-return learning curve of the autonomous agent chosen as
+    trainer (the paper's Fig. 5 draws it beside the conditions); empty for trainer files."""
+    from dronecoach.experiment.protocol import pick_trainer
+
+    cfg = result.config
+    plain = [c.name for c in cfg.conditions if not c.advised]
+    if cfg.trainer.source != "best_autonomous" or not result.trainers or not plain:
+        return {}
+    out = {}
+    for scenario in dict.fromkeys(a.scenario for a in result.agents):
+        pool = [a for a in result.agents if a.scenario == scenario and a.condition == plain[0]]
+        if pool:
+            out[scenario] = np.array([e.env_return for e in pick_trainer(pool).episodes])
+    return out
+
+
+def comparison_sections(result: ExperimentResult) -> list[str]:
+    """The user's conditions against the first one without advice (or the first one): per
+    scenario the difference of the mean return, its bootstrap interval, the IQM difference
+    and the probability of improvement; agents of different conditions have different seeds,
+    so the intervals are unpaired."""
+    from dronecoach.experiment.reliability import difference
+
+    cfg = result.config
+    scores = agent_scores(result)
+    names = [c.name for c in cfg.conditions]
+    if len(names) < 2:
+        return []
+    ref = next((c.name for c in cfg.conditions if not c.advised), names[0])
+    rows, lines = [], []
+    for scenario in dict.fromkeys(s for s, _ in scores):
+        for cond in names:
+            if cond == ref or (scenario, cond) not in scores or (scenario, ref) not in scores:
+                continue
+            d = difference(
+                scores[(scenario, ref)], scores[(scenario, cond)], False, (scenario, ref, cond)
+            )
+            rows.append(
+                [scenario, cond, ref, d.mean.show(), d.iqm.show(), d.improvement.show(2), d.verdict]
+            )
+            phrase = {
+                "higher": "higher than",
+                "lower": "lower than",
+                "no clear difference": "not clearly different from",
+            }.get(d.verdict)
+            lines.append(
+                f"- {scenario}: **{cond}** is {phrase} {ref} ({d.mean.show()})."
+                if phrase
+                else f"- {scenario}: **{cond}** minus {ref}: {d.mean.show()} (one agent per "
+                "condition: no interval, no verdict)."
+            )
+    return [
+        f"## Conditions against {ref}",
+        "Difference in mean environment return (the task's measure) of each condition minus "
+        f"{ref}, per scenario: the difference of means and of interquartile means (IQM) with "
+        "bootstrap 95 % intervals over agents (unpaired: each condition's agents have their "
+        "own seeds), and the probability that an agent of the condition beats one of "
+        f"{ref} (Agarwal et al. 2021). *higher*/*lower*: the interval excludes 0.",
+        md_table(
+            ["scenario", "condition", "against", "mean diff", "IQM diff", "P(better)", "verdict"],
+            rows,
+        ),
+        "Verdicts (mean environment return, difference [95 % CI]):\n" + "\n".join(lines),
+    ]
+
+
 def write_report(
     result: ExperimentResult,
     out: Path,
@@ -322,45 +496,70 @@ def write_report(
 ) -> Path:
     """report.md in the run folder, its figures through `painter` (default: drawn here, now;
     the caller closes a painter it passes); returns the report's path."""
+    from dronecoach.experiment.reliability import aggregate
+
     out.mkdir(parents=True, exist_ok=True)
     own = painter is None
     painter = painter or Painter()
     cfg = result.config
+    paper = paper_protocol(cfg)
     painter.draw(  # first: it needs no statistics, so it is drawn while they are computed
         "dronecoach.experiment.figures:learning_curves",
         result.curves,
         out / "learning_curves.png",
-        f"{cfg.name}: {cfg.agents} agents x {cfg.episodes} episodes",
+        f"{cfg.name}: mean over {cfg.agents} agents x {cfg.episodes} episodes",
+        trainer_curves(result),
     )
     summary = result.summary
     painter.draw(
-        "dronecoach.experiment.figures:execution_time", summary, out / "execution_time.png"
+        "dronecoach.experiment.figures:execution_time",
+        per_agent_cost(result),
+        out / "execution_time.png",
     )
-
-    ours = []
+    scores = agent_scores(result)
+    rows = []
     for r in summary:
-        paper = PAPER_TABLE.get((r["scenario"], r["condition"]))
-        ours.append(
-            [
-                r["scenario"],
-                r["condition"].replace("_", " "),
-                f"{paper[0]:.1f}" if paper else "–",
-                f"{paper[1]:.1f}" if paper else "–",
-                f"{r['mean_return']:.1f}",
-                f"{r['std_return']:.1f}",
-                f"[{r['ci95_low']:.1f}, {r['ci95_high']:.1f}]",
-                f"{r['mean_received_return']:.1f}",
-                f"{r['mean_steps']:.1f}",
-                f"{100 * r['reached_rate']:.1f} %",
-                f"{r['wall_seconds']:.3f}",
-            ]
-        )
-    claim_rows = [
-        [text, {True: "holds", False: "does not hold", None: "n/a"}[ok], why]
-        for text, ok, why in claims(summary)
+        key = (r["scenario"], r["condition"])
+        agg = aggregate(scores[key], key)
+        row = [r["scenario"], r["condition"].replace("_", " ") if paper else r["condition"]]
+        if paper:
+            ref = PAPER_TABLE.get(key)
+            row += [f"{ref[0]:.1f}" if ref else "–", f"{ref[1]:.1f}" if ref else "–"]
+        row += [
+            f"{r['mean_return']:.1f}",
+            _num(r["std_return"]),
+            _interval(r["ci95_low"], r["ci95_high"]),
+            f"{agg['iqm']:.1f} " + (_interval(*agg["iqm_ci"]) if agg["runs"] > 1 else "[n/a]"),
+            f"{r['mean_received_return']:.1f}",
+            f"{r['mean_steps']:.1f}",
+            f"{100 * r['reached_rate']:.1f} %",
+            f"{r['wall_seconds']:.3f}",
+        ]
+        rows.append(row)
+    header = ["scenario", "condition"] + (["paper mean", "paper std"] if paper else [])
+    header += [
+        "mean return",
+        "std",
+        "95 % CI",
+        "IQM [95 % CI]",
+        "received",
+        "steps/episode",
+        "reached",
+        "wall s",
     ]
     trainers = ", ".join(result.trainers) or "none (no advised condition)"
     warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
+    few = cfg.agents < 2
+    table_text = (
+        "Mean and standard deviation over agents of each agent's mean episode return"
+        + (" (as in the paper's Table)" if paper else "")
+        + ", with its Student-t 95 % interval, and the interquartile mean (IQM, the mean of "
+        "the middle half of the agents) with its bootstrap 95 % interval over agents; "
+        "*received* is the return after reward shaping replaced rewards."
+        + (" With one agent per condition there is no spread or interval (n/a)." if few else "")
+    )
+    curve_title = "## Learning curves (paper Fig. 5)" if paper else "## Learning curves"
+    time_title = "## Execution time (paper Fig. 7)" if paper else "## Execution time"
     sections = [
         f"# {cfg.name}: results",
         f"Backend **{cfg.backend}**, channel **{result.channel_name}**, seed {cfg.seed}; "
@@ -375,41 +574,41 @@ def write_report(
             else "."
         ),
         *([f"> **Warning:** {warning}"] if warning else []),
-        "## Average reward: ours beside the paper's",
-        "Mean and standard deviation over agents of each agent's mean episode return (as in the "
-        "paper's Table), with its Student-t 95 % interval (the readings below use bootstrap "
-        "intervals); *received* is the return after reward shaping replaced rewards.",
-        md_table(
+        *(
             [
-                "scenario",
-                "condition",
-                "paper mean",
-                "paper std",
-                "mean return",
-                "std",
-                "95 % CI",
-                "received",
-                "steps/episode",
-                "reached",
-                "wall s",
-            ],
-            ours,
+                f"> **Note:** trainer accuracy {cfg.trainer.accuracy} < 1: a wrong evaluation "
+                "is drawn uniformly among the other evaluations, so a step may be judged "
+                f"*perfect* (+{cfg.shaping.perfect:g}) anywhere; received returns can then "
+                "exceed environment returns."
+            ]
+            if cfg.trainer.accuracy < 1
+            and any(schedule_peak(c.reward_shaping) > 0 for c in cfg.conditions)
+            else []
         ),
-        *readings_sections(result.cells),
-        "## Learning curves (paper Fig. 5)",
-        "Mean return over the agents per episode; the band is one standard deviation over the "
-        "agents. Top: the environment's return; bottom: the return the agents received (the "
-        "trainer's evaluations in place of rewards).",
+        "## Average reward: ours beside the paper's"
+        if paper
+        else "## Average reward per condition",
+        table_text,
+        md_table(header, rows),
+        *readings_sections(result.cells, paper),
+        *([] if paper else comparison_sections(result)),
+        curve_title,
+        "Mean return over the agents per episode; the band is the 95 % interval of that mean "
+        "(Student-t over agents); the black line is the autonomous agent chosen as trainer. "
+        "Top: the environment's return; bottom: the return the agents received (the "
+        "trainer's evaluations in place of rewards). Panels share their y-axis.",
         "![learning curves](learning_curves.png)",
-        "## Execution time (paper Fig. 7)",
-        "The paper reports hours of simulator time (autonomous 48.5 h open / 23.8 h pillars; "
-        "policy + reward shaping 21.6 h / 13.1 h). Here the same comparison as wall time of the "
-        "agents' training and as total agent steps, the machine-independent measure.",
+        time_title,
+        (
+            "The paper reports hours of simulator time (autonomous 48.5 h open / 23.8 h pillars; "
+            "policy + reward shaping 21.6 h / 13.1 h). Here the same comparison as wall time "
+            "of the agents' training and as total agent steps, the machine-independent measure."
+            if paper
+            else "Wall time of the agents' training and total agent steps (the "
+            "machine-independent measure) per scenario and condition."
+        ),
         "![execution time](execution_time.png)",
-        "## Which of the paper's claims hold here (point estimates, environment return)",
-        md_table(["claim", "here", "evidence"], claim_rows)
-        if claim_rows
-        else "The paper's four conditions are not all in this run; no claim to check.",
+        *(claim_sections(result.cells, summary) if paper else []),
         "Caveat: differences smaller than the 95 % intervals above are not evidence either way."
         + (
             " The exact grid world is much easier than a simulated quadrotor: every agent "

@@ -227,6 +227,10 @@ def summary_rows(
             if col != "std_return":  # today's value stays the one mean_ci gives
                 row[col] = cell.point[col]
             row[f"{col}_low"], row[f"{col}_high"] = cell.interval(col)
+        if len(group) < 2:  # one agent: no spread over agents, no interval of a mean
+            for col in ("std_return", "std_received", "ci95_low", "ci95_high"):
+                row[col] = float("nan")
+            row["ci95_received_low"] = row["ci95_received_high"] = float("nan")
         rows.append(row)
     return rows
 

@@ -1,0 +1,60 @@
+"""The rliable-style estimators against scipy's definitions, and their invariants."""
+
+import numpy as np
+import scipy.stats
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from dronecoach.experiment.reliability import (
+    aggregate,
+    difference,
+    iqm,
+    probability_of_improvement,
+)
+
+scores = arrays(
+    float, st.tuples(st.integers(1, 12), st.integers(1, 3)), elements=st.floats(-1e3, 1e3)
+)
+
+
+@given(scores)
+@settings(max_examples=60, deadline=None)
+def test_iqm_is_scipys_trimmed_mean(x):
+    assert np.isclose(iqm(x), scipy.stats.trim_mean(x, 0.25, axis=None))
+
+
+@given(scores, st.floats(-50, 50))
+@settings(max_examples=40, deadline=None)
+def test_probability_of_improvement_is_the_u_statistic(x, shift):
+    y = x + shift + np.linspace(0, 1, x.size).reshape(x.shape)
+    ours = probability_of_improvement(y, x)
+    ref = []
+    for t in range(x.shape[1]):
+        if np.array_equal(y[:, t], x[:, t]):
+            ref.append(0.5)
+        else:
+            u, _ = scipy.stats.mannwhitneyu(y[:, t], x[:, t], alternative="greater")
+            ref.append(u / (len(x) * len(x)))
+    assert np.isclose(ours, np.mean(ref))
+    assert np.isclose(ours + probability_of_improvement(x, y), 1.0)
+
+
+def test_paired_difference_sees_what_unpaired_cannot():
+    rng = np.random.default_rng(1)
+    base = rng.normal(900, 80, size=20)  # agents differ a lot, the treatment adds 10 to each
+    treated = base + 10 + rng.normal(0, 1, size=20)
+    paired = difference(base, treated, True, ("t",))
+    unpaired = difference(base, treated, False, ("t",))
+    assert paired.verdict == "higher" and paired.mean.low > 0
+    assert unpaired.verdict == "no clear difference"
+    assert np.isclose(paired.mean.value, unpaired.mean.value)
+
+
+def test_intervals_are_seeded_by_name_and_need_two_runs():
+    x = np.arange(10.0)
+    assert aggregate(x, ("a",)) == aggregate(x, ("a",))
+    one = aggregate(np.array([5.0]), ("a",))
+    assert np.isnan(one["std"]) and all(np.isnan(one["mean_ci"]))
+    d = difference(np.array([1.0]), np.array([2.0]), True, ("a",))
+    assert d.verdict == "too few agents to tell" and d.mean.show() == "1.0 [n/a]"
