@@ -126,6 +126,20 @@ def test_write_results_files(tmp_path, tiny_config):
     assert again == tiny_config
 
 
+def test_summary_json_holds_the_summary_csv(tmp_path, tiny_config):
+    import csv
+    import json
+
+    write_results(run_experiment(tiny_config.model_copy(update={"agents": 1})), tmp_path)
+    data = json.loads((tmp_path / "summary.json").read_text())
+    with (tmp_path / "summary.csv").open() as f:
+        table = list(csv.DictReader(f))
+    assert data["columns"] == list(table[0]) and len(data["rows"]) == len(table)
+    for ours, theirs in zip(data["rows"], table, strict=True):
+        assert ours["std_return"] is None and theirs["std_return"] == "nan"  # one agent
+        assert float(theirs["mean_return"]) == ours["mean_return"]
+
+
 def test_chunked_covers_all_items_in_order():
     items = list(range(23))
     chunks = chunked(items, 4)

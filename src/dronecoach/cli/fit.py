@@ -6,7 +6,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dronecoach.cli.options import add_executor_options, executor_settings
+from dronecoach.cli.options import (
+    add_executor_options,
+    add_figure_options,
+    executor_settings,
+    figure_settings,
+)
 from dronecoach.errors import UserError
 from dronecoach.output_folder import check_writable
 from dronecoach.parallel import make_executor
@@ -23,6 +28,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", type=Path, help="fit TOML file")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     add_executor_options(p, many=True)
+    add_figure_options(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_fit)
 
@@ -65,6 +71,7 @@ def _console():
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
+    figure_settings(args)
     from dronecoach.fit import run_fit
     from dronecoach.fit.runner import load_fit
 

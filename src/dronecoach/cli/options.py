@@ -1,4 +1,4 @@
-"""Options several command groups share: where the work runs."""
+"""Options several command groups share: where the work runs, how figures are written."""
 
 from __future__ import annotations
 
@@ -36,3 +36,23 @@ def executor_settings(args: argparse.Namespace) -> tuple[int | None, str | None,
     if workers is None and args.executor == "process":
         workers = os.cpu_count() or 1
     return workers, args.executor, args.address
+
+
+def add_figure_options(p: argparse.ArgumentParser) -> None:
+    """--figure-format and --dpi of every figure the command writes."""
+    p.add_argument(
+        "--figure-format",
+        default="png",
+        metavar="FORMATS",
+        help="comma-separated png, svg, pdf (default png; reports embed the PNG, the others "
+        "are written beside it)",
+    )
+    p.add_argument("--dpi", type=int, default=110, help="resolution of PNG figures (default 110)")
+
+
+def figure_settings(args: argparse.Namespace) -> None:
+    """Apply --figure-format / --dpi (checked before any work; call before a Painter starts)."""
+    from dronecoach.reporting import configure
+
+    formats = [f.strip().lower() for f in str(args.figure_format).split(",") if f.strip()]
+    configure(formats, args.dpi)

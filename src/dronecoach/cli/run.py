@@ -6,7 +6,12 @@ import argparse
 from pathlib import Path
 
 from dronecoach.backends import BACKEND_NAMES
-from dronecoach.cli.options import add_executor_options, executor_settings
+from dronecoach.cli.options import (
+    add_executor_options,
+    add_figure_options,
+    executor_settings,
+    figure_settings,
+)
 from dronecoach.errors import UserError
 from dronecoach.presets import PRESETS
 
@@ -20,6 +25,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("experiment", help="preset name or path to an experiment .toml")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>)")
     add_executor_options(p)
+    add_figure_options(p)
     p.add_argument("--seed", type=int, default=None, help="override the config's root seed")
     p.add_argument(
         "--backend", choices=BACKEND_NAMES, default=None, help="override the config's backend"
@@ -54,6 +60,7 @@ def _console():
 def cmd_run(args: argparse.Namespace) -> int:
     from dronecoach.reporting import Painter
 
+    figure_settings(args)  # before the figure process forks: it inherits the settings
     # First, while this process is light: the figure process imports matplotlib and waits for
     # the figures, in parallel with the imports and the training below.
     with Painter.start(warm=("dronecoach.experiment.figures:warm_up",)) as painter:

@@ -12,7 +12,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dronecoach.cli.options import add_executor_options, executor_settings
+from dronecoach.cli.options import (
+    add_executor_options,
+    add_figure_options,
+    executor_settings,
+    figure_settings,
+)
 from dronecoach.errors import UserError
 
 
@@ -32,6 +37,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", nargs="?", type=Path, help="sweep TOML file (optional with --resume)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="sweep folder")
     add_executor_options(p, many=True)
+    add_figure_options(p)
     p.add_argument("--resume", action="store_true", help="continue the sweep held in DIR")
     p.add_argument(
         "--repair",
@@ -44,6 +50,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    figure_settings(args)
     from dronecoach.output_folder import FolderLock, check_writable
     from dronecoach.sweep.folder import check_resumable
 

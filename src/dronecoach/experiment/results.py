@@ -245,6 +245,32 @@ def write_csv(path: Path, rows: list[dict], columns: Sequence[str]) -> None:
     tmp.replace(path)
 
 
+def write_summary_json(path: Path, result: ExperimentResult) -> None:
+    """summary.json: the summary rows (summary.csv's columns; null where a statistic is not
+    defined, e.g. a spread over one agent) with the run's name, seed and channel, for tools
+    that read JSON rather than CSV."""
+    import json
+    import math
+
+    def clean(v):
+        if isinstance(v, float | np.floating):
+            return float(v) if math.isfinite(v) else None
+        return int(v) if isinstance(v, np.integer) else v
+
+    cfg = result.config
+    data = {
+        "name": cfg.name,
+        "seed": cfg.seed,
+        "backend": cfg.backend,
+        "channel": result.channel_name,
+        "columns": list(SUMMARY_COLUMNS),
+        "rows": [{c: clean(r.get(c)) for c in SUMMARY_COLUMNS} for r in result.summary],
+    }
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)
+
+
 def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
     """Write the run folder (config, tables, trainers); returns the paths by role."""
     out.mkdir(parents=True, exist_ok=True)
@@ -252,10 +278,12 @@ def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
         "config": out / "config.toml",
         "episodes": out / "episodes.csv",
         "summary": out / "summary.csv",
+        "summary_json": out / "summary.json",
     }
     paths["config"].write_text(result.config.to_toml())
     write_csv(paths["episodes"], episode_rows(result.agents), EPISODE_COLUMNS)
     write_csv(paths["summary"], result.summary, SUMMARY_COLUMNS)
+    write_summary_json(paths["summary_json"], result)
     for label, q in result.trainers.items():
         paths[f"trainer_{label}"] = out / f"trainer_{label}.npz"
         save_q(paths[f"trainer_{label}"], q, result.tables[label])

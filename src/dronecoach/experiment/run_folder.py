@@ -40,9 +40,12 @@ OUTPUT_GLOBS = (
     JOURNAL,
     "episodes.csv",
     "summary.csv",
+    "summary.json",
     "report.md",
     "trainer_*.npz",
     "*.png",
+    "*.svg",
+    "*.pdf",
     "*.tmp",
 )
 MAIN, BASELINE = "main", "baseline"  # the run itself; its direct-channel comparison run

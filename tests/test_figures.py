@@ -1,0 +1,114 @@
+"""Every report figure drawn from small data, its labels read from the figure object (not
+pixels): titles, units, what was averaged, shared axes, the colour bar, one name for
+"rejected"; --figure-format and --dpi reach the files."""
+
+import numpy as np
+import pytest
+
+from dronecoach import reporting
+from dronecoach.experiment import compare, figures
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    figs = []
+    real = reporting.save
+
+    def keep(fig, path):
+        figs.append(fig)
+        return real(fig, path)
+
+    monkeypatch.setattr(reporting, "save", keep)
+    monkeypatch.setattr(figures, "save", keep)
+    return figs
+
+
+def texts(fig):
+    out = [fig._suptitle.get_text() if fig._suptitle else ""]
+    for ax in fig.axes:
+        out += [ax.get_title(), ax.get_xlabel(), ax.get_ylabel()]
+        out += [t.get_text() for t in ax.get_xticklabels() + ax.get_yticklabels()]
+        legend = ax.get_legend()
+        if legend:
+            out += [t.get_text() for t in legend.get_texts()]
+    for legend in fig.legends:
+        out += [t.get_text() for t in legend.get_texts()]
+    return " | ".join(out)
+
+
+def curves():
+    rng = np.random.default_rng(0)
+    return {
+        s: {
+            c: (rng.normal(900, 50, (5, 6)), rng.normal(950, 50, (5, 6)))
+            for c in ("autonomous", "both")
+        }
+        for s in ("open", "pillars")
+    }
+
+
+def test_learning_curves_share_y_show_the_trainer_and_say_what_is_averaged(tmp_path, drawn):
+    trainer = {"open": np.linspace(500, 1000, 6)}
+    figures.learning_curves(curves(), tmp_path / "lc.png", "exp", trainer)
+    (fig,) = drawn
+    text = texts(fig)
+    assert "95 % interval of the mean" in text and "n = 5" in text
+    assert "trainer (own curve)" in text and "both" in text
+    assert "reward units" in text and "episode" in text
+    lims = {ax.get_ylim() for ax in fig.axes}
+    assert len(lims) == 1  # one y-range for every panel
+
+
+def test_execution_time_has_intervals_and_units(tmp_path, drawn):
+    per_agent = {
+        (s, c): ([0.002, 0.003, 0.004], [900, 950, 1000])
+        for s in ("open", "pillars")
+        for c in ("a", "b")
+    }
+    figures.execution_time(per_agent, tmp_path / "t.png")
+    text = texts(drawn[0])
+    assert "(ms)" in text and "95 % interval" in text and "scenario" in text
+
+
+def test_channel_comparison_draws_paired_differences(tmp_path, drawn):
+    c = curves()
+    figures.channel_comparison(
+        c, c, {("open", "both"), ("pillars", "both")}, tmp_path / "c.png", "voice"
+    )
+    text = texts(drawn[0])
+    assert "paired difference" in text and "voice − direct" in text and "open: both" in text
+
+
+def test_confusion_is_row_normalised_with_a_colour_bar_and_rejected(tmp_path, drawn):
+    m = np.array([[90, 5, 5], [1, 2, 97]])
+    reporting.plot_confusion(m, ["up", "down"], ["up", "down", "nothing"], tmp_path / "m.png", "t")
+    (fig,) = drawn
+    assert len(fig.axes) == 2  # the matrix and its colour bar
+    text = texts(fig)
+    assert "rejected" in text and "nothing" not in text and "% of the row" in text
+    image = fig.axes[0].images[0].get_array()
+    assert np.allclose(image.sum(axis=1), 100)  # colour = share of the row
+    assert "n=100" in text
+
+
+def test_differences_figure(tmp_path, drawn):
+    row = {
+        "scenario": "open", "condition": "both", "reading": "return", "a": "A", "b": "B",
+        "difference": 3.0, "difference_low": 1.0, "difference_high": 5.0,
+    }  # fmt: skip
+    compare.differences_figure([row], tmp_path / "d.png")
+    text = texts(drawn[0])
+    assert "Differences against A" in text and "95 % CI" in text and "open / both" in text
+
+
+def test_figure_formats_and_dpi(tmp_path, monkeypatch):
+    monkeypatch.setattr(reporting, "FORMATS", reporting.FORMATS)
+    monkeypatch.setattr(reporting, "DPI", reporting.DPI)
+    reporting.configure(["svg", "pdf"], 50)
+    path = figures.learning_curves(curves(), tmp_path / "lc.png")
+    assert {p.suffix for p in tmp_path.iterdir()} == {".png", ".svg", ".pdf"}
+    from PIL import Image
+
+    assert Image.open(path).size[0] == int(5.5 * 2 * 50)
+    with pytest.raises(Exception, match="png, svg, pdf"):
+        reporting.configure(["jpg"], 50)
