@@ -38,22 +38,25 @@ def test_paper_preset_is_the_paper_protocol():
             "unknown key 'agent.alhpa'; allowed here: alpha, epsilon, gamma, q_init",
         ),
         ({"sed": 1}, "unknown key 'sed'; allowed here: "),
-        ({"agents": "many"}, "agents: Input should be a valid integer"),
+        ({"agents": "many"}, "agents must be a whole number (got 'many')"),
         (
             {"trainer": {"accuracy": 1.5}},
-            "trainer.accuracy: Input should be less than or equal to 1 (got 1.5)",
+            "trainer.accuracy must be at most 1 (a probability) (got 1.5)",
         ),
         ({"conditions": [{"name": "x", "policy_shaping": -0.1}]}, "conditions.0.policy_shaping"),
         ({"scenarios": ["mars"]}, "scenarios: unknown scenario 'mars'; use one of open, pillars"),
-        ({"channel": {"kind": "telepathy"}}, "channel: Input tag 'telepathy'"),
-        ({"trainer": {"judge": "mood"}}, "trainer.judge: Input should be 'outcome' or 'q_values'"),
+        (
+            {"channel": {"kind": "telepathy"}},
+            "channel.kind = 'telepathy' is not one of direct, voice",
+        ),
+        ({"trainer": {"judge": "mood"}}, "trainer.judge = 'mood' is not one of outcome, q_values"),
         (
             {"conditions": [{"name": "ps", "policy_shaping": 0.2}]},
             "needs a condition without advice",
         ),
         ({"trainer": {"source": "files"}}, "[trainer.files] has no entry for open, pillars"),
         ({"conditions": [{"name": "a"}, {"name": "a"}]}, "condition names must be unique"),
-        ({"backend": "coppelia"}, "backend: Input should be 'grid' or 'physics'"),
+        ({"backend": "coppelia"}, "backend = 'coppelia' is not one of grid, physics"),
     ],
 )
 def test_config_errors_name_the_field(data, message):
@@ -119,3 +122,32 @@ def test_typo_in_the_voice_channel_names_the_path_in_the_file():
     assert "language" in message.split("allowed here:")[1] and "channel.voice" not in message
     with pytest.raises(ConfigError, match=r"unknown key 'channel\.x'; allowed here: kind$"):
         parse_config({"channel": {"kind": "direct", "x": 1}})
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        (
+            {"agent": 5},
+            "agent must be a table ([agent] with its own keys); did you mean `agents = 5`?",
+        ),
+        ({"channel": {"kind": "dirct"}}, "did you mean 'direct'?"),
+        ({"trainer": {"judge": "outcom"}}, "did you mean 'outcome'?"),
+        ({"trainer": {"source": "best"}}, "did you mean 'best_autonomous'?"),
+        ({"agent": {"alfa": 0.1}}, "did you mean 'alpha'?"),
+        (
+            {"scenarios": ["opne"]},
+            "unknown scenario 'opne'; use one of open, pillars or a map file path; did you mean 'open'?",
+        ),
+        (
+            {"conditions": [{"name": "a", "policy_shaping": 1.5}]},
+            "conditions.0.policy_shaping must be at most 1",
+        ),
+    ],
+)
+def test_config_errors_in_plain_words_with_did_you_mean(tmp_path, data, message):
+    with pytest.raises(ConfigError) as info:
+        parse_config(data, source="exp.toml", base_dir=tmp_path)
+    text = str(info.value)
+    assert message in text
+    assert "Input should" not in text and "Input tag" not in text and str(tmp_path) not in text

@@ -93,7 +93,7 @@ def test_keys_stable_unique_and_shared_by_unadvised_runs(tmp_path):
         (
             "trainer.accuracy = [0.5, 1.5]",
             "",
-            ["axes.trainer.accuracy = 1.5", "less than or equal to 1"],
+            ["axes.trainer.accuracy = 1.5", "at most 1"],
         ),
         (
             "policy_shaping = {start = 0, stop = 1, step = 0}",
@@ -105,9 +105,9 @@ def test_keys_stable_unique_and_shared_by_unadvised_runs(tmp_path):
         ("episodes = [5, 5]", "", ["listed twice"]),
         ('condition = ["nope"]', "", ["axes.condition", "'nope'", "autonomous"]),
         ('scenario = ["moon"]', "", ["axes.scenario = 'moon'"]),
-        ("episodes = [0]", "", ["axes.episodes = 0", "greater than or equal to 1"]),
+        ("episodes = [0]", "", ["axes.episodes = 0", "at least 1"]),
         ("episodes = [5]", "sedes = 3", ["unknown key 'sedes'", "seeds"]),
-        ("episodes = [5]", "seeds = 0", ["seeds", "greater than or equal to 1"]),
+        ("episodes = [5]", "seeds = 0", ["seeds must be at least 1"]),
     ],
 )
 def test_validation_messages(axes, extra, expected):

@@ -227,7 +227,8 @@ class ExperimentConfig(_Strict):
             try:
                 labels.append(load_scenario(scenario).name)
             except UserError as exc:
-                raise ValueError(str(exc)) from None
+                near = "" if "/" in scenario else did_you_mean(scenario, SCENARIOS)
+                raise ValueError(f"{exc}{near}") from None
         if len(set(labels)) != len(labels):
             raise ValueError(
                 f"scenarios are reported and seeded by name and these names repeat: {labels}; "
@@ -348,21 +349,110 @@ def _describe(loc: tuple[Any, ...]) -> list[str] | None:
     return sorted(_fields(schema) or {}) if schema is not None else None
 
 
+# The tags pydantic puts in a location for a schedule's kind: not keys of the file.
+_SCHEDULE_TAGS = ("constant", "ramp", "parts")
+_TYPES = {
+    "int_parsing": "a whole number",
+    "int_type": "a whole number",
+    "int_from_float": "a whole number (no fraction)",
+    "float_parsing": "a number",
+    "float_type": "a number",
+    "bool_parsing": "true or false",
+    "bool_type": "true or false",
+    "string_type": "text in quotes",
+    "list_type": "a list [...]",
+    "tuple_type": "a list [...]",
+    "dict_type": "a table",
+    "model_type": "a table",
+    "dataclass_type": "a table",
+    "model_attributes_type": "a table",
+}
+
+
+def did_you_mean(word: Any, choices: Any) -> str:
+    """'; did you mean 'x'?' for the closest of choices (or nothing)."""
+    close = _closest(word, choices)
+    return f"; did you mean '{close}'?" if close else ""
+
+
+def _closest(word: Any, choices: Any) -> str | None:
+    import difflib
+
+    choices = [str(c) for c in choices]
+    close = difflib.get_close_matches(str(word), choices, n=1, cutoff=0.6)
+    prefixed = [c for c in choices if str(word) and c.startswith(str(word))]
+    return close[0] if close else (prefixed[0] if len(prefixed) == 1 else None)
+
+
+def _quoted(text: str) -> list[str]:
+    import re
+
+    return re.findall(r"'([^']*)'", text)
+
+
+def plain_error(err: dict[str, Any], where: str, siblings: list[str]) -> str:
+    """One error in plain words: what was wrong, what is allowed, a did-you-mean."""
+    kind, ctx, got = err["type"], err.get("ctx") or {}, err.get("input")
+    shown = "" if isinstance(got, dict | list) or got is None else f" (got {got!r})"
+    name = where.rsplit(".", 1)[-1]
+    if kind == "union_tag_invalid":
+        allowed = _quoted(str(ctx.get("expected_tags", "")))
+        key = _quoted(str(ctx.get("discriminator", "")))
+        key = key[0] if key else "kind"
+        return (
+            f"{where}.{key} = {ctx.get('tag')!r} is not one of {', '.join(allowed)}"
+            + did_you_mean(ctx.get("tag"), allowed)
+        )
+    if kind == "literal_error":
+        allowed = _quoted(str(ctx.get("expected", "")))
+        return f"{where} = {got!r} is not one of {', '.join(allowed)}" + did_you_mean(got, allowed)
+    if kind in ("less_than_equal", "less_than"):
+        bound = ctx.get("le", ctx.get("lt"))
+        word = "at most" if kind == "less_than_equal" else "below"
+        extra = " (a probability)" if bound == 1 else ""
+        return f"{where} must be {word} {bound:g}{extra}{shown}"
+    if kind in ("greater_than_equal", "greater_than"):
+        bound = ctx.get("ge", ctx.get("gt"))
+        word = "at least" if kind == "greater_than_equal" else "above"
+        return f"{where} must be {word} {bound:g}{shown}"
+    if kind == "missing":
+        return f"{where} is required here"
+    if kind in ("too_short", "too_long"):
+        return f"{where} needs at least {ctx.get('min_length', 1)} entry"
+    if kind == "string_pattern_mismatch":
+        return f"{where} may hold letters, digits, '_' and '-' only{shown}"
+    if kind in _TYPES:
+        hint = ""
+        if _TYPES[kind] == "a table":
+            hint = f" ([{where}] with its own keys)"
+            near = _closest(name, [s for s in siblings if s != name])
+            if near and not isinstance(got, dict | list):
+                hint += f"; did you mean `{near} = {got!r}`?"
+        return f"{where} must be {_TYPES[kind]}{hint}{shown if not hint else ''}"
+    msg = err["msg"].removeprefix("Value error, ")
+    return f"{where}: {msg}{shown}"
+
+
 def _format(exc: ValidationError, source: str) -> str:
     lines = [f"{source}: invalid experiment config"]
     for err in exc.errors():
         raw = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        raw = tuple(
+            p
+            for i, p in enumerate(raw)
+            if not (
+                p in _SCHEDULE_TAGS and i and raw[i - 1] in ("policy_shaping", "reward_shaping")
+            )
+        )
         loc, _ = _in_file(raw)
         where = ".".join(str(p) for p in loc) or "(top level)"
         if err["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
             allowed = _describe(raw[:-1])
             hint = f"; allowed here: {', '.join(allowed)}" if allowed else ""
+            hint += did_you_mean(raw[-1], allowed or [])
             lines.append(f"  - unknown key '{where}'{hint}")
             continue
-        msg = err["msg"].removeprefix("Value error, ")
-        got = err.get("input")
-        shown = "" if isinstance(got, dict | list) or got is None else f" (got {got!r})"
-        lines.append(f"  - {where}: {msg}{shown}")
+        lines.append(f"  - {plain_error(err, where, _describe(raw[:-1]) or [])}")
     return "\n".join(lines)
 
 
@@ -379,8 +469,14 @@ def parse_config(
                 return s
             return str(base_dir / s)
 
+        def resolve_map(s: Any) -> Any:
+            # A bare word that names no file beside the experiment stays as written, so its
+            # error reads as the user wrote it (with a did-you-mean), not as a resolved path.
+            bare = isinstance(s, str) and "/" not in s and not Path(s).suffix
+            return s if bare and not (base_dir / s).exists() else resolve(s)
+
         if isinstance(data.get("scenarios"), list):
-            data["scenarios"] = [resolve(s) for s in data["scenarios"]]
+            data["scenarios"] = [resolve_map(s) for s in data["scenarios"]]
         trainer = data.get("trainer")
         if isinstance(trainer, dict) and isinstance(trainer.get("files"), dict):
             trainer = dict(trainer)

@@ -43,8 +43,10 @@ from dronecoach.experiment.config import (
     ExperimentConfig,
     PhysicsConfig,
     WorldConfig,
+    did_you_mean,
     load_config,
     parse_config,
+    plain_error,
     read_toml,
 )
 from dronecoach.experiment.tasks import scenario_label
@@ -282,9 +284,10 @@ def _format_spec_error(exc: ValidationError, source: str) -> str:
         if err["type"] == "extra_forbidden":
             lines.append(
                 f"  - unknown key '{where}'; allowed here: {', '.join(SweepSpec.model_fields)}"
+                + did_you_mean(err["loc"][-1], SweepSpec.model_fields)
             )
         else:
-            lines.append(f"  - {where}: {err['msg']}")
+            lines.append(f"  - {plain_error(err, where, list(SweepSpec.model_fields))}")
     return "\n".join(lines)
 
 
