@@ -141,6 +141,10 @@ def test_reset_info_keys():
     assert obs == env.unwrapped.table.start_state
     assert {"x", "y", "heading", "altitude", "sensors", "collided", "outcome"} <= set(info)
     assert (info["x"], info["y"], info["heading"]) == (0, 0, "N")
+    assert info["outcome"] is None and not info["collided"]  # no step yet
+    env.step(0)
+    _, info = env.reset(seed=1)
+    assert info["outcome"] is None  # not the last episode's last outcome
 
 
 @pytest.mark.parametrize("scenario", ["open", "pillars"])

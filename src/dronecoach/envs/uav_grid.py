@@ -34,7 +34,7 @@ Terminated on reaching the exit; truncated after `max_steps` steps (default
 ## Info
 `x`, `y`, `heading` ("N"/"E"/"S"/"W"), `altitude` (m), `sensors` (front/right/back/left 1 m
 proximity, metres or inf), `collided`, `outcome` ("collision", "further", "closer", "target";
-after `reset`, "further" with nothing collided), `steps`.
+`None` after `reset`: no step yet), `steps`.
 
 ## Rendering
 "ansi": a text grid with the drone as an arrow; "rgb_array": a top-down picture.
@@ -83,7 +83,7 @@ class UAVGridEnv(gym.Env):
         self.state = self.table.start_state
         self.altitude = ALTITUDE_START
         self.steps = 0
-        self._last = (Outcome.FURTHER, False)
+        self._last: tuple[Outcome | None, bool] = (None, False)  # no step taken yet
 
     def _info(self) -> dict[str, Any]:
         x, y, h = self.table.pose(self.state)
@@ -95,7 +95,7 @@ class UAVGridEnv(gym.Env):
             "altitude": self.altitude,
             "sensors": proximity(self.grid, x, y, h),
             "collided": collided,
-            "outcome": OUTCOME_NAMES[outcome],
+            "outcome": None if outcome is None else OUTCOME_NAMES[outcome],
             "steps": self.steps,
         }
 
@@ -104,7 +104,7 @@ class UAVGridEnv(gym.Env):
         self.state = self.table.start_state
         self.altitude = ALTITUDE_START
         self.steps = 0
-        self._last = (Outcome.FURTHER, False)
+        self._last = (None, False)
         return self.state, self._info()
 
     def step(self, action):

@@ -46,7 +46,7 @@ a settled action would leave the drone).
 ## Info
 As UAVGrid-v0: `x`, `y`, `heading` ("N"/"E"/"S"/"W"), `altitude` (measured, m), `sensors`
 (the four rangefinders front/right/back/left, metres or inf beyond 1 m), `collided`,
-`outcome`, `steps`; plus `pose` (position, velocity, yaw, quaternion, angular_velocity, time),
+`outcome` (`None` after `reset`), `steps`; plus `pose` (position, velocity, yaw, quaternion, angular_velocity, time),
 `settled`, `blocked`, `contact` and `sim_steps` (physics steps of the last action).
 
 ## Rendering
@@ -119,9 +119,9 @@ class UAVPhysicsEnv(gym.Env):
         self.state = self.table.start_state
         self.steps = 0
         self._last: dict[str, Any] = {}
-        self._reset_last(Outcome.FURTHER)
+        self._reset_last(None)  # no step taken yet
 
-    def _reset_last(self, outcome: Outcome, **flags: Any) -> None:
+    def _reset_last(self, outcome: Outcome | None, **flags: Any) -> None:
         self._last = {
             "outcome": outcome,
             "collided": False,
@@ -143,7 +143,9 @@ class UAVPhysicsEnv(gym.Env):
             "altitude": pose["position"][2],
             "sensors": ex.sensors(),
             "collided": self._last["collided"],
-            "outcome": OUTCOME_NAMES[self._last["outcome"]],
+            "outcome": None
+            if self._last["outcome"] is None
+            else OUTCOME_NAMES[self._last["outcome"]],
             "steps": self.steps,
             "pose": pose,
             "settled": self._last["settled"],
@@ -164,7 +166,7 @@ class UAVPhysicsEnv(gym.Env):
             self.flyer.place(sx, sy, sh, START_LEVEL, offset=(dx, dy, dyaw))
         self.state = self.table.start_state
         self.steps = 0
-        self._reset_last(Outcome.FURTHER)
+        self._reset_last(None)
         return self.state, self._info()
 
     def step(self, action):
