@@ -112,3 +112,44 @@ def test_figure_formats_and_dpi(tmp_path, monkeypatch):
     assert Image.open(path).size[0] == int(5.5 * 2 * 50)
     with pytest.raises(Exception, match="png, svg, pdf"):
         reporting.configure(["jpg"], 50)
+
+
+def test_sweep_figures_one_scale_facets_and_ticks(tmp_path, drawn):
+    from dronecoach.sweep.report import _heatmaps, _line_plot, _View
+    from dronecoach.sweep.spec import parse_sweep
+
+    plan = parse_sweep(
+        {
+            "name": "t",
+            "seeds": 2,
+            "base": "paper",
+            "axes": {
+                "scenario": ["open", "pillars"],
+                "policy_shaping": [0.0, 0.15, 0.3],
+                "reward_shaping": [0.0, 0.15],
+                "trainer.accuracy": [0.5, 1.0],
+            },
+        },
+        tmp_path,
+    )
+    rng = np.random.default_rng(0)
+    rows = []
+    for run in plan.runs:
+        cell = dict(run.cell)
+        rows.append(
+            {**cell, "status": "ok", "mean_return": float(rng.normal(900 if cell["scenario"] == "open" else 600, 30)),
+             "mean_steps": 50.0, "final_return": 900.0, "reached_rate": 1.0}
+        )  # fmt: skip
+    view = _View(plan, rows, tmp_path, "scenario", ["open", "pillars"])
+    _heatmaps(view, "policy_shaping", "reward_shaping")
+    heat = drawn[0]
+    limits = {im.get_clim() for ax in heat.axes for im in ax.images}
+    assert len(limits) == 1  # one colour scale for both scenarios
+    assert "averaged over trainer.accuracy and seeds" in texts(heat)
+    drawn.clear()
+    _line_plot(view, "trainer.accuracy")
+    line = drawn[0]
+    text = texts(line)
+    assert "policy_shaping=0.15, reward_shaping=0 " in text + " " and "pooled" not in text
+    ticks = [t.get_text() for t in line.axes[0].get_xticklabels()]
+    assert ticks == ["0.5", "1"]

@@ -162,30 +162,44 @@ def _tick(v) -> str:
     return f"{v:g}" if isinstance(v, int | float) else str(v)
 
 
+def _axis_label(axis: str) -> str:
+    return {
+        "policy_shaping": "L_a (policy shaping)",
+        "reward_shaping": "L_rho (reward shaping)",
+    }.get(axis, axis)
+
+
 def _heatmaps(view: _View, x: str, y: str) -> list[tuple[str, str]]:
+    """One figure per metric, a panel per scenario, every panel on one colour scale (one
+    colour bar), what was averaged over written on the figure."""
     from dronecoach.reporting import figure, save
 
     axes, facets, facet, out, plan = view.plan.axes, view.facets, view.facet, view.out, view.plan
     figures: list[tuple[str, str]] = []
+    rest = view.others((x, y, facet))
+    averaged = f"averaged over {', '.join(rest)} and seeds" if rest else "mean over seeds"
     for metric, label, cmap in (
         ("mean_return", "mean episode return", "viridis"),
         ("mean_steps", "mean steps per episode", "magma_r"),
     ):
-        fig = figure(figsize=(4.6 * len(facets), 4), layout="constrained")
-        panels = fig.subplots(1, len(facets), squeeze=False)
-        for panel, f in zip(panels[0], facets, strict=True):
-            sub = view.facet_rows(f)
-            cells = {(c[x], c[y]): c for c in group_rows(sub, (x, y))}
-            xs = [axis_value_label(x, v) for v in axes[x]]
-            ys = [axis_value_label(y, v) for v in axes[y]]
-            grid = np.array(
-                [[cells.get((xv, yv), {}).get(metric, np.nan) for xv in xs] for yv in ys]
+        xs = [axis_value_label(x, v) for v in axes[x]]
+        ys = [axis_value_label(y, v) for v in axes[y]]
+        grids = []
+        for f in facets:
+            cells = {(c[x], c[y]): c for c in group_rows(view.facet_rows(f), (x, y))}
+            grids.append(
+                np.array([[cells.get((xv, yv), {}).get(metric, np.nan) for xv in xs] for yv in ys])
             )
-            im = panel.imshow(grid, origin="lower", cmap=cmap, aspect="auto")
+        finite = np.concatenate([g[np.isfinite(g)] for g in grids]) if grids else np.array([])
+        vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        fig = figure(figsize=(4.2 * len(facets) + 1.2, 4.3), layout="constrained")
+        panels = fig.subplots(1, len(facets), squeeze=False)
+        for panel, f, grid in zip(panels[0], facets, grids, strict=True):
+            im = panel.imshow(grid, origin="lower", cmap=cmap, aspect="auto", vmin=vmin, vmax=vmax)
             panel.set_xticks(range(len(xs)), [_tick(v) for v in xs], rotation=30, ha="right")
             panel.set_yticks(range(len(ys)), [_tick(v) for v in ys])
-            panel.set_xlabel("L_a (policy shaping)" if x == "policy_shaping" else x)
-            panel.set_ylabel("L_rho (reward shaping)" if y == "reward_shaping" else y)
+            panel.set_xlabel(_axis_label(x))
+            panel.set_ylabel(_axis_label(y))
             panel.set_title(f if f is not None else plan.spec.name)
             if grid.size <= 64:
                 for (j, i), v in np.ndenumerate(grid):
@@ -200,42 +214,70 @@ def _heatmaps(view: _View, x: str, y: str) -> list[tuple[str, str]]:
                             color="k" if light else "w",
                             fontsize=7,
                         )
-            fig.colorbar(im, ax=panel, label=label)
+        fig.colorbar(im, ax=list(panels[0]), label=f"{label} (one scale for every panel)")
+        fig.suptitle(f"{plan.spec.name}: {label}, {averaged}", fontsize=10)
         name = f"heatmap_{metric}.png"
         save(fig, out / name)
-        rest = view.others((x, y, facet))
-        figures.append(
-            (
-                name,
-                f"{label} over {x} x {y}" + (f", averaged over {', '.join(rest)}" if rest else ""),
-            )
-        )
+        figures.append((name, f"{label} over {x} x {y}, {averaged}"))
     return figures
 
 
+MAX_LINES = 8  # lines per panel before the rest of the axes are pooled (and said so)
+
+
 def _line_plot(view: _View, axis: str) -> tuple[str, str]:
-    from dronecoach.reporting import figure, save
+    """Mean return over one axis: a panel per scenario, a line per combination of the other
+    axes (not pooled over them: pooling mixes, e.g., careless trainers into every point),
+    ticks at the axis values, a shared y-axis."""
+    from dronecoach.reporting import PALETTE, figure, save
 
     axes, facets, facet, out = view.plan.axes, view.facets, view.facet, view.out
-    fig = figure(figsize=(6, 4), layout="constrained")
-    ax = fig.subplots()
-    for f in facets:
+    others = view.others((axis, facet))
+    # Lines for combinations of the other axes, as many of them as fit MAX_LINES.
+    shown: list[str] = []
+    combos = 1
+    for a in others:
+        if combos * len(axes[a]) > MAX_LINES:
+            break
+        shown.append(a)
+        combos *= len(axes[a])
+    pooled = [a for a in others if a not in shown]
+    fig = figure(figsize=(4.6 * len(facets) + 0.4, 4.2), layout="constrained")
+    panels = fig.subplots(1, len(facets), squeeze=False, sharey=True)[0]
+    xs_all = list(axes[axis])
+    for panel, f in zip(panels, facets, strict=True):
         sub = view.facet_rows(f)
-        agg = {c[axis]: c for c in group_rows(sub, (axis,)) if c["runs"]}
-        xs = [v for v in axes[axis] if v in agg]
-        mean = [agg[v]["mean_return"] for v in xs]
-        ax.plot(xs, mean, marker="o", label=f if f is not None else "mean return")
-        ax.fill_between(
-            xs, [agg[v]["ci95_low"] for v in xs], [agg[v]["ci95_high"] for v in xs], alpha=0.25
-        )
-    ax.set_xlabel(axis)
-    ax.set_ylabel("mean episode return (95 % CI)")
-    ax.grid(alpha=0.3)
-    ax.legend()
+        groups = group_rows(sub, (*shown, axis)) if shown else group_rows(sub, (axis,))
+        keys = list(dict.fromkeys(tuple(c[a] for a in shown) for c in groups))
+        for i, key in enumerate(keys):
+            agg = {c[axis]: c for c in groups if c["runs"] and tuple(c[a] for a in shown) == key}
+            xs = [v for v in xs_all if v in agg]
+            color = PALETTE[i % (len(PALETTE) - 1)]
+            label = ", ".join(f"{a}={_tick(v)}" for a, v in zip(shown, key, strict=True))
+            panel.plot(xs, [agg[v]["mean_return"] for v in xs], marker="o", color=color,
+                       label=label or "mean return")  # fmt: skip
+            panel.fill_between(
+                xs,
+                [agg[v]["ci95_low"] for v in xs],
+                [agg[v]["ci95_high"] for v in xs],
+                color=color,
+                alpha=0.18,
+            )
+        panel.set_xticks(xs_all, [_tick(v) for v in xs_all])
+        panel.set_xlabel(_axis_label(axis))
+        panel.set_title(f if f is not None else view.plan.spec.name, fontsize=10)
+        panel.grid(alpha=0.3)
+    panels[0].set_ylabel("mean episode return (95 % CI over seeds)")
+    if shown:
+        panels[0].legend(fontsize=7)
+    what = "mean over seeds" + (f", pooled over {', '.join(pooled)}" if pooled else "")
+    fig.suptitle(f"{view.plan.spec.name}: mean return over {axis} ({what})", fontsize=10)
     name = f"line_{axis.replace('.', '_')}.png"
     save(fig, out / name)
-    rest = view.others((axis, facet))
-    return name, f"mean return over {axis}" + (f", pooled over {', '.join(rest)}" if rest else "")
+    caption = f"mean return over {axis}"
+    caption += f", one line per {', '.join(shown)}" if shown else ""
+    caption += f", pooled over {', '.join(pooled)}" if pooled else ""
+    return name, caption
 
 
 def _cells(rows: Sequence[dict], columns: Sequence[str]) -> list[list[str]]:
