@@ -153,3 +153,21 @@ def test_sweep_figures_one_scale_facets_and_ticks(tmp_path, drawn):
     assert "policy_shaping=0.15, reward_shaping=0 " in text + " " and "pooled" not in text
     ticks = [t.get_text() for t in line.axes[0].get_xticklabels()]
     assert ticks == ["0.5", "1"]
+
+
+def test_fit_figure_keys_colour_and_marker_in_a_legend(tmp_path, drawn):
+    from types import SimpleNamespace
+
+    from dronecoach.fit.report import plot_fit
+
+    residuals = [
+        SimpleNamespace(name=f"{s} / {c} / {w}", paper=900.0 + i, ours=905.0, low=890.0, high=920.0, inside=i % 2 == 0)
+        for i, (s, c, w) in enumerate(
+            (s, c, w) for s in ("open", "pillars") for c in ("autonomous", "policy_shaping") for w in ("mean", "std")
+        )
+    ]  # fmt: skip
+    setting = SimpleNamespace(score=SimpleNamespace(table_residuals=residuals))
+    plot_fit(setting, tmp_path / "fit.png", "fit: best")
+    text = texts(drawn[0])
+    assert "paper outside our interval" in text and "policy shaping" in text and "pillars" in text
+    assert "hollow" not in text and "reward units" in text

@@ -79,12 +79,19 @@ def cmd_fit(args: argparse.Namespace) -> int:
     settings = executor_settings(args)
     check_writable(Path(args.out), 1 << 20)
     spec, plan = load_fit(args.file)
-    console.print(f"fit [bold]{spec.name}[/]: {len(plan.runs)} runs -> {args.out}", highlight=False)
+    distinct = len({r.key for r in plan.runs})
+    pool_agents = sum(len(p.members) for p in plan.pools.values())
+    console.print(
+        f"fit [bold]{spec.name}[/]: {len(plan.runs)} runs and {pool_agents} trainer-pool "
+        f"agents: {distinct + pool_agents} trainings (what the bar counts) -> {args.out}",
+        highlight=False,
+    )
     with make_executor(*settings) as executor:
         settings, paths = run_fit(spec, plan, args.out, executor, progress=not args.no_progress)
     best = settings[0]
     console.print(
-        f"best: {best.values} score {best.score.score:.2f}, {best.score.inside} of "
+        f"best: {', '.join(f'{k} = {v}' for k, v in best.values.items()) or 'the base'}; "
+        f"score {best.score.score:.2f}, {best.score.inside} of "
         f"{len(best.score.table_residuals)} Table values inside; report: {paths['report']}",
         highlight=False,
     )

@@ -31,39 +31,56 @@ def _table(header: list[str], rows: list[list]) -> list[str]:
 
 
 def plot_fit(setting: Setting, path: Path, title: str) -> None:
-    """Ours (with 95 % intervals) against the paper's value, means and spreads."""
-    from dronecoach.reporting import figure, save
+    """Ours (with 95 % intervals) against the paper's value, means and spreads: colour =
+    scenario, marker = condition, hollow = the paper's value outside our interval (all in
+    the legend), the diagonal = agreement."""
+    from matplotlib.lines import Line2D
 
-    fig = figure(figsize=(10, 4.4), layout="constrained")
+    from dronecoach.reporting import PALETTE, figure, save
+
+    fig = figure(figsize=(11, 4.8), layout="constrained")
     axes = fig.subplots(1, 2)
     table = setting.score.table_residuals
+    markers = ["o", "s", "^", "D", "v", "P"]
+    scenarios = list(dict.fromkeys(r.name.split(" / ")[0] for r in table))
+    conditions = list(dict.fromkeys(r.name.split(" / ")[1] for r in table))
     for ax, what in zip(axes, ("mean", "std"), strict=True):
         rs = [r for r in table if r.name.endswith(what)]
         for r in rs:
-            color = "tab:blue" if r.name.startswith("open") else "tab:orange"
+            scenario, condition = r.name.split(" / ")[:2]
+            color = PALETTE[scenarios.index(scenario) % len(PALETTE)]
             ax.errorbar(
                 r.paper,
                 r.ours,
                 yerr=[[r.ours - r.low], [r.high - r.ours]],
-                fmt="o",
+                fmt=markers[conditions.index(condition) % len(markers)],
                 color=color,
                 capsize=3,
+                ms=6,
                 mfc="white" if not r.inside else color,
-            )
-            ax.annotate(
-                r.name.split(" / ")[1].replace("_", " ")[:18],
-                (r.paper, r.ours),
-                fontsize=6,
-                xytext=(3, 3),
-                textcoords="offset points",
             )
         lo = min(min(r.low for r in rs), min(r.paper for r in rs))
         hi = max(max(r.high for r in rs), max(r.paper for r in rs))
         ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
-        ax.set_xlabel(f"paper's {what}")
-        ax.set_ylabel(f"ours ({what}, 95 % interval)")
-        ax.set_title(f"{what}: blue open, orange pillars; hollow = paper outside", fontsize=9)
+        ax.set_xlabel(f"paper's {what} (reward units)")
+        ax.set_ylabel(f"ours: {what} with 95 % interval")
+        ax.set_title(f"{'means' if what == 'mean' else 'spreads'}: ours against the paper's")
         ax.grid(alpha=0.3)
+    handles = [
+        Line2D([], [], color=PALETTE[i % len(PALETTE)], marker="o", ls="", label=s)
+        for i, s in enumerate(scenarios)
+    ]
+    handles += [
+        Line2D(
+            [], [], color="0.3", marker=markers[i % len(markers)], ls="", label=c.replace("_", " ")
+        )
+        for i, c in enumerate(conditions)
+    ]
+    handles += [
+        Line2D([], [], color="0.3", marker="o", mfc="white", ls="", label="paper outside our interval"),
+        Line2D([], [], color="k", ls="--", lw=0.8, label="ours = paper"),
+    ]  # fmt: skip
+    fig.legend(handles=handles, loc="outside right center", fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=10)
     save(fig, path)
 
