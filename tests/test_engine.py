@@ -59,18 +59,20 @@ def test_autonomous_engine_equals_reference(scenario, open_table, pillars_table)
 
 
 @pytest.mark.parametrize(
-    ("judge", "availability", "accuracy", "lossy", "q_init"),
+    ("judge", "availability", "accuracy", "lossy", "q_init", "wrong"),
     [
-        ("outcome", 1.0, 1.0, False, 0.0),
-        ("q_values", 0.7, 0.6, True, 0.0),
-        ("outcome", 0.5, 0.8, True, 5.0),
+        ("outcome", 1.0, 1.0, False, 0.0, "uniform"),
+        ("q_values", 0.7, 0.6, True, 0.0, "uniform"),
+        ("outcome", 0.5, 0.8, True, 5.0, "uniform"),
+        ("outcome", 0.9, 0.5, False, 0.0, "adjacent"),
+        ("q_values", 1.0, 0.6, True, 0.0, "adjacent"),
     ],
 )
 def test_advised_engine_equals_reference(
-    pillars_table, judge, availability, accuracy, lossy, q_init
+    pillars_table, judge, availability, accuracy, lossy, q_init, wrong
 ):
     table = pillars_table
-    trainer = Trainer(trained_q(table), judge, availability, accuracy)
+    trainer = Trainer(trained_q(table), judge, availability, accuracy, wrong)
     channel = TableChannel(lossy_table(np.random.default_rng(9))) if lossy else DirectChannel()
     cfg = dataclasses.replace(CFG, q_init=q_init)
     run = engine.run_agent(
@@ -157,3 +159,23 @@ def test_greedy_ties_are_broken_at_random(open_table):
         first.append(int(np.flatnonzero(run.q[open_table.start_state])[0]))
     counts = np.bincount(first, minlength=9)
     assert counts.min() > 15  # expected 33 each; all-to-one-action would fail
+
+
+def test_adjacent_wrong_evaluations_are_one_grade_off():
+    """With wrong_evaluation = "adjacent" an error is a neighbouring class; "uniform" (the
+    paper's) reaches every other class, "perfect" included, from "very bad"."""
+    from dronecoach.core import draws
+    from dronecoach.learning.algorithm import garble_evaluation
+
+    row = np.zeros(draws.N_DRAWS)
+    row[draws.REWARD + draws.ACCURATE] = 0.99  # wrong for any accuracy below 0.99
+    for meant in range(4):
+        seen_adj, seen_uni = set(), set()
+        for u in np.linspace(0, 0.999, 50):
+            row[draws.REWARD + draws.WRONG] = u
+            seen_adj.add(int(garble_evaluation(row, 0.5, meant, 4, True)))
+            seen_uni.add(int(garble_evaluation(row, 0.5, meant, 4, False)))
+        assert seen_adj == {m for m in (meant - 1, meant + 1) if 0 <= m < 4}
+        assert seen_uni == set(range(4)) - {meant}
+    row[draws.REWARD + draws.ACCURATE] = 0.1  # right: what was meant, either way
+    assert garble_evaluation(row, 0.5, 2, 4, True) == garble_evaluation(row, 0.5, 2, 4, False) == 2

@@ -52,7 +52,10 @@ def test_paper_protocol_gets_the_paper_and_one_claims_table(tmp_path, tiny_confi
 def test_compare_to_paper_brings_the_paper_back(tmp_path):
     cfg = parse_config({**OWN, "compare_to": "paper"})
     assert paper_protocol(cfg) and not paper_protocol(parse_config(OWN))
-    assert "compare_to" not in parse_config(OWN).model_dump(mode="json")  # store keys unchanged
+    dump = parse_config(OWN).model_dump(mode="json")
+    assert "compare_to" not in dump and "wrong_evaluation" not in dump["trainer"]  # store keys
+    adjacent = parse_config({**OWN, "trainer": {"wrong_evaluation": "adjacent"}})
+    assert adjacent.model_dump(mode="json")["trainer"]["wrong_evaluation"] == "adjacent"
 
 
 def test_one_agent_shows_na_not_zero(tmp_path):

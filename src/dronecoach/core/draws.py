@@ -61,3 +61,14 @@ def pick_other(u, n, excluded):
     """Uniform index in range(n) other than `excluded`."""
     k = pick(u, n - 1)
     return k if k < excluded else k + 1
+
+
+@njit(cache=True, inline="always")
+def pick_adjacent(u, n, centre):
+    """An index next to `centre` in range(n): the only neighbour at an end, else the lower
+    one for u < 1/2 and the upper one otherwise (the same one uniform as `pick_other`)."""
+    if centre == 0:
+        return 1
+    if centre == n - 1:
+        return n - 2
+    return centre - 1 if pick(u, 2) == 0 else centre + 1

@@ -57,6 +57,9 @@ class TrainerConfig(_Strict):
     judge: Judge = "outcome"
     availability: Probability = 1.0
     accuracy: Probability = 1.0
+    # What a wrong evaluation is (with accuracy < 1): any other class, uniformly (the paper's
+    # setting, so "very bad" may become "perfect"), or "adjacent": one grade off.
+    wrong_evaluation: Literal["uniform", "adjacent"] = "uniform"
 
 
 class RampSchedule(_Strict):
@@ -291,6 +294,9 @@ class ExperimentConfig(_Strict):
             data.pop("physics")
         if isinstance(data, dict) and data.get("compare_to", 0) is None:
             data.pop("compare_to")  # a report option: no store key changes for it
+        trainer = data.get("trainer") if isinstance(data, dict) else None
+        if isinstance(trainer, dict) and trainer.get("wrong_evaluation") == "uniform":
+            trainer.pop("wrong_evaluation")  # the paper's setting keeps the keys it had
         return data
 
     def to_toml(self) -> str:

@@ -87,7 +87,7 @@ def trainer_q(
 def make_trainer(config: ExperimentConfig, q: np.ndarray) -> Trainer:
     """The trainer the config describes, advising from Q-table q."""
     t = config.trainer
-    return Trainer(q, t.judge, t.availability, t.accuracy)
+    return Trainer(q, t.judge, t.availability, t.accuracy, t.wrong_evaluation)
 
 
 def run_experiment(

@@ -579,9 +579,11 @@ def write_report(
                 f"> **Note:** trainer accuracy {cfg.trainer.accuracy} < 1: a wrong evaluation "
                 "is drawn uniformly among the other evaluations, so a step may be judged "
                 f"*perfect* (+{cfg.shaping.perfect:g}) anywhere; received returns can then "
-                "exceed environment returns."
+                'exceed environment returns ([trainer] wrong_evaluation = "adjacent" keeps '
+                "errors one grade off)."
             ]
             if cfg.trainer.accuracy < 1
+            and cfg.trainer.wrong_evaluation == "uniform"
             and any(schedule_peak(c.reward_shaping) > 0 for c in cfg.conditions)
             else []
         ),

@@ -13,7 +13,7 @@ from numba import njit
 
 from dronecoach.core import draws
 from dronecoach.core.actions import Evaluation, Outcome
-from dronecoach.core.draws import NOTHING, pick
+from dronecoach.core.draws import NOTHING, pick, pick_adjacent
 from dronecoach.learning.judges import JUDGES
 
 GREEDY_TOL = 1e-9
@@ -77,6 +77,18 @@ def garble(row, kind, accuracy, meant, n):
     """What the trainer actually says: `meant`, or with probability 1 - accuracy another one."""
     if row[kind + draws.ACCURATE] >= accuracy:
         return draws.pick_other(row[kind + draws.WRONG], n, meant)
+    return meant
+
+
+@njit(cache=True, inline="always")
+def garble_evaluation(row, accuracy, meant, n, adjacent):
+    """The trainer's evaluation actually said: `meant`, or with probability 1 - accuracy a
+    wrong one: any other class, uniformly (the paper's setting: "very bad" may become
+    "perfect"), or with `adjacent` a neighbouring class (an error of one grade). Both take the
+    same uniform of the draw row."""
+    if row[draws.REWARD + draws.ACCURATE] >= accuracy:
+        u = row[draws.REWARD + draws.WRONG]
+        return pick_adjacent(u, n, meant) if adjacent else draws.pick_other(u, n, meant)
     return meant
 
 

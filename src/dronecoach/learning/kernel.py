@@ -30,7 +30,15 @@ from dronecoach.core import draws
 from dronecoach.core.actions import Outcome
 from dronecoach.core.rewards import ShapingRewards
 from dronecoach.core.transitions import TransitionTable
-from dronecoach.learning.algorithm import choose_action, garble, greedy, judge, record, speaks
+from dronecoach.learning.algorithm import (
+    choose_action,
+    garble,
+    garble_evaluation,
+    greedy,
+    judge,
+    record,
+    speaks,
+)
 from dronecoach.learning.algorithm import update as q_update
 from dronecoach.learning.qlearning import (
     ACTION_CONFUSION,
@@ -79,6 +87,7 @@ class Advising(NamedTuple):
     trainer_q: np.ndarray
     judge: int
     shaping: np.ndarray  # reward per evaluative class
+    adjacent: bool  # wrong evaluations one grade off (else any other class)
 
 
 class Channel(NamedTuple):
@@ -145,7 +154,7 @@ def episode(q, world, learner, advice, channel, out, rng, world_rng, max_steps, 
         reward_rate = rate_at(advice.reward_rates, advice.reward_ramp, e, t0 + t)
         if advised and speaks(row, draws.REWARD, reward_rate, advice.availability):
             meant = judge(advice.trainer_q, s, a, o, advice.judge)
-            said = garble(row, draws.REWARD, advice.accuracy, meant, n_classes)
+            said = garble_evaluation(row, advice.accuracy, meant, n_classes, advice.adjacent)
             u = row[draws.REWARD + draws.CHANNEL]
             got = deliver(channel.evaluations, channel.evaluation_counts, said, u)
             record(stats, RS_ADVICE, out.evaluation_confusion[e], said, got)
@@ -228,6 +237,7 @@ def run_agent(
             trainer.q,
             trainer.judge_code,
             shaping_values,
+            trainer.adjacent,
         )
     tab = channel or _direct_table()
     wires = Channel(tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts)
@@ -265,7 +275,7 @@ def world_of(table: TransitionTable, start: int | None = None) -> World:
 def no_advice(q: np.ndarray, episodes: int, shaping: np.ndarray) -> Advising:
     """Advice settings of an unadvised agent."""
     none, flat = np.zeros(episodes), np.zeros(3)
-    return Advising(False, none, flat, none, flat, 1.0, 1.0, q, 0, shaping)
+    return Advising(False, none, flat, none, flat, 1.0, 1.0, q, 0, shaping, False)
 
 
 def _rates(rate: AdviceRate, episodes: int) -> np.ndarray:

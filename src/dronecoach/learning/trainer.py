@@ -3,7 +3,8 @@
 Advice goes trainer -> channel -> agent. The trainer decides whether to speak (advice due with
 probability L_a / L_rho, and the trainer there with probability `availability`), what it means
 to say (its greedy action or its judgement; with probability 1 - `accuracy` a uniformly random
-*other* one), and the channel decides what the agent hears.
+*other* one, or for evaluations with `wrong_evaluation = "adjacent"` a neighbouring grade),
+and the channel decides what the agent hears.
 
 Judges of a step (reward shaping):
 - "outcome": collision -> very bad, further -> bad, closer -> well, target -> perfect.
@@ -43,6 +44,12 @@ class Trainer:
     judge: Judge = "outcome"
     availability: float = 1.0
     accuracy: float = 1.0
+    wrong_evaluation: str = "uniform"  # or "adjacent": a wrong evaluation is one grade off
+
+    @property
+    def adjacent(self) -> bool:
+        """Whether a wrong evaluation is a neighbouring class (else any other, uniformly)."""
+        return self.wrong_evaluation == "adjacent"
 
     @property
     def judge_code(self) -> int:
@@ -72,7 +79,9 @@ class Trainer:
         if not algorithm.speaks(u, draws.REWARD, reward_shaping, self.availability):
             return None
         meant = self.evaluate(s, a, outcome)
-        said = int(algorithm.garble(u, draws.REWARD, self.accuracy, meant, len(Evaluation)))
+        said = int(
+            algorithm.garble_evaluation(u, self.accuracy, meant, len(Evaluation), self.adjacent)
+        )
         return Advice(said, channel.deliver_evaluation(said, u[draws.REWARD + draws.CHANNEL]))
 
 
