@@ -61,9 +61,12 @@ def _listen(args: argparse.Namespace) -> int:
     files = _expand(args.paths)
     pipelines: dict[str, SpeechPipeline] = {}
     bad = 0
+    tally: dict[tuple[str, str], list[int]] = {}  # (lang, command) -> [clips, right, rejected]
+    wrong_lang: list[Path] = []
     try:
         for path in files:
             lang = args.lang or _lang_of(path, d.languages)
+            guessed = args.lang is None and lang not in Path(path).parts[:-1]
             try:
                 samples = decode_audio(path, args.max_seconds)
             except UserError as exc:
@@ -74,13 +77,59 @@ def _listen(args: argparse.Namespace) -> int:
                 continue
             if lang not in pipelines:
                 pipelines[lang] = SpeechPipeline(d, lang, options)
-            _print_understanding(path, lang, pipelines[lang].understand(samples, args.kind), args)
+            u = pipelines[lang].understand(samples, args.kind)
+            _print_understanding(path, lang, u, args)
+            _count(tally, path, lang, u)
+            if guessed and u.command is None and len(u.phonemes.split()) >= 4:
+                wrong_lang.append(path)  # speech sounds, but no phrase of this language
+        if not args.json:
+            _print_accuracy(tally)
     except BrokenPipeError:  # `listen ... | head`: the reader left, not an error
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keeps interpreter exit quiet
         return 0
+    if wrong_lang:
+        others = [x for x in d.languages if x != "en"]
+        print(
+            f"hint: {len(wrong_lang)} clip(s) had speech sounds but were rejected as English "
+            f"(the default); if they are in another language, give it: "
+            f"--lang {' or --lang '.join(others)}"
+            " (or lay the clips out as LANG/COMMAND/)",
+            file=sys.stderr,
+        )
     if bad:
         print(f"{bad} of {len(files)} file(s) could not be used (see above)", file=sys.stderr)
     return 1 if bad else 0
+
+
+def _count(tally: dict, path: Path, lang: str, u) -> None:
+    """Count a clip whose folder names its command (LANG/COMMAND/clip) against that command."""
+    from dronecoach.speech.dictionary import COMMANDS
+
+    meant = Path(path).parent.name
+    if meant not in COMMANDS:
+        return
+    row = tally.setdefault((lang, meant), [0, 0, 0])
+    row[0] += 1
+    row[1] += u.command == meant
+    row[2] += u.command is None
+
+
+def _print_accuracy(tally: dict) -> None:
+    """Per language and command: clips, share heard as the folder's command, share rejected."""
+    if not tally:
+        return
+    print("\naccuracy per command (the folder names the command meant):")
+    print(f"{'lang':<5} {'command':<12} {'clips':>5} {'correct':>8} {'rejected':>9}")
+    for lang in dict.fromkeys(k[0] for k in tally):
+        rows = [(c, v) for (lg, c), v in tally.items() if lg == lang]
+        for cmd, (n, right, rejected) in rows:
+            print(
+                f"{lang:<5} {cmd:<12} {n:>5} {100 * right / n:>7.1f}% {100 * rejected / n:>8.1f}%"
+            )
+        n = sum(v[0] for _, v in rows)
+        right = sum(v[1] for _, v in rows)
+        rejected = sum(v[2] for _, v in rows)
+        print(f"{lang:<5} {'all':<12} {n:>5} {100 * right / n:>7.1f}% {100 * rejected / n:>8.1f}%")
 
 
 def _lang_of(path: Path, languages) -> str:
