@@ -53,7 +53,20 @@ def test_fly_trains_a_policy_and_writes_a_gif(tmp_path):
     out = tmp_path / "run"
     assert _run("--scenario", "pillars", "--out", str(out), "--max-steps", "3", "--fps", "5") == 0
     frames = iio.imread(out / "fly.gif")
-    assert frames.ndim == 4 and frames.shape[0] > 3 and frames.shape[1:3] == (240, 320)
+    assert frames.ndim == 4 and frames.shape[0] > 3 and frames.shape[1:3] == (360, 480)
+    band = frames[0][:10].astype(float)  # the overlay's dark band with white text
+    assert band.mean() < 110 and band.max() > 200
+
+
+def test_captions_are_written_on_the_frames():
+    import numpy as np
+
+    from dronecoach.physics.media import caption
+
+    frame = np.full((120, 160, 3), 200, np.uint8)
+    out = caption(frame, "step 3  action: go forward  last: closer")
+    assert out.shape == frame.shape and (out[:10] != frame[:10]).any()
+    assert (out[40:] == frame[40:]).all()  # only the band changes
 
 
 def test_trainer_of_another_map_is_a_user_error(tmp_path, trainer_file):

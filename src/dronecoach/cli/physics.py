@@ -94,16 +94,19 @@ def fly(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         render_mode=None if args.no_animation else "rgb_array",
         camera=args.camera,
-        render_size=(240, 320),
+        render_size=(360, 480),
     )
     path: list[tuple[float, float, float]] = []
     frames: list[np.ndarray] = []
+    captions: list[str] = []
+    now = {"step": 0, "action": "-", "outcome": "-"}  # what the overlay says
     every = max(1, round(args.speed / (args.fps * TIMESTEP)))
 
     def sample() -> None:
         path.append(tuple(float(v) for v in env.flyer.data.qpos[:3]))
         if not args.no_animation and len(path) % every_path == 0:
             frames.append(env.render())
+            captions.append(f"step {now['step']}  action: {now['action']}  last: {now['outcome']}")
 
     # Sample the path every 10 physics steps; a frame every `every` physics steps.
     env.flyer.hook, env.flyer.hook_every = sample, 10
@@ -115,7 +118,9 @@ def fly(args: argparse.Namespace) -> int:
     terminated = truncated = False
     while not (terminated or truncated):
         a = greedy(q, s, 0.0)
+        now.update(step=steps + 1, action=ACTION_NAMES[a].replace("_", " "))
         s, _, terminated, truncated, info = env.step(a)
+        now["outcome"] = info["outcome"]
         sample()
         steps += 1
         actions.append(ACTION_NAMES[a])
@@ -123,8 +128,12 @@ def fly(args: argparse.Namespace) -> int:
             collisions.append(info["pose"]["position"][:2])
     wall = time.perf_counter() - t0
     env.close()
+    end = "exit reached" if terminated else "exit not reached"
+    if captions:
+        captions[-1] = f"step {steps}  {end}"
     for _ in range(args.fps // 2 if frames else 0):
         frames.append(frames[-1])  # hold the last frame half a second
+        captions.append(captions[-1])
     plot = plot_trajectory(
         table.grid,
         np.array(path),
@@ -136,7 +145,7 @@ def fly(args: argparse.Namespace) -> int:
     outputs = {"plot": str(plot)}
     if not args.no_animation:
         outputs["animation"] = str(
-            write_animation(frames, args.out / f"fly.{args.format}", args.fps)
+            write_animation(frames, args.out / f"fly.{args.format}", args.fps, captions)
         )
     summary = {
         "scenario": table.grid.name,

@@ -68,13 +68,37 @@ def plot_trajectory(
     return out
 
 
-def write_animation(frames: Sequence[np.ndarray], out: str | Path, fps: int) -> Path:
-    """Write frames as a GIF (always available) or an MP4 (needs the imageio-ffmpeg package)."""
+def caption(frame: np.ndarray, text: str) -> np.ndarray:
+    """The frame with `text` written on a dark band along its top (step, action, outcome)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    image = Image.fromarray(np.asarray(frame, dtype=np.uint8)).convert("RGB")
+    size = max(11, image.height // 22)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: one bitmap size
+        font = ImageFont.load_default()
+    draw = ImageDraw.Draw(image, "RGBA")
+    draw.rectangle((0, 0, image.width, size + 8), fill=(0, 0, 0, 170))
+    draw.text((6, 4), text, fill=(255, 255, 255), font=font)
+    return np.asarray(image)
+
+
+def write_animation(
+    frames: Sequence[np.ndarray],
+    out: str | Path,
+    fps: int,
+    captions: Sequence[str] | None = None,
+) -> Path:
+    """Write frames as a GIF (always available) or an MP4 (needs the imageio-ffmpeg package);
+    `captions`: a line of text per frame, written on it."""
     import imageio.v3 as iio
 
     out = Path(out)
     if not frames:
         raise UserError("no frames were recorded; nothing to animate")
+    if captions is not None:
+        frames = [caption(f, c) for f, c in zip(frames, captions, strict=True)]
     if out.suffix.lower() == ".gif":
         iio.imwrite(out, np.stack(frames), duration=1000 / fps, loop=0)
     elif out.suffix.lower() == ".mp4":
