@@ -56,8 +56,9 @@ TRAINER_COLUMNS = (
 )
 
 
-def run_rows(plan: Plan, store: Store) -> list[dict]:
-    """One row per run: axis values, replicate, key, status, error, metrics."""
+def run_rows(plan: Plan, store: Store, episodes: list[list] | None = None) -> list[dict]:
+    """One row per run: axis values, replicate, key, status, error, metrics; `episodes`, if
+    given, gets the per-episode rows of the finished runs (`episode_columns`)."""
     stored = store.get(r.key for r in plan.runs)
     rows = []
     for run in plan.runs:
@@ -71,6 +72,8 @@ def run_rows(plan: Plan, store: Store) -> list[dict]:
             row["status"], row["error"] = "failed", o.error
         else:
             eps = o.episodes or []
+            if episodes is not None:
+                episodes.extend(_episode_rows(plan, run, eps))
             row["status"] = "ok"
             row.update(
                 mean_return=float(np.mean([e.env_return for e in eps])),
@@ -91,6 +94,43 @@ def run_rows(plan: Plan, store: Store) -> list[dict]:
                 ),
             )
         rows.append(row)
+    return rows
+
+
+_EPISODE_SET = frozenset(
+    (
+        "scenario",
+        "condition",
+        "agent",
+        "episode",
+    )
+)
+
+
+def episode_columns(plan: Plan) -> list[str]:
+    """The sweep's episodes.csv: `run` and the axis values, then the run folder's episode
+    columns (one schema for runs, sweeps and teach sessions; no per-episode wall time here)."""
+    from dronecoach.experiment.results import EPISODE_COLUMNS
+
+    axes = [a for a in plan.axes if a not in _EPISODE_SET]
+    return ["run", *axes, *(c for c in EPISODE_COLUMNS if c != "wall_seconds")]
+
+
+def _episode_rows(plan: Plan, run, eps) -> list[list]:
+    from dronecoach.experiment.tasks import scenario_label
+
+    cell = cell_label(run.cell)
+    head = [run.index, *(cell[a] for a in plan.axes if a not in _EPISODE_SET)]
+    scenario, condition = scenario_label(run.config.scenarios[0]), run.condition.name
+    rows = []
+    for i, e in enumerate(eps):
+        ai, ad, af = e.action_advice_intended, e.action_advice_delivered, e.action_advice_different
+        ri, rd, rf = e.reward_advice_intended, e.reward_advice_delivered, e.reward_advice_different
+        rows.append(
+            [*head, scenario, condition, run.replicate, i, e.env_return, e.received_return,
+             e.steps, e.collisions, int(e.reached), ai, ad, af, ri, rd, rf,
+             ai + ri, ad + rd, af + rf, af + rf, ai + ri - ad - rd]
+        )  # fmt: skip
     return rows
 
 
@@ -280,6 +320,18 @@ def _line_plot(view: _View, axis: str) -> tuple[str, str]:
     return name, caption
 
 
+def _write_table(path: Path, header: list[str], rows: list[list]) -> None:
+    """A CSV of plain rows, atomically (temporary file, then rename)."""
+    import csv
+
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
 def _cells(rows: Sequence[dict], columns: Sequence[str]) -> list[list[str]]:
     def fmt(v) -> str:
         return f"{v:.4g}" if isinstance(v, float) else str(v)
@@ -291,7 +343,8 @@ def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> di
     """All sweep outputs from what the store holds now; returns the paths by role."""
 
     axis_cols = list(plan.axes)
-    rows = run_rows(plan, store)
+    episodes: list[list] = []
+    rows = run_rows(plan, store, episodes)
     run_cols = ["run", *axis_cols, "replicate", "seed", "key", "status", "error", *RUN_METRICS]
     cells = group_rows(rows, axis_cols) if axis_cols else [_aggregate(rows)]
     trainers = pool_choices(plan, store)
@@ -300,10 +353,12 @@ def write_outputs(plan: Plan, store: Store, out: Path, plots: bool = True) -> di
         "cells": out / "cells.csv",
         "trainers": out / "trainers.csv",
         "report": out / "report.md",
+        "episodes": out / "episodes.csv",
     }
     write_csv(paths["runs"], rows, run_cols)
     write_csv(paths["cells"], cells, [*axis_cols, *CELL_METRICS])
     write_csv(paths["trainers"], trainers, TRAINER_COLUMNS)
+    _write_table(paths["episodes"], episode_columns(plan), episodes)
     figures = _plots(plan, rows, out) if plots and any(r["status"] == "ok" for r in rows) else []
     for name, _ in figures:
         paths[name] = out / name
