@@ -52,3 +52,39 @@ def test_compare_refuses_what_is_not_a_run(runs, tmp_path):
     assert main(["compare", str(runs["a"]), str(tmp_path / "nope"), "--out", str(out)]) == 2
     assert main(["compare", str(runs["a"]), "--out", str(out)]) == 2
     assert not out.exists()
+
+
+def test_compare_sweeps_cell_by_cell(tmp_path):
+    import csv
+    import shutil
+
+    from sweep_helpers import write_sweep
+
+    from dronecoach.parallel.local import SerialExecutor
+    from dronecoach.sweep.runner import run_sweep
+    from dronecoach.sweep.spec import load_sweep
+
+    plan = load_sweep(write_sweep(tmp_path))
+    run_sweep(plan, tmp_path / "a", SerialExecutor(), progress=False)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    runs = tmp_path / "b" / "runs.csv"
+    with runs.open() as f:
+        table = list(csv.DictReader(f))
+    for r in table:  # every run of b scores exactly 1 more than its twin in a
+        if r["status"] == "ok":
+            r["mean_return"] = str(float(r["mean_return"]) + 1)
+    with runs.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(table[0]))
+        writer.writeheader()
+        writer.writerows(table)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out)]) == 0
+    rows = [
+        r
+        for r in json.loads((out / "comparison.json").read_text())["rows"]
+        if r["reading"] == "return"
+    ]
+    assert rows and all(r["paired"] == 1 for r in rows)
+    assert all(
+        abs(r["difference"] - 1) < 1e-9 and r["verdict"] == "b higher (better)" for r in rows
+    )

@@ -1,4 +1,5 @@
-"""`dronecoach compare A B [C ...] --out DIR`: later runs against the first, cell by cell."""
+"""`dronecoach compare A B [C ...] --out DIR`: later runs (or sweeps) against the first, cell
+by cell."""
 
 from __future__ import annotations
 
@@ -11,10 +12,11 @@ from dronecoach.errors import UserError
 def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "compare",
-        help="compare run folders: differences with paired intervals, IQM, P(improvement)",
-        description="Compare run folders written by `dronecoach run`: every later run against "
-        "the first, per scenario and condition, for the environment return, the received "
-        "return and the steps per episode. Paired intervals where the root seeds match. "
+        help="compare runs or sweeps: differences with paired intervals, IQM, P(improvement)",
+        description="Compare run folders written by `dronecoach run` (or sweep folders, cell "
+        "by cell): every later one against the first, per scenario and condition (or cell), "
+        "for the environment return, the received return and the steps per episode. Paired "
+        "intervals where the root seeds match. "
         "Writes comparison.md, comparison.csv, comparison.json and differences.png into DIR.",
     )
     p.add_argument("runs", nargs="+", type=Path, help="run folders; the first is the reference")

@@ -41,15 +41,52 @@ class RunData:
     scores: dict[tuple[str, str], dict[str, dict[int, float]]]
 
 
+# A sweep's runs.csv column of each reading (every run's mean over its episodes).
+SWEEP_COLUMNS = {
+    "return": "mean_return",
+    "received_return": "mean_received_return",
+    "steps": "mean_steps",
+}
+
+
+def load_sweep(path: Path, label: str | None = None) -> RunData:
+    """A sweep folder's runs.csv: each cell (combination of axis values) is compared like a
+    run's scenario x condition: scenario = its `scenario` axis (if any), condition = the
+    other axes' values; agents are the replicates."""
+    with (path / "runs.csv").open(newline="") as f:
+        reader = csv.DictReader(f)
+        fields = list(reader.fieldnames or ())
+        if not {"run", "replicate", "status", *SWEEP_COLUMNS.values()} <= set(fields):
+            raise UserError(f"{path / 'runs.csv'}: not a sweep's runs table")
+        axes = fields[fields.index("run") + 1 : fields.index("replicate")]
+        scores: dict[tuple[str, str], dict[str, dict[int, float]]] = {}
+        seeds = set()
+        for row in reader:
+            if row.get("status") != "ok":
+                continue
+            scenario = row.get("scenario", "-")
+            cell = ", ".join(f"{a}={row[a]}" for a in axes if a != "scenario") or "-"
+            entry = scores.setdefault((scenario, cell), {})
+            for name, col in SWEEP_COLUMNS.items():
+                entry.setdefault(name, {})[int(row["replicate"])] = float(row[col])
+            seeds.add(row.get("seed"))
+    if not scores:
+        raise UserError(f"{path / 'runs.csv'}: no finished runs")
+    seed = int(next(iter(seeds))) if len(seeds) == 1 and None not in seeds else None
+    return RunData(label or path.name, path, seed, scores)
+
+
 def load_run(path: Path, label: str | None = None) -> RunData:
-    """A run folder's episodes.csv and config.toml (checked, nothing written)."""
+    """A run folder's episodes.csv and config.toml, or a sweep folder's runs.csv (checked,
+    nothing written)."""
     path = Path(path)
     episodes, config = path / "episodes.csv", path / "config.toml"
     if not path.is_dir():
-        raise UserError(f"{path}: not a folder (give run folders written by `dronecoach run`)")
+        raise UserError(f"{path}: not a folder (give run or sweep folders)")
+    if (path / "runs.csv").exists():  # a sweep folder (a run folder has none)
+        return load_sweep(path, label)
     if not episodes.exists():
-        hint = " (a sweep folder: compare runs for now)" if (path / "sweep.toml").exists() else ""
-        raise UserError(f"{path}: no episodes.csv, not a run folder{hint}")
+        raise UserError(f"{path}: no episodes.csv, not a run folder (nor a sweep's runs.csv)")
     seed = None
     if config.exists():
         try:
