@@ -79,3 +79,17 @@ def test_paper_pattern_needs_the_papers_advice(name):
     swapped = [dict(c) for c in conds]
     swapped[1] = {"name": "policy_shaping", "reward_shaping": 0.15}
     assert not paper_protocol(parse_config({"conditions": swapped}))
+
+
+def test_claims_refuses_an_experiment_without_the_papers_conditions(tmp_path, capsys):
+    import tomli_w
+
+    from dronecoach.cli import main
+
+    exp = tmp_path / "own.toml"
+    exp.write_text(tomli_w.dumps(OWN))
+    out = tmp_path / "claims"
+    assert main(["claims", str(exp), "--seeds", "0-1", "--out", str(out)]) == 2
+    err = " ".join(capsys.readouterr().err.split())  # rich wraps the line
+    assert "missing reward_shaping" in err and "dronecoach compare" in err
+    assert not out.exists()
