@@ -88,3 +88,5 @@ def test_compare_sweeps_cell_by_cell(tmp_path):
     assert all(
         abs(r["difference"] - 1) < 1e-9 and r["verdict"] == "b higher (better)" for r in rows
     )
+    across = [r for r in rows if r["scenario"] == "all (stratified)"]
+    assert across and all(r["paired"] == 1 and r["agents_a"] == 3 for r in across)

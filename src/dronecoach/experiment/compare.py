@@ -155,6 +155,38 @@ def compare_runs(runs: list[RunData]) -> list[Row]:
                 xb = np.array([sb[i] for i in agents] if paired else list(sb.values()))
                 d = difference(xa, xb, paired, (*key, reading, base.label, other.label))
                 rows.append(Row(*key, reading, base.label, other.label, xa.mean(), xb.mean(), d))
+        rows += _across_scenarios(base, other)
+    return rows
+
+
+ACROSS = "all (stratified)"
+
+
+def _across_scenarios(base: RunData, other: RunData) -> list[Row]:
+    """Per condition present in every scenario of both runs with one agent count: the
+    difference over all scenarios, agents resampled within each scenario (rliable's
+    stratified bootstrap; scenarios are its tasks)."""
+    scenarios = list(dict.fromkeys(s for s, _ in base.scores))
+    if len(scenarios) < 2:
+        return []
+    rows = []
+    for cond in dict.fromkeys(c for _, c in base.scores):
+        keys = [(s, cond) for s in scenarios]
+        if not all(k in base.scores and k in other.scores for k in keys):
+            continue
+        for reading in READINGS:
+            sa = [base.scores[k][reading] for k in keys]
+            sb = [other.scores[k][reading] for k in keys]
+            if len({len(x) for x in sa + sb}) != 1:
+                continue
+            paired = base.seed is not None and base.seed == other.seed
+            paired = paired and all(set(x) == set(y) for x, y in zip(sa, sb, strict=True))
+            xa = np.array([[x[i] for i in sorted(x)] for x in sa]).T  # (agents, scenarios)
+            xb = np.array([[x[i] for i in sorted(x)] for x in sb]).T
+            d = difference(xa, xb, paired, (ACROSS, cond, reading, base.label, other.label))
+            rows.append(
+                Row(ACROSS, cond, reading, base.label, other.label, xa.mean(), xb.mean(), d)
+            )
     return rows
 
 
@@ -210,7 +242,9 @@ def write_comparison(runs: list[RunData], rows: list[Row], out: Path) -> list[Pa
         "agent's mean per episode is its score; *difference* is the later run minus "
         f"`{base.label}`, with a bootstrap 95 % interval (2000 resamples); *paired* where the "
         "root seeds match (agent i of both runs has the same seed, so the per-agent "
-        "differences are resampled), unpaired otherwise. *IQM*: interquartile mean; "
+        "differences are resampled), unpaired otherwise; *all (stratified)*: every scenario at "
+        "once, agents resampled within each scenario (stratified bootstrap). *IQM*: "
+        "interquartile mean; "
         "*P(better)*: probability that an agent of the later run scores higher (for steps: "
         "more steps) than one of the first (Agarwal et al. 2021).",
     ]
