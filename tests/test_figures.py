@@ -68,6 +68,8 @@ def test_execution_time_has_intervals_and_units(tmp_path, drawn):
     figures.execution_time(per_agent, tmp_path / "t.png")
     text = texts(drawn[0])
     assert "(ms)" in text and "95 % interval" in text and "scenario" in text
+    notes = [t.get_text() for t in drawn[0].axes[0].texts]
+    assert any("timer noise" in n for n in notes)  # 2-4 ms per agent
 
 
 def test_channel_comparison_draws_paired_differences(tmp_path, drawn):

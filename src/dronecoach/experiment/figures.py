@@ -126,6 +126,11 @@ def execution_time(per_agent: dict[tuple[str, str], tuple[list, list]], path: Pa
         ax.set_xlabel("scenario")
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
+    if 0 < wall_max < 0.01:  # a few ms: the timer's noise is the size of the differences
+        axes[0].text(
+            0.02, 0.97, "under 10 ms per agent: mostly timer noise;\nthe steps (right) are the measure",
+            transform=axes[0].transAxes, va="top", fontsize=7, color="0.3",
+        )  # fmt: skip
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(conditions), fontsize=8, frameon=False)
     fig.suptitle(
