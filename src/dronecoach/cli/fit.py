@@ -6,7 +6,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dronecoach.cli.options import add_executor_options, executor_settings
+from dronecoach.cli.options import (
+    add_executor_options,
+    add_figure_options,
+    executor_settings,
+    figure_settings,
+)
 from dronecoach.errors import UserError
 from dronecoach.output_folder import check_writable
 from dronecoach.parallel import make_executor
@@ -23,6 +28,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", type=Path, help="fit TOML file")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     add_executor_options(p, many=True)
+    add_figure_options(p)
     p.add_argument("--no-progress", action="store_true")
     _again_options(
         p,
@@ -87,11 +93,14 @@ FIT_OUTPUTS = (
     "residuals.csv",
     "paper-fitted.toml",
     "fit.png",
+    "fit.svg",
+    "fit.pdf",
     "report.md",
 )
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
+    figure_settings(args)
     from dronecoach.fit import run_fit
     from dronecoach.fit.runner import fit_spec_text, load_fit
     from dronecoach.output_folder import FolderLock, clear_outputs, prepare_folder
@@ -111,9 +120,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
         if args.force:
             clear_outputs(out, "fit", FIT_OUTPUTS)
         (out / "fit.toml").write_text(text)
+        distinct = len({r.key for r in plan.runs})
+        pool_agents = sum(len(p.members) for p in plan.pools.values())
         how = "resuming" if resuming else "fit"
         console.print(
-            f"{how} [bold]{spec.name}[/]: {len(plan.runs)} runs -> {args.out}", highlight=False
+            f"{how} [bold]{spec.name}[/]: {len(plan.runs)} runs and {pool_agents} trainer-pool "
+            f"agents: {distinct + pool_agents} trainings (what the bar counts) -> {args.out}",
+            highlight=False,
         )
         with make_executor(*settings) as executor:
             settings, paths = run_fit(
@@ -121,11 +134,29 @@ def cmd_fit(args: argparse.Namespace) -> int:
             )
     best = settings[0]
     console.print(
-        f"best: {best.values} score {best.score.score:.2f}, {best.score.inside} of "
+        f"best: {', '.join(f'{k} = {v}' for k, v in best.values.items()) or 'the base'}; "
+        f"score {best.score.score:.2f}, {best.score.inside} of "
         f"{len(best.score.table_residuals)} Table values inside; report: {paths['report']}",
         highlight=False,
     )
     return 0
+
+
+def _paper_conditions_or_refuse(config) -> None:
+    """`claims` judges the paper's claims, which are about its four conditions: an experiment
+    without them is refused before any work (it would give an empty table)."""
+    from dronecoach.experiment.readings import PAPER_CONDITIONS
+
+    names = [c.name for c in config.conditions]
+    missing = [c for c in PAPER_CONDITIONS if c not in names]
+    if missing:
+        raise UserError(
+            f"claims checks the paper's claims, which compare its four conditions "
+            f"({', '.join(PAPER_CONDITIONS)}); {config.name!r} has {', '.join(names)} "
+            f"(missing {', '.join(missing)}). To compare your own conditions, read the run "
+            "report's 'Conditions against ...' table, or run twice and use "
+            "`dronecoach compare RUN_A RUN_B --out DIR`; for many seeds, a sweep with seeds."
+        )
 
 
 def cmd_claims(args: argparse.Namespace) -> int:
@@ -139,6 +170,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
     out = Path(args.out)
     # Everything checkable is checked before the folder is created or written.
     config = load_config(args.experiment)
+    _paper_conditions_or_refuse(config)
     seeds = parse_seeds(args.seeds)
     settings = executor_settings(args)
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent

@@ -1,0 +1,92 @@
+"""`dronecoach compare`: paired where seeds match, unpaired where not, and bad folders refused
+before anything is written."""
+
+import json
+
+import pytest
+
+from dronecoach.cli import main
+from dronecoach.experiment.config import parse_config
+from dronecoach.experiment.protocol import run_experiment
+from dronecoach.experiment.results import write_results
+
+BASE = {
+    "agents": 4,
+    "episodes": 3,
+    "scenarios": ["open"],
+    "conditions": [{"name": "autonomous"}, {"name": "both", "policy_shaping": 0.3}],
+}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    made = {}
+    for label, extra in (
+        ("a", {"seed": 1}),
+        ("b", {"seed": 1, "trainer": {"accuracy": 0.5}}),
+        ("c", {"seed": 2}),
+    ):
+        write_results(run_experiment(parse_config({**BASE, **extra})), root / label)
+        made[label] = root / label
+    return made
+
+
+def test_compare_pairs_same_seeds_and_says_so(runs, tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", str(runs["a"]), str(runs["b"]), str(runs["c"]), "--out", str(out)]) == 0
+    data = json.loads((out / "comparison.json").read_text())
+    rows = {(r["b"], r["condition"], r["reading"]): r for r in data["rows"]}
+    assert rows[("b", "both", "return")]["paired"] == 1
+    assert rows[("c", "both", "return")]["paired"] == 0
+    # same seed, no advice: the autonomous agents are the same agents
+    assert rows[("b", "autonomous", "return")]["verdict"] == "identical"
+    text = (out / "comparison.md").read_text()
+    assert "## Verdict (environment return)" in text and "unpaired otherwise" in text
+    assert (out / "differences.png").stat().st_size > 0
+    assert "paired" in capsys.readouterr().out
+
+
+def test_compare_refuses_what_is_not_a_run(runs, tmp_path):
+    out = tmp_path / "cmp"
+    assert main(["compare", str(runs["a"]), str(tmp_path / "nope"), "--out", str(out)]) == 2
+    assert main(["compare", str(runs["a"]), "--out", str(out)]) == 2
+    assert not out.exists()
+
+
+def test_compare_sweeps_cell_by_cell(tmp_path):
+    import csv
+    import shutil
+
+    from sweep_helpers import write_sweep
+
+    from dronecoach.parallel.local import SerialExecutor
+    from dronecoach.sweep.runner import run_sweep
+    from dronecoach.sweep.spec import load_sweep
+
+    plan = load_sweep(write_sweep(tmp_path))
+    run_sweep(plan, tmp_path / "a", SerialExecutor(), progress=False)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    runs = tmp_path / "b" / "runs.csv"
+    with runs.open() as f:
+        table = list(csv.DictReader(f))
+    for r in table:  # every run of b scores exactly 1 more than its twin in a
+        if r["status"] == "ok":
+            r["mean_return"] = str(float(r["mean_return"]) + 1)
+    with runs.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(table[0]))
+        writer.writeheader()
+        writer.writerows(table)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out)]) == 0
+    rows = [
+        r
+        for r in json.loads((out / "comparison.json").read_text())["rows"]
+        if r["reading"] == "return"
+    ]
+    assert rows and all(r["paired"] == 1 for r in rows)
+    assert all(
+        abs(r["difference"] - 1) < 1e-9 and r["verdict"] == "b higher (better)" for r in rows
+    )
+    across = [r for r in rows if r["scenario"] == "all (stratified)"]
+    assert across and all(r["paired"] == 1 and r["agents_a"] == 3 for r in across)
