@@ -7,7 +7,10 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from dronecoach.experiment import readings
 from dronecoach.experiment.protocol import run_experiment
 from dronecoach.experiment.readings import (
     FAILS,
@@ -84,6 +87,61 @@ def test_bootstrap_is_seeded_by_names_and_matches_a_plain_loop():
         sample = [env[i] for i in idx[k]]
         curve = [statistics.fmean(col) for col in zip(*sample, strict=True)]
         assert a.replicates["std_curve"][k] == pytest.approx(statistics.stdev(curve))
+
+
+def _whole_array_bootstrap(scenario, condition, env, received, samples):
+    """The bootstrap as it was first written: every resample gathered at once into one
+    (samples, agents, episodes) array. The chunked one must give the same bits."""
+    from dronecoach.experiment.readings import SPREADS, bootstrap_rng, spread
+
+    returns = {"env": np.asarray(env, float), "received": np.asarray(received, float)}
+    n, e = returns["env"].shape
+    idx = bootstrap_rng(scenario, condition).integers(0, n, size=(samples, n))
+    defined = {"agents": n > 1, "curve": e > 1, "episodes": n * e > 1}
+    reps = {}
+    for measure, x in returns.items():
+        boot = x[idx]
+        reps[Reading(measure, "agents").mean_column] = boot.mean(axis=(1, 2))
+        for kind in SPREADS:
+            col = Reading(measure, kind).std_column
+            reps[col] = spread(boot, kind) if defined[kind] else np.full(samples, np.nan)
+    return reps
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    agents=st.integers(1, 40),
+    episodes=st.integers(1, 30),
+    samples=st.integers(1, 120),
+    chunk=st.integers(1, 4096),
+    integral=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_chunked_bootstrap_gives_the_bits_of_the_whole_array(
+    agents, episodes, samples, chunk, integral, seed
+):
+    """Any chunk size (from one resample per chunk up) gives exactly the replicates of the
+    whole-array bootstrap: same draws, same reductions, so summary.csv never moves."""
+    rng = np.random.default_rng(seed)
+    env = rng.normal(900, 300, size=(agents, episodes))
+    if integral:
+        env = np.round(env)
+    received = env * 0.8 - rng.uniform(0, 1, size=env.shape)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(readings, "CHUNK_BYTES", chunk * 8)
+        got = cell_statistics("open", "autonomous", env, received, samples=samples)
+    want = _whole_array_bootstrap("open", "autonomous", env, received, samples)
+    assert got.replicates.keys() == want.keys()
+    for col, reps in want.items():
+        np.testing.assert_array_equal(got.replicates[col], reps, err_msg=col)
+
+
+def test_bootstrap_memory_is_bounded_by_the_chunk():
+    """The gather buffer holds at most CHUNK_BYTES whatever the resamples (one resample's
+    returns when that is larger)."""
+    assert readings.chunk_rows(20, 20) * 20 * 20 * 8 <= readings.CHUNK_BYTES
+    assert readings.chunk_rows(20_000, 20) == readings.CHUNK_BYTES // (20_000 * 20 * 8)
+    assert readings.chunk_rows(10**7, 20) == 1
 
 
 def _cells(pattern, spread_of=None, noise=1.0, agents=20, episodes=20, seed=0):

@@ -13,8 +13,9 @@ agents" without saying which. A *reading* is one answer:
 
 The mean is the same for every spread (a balanced agents x episodes design). Intervals come
 from a percentile bootstrap over agents (whole learning histories resampled with
-replacement, so a curve's episodes stay together), vectorised over resamples, seeded by the
-scenario and condition names: the same episodes always give the same intervals.
+replacement, so a curve's episodes stay together), vectorised over chunks of resamples (in
+bounded memory: `CHUNK_BYTES`), seeded by the scenario and condition names: the same episodes
+always give the same intervals.
 """
 
 from __future__ import annotations
@@ -110,26 +111,91 @@ def cell_statistics(
     received: np.ndarray,
     samples: int = BOOTSTRAP_SAMPLES,
 ) -> CellStatistics:
-    """Every reading's mean and spread of one cell, from its (agents, episodes) returns."""
+    """Every reading's mean and spread of one cell, from its (agents, episodes) returns.
+
+    The resamples are drawn and evaluated a chunk at a time (`chunk_rows`): the generator's
+    stream is the same however it is cut, and each resample goes through the same numpy
+    reductions as the whole (samples, agents, episodes) array would, so the replicates are
+    the same bits in bounded memory.
+    """
     returns = {"env": np.asarray(env, float), "received": np.asarray(received, float)}
-    n = returns["env"].shape[0]
-    idx = bootstrap_rng(scenario, condition).integers(0, n, size=(samples, n))
+    agents, episodes = returns["env"].shape
+    rng = bootstrap_rng(scenario, condition)
+    defined = {"agents": agents > 1, "curve": episodes > 1, "episodes": agents * episodes > 1}
     point: dict[str, float] = {}
     reps: dict[str, np.ndarray] = {}
-    agents, episodes = returns["env"].shape
-    defined = {"agents": agents > 1, "curve": episodes > 1, "episodes": agents * episodes > 1}
     for measure, x in returns.items():
-        boot = x[idx]  # (samples, agents, episodes)
-        mean_col = Reading(measure, "agents").mean_column
-        point[mean_col] = float(x.mean())
-        reps[mean_col] = boot.mean(axis=(1, 2))
+        point[Reading(measure, "agents").mean_column] = float(x.mean())
         for kind in SPREADS:
-            col = Reading(measure, kind).std_column
-            if defined[kind]:
-                point[col], reps[col] = float(spread(x, kind)), spread(boot, kind)
-            else:
-                point[col], reps[col] = 0.0, np.full(samples, np.nan)
+            point[Reading(measure, kind).std_column] = (
+                float(spread(x, kind)) if defined[kind] else 0.0
+            )
+        for col in (Reading(measure, "agents").mean_column, *_spread_columns(measure)):
+            reps[col] = np.full(samples, np.nan)
+    rows = chunk_rows(agents, episodes)
+    boot = np.empty((min(rows, samples), agents, episodes))  # one gather buffer, reused
+    agent_means = {m: x.mean(axis=-1) for m, x in returns.items()}
+    for start in range(0, samples, rows):
+        stop = min(start + rows, samples)
+        idx = rng.integers(0, agents, size=(stop - start, agents))
+        for measure, x in returns.items():
+            _resample(
+                measure,
+                x,
+                agent_means[measure],
+                idx,
+                boot[: stop - start],
+                defined,
+                {c: r[start:stop] for c, r in reps.items()},
+            )
     return CellStatistics(scenario, condition, returns, point, reps)
+
+
+CHUNK_BYTES = 4 * 2**20  # the gather buffer of one chunk of resamples (see chunk_rows)
+
+
+def chunk_rows(agents: int, episodes: int) -> int:
+    """Resamples per chunk: as many as fit CHUNK_BYTES of gathered returns (at least one).
+
+    The bootstrap holds this buffer, one temporary of its size, and the chunk's indices
+    (agents x 8 bytes per resample), whatever the number of resamples."""
+    return max(1, CHUNK_BYTES // max(1, agents * episodes * 8))
+
+
+def _spread_columns(measure: str) -> list[str]:
+    return [Reading(measure, kind).std_column for kind in SPREADS]
+
+
+def _resample(
+    measure: str,
+    x: np.ndarray,
+    agent_means: np.ndarray,
+    idx: np.ndarray,
+    boot: np.ndarray,
+    defined: dict[str, bool],
+    out: dict[str, np.ndarray],
+) -> None:
+    """One chunk of resamples of one measure into `out` (views of the replicates).
+
+    The operations are numpy's own for x[idx].mean((1, 2)) and `spread`, row by row: an
+    agent's mean is the same whether gathered before or after, and the flat mean and variance
+    are numpy's two-pass `_var`, done in place on the gathered buffer."""
+    n_flat = boot.shape[1] * boot.shape[2]
+    if defined["agents"]:
+        out[Reading(measure, "agents").std_column][:] = agent_means[idx].std(axis=-1, ddof=1)
+    np.take(x, idx, axis=0, out=boot)
+    if defined["curve"]:
+        out[Reading(measure, "curve").std_column][:] = spread(boot, "curve")
+    flat = boot.reshape(boot.shape[0], n_flat)
+    mean = np.add.reduce(flat, axis=1, keepdims=True)
+    np.true_divide(mean, n_flat, out=mean)
+    out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
+    if defined["episodes"]:
+        np.subtract(flat, mean, out=flat)
+        np.multiply(flat, flat, out=flat)
+        var = np.add.reduce(flat, axis=1)
+        np.true_divide(var, n_flat - 1, out=var)
+        out[Reading(measure, "episodes").std_column][:] = np.sqrt(var)
 
 
 def statistics_by_cell(agents: Sequence) -> dict[tuple[str, str], CellStatistics]:
