@@ -173,33 +173,34 @@ def test_interrupted_run_resumes_to_identical_tables(
     tiny, tmp_path, uninterrupted, monkeypatch, capsys
 ):
     out = tmp_path / "out"
-    real = RunFolder.record
+    real = RunFolder.record_batch
     calls = {"n": 0}
 
-    def record_then_interrupt(self, agent, phase="main"):
-        if calls["n"] == 10:  # after the whole unadvised pool and 4 advised agents
+    def record_then_interrupt(self, agents, phase="main"):
+        # Serial batches (worker chunks) of 2, 2, 2 unadvised agents, then 5, 5, 5, 3 advised.
+        if calls["n"] == 4:  # after the whole unadvised pool and 5 advised agents
             raise KeyboardInterrupt
         calls["n"] += 1
-        real(self, agent, phase)
+        real(self, agents, phase)
 
-    monkeypatch.setattr(RunFolder, "record", record_then_interrupt)
+    monkeypatch.setattr(RunFolder, "record_batch", record_then_interrupt)
     assert run(str(tiny), "--out", str(out)) == 130
     said = flat(capsys.readouterr().out)
-    assert "10 finished agents are kept" in said and "--resume" in said
-    assert len(table(out / "episodes.csv")) == 10 * 4  # rows appended as the agents finished
+    assert "11 finished agents are kept" in said and "--resume" in said
+    assert len(table(out / "episodes.csv")) == 11 * 4  # rows appended as the agents finished
     assert sorted(p.name for p in out.glob("trainer_*.npz")) == [
         "trainer_open.npz",
         "trainer_pillars.npz",
     ]  # saved as soon as chosen
-    monkeypatch.setattr(RunFolder, "record", real)
+    monkeypatch.setattr(RunFolder, "record_batch", real)
     with (out / JOURNAL).open("a") as f:
         f.write('0123abcd {"phase": "main", "scenario": "op')  # a line torn by a kill
     assert run(str(tiny), "--out", str(out)) == 2  # results there: refused without --resume
     capsys.readouterr()
     assert run(str(tiny), "--out", str(out), "--resume") == 0
     said = flat(capsys.readouterr().out)
-    assert "10 agents already done (1 damaged journal lines dropped)" in said
-    assert "14 agents (10 from before)" in said
+    assert "11 agents already done (1 damaged journal lines dropped)" in said
+    assert "13 agents (11 from before)" in said
     for name in ("episodes.csv", "summary.csv"):
         assert table(out / name) == table(uninterrupted / name), name
     for name in ("trainer_open.npz", "trainer_pillars.npz"):
@@ -300,12 +301,12 @@ KILL_AFTER = textwrap.dedent(
     import os, signal, sys
     from dronecoach.cli import main
     from dronecoach.experiment.run_folder import RunFolder
-    real, n = RunFolder.record, int(sys.argv[1])
-    def record(self, agent, phase="main"):
-        real(self, agent, phase)
-        if self.recorded == n:
+    real, n = RunFolder.record_batch, int(sys.argv[1])
+    def record_batch(self, agents, phase="main"):
+        real(self, agents, phase)
+        if self.recorded >= n:
             os.kill(os.getpid(), signal.SIGKILL)  # no cleanup of any kind
-    RunFolder.record = record
+    RunFolder.record_batch = record_batch
     sys.exit(main(sys.argv[2:]))
     """
 )
@@ -320,9 +321,82 @@ def test_run_killed_with_sigkill_resumes_on_two_workers(tiny, tmp_path, uninterr
     with pytest.raises(ProcessLookupError):
         os.kill(dead, 0)
     kept, torn = read_journal(out / JOURNAL)
-    assert len(kept["main"]) == 8 and torn == 0
+    assert len(kept["main"]) == 11 and torn == 0  # batches of 2, 2, 2, 5: killed after 11
     assert run(str(tiny), "--out", str(out), "--resume", "--workers", "2") == 0
     said = flat(capsys.readouterr().out)
-    assert f"took over the lock of process {dead}" in said and "8 agents already done" in said
+    assert f"took over the lock of process {dead}" in said and "11 agents already done" in said
     for name in ("episodes.csv", "summary.csv"):
         assert table(out / name) == table(uninterrupted / name), name
+
+
+TEAR_AT = textwrap.dedent(
+    """
+    import os, signal, sys
+    from dronecoach.cli import main
+    from dronecoach.experiment.run_folder import RunFolder
+    cut = int(sys.argv[1])  # the journal byte at which the process dies, mid-write
+    real = RunFolder._prepare
+    class Torn:
+        def __init__(self, f):
+            self.f, self.written = f, f.tell()
+        def write(self, text):
+            data = text.encode()
+            if self.written + len(data) > cut:
+                self.f.write(data[: cut - self.written].decode(errors="ignore"))
+                self.f.flush()
+                os.kill(os.getpid(), signal.SIGKILL)
+            self.written += len(data)
+            return self.f.write(text)
+        def __getattr__(self, name):
+            return getattr(self.f, name)
+    def prepare(self, force, resume):
+        real(self, force, resume)
+        self._journal = Torn(self._journal)
+    RunFolder._prepare = prepare
+    sys.exit(main(sys.argv[2:]))
+    """
+)
+
+
+def test_sigkill_mid_write_at_random_bytes_resumes_exactly(tiny, tmp_path, uninterrupted):
+    """Killed while writing the journal at random byte offsets (a torn batch, a torn line,
+    a line boundary), the run resumes to the uninterrupted tables, again and again."""
+    size = (uninterrupted / JOURNAL).stat().st_size
+    rng = __import__("random").Random(20)
+    out = tmp_path / "out"
+    cuts = sorted(rng.randrange(1, size * 9 // 10) for _ in range(3))  # wall times vary
+    for i, cut in enumerate(cuts):
+        again = ["--resume"] if i else []
+        cmd = [sys.executable, "-c", TEAR_AT, str(cut), "run", str(tiny), "--out", str(out)]
+        proc = subprocess.run(
+            [*cmd, "--quiet", *again], capture_output=True, text=True, timeout=120
+        )
+        assert proc.returncode == -9, proc.stderr
+        _, torn = read_journal(out / JOURNAL)
+        assert torn <= 1  # at most the line the kill tore
+    assert run(str(tiny), "--out", str(out), "--resume") == 0
+    for name in ("episodes.csv", "summary.csv"):
+        assert table(out / name) == table(uninterrupted / name), name
+    assert (out / JOURNAL).read_text().count("\n") == 24  # every agent once, nothing torn
+
+
+def test_sigkill_at_random_times_resumes_exactly(tiny, tmp_path, uninterrupted):
+    """SIGKILL from outside at random moments (start-up, learning, journaling, the report),
+    then --resume: the tables are the uninterrupted run's."""
+    rng = __import__("random").Random(16)
+    for k in range(3):
+        out = tmp_path / f"out{k}"
+        cmd = [sys.executable, "-m", "dronecoach", "run", str(tiny), "--out", str(out), "--quiet"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            proc.wait(timeout=rng.uniform(0.5, 4.0))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        finished = (out / "summary.csv").exists()
+        if (out / "config.toml").exists():
+            assert run(str(tiny), "--out", str(out), "--resume") == 0
+        else:  # killed before the folder was started: nothing to resume, run it anew
+            assert run(str(tiny), "--out", str(out), "--force") == 0
+        for name in ("episodes.csv", "summary.csv"):
+            assert table(out / name) == table(uninterrupted / name), (k, finished, name)

@@ -126,11 +126,12 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
         baseline_config = config.model_copy(update={"channel": DirectChannelConfig()})
 
     def recorder(phase: str, bar):
-        def on_agent(agent) -> None:
-            folder.record(agent, phase)  # journal + episodes.csv before the agent counts done
-            progress.advance(bar)
+        def on_batch(agents) -> None:
+            # A worker chunk: journal (one write, one fsync) + episodes.csv before it counts done
+            folder.record_batch(agents, phase)
+            progress.advance(bar, len(agents))
 
-        return on_agent
+        return on_batch
 
     with progress, make_executor(*executor_settings(args)) as executor:
         done = folder.done[MAIN]
@@ -138,7 +139,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
         result = run_experiment(
             config,
             executor,
-            on_agent=recorder(MAIN, bar),
+            on_batch=recorder(MAIN, bar),
             base_dir=base_dir,
             channel=channel,
             done=done,
@@ -149,13 +150,14 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
             done = folder.done[BASELINE]
             bar = progress.add_task("direct-channel baseline", total=total, completed=len(done))
             baseline = run_experiment(
-                baseline_config, executor, on_agent=recorder(BASELINE, bar), done=done
+                baseline_config, executor, on_batch=recorder(BASELINE, bar), done=done
             )
     try:
         # The report first: its figures are drawn in the figure process while the tables are
         # written here.
         report = write_report(result, out, baseline, painter)
-        paths = write_results(result, out)
+        paths = write_results(result, out, episodes=False)
+        paths["episodes"] = folder.finish_episodes(result.agents)
         painter.close()
     except OSError as exc:
         raise folder.failure(exc) from None

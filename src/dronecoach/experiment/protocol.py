@@ -36,6 +36,9 @@ from dronecoach.parallel import Executor, chunked
 from dronecoach.parallel.local import SerialExecutor
 
 Progress = Callable[[str, int, int], None]
+# At most this many agents per worker chunk (about a second of learning on the grid): a chunk
+# is what comes back at once, what a kill can lose, and one journal write.
+CHUNK_AGENTS = 500
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,7 @@ def run_experiment(
     channel_progress: Progress | None = None,
     done: Mapping[tuple[str, str, int], AgentResult] | None = None,
     on_trainer: Callable[[str, np.ndarray], None] | None = None,
+    on_batch: Callable[[list[AgentResult]], None] | None = None,
 ) -> ExperimentResult:
     """Run every phase of the experiment; `on_agent` is called as each agent finishes.
 
@@ -106,6 +110,8 @@ def run_experiment(
     done, total)` reports a cold voice channel's corpus synthesis and decoding. `done` holds
     agents already trained, by (scenario label, condition, agent): they are reused, not run
     (a resumed run). `on_trainer(label, q)` is called as each scenario's trainer is chosen.
+    `on_batch(agents)` is called with each chunk of agents as it comes back from a worker
+    (after `on_agent` for each of them).
     """
     done = done or {}
     executor = executor or SerialExecutor()
@@ -125,11 +131,16 @@ def run_experiment(
         keys = [(scenario_label(t.scenario), t.condition.name, t.agent) for t in tasks]
         kept = [done[k] for k in keys if k in done]
         todo = [t for t, k in zip(tasks, keys, strict=True) if k not in done]
-        ran = executor.run(
-            run_tasks,
-            chunked(todo, executor.workers * 4),
-            (lambda i, rs: [on_agent(r) for r in rs]) if on_agent else None,
-        )
+
+        def on_done(i: int, chunk: list[AgentResult]) -> None:
+            for r in chunk:
+                if on_agent:
+                    on_agent(r)
+            if on_batch:
+                on_batch(chunk)
+
+        n_chunks = max(executor.workers * 4, -(-len(todo) // CHUNK_AGENTS))
+        ran = executor.run(run_tasks, chunked(todo, n_chunks), on_done)
         return kept + [r for chunk in ran for r in chunk]
 
     plain = [c for c in config.conditions if not c.advised]

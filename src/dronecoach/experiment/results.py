@@ -241,8 +241,9 @@ def write_csv(path: Path, rows: list[dict], columns: Sequence[str]) -> None:
     tmp.replace(path)
 
 
-def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
-    """Write the run folder (config, tables, trainers); returns the paths by role."""
+def write_results(result: ExperimentResult, out: Path, episodes: bool = True) -> dict[str, Path]:
+    """Write the run folder (config, tables, trainers); returns the paths by role.
+    `episodes=False`: episodes.csv is already written (a run folder's journal wrote it)."""
     out.mkdir(parents=True, exist_ok=True)
     paths = {
         "config": out / "config.toml",
@@ -250,7 +251,8 @@ def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
         "summary": out / "summary.csv",
     }
     paths["config"].write_text(result.config.to_toml())
-    write_csv(paths["episodes"], episode_rows(result.agents), EPISODE_COLUMNS)
+    if episodes:
+        write_csv(paths["episodes"], episode_rows(result.agents), EPISODE_COLUMNS)
     write_csv(paths["summary"], result.summary, SUMMARY_COLUMNS)
     for label, q in result.trainers.items():
         paths[f"trainer_{label}"] = out / f"trainer_{label}.npz"

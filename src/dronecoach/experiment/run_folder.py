@@ -9,6 +9,11 @@ one checksummed line per agent) and its rows to `episodes.csv`; each trainer is 
 `trainer_<scenario>.npz` as soon as it is chosen. A run stopped at any point keeps every
 finished agent, and `--resume` reruns only the missing ones: agents are seeded by name, so
 the finished folder is the one an uninterrupted run writes (wall-time columns aside).
+
+Agents are kept a batch at a time (what one worker chunk returns, `record_batch`): one write
+and one fsync of the journal per batch, then the batch's episode rows, formatted once; at the
+end `finish_episodes` puts those rows in the table's order by copying them, not formatting
+them again.
 """
 
 from __future__ import annotations
@@ -18,9 +23,13 @@ import contextlib
 import csv
 import dataclasses
 import hashlib
+import io
 import json
+import operator
+import os
 import tomllib
 import zlib
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +37,7 @@ import numpy as np
 
 from dronecoach.errors import UserError
 from dronecoach.experiment.config import ExperimentConfig
-from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows, write_csv
+from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows
 from dronecoach.experiment.tasks import AgentResult, scenario_label, transition_table
 from dronecoach.learning.qlearning import EpisodeStats
 from dronecoach.output_folder import FolderLock, check_writable, disk_error
@@ -108,6 +117,20 @@ def journal_line(phase: str, agent: AgentResult, keep_q: bool) -> str:
     return f"{hashlib.sha256(text.encode()).hexdigest()} {text}\n"
 
 
+_ROW_CELLS = operator.itemgetter(*EPISODE_COLUMNS)
+
+
+def episode_text(agents: Iterable[AgentResult]) -> list[str]:
+    """Each agent's episodes.csv rows as one text, formatted as write_csv's DictWriter writes
+    them (without its per-cell checks)."""
+    out = []
+    for agent in agents:
+        buffer = io.StringIO()
+        csv.writer(buffer).writerows(_ROW_CELLS(r) for r in episode_rows([agent]))
+        out.append(buffer.getvalue())
+    return out
+
+
 def read_journal(path: Path) -> tuple[dict[str, dict[AgentKey, AgentResult]], int]:
     """Agents of a journal by phase, and how many lines failed their checksum (a line torn by
     a kill or a full disk, or edited): those agents are simply run again."""
@@ -139,6 +162,14 @@ def _config_differences(saved: str, config: ExperimentConfig) -> list[str]:
     return sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
 
 
+def _consecutive(spans: list[tuple[int, int]], start: int) -> list[tuple[int, int]]:
+    out = []
+    for _, size in spans:
+        out.append((start, size))
+        start += size
+    return out
+
+
 class RunFolder:
     """The folder of one `dronecoach run`; use as a context manager (it holds the lock)."""
 
@@ -153,6 +184,9 @@ class RunFolder:
         self.stale_lock_pid: int | None = None
         self._journal = None
         self._episodes = None
+        self._rows_at = self._header_bytes = 0  # next rows' offset in episodes.csv; header's size
+        self._rows: dict[AgentKey, tuple[int, int]] = {}  # an agent's rows: offset, length
+        self.fsyncs = 0  # journal fsyncs in this pass (one per batch)
 
     @classmethod
     def open(
@@ -211,15 +245,14 @@ class RunFolder:
             for a in d.values()
         ]
         self._write(out / JOURNAL, "".join(lines))
-        try:
-            write_csv(
-                out / "episodes.csv", episode_rows(list(self.done[MAIN].values())), EPISODE_COLUMNS
-            )
-        except OSError as exc:
-            raise self.failure(exc) from None
+        header = io.StringIO()
+        csv.writer(header).writerow(EPISODE_COLUMNS)
+        self._write(out / "episodes.csv", header.getvalue())
         try:
             self._journal = (out / JOURNAL).open("a")
             self._episodes = (out / "episodes.csv").open("a", newline="")
+            self._rows_at = self._header_bytes = self._episodes.tell()
+            self._append_rows(list(self.done[MAIN].values()))
         except OSError as exc:
             raise self.failure(exc) from None
 
@@ -241,20 +274,69 @@ class RunFolder:
             raise self.failure(exc) from None
 
     def record(self, agent: AgentResult, phase: str = MAIN) -> None:
-        """Keep one finished agent: its journal line, and (main run) its episode rows."""
+        """Keep one finished agent (a batch of one)."""
+        self.record_batch([agent], phase)
+
+    def record_batch(self, agents: Sequence[AgentResult], phase: str = MAIN) -> None:
+        """Keep finished agents: their journal lines in one write and one fsync, then (main
+        run) their episode rows, formatted once. On return they are on disk and count done."""
+        if not agents:
+            return
+        keep = self._keeps_q
+        text = "".join(journal_line(phase, a, keep(a.condition)) for a in agents)
         try:
-            self._journal.write(journal_line(phase, agent, self._keeps_q(agent.condition)))
+            self._journal.write(text)
             self._journal.flush()
+            os.fsync(self._journal.fileno())
+            self.fsyncs += 1
             if phase == MAIN:
-                rows = episode_rows([agent])
-                csv.writer(self._episodes).writerows(
-                    [[r.get(c, "") for c in EPISODE_COLUMNS] for r in rows]
-                )  # as write_csv's DictWriter writes them, without its per-cell checks
-                self._episodes.flush()
+                self._append_rows(agents)
         except OSError as exc:
             raise self.failure(exc) from None
-        self.done.setdefault(phase, {})[(agent.scenario, agent.condition, agent.agent)] = agent
-        self.recorded += 1
+        done = self.done.setdefault(phase, {})
+        for a in agents:
+            done[(a.scenario, a.condition, a.agent)] = a
+        self.recorded += len(agents)
+
+    def _append_rows(self, agents: Sequence[AgentResult]) -> None:
+        """Append agents' episode rows and remember where each agent's rows lie."""
+        texts = episode_text(agents)
+        at = self._rows_at
+        for agent, t in zip(agents, texts, strict=True):
+            size = len(t.encode(self._episodes.encoding))
+            self._rows[(agent.scenario, agent.condition, agent.agent)] = (at, size)
+            at += size
+        self._episodes.write("".join(texts))
+        self._episodes.flush()
+        self._rows_at = at
+
+    def finish_episodes(self, agents: Sequence[AgentResult]) -> Path:
+        """episodes.csv in the order of `agents` (the result's), from the rows already written:
+        copied where they lie out of order, never formatted again."""
+        path = self.out / "episodes.csv"
+        keys = [(a.scenario, a.condition, a.agent) for a in agents]
+        try:
+            self._episodes.flush()
+            spans = [self._rows[k] for k in keys]
+            header = self._header_bytes
+            if (
+                _consecutive(spans, header) == spans
+                and header + sum(size for _, size in spans) == self._rows_at
+            ):
+                return path  # already the table: nothing to move
+            tmp = path.with_suffix(".csv.tmp")
+            with path.open("rb") as src, tmp.open("wb") as dst:
+                dst.write(src.read(header))
+                for offset, size in spans:
+                    dst.write(os.pread(src.fileno(), size, offset))
+            tmp.replace(path)
+        except OSError as exc:
+            raise self.failure(exc) from None
+        self._episodes.close()
+        self._episodes = path.open("a", newline="")
+        self._rows = {k: s for k, s in zip(keys, _consecutive(spans, header), strict=True)}
+        self._rows_at = self._episodes.tell()
+        return path
 
     def save_trainer(self, label: str, q: np.ndarray) -> None:
         """Save a scenario's trainer as soon as it is chosen."""
