@@ -125,7 +125,7 @@ def test_chunked_bootstrap_gives_the_bits_of_the_whole_array(
     rng = np.random.default_rng(seed)
     env = rng.normal(900, 300, size=(agents, episodes))
     if integral:
-        env = np.round(env)
+        env = np.round(env * 2) / 2  # the grid's returns: multiples of 0.5
     received = env * 0.8 - rng.uniform(0, 1, size=env.shape)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(readings, "CHUNK_BYTES", chunk * 8)
@@ -140,7 +140,7 @@ def test_bootstrap_memory_is_bounded_by_the_chunk():
     """The gather buffer holds at most CHUNK_BYTES whatever the resamples (one resample's
     returns when that is larger)."""
     assert readings.chunk_rows(20, 20) * 20 * 20 * 8 <= readings.CHUNK_BYTES
-    assert readings.chunk_rows(20_000, 20) == readings.CHUNK_BYTES // (20_000 * 20 * 8)
+    assert readings.chunk_rows(2_000, 20) == readings.CHUNK_BYTES // (2_000 * 20 * 8)
     assert readings.chunk_rows(10**7, 20) == 1
 
 

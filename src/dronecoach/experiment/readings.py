@@ -133,25 +133,22 @@ def cell_statistics(
         for col in (Reading(measure, "agents").mean_column, *_spread_columns(measure)):
             reps[col] = np.full(samples, np.nan)
     rows = chunk_rows(agents, episodes)
-    boot = np.empty((min(rows, samples), agents, episodes))  # one gather buffer, reused
+    buffer = np.empty((min(rows, samples), agents, episodes))  # gathered returns, reused
     agent_means = {m: x.mean(axis=-1) for m, x in returns.items()}
+    exact = {m: sums_are_exact(x) for m, x in returns.items()}
     for start in range(0, samples, rows):
         stop = min(start + rows, samples)
         idx = rng.integers(0, agents, size=(stop - start, agents))
         for measure, x in returns.items():
-            _resample(
-                measure,
-                x,
-                agent_means[measure],
-                idx,
-                boot[: stop - start],
-                defined,
-                {c: r[start:stop] for c, r in reps.items()},
-            )
+            chunk = {c: r[start:stop] for c, r in reps.items()}
+            boot = buffer[: stop - start]
+            _resample(measure, x, agent_means[measure], idx, boot, exact[measure], defined, chunk)
     return CellStatistics(scenario, condition, returns, point, reps)
 
 
-CHUNK_BYTES = 4 * 2**20  # the gather buffer of one chunk of resamples (see chunk_rows)
+# The gather buffer of one chunk of resamples (see chunk_rows): small enough to stay in a
+# core's cache, which makes a chunk's passes over it about twice as fast as 4 MiB chunks.
+CHUNK_BYTES = 2**20
 
 
 def chunk_rows(agents: int, episodes: int) -> int:
@@ -166,12 +163,29 @@ def _spread_columns(measure: str) -> list[str]:
     return [Reading(measure, kind).std_column for kind in SPREADS]
 
 
+def sums_are_exact(x: np.ndarray) -> bool:
+    """Whether every sum of values of x is exact in float64, in any order: all are multiples
+    of 2**-8 (the grid's returns are multiples of 0.5) and no sum can reach 2**53."""
+    scaled = x * 256.0
+    if x.size == 0 or not np.all(np.rint(scaled) == scaled):
+        return False
+    return x.size * float(np.abs(scaled).max()) < 2.0**52  # an agent drawn every time
+
+
+def _counts(idx: np.ndarray, agents: int) -> np.ndarray:
+    """How often each agent is drawn in each resample, (resamples, agents) as floats."""
+    rows = idx.shape[0]
+    flat = (idx + agents * np.arange(rows)[:, None]).ravel()
+    return np.bincount(flat, minlength=rows * agents).reshape(rows, agents).astype(float)
+
+
 def _resample(
     measure: str,
     x: np.ndarray,
     agent_means: np.ndarray,
     idx: np.ndarray,
     boot: np.ndarray,
+    exact: bool,
     defined: dict[str, bool],
     out: dict[str, np.ndarray],
 ) -> None:
@@ -179,16 +193,32 @@ def _resample(
 
     The operations are numpy's own for x[idx].mean((1, 2)) and `spread`, row by row: an
     agent's mean is the same whether gathered before or after, and the flat mean and variance
-    are numpy's two-pass `_var`, done in place on the gathered buffer."""
-    n_flat = boot.shape[1] * boot.shape[2]
+    are numpy's two-pass `_var`, done in place on the gathered chunk. Where sums are `exact`
+    in any order, the sums over resampled agents (curve, mean) come from draw counts by a
+    matrix product: the same values, without gathering for them."""
+    rows, agents = idx.shape
+    episodes = x.shape[1]
+    n_flat = agents * episodes
     if defined["agents"]:
         out[Reading(measure, "agents").std_column][:] = agent_means[idx].std(axis=-1, ddof=1)
-    np.take(x, idx, axis=0, out=boot)
-    if defined["curve"]:
+    if exact:
+        counts = _counts(idx, agents)
+        if defined["curve"]:
+            curve = counts @ x
+            np.true_divide(curve, agents, out=curve)
+            out[Reading(measure, "curve").std_column][:] = curve.std(axis=-1, ddof=1)
+        mean = (counts @ x.sum(axis=-1))[:, None]
+        np.true_divide(mean, n_flat, out=mean)
+        if not defined["episodes"]:
+            out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
+            return
+    np.take(x, idx, axis=0, out=boot, mode="clip")  # x[idx]; indices are in range
+    if not exact and defined["curve"]:
         out[Reading(measure, "curve").std_column][:] = spread(boot, "curve")
-    flat = boot.reshape(boot.shape[0], n_flat)
-    mean = np.add.reduce(flat, axis=1, keepdims=True)
-    np.true_divide(mean, n_flat, out=mean)
+    flat = boot.reshape(rows, n_flat)
+    if not exact:
+        mean = np.add.reduce(flat, axis=1, keepdims=True)
+        np.true_divide(mean, n_flat, out=mean)
     out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
     if defined["episodes"]:
         np.subtract(flat, mean, out=flat)
