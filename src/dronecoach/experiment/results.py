@@ -133,6 +133,12 @@ def curves_of(agents: Iterable[AgentResult]) -> Curves:
 
 def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
     """The per-episode table."""
+    return [dict(zip(EPISODE_COLUMNS, row, strict=True)) for row in episode_tuples(agents)]
+
+
+def episode_tuples(agents: Iterable[AgentResult]) -> list[tuple]:
+    """The per-episode table's rows as tuples in EPISODE_COLUMNS order (what a writer needs
+    without building a dict per row)."""
     rows = []
     for a in agents:
         for i, (e, wall) in enumerate(zip(a.episodes, a.wall_seconds, strict=True)):
@@ -140,29 +146,29 @@ def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
             delivered = e.action_advice_delivered + e.reward_advice_delivered
             different = e.action_advice_different + e.reward_advice_different
             rows.append(
-                {
-                    "scenario": a.scenario,
-                    "condition": a.condition,
-                    "agent": a.agent,
-                    "episode": i,
-                    "return": e.env_return,
-                    "received_return": e.received_return,
-                    "steps": e.steps,
-                    "collisions": e.collisions,
-                    "reached": int(e.reached),
-                    "action_advice_intended": e.action_advice_intended,
-                    "action_advice_delivered": e.action_advice_delivered,
-                    "action_advice_different": e.action_advice_different,
-                    "reward_advice_intended": e.reward_advice_intended,
-                    "reward_advice_delivered": e.reward_advice_delivered,
-                    "reward_advice_different": e.reward_advice_different,
-                    "advice_intended": intended,
-                    "advice_delivered": delivered,
-                    "advice_different": different,
-                    "advice_misheard": different,
-                    "advice_rejected": intended - delivered,
-                    "wall_seconds": wall,
-                }
+                (
+                    a.scenario,
+                    a.condition,
+                    a.agent,
+                    i,
+                    e.env_return,
+                    e.received_return,
+                    e.steps,
+                    e.collisions,
+                    int(e.reached),
+                    e.action_advice_intended,
+                    e.action_advice_delivered,
+                    e.action_advice_different,
+                    e.reward_advice_intended,
+                    e.reward_advice_delivered,
+                    e.reward_advice_different,
+                    intended,
+                    delivered,
+                    different,
+                    different,  # advice_misheard
+                    intended - delivered,  # advice_rejected
+                    wall,
+                )
             )
     return rows
 

@@ -25,7 +25,6 @@ import dataclasses
 import hashlib
 import io
 import json
-import operator
 import os
 import tomllib
 import zlib
@@ -37,7 +36,7 @@ import numpy as np
 
 from dronecoach.errors import UserError
 from dronecoach.experiment.config import ExperimentConfig
-from dronecoach.experiment.results import EPISODE_COLUMNS, episode_rows
+from dronecoach.experiment.results import EPISODE_COLUMNS, episode_tuples
 from dronecoach.experiment.tasks import AgentResult, scenario_label, transition_table
 from dronecoach.learning.qlearning import EpisodeStats
 from dronecoach.output_folder import FolderLock, check_writable, disk_error
@@ -84,15 +83,20 @@ def _unpack(value: dict[str, Any]) -> np.ndarray:
     return np.frombuffer(raw, dtype=value["dtype"]).reshape(value["shape"]).copy()
 
 
+_FIELDS = tuple(f.name for f in dataclasses.fields(EpisodeStats))
+
+
 def _columns(episodes: list[EpisodeStats]) -> dict[str, Any]:
     """Episodes field by field (every EpisodeStats field; arrays stacked, floats exact)."""
     out: dict[str, Any] = {}
-    for f in dataclasses.fields(EpisodeStats):
-        values = [getattr(e, f.name) for e in episodes]
+    for name in _FIELDS:
+        values = [getattr(e, name) for e in episodes]
         if values and isinstance(values[0], np.ndarray):
-            out[f.name] = _pack(np.stack(values))
+            out[name] = _pack(np.stack(values))
+        elif any(isinstance(v, np.generic) for v in values):
+            out[name] = [v.item() if isinstance(v, np.generic) else v for v in values]
         else:
-            out[f.name] = [v.item() if isinstance(v, np.generic) else v for v in values]
+            out[name] = values  # plain Python numbers already (the learners' casts)
     return out
 
 
@@ -117,17 +121,17 @@ def journal_line(phase: str, agent: AgentResult, keep_q: bool) -> str:
     return f"{hashlib.sha256(text.encode()).hexdigest()} {text}\n"
 
 
-_ROW_CELLS = operator.itemgetter(*EPISODE_COLUMNS)
-
-
 def episode_text(agents: Iterable[AgentResult]) -> list[str]:
     """Each agent's episodes.csv rows as one text, formatted as write_csv's DictWriter writes
     them (without its per-cell checks)."""
     out = []
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
     for agent in agents:
-        buffer = io.StringIO()
-        csv.writer(buffer).writerows(_ROW_CELLS(r) for r in episode_rows([agent]))
+        writer.writerows(episode_tuples([agent]))
         out.append(buffer.getvalue())
+        buffer.seek(0)
+        buffer.truncate()
     return out
 
 
