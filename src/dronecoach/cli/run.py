@@ -144,13 +144,18 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
             channel=channel,
             done=done,
             on_trainer=folder.save_trainer,
+            keep_q=False,  # the journal keeps the tables a resume needs
         )
         baseline = None
         if baseline_config is not None:
             done = folder.done[BASELINE]
             bar = progress.add_task("direct-channel baseline", total=total, completed=len(done))
             baseline = run_experiment(
-                baseline_config, executor, on_batch=recorder(BASELINE, bar), done=done
+                baseline_config,
+                executor,
+                on_batch=recorder(BASELINE, bar),
+                done=done,
+                keep_q=False,
             )
     try:
         # The report first: its figures are drawn in the figure process while the tables are

@@ -93,6 +93,14 @@ def make_trainer(config: ExperimentConfig, q: np.ndarray) -> Trainer:
     return Trainer(q, t.judge, t.availability, t.accuracy)
 
 
+def _drop_q(agents: list[AgentResult]) -> None:
+    for a in agents:
+        a.q = _NO_Q
+
+
+_NO_Q = np.zeros((0, 0))
+
+
 def run_experiment(
     config: ExperimentConfig,
     executor: Executor | None = None,
@@ -103,6 +111,7 @@ def run_experiment(
     done: Mapping[tuple[str, str, int], AgentResult] | None = None,
     on_trainer: Callable[[str, np.ndarray], None] | None = None,
     on_batch: Callable[[list[AgentResult]], None] | None = None,
+    keep_q: bool = True,
 ) -> ExperimentResult:
     """Run every phase of the experiment; `on_agent` is called as each agent finishes.
 
@@ -111,7 +120,9 @@ def run_experiment(
     agents already trained, by (scenario label, condition, agent): they are reused, not run
     (a resumed run). `on_trainer(label, q)` is called as each scenario's trainer is chosen.
     `on_batch(agents)` is called with each chunk of agents as it comes back from a worker
-    (after `on_agent` for each of them).
+    (after `on_agent` for each of them). `keep_q=False` drops each agent's Q-table once
+    nothing in the protocol needs it (after the callbacks, and after the trainer choice for
+    the pool): the result then holds episodes only, which is what bounds a large run's memory.
     """
     done = done or {}
     executor = executor or SerialExecutor()
@@ -138,6 +149,8 @@ def run_experiment(
                     on_agent(r)
             if on_batch:
                 on_batch(chunk)
+            if not keep_q and (advised_phase or not advised):
+                _drop_q(chunk)
 
         n_chunks = max(executor.workers * 4, -(-len(todo) // CHUNK_AGENTS))
         ran = executor.run(run_tasks, chunked(todo, n_chunks), on_done)
@@ -145,6 +158,7 @@ def run_experiment(
 
     plain = [c for c in config.conditions if not c.advised]
     advised = [c for c in config.conditions if c.advised]
+    advised_phase = False
     results = execute(make_tasks(config, plain))  # phase 1
 
     trainers: dict[str, Trainer] = {}
@@ -157,6 +171,9 @@ def run_experiment(
             trainers[scenario] = make_trainer(config, trainer_tables[label])
             if on_trainer:
                 on_trainer(label, trainer_tables[label])
+        if not keep_q:
+            _drop_q(results)  # the pool's tables: the trainers are chosen
+        advised_phase = True
         results += execute(make_tasks(config, advised, trainers, channel_table))  # phase 3
     order = {c.name: i for i, c in enumerate(config.conditions)}
     scen = {scenario_label(s): i for i, s in enumerate(config.scenarios)}

@@ -1,0 +1,188 @@
+"""How `dronecoach run` grows with the agents: wall time by phase and peak memory per size.
+
+    python benchmarks/bench_scale.py [--quick] [--workers 2] [--sizes 160,1600,16000,160000]
+
+Each size runs the paper's protocol (2 scenarios x 4 conditions x 20 episodes, the paper
+preset with `agents` = size / 8) as `dronecoach run ... --quiet` in a fresh subprocess and a
+fresh folder, so every size pays its own imports and its own peak memory. The subprocess times
+its phases: learning (the protocol's training, less the journal's writes), journaling
+(agents.jsonl + episodes.csv as agents finish, and putting episodes.csv in order at the end),
+statistics (the readings' bootstrap of every cell), report (report.md, figures, summary.csv,
+trainers, less the statistics inside it), other (start-up, imports, the folder's checks,
+the figure process's wait). Memory: the peak resident set of the run's own process (max RSS,
+`getrusage`) and of its largest child (a worker or the figure process). CPU: user + sys of the
+process and of its children, and the run's own process's CPU seconds per phase (what the
+per-agent columns divide), which a loaded machine disturbs less than wall time.
+`--quick` leaves out 160,000 agents. "per agent" columns show how each phase grows: flat
+means linear in the agents.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CHILD = r"""
+import json, resource, sys, time
+from contextlib import contextmanager
+t_start = time.perf_counter()
+from dronecoach.cli import main
+import dronecoach.experiment.protocol as protocol
+import dronecoach.experiment.report as report
+import dronecoach.experiment.results as results
+from dronecoach.experiment.run_folder import RunFolder
+import dronecoach.cli.run as cli_run
+
+spent = {"learning": 0.0, "journaling": 0.0, "statistics": 0.0, "report": 0.0}
+cpu = dict(spent)  # this process's CPU seconds per phase
+inside = {"journaling": [0.0, 0.0], "statistics": [0.0, 0.0]}
+
+def timed(phase, fn, nested=None):
+    def wrapper(*a, **k):
+        t0, c0 = time.perf_counter(), time.process_time()
+        before = list(inside[nested]) if nested else [0.0, 0.0]
+        try:
+            return fn(*a, **k)
+        finally:
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
+            if nested:  # the nested phase counts for itself
+                dt -= inside[nested][0] - before[0]
+                dc -= inside[nested][1] - before[1]
+            spent[phase] += dt
+            cpu[phase] += dc
+            if phase in inside:
+                inside[phase][0] += dt
+                inside[phase][1] += dc
+    return wrapper
+
+RunFolder.record_batch = timed("journaling", RunFolder.record_batch)
+RunFolder.finish_episodes = timed("journaling", RunFolder.finish_episodes)
+results.statistics_by_cell = timed("statistics", results.statistics_by_cell)
+protocol.run_experiment = timed("learning", protocol.run_experiment, "journaling")
+report.write_report = timed("report", report.write_report, "statistics")
+results.write_results = timed("report", results.write_results, "statistics")
+code = main(sys.argv[1:])
+wall = time.perf_counter() - t_start
+me = resource.getrusage(resource.RUSAGE_SELF)
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+print("BENCH " + json.dumps({
+    "code": code, "wall": wall, "phases": spent, "phase_cpu": cpu,
+    "rss_mb": me.ru_maxrss / 1024, "child_rss_mb": kids.ru_maxrss / 1024,
+    "cpu": me.ru_utime + me.ru_stime, "child_cpu": kids.ru_utime + kids.ru_stime,
+}))
+"""
+
+PHASES = ("learning", "journaling", "statistics", "report")
+
+
+def fsync_probe(journal: Path, target: Path, most: int = 2000, batch: int = 500) -> dict:
+    """What keeping agents costs on this disk: a run's real journal lines appended again one
+    fsync per agent (what a naive "fsync each agent" costs) against one write and one fsync
+    per batch of `batch` agents (what the run folder does), and with no fsync at all."""
+    lines = journal.read_text().splitlines(keepends=True)[:most]
+    out = {}
+    for name, size, sync in (
+        ("no fsync", 1, False),
+        ("per agent", 1, True),
+        ("per batch", batch, True),
+    ):
+        target.unlink(missing_ok=True)
+        with target.open("a") as f:
+            t0 = time.perf_counter()
+            for i in range(0, len(lines), size):
+                f.write("".join(lines[i : i + size]))
+                f.flush()
+                if sync:
+                    os.fsync(f.fileno())
+            out[name] = 1e6 * (time.perf_counter() - t0) / len(lines)
+    out["lines"] = len(lines)
+    out["bytes_per_line"] = sum(map(len, lines)) / max(1, len(lines))
+    return out
+
+
+def experiment(path: Path, agents: int) -> Path:
+    from importlib.resources import files
+
+    text = (files("dronecoach.presets") / "paper.toml").read_text()
+    assert "\nagents = 20\n" in text
+    path.write_text(text.replace("\nagents = 20\n", f"\nagents = {agents}\n"))
+    return path
+
+
+def measure(total: int, workers: int, tmp: Path) -> dict:
+    exp = experiment(tmp / f"scale{total}.toml", total // 8)
+    out = tmp / f"run{total}"
+    argv = ["run", str(exp), "--out", str(out), "--quiet", "--workers", str(workers)]
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", CHILD, *argv], capture_output=True, text=True, check=False
+    )
+    outer = time.perf_counter() - t0
+    line = next((x for x in proc.stdout.splitlines() if x.startswith("BENCH ")), None)
+    if proc.returncode != 0 or line is None:
+        raise SystemExit(f"{total} agents failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}")
+    m = json.loads(line[6:])
+    m["outer_wall"] = outer
+    m["total"] = total
+    m["journal_mb"] = (out / "agents.jsonl").stat().st_size / 2**20
+    m["episodes_mb"] = (out / "episodes.csv").stat().st_size / 2**20
+    return m
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="leave out 160,000 agents")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--sizes", default=None, help="total agents, comma-separated")
+    ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    args = ap.parse_args()
+    sizes = [160, 1_600, 16_000] + ([] if args.quick else [160_000])
+    if args.sizes:
+        sizes = [int(s) for s in args.sizes.split(",")]
+    print(
+        f"paper protocol, 20 episodes, --workers {args.workers}, {os.cpu_count()} CPUs, "
+        f"load average {os.getloadavg()[0]:.1f} at start"
+    )
+    head = (
+        f"{'agents':>8} {'wall s':>7} {'learn':>6} {'journal':>7} {'stats':>6} {'report':>6} "
+        f"{'other':>6} {'learn %':>7} {'peak MB':>8} {'child MB':>8} {'CPU s':>7} | "
+        f"{'main CPU s: journal':>19} {'stats':>6} {'report':>6} | "
+        f"{'us/agent: journal':>17} {'stats':>6} {'report':>6}"
+    )
+    print(head)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_scale_") as tmp:
+        for total in sizes:
+            m = measure(total, args.workers, Path(tmp))
+            rows.append(m)
+            p, c = m["phases"], m["phase_cpu"]
+            other = m["wall"] - sum(p[k] for k in PHASES)
+            per = {k: 1e6 * c[k] / total for k in PHASES}
+            print(
+                f"{total:>8,} {m['wall']:>7.2f} {p['learning']:>6.2f} {p['journaling']:>7.2f} "
+                f"{p['statistics']:>6.2f} {p['report']:>6.2f} {other:>6.2f} "
+                f"{100 * p['learning'] / m['wall']:>6.0f}% {m['rss_mb']:>8.0f} "
+                f"{m['child_rss_mb']:>8.0f} {m['cpu'] + m['child_cpu']:>7.1f} | "
+                f"{c['journaling']:>19.2f} {c['statistics']:>6.2f} {c['report']:>6.2f} | "
+                f"{per['journaling']:>17.0f} {per['statistics']:>6.0f} {per['report']:>6.0f}",
+                flush=True,
+            )
+        probe = fsync_probe(Path(tmp) / f"run{sizes[0]}" / "agents.jsonl", Path(tmp) / "probe")
+    print(
+        f"journal append of {probe['lines']} real lines ({probe['bytes_per_line']:.0f} B each), "
+        f"us per agent: no fsync {probe['no fsync']:.0f}, fsync per agent "
+        f"{probe['per agent']:.0f}, one fsync per batch of 500 {probe['per batch']:.0f}"
+    )
+    print(f"load average {os.getloadavg()[0]:.1f} at the end (wall times are under that load)")
+    if args.json:
+        args.json.write_text(json.dumps({"sizes": rows, "fsync": probe}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
