@@ -187,3 +187,20 @@ def test_claim_verdicts_follow_margins_and_noise():
     v = judge_claim(PAPER_CLAIMS[0], "pillars", Reading("received", "agents"), noisy)
     assert v.verdict in (HOLDS_NOISY, "fails (within noise)")
     assert v.margin_low < 0 < v.margin_high
+
+
+def test_cells_on_workers_are_the_serial_cells():
+    """The bootstrap of each cell on a process pool gives the serial replicates, in order."""
+    from dronecoach.experiment.config import parse_config
+    from dronecoach.experiment.readings import statistics_by_cell
+    from dronecoach.parallel.local import ProcessExecutor
+
+    agents = run_experiment(parse_config({"name": "tiny", "seed": 5, "agents": 4, "episodes": 6}))
+    serial = statistics_by_cell(agents.agents)
+    with ProcessExecutor(2) as executor:
+        pooled = statistics_by_cell(agents.agents, executor)
+    assert list(pooled) == list(serial)
+    for key, cell in serial.items():
+        assert pooled[key].point == cell.point
+        for col, reps in cell.replicates.items():
+            np.testing.assert_array_equal(pooled[key].replicates[col], reps)

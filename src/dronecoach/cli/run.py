@@ -157,6 +157,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
                 done=done,
                 keep_q=False,
             )
+        result.compute_cells(executor)  # the bootstrap on the workers, while they are there
     try:
         # The report first: its figures are drawn in the figure process while the tables are
         # written here.

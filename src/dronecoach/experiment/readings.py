@@ -228,17 +228,32 @@ def _resample(
         out[Reading(measure, "episodes").std_column][:] = np.sqrt(var)
 
 
-def statistics_by_cell(agents: Sequence) -> dict[tuple[str, str], CellStatistics]:
-    """CellStatistics per (scenario, condition) of AgentResults, in the order they come."""
+def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str], CellStatistics]:
+    """CellStatistics per (scenario, condition) of AgentResults, in the order they come; with
+    an `executor` (parallel.Executor) the cells are computed on its workers, one per item
+    (the same numbers: each cell's draws are seeded by its names)."""
     groups: dict[tuple[str, str], list] = {}
     for a in agents:
         groups.setdefault((a.scenario, a.condition), []).append(a)
-    out = {}
-    for (scenario, condition), group in groups.items():
-        env = np.array([[e.env_return for e in a.episodes] for a in group])
-        received = np.array([[e.received_return for e in a.episodes] for a in group])
-        out[(scenario, condition)] = cell_statistics(scenario, condition, env, received)
-    return out
+    items = [
+        (
+            scenario,
+            condition,
+            np.array([[e.env_return for e in a.episodes] for a in group]),
+            np.array([[e.received_return for e in a.episodes] for a in group]),
+        )
+        for (scenario, condition), group in groups.items()
+    ]
+    if executor is not None and executor.workers > 1 and len(items) > 1:
+        cells = executor.run(cell_statistics_of, items)
+    else:
+        cells = [cell_statistics_of(item) for item in items]
+    return {(c.scenario, c.condition): c for c in cells}
+
+
+def cell_statistics_of(item: tuple[str, str, np.ndarray, np.ndarray]) -> CellStatistics:
+    """cell_statistics of one (scenario, condition, env, received) work item."""
+    return cell_statistics(*item)
 
 
 # --- The paper's claims under a reading ----------------------------------------------------

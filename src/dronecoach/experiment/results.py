@@ -103,6 +103,12 @@ class ExperimentResult:
         """Every reading's statistics per scenario x condition (bootstrapped once)."""
         return statistics_by_cell(self.agents)
 
+    def compute_cells(self, executor) -> None:
+        """Bootstrap the cells now on the executor's workers, one cell per item (`cells` then
+        holds them); with one worker they stay lazy (the report starts its figures first)."""
+        if executor.workers > 1 and "cells" not in self.__dict__:
+            self.__dict__["cells"] = statistics_by_cell(self.agents, executor)
+
     @cached_property
     def curves(self) -> Curves:
         """The learning curves of every scenario x condition (what the figures draw)."""
