@@ -173,7 +173,8 @@ def main() -> None:
                 f"{per['journaling']:>17.0f} {per['statistics']:>6.0f} {per['report']:>6.0f}",
                 flush=True,
             )
-        probe = fsync_probe(Path(tmp) / f"run{sizes[0]}" / "agents.jsonl", Path(tmp) / "probe")
+        probed = sizes[min(1, len(sizes) - 1)]  # 1,600 agents by default: 1,600 real lines
+        probe = fsync_probe(Path(tmp) / f"run{probed}" / "agents.jsonl", Path(tmp) / "probe")
     print(
         f"journal append of {probe['lines']} real lines ({probe['bytes_per_line']:.0f} B each), "
         f"us per agent: no fsync {probe['no fsync']:.0f}, fsync per agent "
