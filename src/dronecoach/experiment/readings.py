@@ -13,8 +13,9 @@ agents" without saying which. A *reading* is one answer:
 
 The mean is the same for every spread (a balanced agents x episodes design). Intervals come
 from a percentile bootstrap over agents (whole learning histories resampled with
-replacement, so a curve's episodes stay together), vectorised over resamples, seeded by the
-scenario and condition names: the same episodes always give the same intervals.
+replacement, so a curve's episodes stay together), vectorised over chunks of resamples (in
+bounded memory: `CHUNK_BYTES`), seeded by the scenario and condition names: the same episodes
+always give the same intervals.
 """
 
 from __future__ import annotations
@@ -110,39 +111,149 @@ def cell_statistics(
     received: np.ndarray,
     samples: int = BOOTSTRAP_SAMPLES,
 ) -> CellStatistics:
-    """Every reading's mean and spread of one cell, from its (agents, episodes) returns."""
+    """Every reading's mean and spread of one cell, from its (agents, episodes) returns.
+
+    The resamples are drawn and evaluated a chunk at a time (`chunk_rows`): the generator's
+    stream is the same however it is cut, and each resample goes through the same numpy
+    reductions as the whole (samples, agents, episodes) array would, so the replicates are
+    the same bits in bounded memory.
+    """
     returns = {"env": np.asarray(env, float), "received": np.asarray(received, float)}
-    n = returns["env"].shape[0]
-    idx = bootstrap_rng(scenario, condition).integers(0, n, size=(samples, n))
+    agents, episodes = returns["env"].shape
+    rng = bootstrap_rng(scenario, condition)
+    defined = {"agents": agents > 1, "curve": episodes > 1, "episodes": agents * episodes > 1}
     point: dict[str, float] = {}
     reps: dict[str, np.ndarray] = {}
-    agents, episodes = returns["env"].shape
-    defined = {"agents": agents > 1, "curve": episodes > 1, "episodes": agents * episodes > 1}
     for measure, x in returns.items():
-        boot = x[idx]  # (samples, agents, episodes)
-        mean_col = Reading(measure, "agents").mean_column
-        point[mean_col] = float(x.mean())
-        reps[mean_col] = boot.mean(axis=(1, 2))
+        point[Reading(measure, "agents").mean_column] = float(x.mean())
         for kind in SPREADS:
-            col = Reading(measure, kind).std_column
-            if defined[kind]:
-                point[col], reps[col] = float(spread(x, kind)), spread(boot, kind)
-            else:
-                point[col], reps[col] = 0.0, np.full(samples, np.nan)
+            point[Reading(measure, kind).std_column] = (
+                float(spread(x, kind)) if defined[kind] else 0.0
+            )
+        for col in (Reading(measure, "agents").mean_column, *_spread_columns(measure)):
+            reps[col] = np.full(samples, np.nan)
+    rows = chunk_rows(agents, episodes)
+    buffer = np.empty((min(rows, samples), agents, episodes))  # gathered returns, reused
+    agent_means = {m: x.mean(axis=-1) for m, x in returns.items()}
+    exact = {m: sums_are_exact(x) for m, x in returns.items()}
+    for start in range(0, samples, rows):
+        stop = min(start + rows, samples)
+        idx = rng.integers(0, agents, size=(stop - start, agents))
+        for measure, x in returns.items():
+            chunk = {c: r[start:stop] for c, r in reps.items()}
+            boot = buffer[: stop - start]
+            _resample(measure, x, agent_means[measure], idx, boot, exact[measure], defined, chunk)
     return CellStatistics(scenario, condition, returns, point, reps)
 
 
-def statistics_by_cell(agents: Sequence) -> dict[tuple[str, str], CellStatistics]:
-    """CellStatistics per (scenario, condition) of AgentResults, in the order they come."""
+# The gather buffer of one chunk of resamples (see chunk_rows): small enough to stay in a
+# core's cache, which makes a chunk's passes over it about twice as fast as 4 MiB chunks.
+CHUNK_BYTES = 2**20
+
+
+def chunk_rows(agents: int, episodes: int) -> int:
+    """Resamples per chunk: as many as fit CHUNK_BYTES of gathered returns (at least one).
+
+    The bootstrap holds this buffer, one temporary of its size, and the chunk's indices
+    (agents x 8 bytes per resample), whatever the number of resamples."""
+    return max(1, CHUNK_BYTES // max(1, agents * episodes * 8))
+
+
+def _spread_columns(measure: str) -> list[str]:
+    return [Reading(measure, kind).std_column for kind in SPREADS]
+
+
+def sums_are_exact(x: np.ndarray) -> bool:
+    """Whether every sum of values of x is exact in float64, in any order: all are multiples
+    of 2**-8 (the grid's returns are multiples of 0.5) and no sum can reach 2**53."""
+    scaled = x * 256.0
+    if x.size == 0 or not np.all(np.rint(scaled) == scaled):
+        return False
+    return x.size * float(np.abs(scaled).max()) < 2.0**52  # an agent drawn every time
+
+
+def _counts(idx: np.ndarray, agents: int) -> np.ndarray:
+    """How often each agent is drawn in each resample, (resamples, agents) as floats."""
+    rows = idx.shape[0]
+    flat = (idx + agents * np.arange(rows)[:, None]).ravel()
+    return np.bincount(flat, minlength=rows * agents).reshape(rows, agents).astype(float)
+
+
+def _resample(
+    measure: str,
+    x: np.ndarray,
+    agent_means: np.ndarray,
+    idx: np.ndarray,
+    boot: np.ndarray,
+    exact: bool,
+    defined: dict[str, bool],
+    out: dict[str, np.ndarray],
+) -> None:
+    """One chunk of resamples of one measure into `out` (views of the replicates).
+
+    The operations are numpy's own for x[idx].mean((1, 2)) and `spread`, row by row: an
+    agent's mean is the same whether gathered before or after, and the flat mean and variance
+    are numpy's two-pass `_var`, done in place on the gathered chunk. Where sums are `exact`
+    in any order, the sums over resampled agents (curve, mean) come from draw counts by a
+    matrix product: the same values, without gathering for them."""
+    rows, agents = idx.shape
+    episodes = x.shape[1]
+    n_flat = agents * episodes
+    if defined["agents"]:
+        out[Reading(measure, "agents").std_column][:] = agent_means[idx].std(axis=-1, ddof=1)
+    if exact:
+        counts = _counts(idx, agents)
+        if defined["curve"]:
+            curve = counts @ x
+            np.true_divide(curve, agents, out=curve)
+            out[Reading(measure, "curve").std_column][:] = curve.std(axis=-1, ddof=1)
+        mean = (counts @ x.sum(axis=-1))[:, None]
+        np.true_divide(mean, n_flat, out=mean)
+        if not defined["episodes"]:
+            out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
+            return
+    np.take(x, idx, axis=0, out=boot, mode="clip")  # x[idx]; indices are in range
+    if not exact and defined["curve"]:
+        out[Reading(measure, "curve").std_column][:] = spread(boot, "curve")
+    flat = boot.reshape(rows, n_flat)
+    if not exact:
+        mean = np.add.reduce(flat, axis=1, keepdims=True)
+        np.true_divide(mean, n_flat, out=mean)
+    out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
+    if defined["episodes"]:
+        np.subtract(flat, mean, out=flat)
+        np.multiply(flat, flat, out=flat)
+        var = np.add.reduce(flat, axis=1)
+        np.true_divide(var, n_flat - 1, out=var)
+        out[Reading(measure, "episodes").std_column][:] = np.sqrt(var)
+
+
+def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str], CellStatistics]:
+    """CellStatistics per (scenario, condition) of AgentResults, in the order they come; with
+    an `executor` (parallel.Executor) the cells are computed on its workers, one per item
+    (the same numbers: each cell's draws are seeded by its names)."""
     groups: dict[tuple[str, str], list] = {}
     for a in agents:
         groups.setdefault((a.scenario, a.condition), []).append(a)
-    out = {}
-    for (scenario, condition), group in groups.items():
-        env = np.array([[e.env_return for e in a.episodes] for a in group])
-        received = np.array([[e.received_return for e in a.episodes] for a in group])
-        out[(scenario, condition)] = cell_statistics(scenario, condition, env, received)
-    return out
+    items = [
+        (
+            scenario,
+            condition,
+            np.array([[e.env_return for e in a.episodes] for a in group]),
+            np.array([[e.received_return for e in a.episodes] for a in group]),
+        )
+        for (scenario, condition), group in groups.items()
+    ]
+    if executor is not None and executor.workers > 1 and len(items) > 1:
+        cells = executor.run(cell_statistics_of, items)
+    else:
+        cells = [cell_statistics_of(item) for item in items]
+    return {(c.scenario, c.condition): c for c in cells}
+
+
+def cell_statistics_of(item: tuple[str, str, np.ndarray, np.ndarray]) -> CellStatistics:
+    """cell_statistics of one (scenario, condition, env, received) work item."""
+    return cell_statistics(*item)
 
 
 # --- The paper's claims under a reading ----------------------------------------------------

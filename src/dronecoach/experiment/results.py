@@ -103,6 +103,12 @@ class ExperimentResult:
         """Every reading's statistics per scenario x condition (bootstrapped once)."""
         return statistics_by_cell(self.agents)
 
+    def compute_cells(self, executor) -> None:
+        """Bootstrap the cells now on the executor's workers, one cell per item (`cells` then
+        holds them); with one worker they stay lazy (the report starts its figures first)."""
+        if executor.workers > 1 and "cells" not in self.__dict__:
+            self.__dict__["cells"] = statistics_by_cell(self.agents, executor)
+
     @cached_property
     def curves(self) -> Curves:
         """The learning curves of every scenario x condition (what the figures draw)."""
@@ -133,6 +139,12 @@ def curves_of(agents: Iterable[AgentResult]) -> Curves:
 
 def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
     """The per-episode table."""
+    return [dict(zip(EPISODE_COLUMNS, row, strict=True)) for row in episode_tuples(agents)]
+
+
+def episode_tuples(agents: Iterable[AgentResult]) -> list[tuple]:
+    """The per-episode table's rows as tuples in EPISODE_COLUMNS order (what a writer needs
+    without building a dict per row)."""
     rows = []
     for a in agents:
         for i, (e, wall) in enumerate(zip(a.episodes, a.wall_seconds, strict=True)):
@@ -140,29 +152,29 @@ def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
             delivered = e.action_advice_delivered + e.reward_advice_delivered
             different = e.action_advice_different + e.reward_advice_different
             rows.append(
-                {
-                    "scenario": a.scenario,
-                    "condition": a.condition,
-                    "agent": a.agent,
-                    "episode": i,
-                    "return": e.env_return,
-                    "received_return": e.received_return,
-                    "steps": e.steps,
-                    "collisions": e.collisions,
-                    "reached": int(e.reached),
-                    "action_advice_intended": e.action_advice_intended,
-                    "action_advice_delivered": e.action_advice_delivered,
-                    "action_advice_different": e.action_advice_different,
-                    "reward_advice_intended": e.reward_advice_intended,
-                    "reward_advice_delivered": e.reward_advice_delivered,
-                    "reward_advice_different": e.reward_advice_different,
-                    "advice_intended": intended,
-                    "advice_delivered": delivered,
-                    "advice_different": different,
-                    "advice_misheard": different,
-                    "advice_rejected": intended - delivered,
-                    "wall_seconds": wall,
-                }
+                (
+                    a.scenario,
+                    a.condition,
+                    a.agent,
+                    i,
+                    e.env_return,
+                    e.received_return,
+                    e.steps,
+                    e.collisions,
+                    int(e.reached),
+                    e.action_advice_intended,
+                    e.action_advice_delivered,
+                    e.action_advice_different,
+                    e.reward_advice_intended,
+                    e.reward_advice_delivered,
+                    e.reward_advice_different,
+                    intended,
+                    delivered,
+                    different,
+                    different,  # advice_misheard
+                    intended - delivered,  # advice_rejected
+                    wall,
+                )
             )
     return rows
 
@@ -271,8 +283,9 @@ def write_summary_json(path: Path, result: ExperimentResult) -> None:
     tmp.replace(path)
 
 
-def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
-    """Write the run folder (config, tables, trainers); returns the paths by role."""
+def write_results(result: ExperimentResult, out: Path, episodes: bool = True) -> dict[str, Path]:
+    """Write the run folder (config, tables, trainers); returns the paths by role.
+    `episodes=False`: episodes.csv is already written (a run folder's journal wrote it)."""
     out.mkdir(parents=True, exist_ok=True)
     paths = {
         "config": out / "config.toml",
@@ -281,7 +294,8 @@ def write_results(result: ExperimentResult, out: Path) -> dict[str, Path]:
         "summary_json": out / "summary.json",
     }
     paths["config"].write_text(result.config.to_toml())
-    write_csv(paths["episodes"], episode_rows(result.agents), EPISODE_COLUMNS)
+    if episodes:
+        write_csv(paths["episodes"], episode_rows(result.agents), EPISODE_COLUMNS)
     write_csv(paths["summary"], result.summary, SUMMARY_COLUMNS)
     write_summary_json(paths["summary_json"], result)
     for label, q in result.trainers.items():
