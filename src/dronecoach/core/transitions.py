@@ -10,6 +10,13 @@ Altitude is not part of the state (as in the paper): up/down never change (x, y,
 like turns and stop, never bring the drone closer, so they score "further" whether or not the
 altitude limit let them run. The environment tracks altitude on the side.
 
+A map with heights (`GridMap.has_heights`: furniture that fills some levels only) numbers
+its reachable voxels (x, y, level) instead (`GridMap.reachable_voxels`: y, then x, then
+level), state = voxel_rank * 4 + heading, and `cells` has a third column, the level. A move is
+blocked by what is in the next cell at the drone's level; a climb or descent into furniture
+is a collision (-20), one past the floor or ceiling level is not executed ("further").
+Distances to the exit stay horizontal, so up and down still never score "closer".
+
 The table is a distribution: each (state, action) has up to K outcomes (`next_states`,
 `outcomes`, `rewards`, cumulative probabilities `cdf`, all (S, A, K)). A step draws one uniform
 u from the world's own generator and takes the first k with u < cdf[s, a, k]. The paper's world
@@ -28,7 +35,7 @@ from functools import cached_property
 import numpy as np
 
 from dronecoach.core.actions import MOVE_OFFSETS, Action, Heading, Outcome
-from dronecoach.core.grid import GridMap
+from dronecoach.core.grid import LEVELS, START_LEVEL, GridMap
 from dronecoach.core.rewards import EnvRewards
 
 N_ACTIONS = len(Action)
@@ -41,17 +48,33 @@ def move_cell(
     grid: GridMap, x: int, y: int, heading: int, action: int
 ) -> tuple[int, int, int, bool]:
     """Apply one action to a cell pose: (x, y, heading, collided). Blocked moves stay put."""
+    x, y, _, heading, collided = move_pose(grid, x, y, None, heading, action)
+    return x, y, heading, collided
+
+
+def move_pose(
+    grid: GridMap, x: int, y: int, level: int | None, heading: int, action: int
+) -> tuple[int, int, int | None, int, bool]:
+    """Apply one action to a pose: (x, y, level, heading, collided). `level` None: a map
+    without heights, where the level is not part of the pose and up/down change nothing."""
     action = Action(action)
     if action == Action.TURN_RIGHT:
-        return x, y, (heading + 1) % N_HEADINGS, False
+        return x, y, level, (heading + 1) % N_HEADINGS, False
     if action == Action.TURN_LEFT:
-        return x, y, (heading - 1) % N_HEADINGS, False
+        return x, y, level, (heading - 1) % N_HEADINGS, False
     if action in MOVE_OFFSETS:
         dx, dy = Heading((heading + MOVE_OFFSETS[action]) % N_HEADINGS).vector
-        if grid.is_free(x + dx, y + dy):
-            return x + dx, y + dy, heading, False
-        return x, y, heading, True
-    return x, y, heading, False
+        if grid.is_free(x + dx, y + dy, level):
+            return x + dx, y + dy, level, heading, False
+        return x, y, level, heading, True
+    if level is not None and action in (Action.UP, Action.DOWN):
+        to = level + (1 if action == Action.UP else -1)
+        if not 0 <= to < len(LEVELS):
+            return x, y, level, heading, False  # past the floor or ceiling level: not executed
+        if grid.is_free(x, y, to):
+            return x, y, to, heading, False
+        return x, y, level, heading, True  # into the table above or the bed below
+    return x, y, level, heading, False
 
 
 def classify(
@@ -137,31 +160,45 @@ class TransitionTable:
             arrays["cells"], self.cells
         )
 
-    def state_index(self, x: int, y: int, heading: int) -> int:
-        """State of a pose; KeyError for a cell that is not a reachable free cell."""
-        return self._cell_rank[(x, y)] * N_HEADINGS + heading
+    @property
+    def has_levels(self) -> bool:
+        """Whether the altitude level is part of the state (a map with heights)."""
+        return self.cells.shape[1] == 3
+
+    def state_index(self, x: int, y: int, heading: int, level: int | None = None) -> int:
+        """State of a pose; KeyError for a cell that is not a reachable free cell. `level` is
+        needed (and only used) where the state has levels."""
+        key = (x, y, START_LEVEL if level is None else level) if self.has_levels else (x, y)
+        return self._cell_rank[key] * N_HEADINGS + heading
 
     def pose(self, state: int) -> tuple[int, int, int]:
         """(x, y, heading) of a state index."""
-        x, y = self.cells[state // N_HEADINGS]
+        x, y = self.cells[state // N_HEADINGS][:2]
         return int(x), int(y), state % N_HEADINGS
 
+    def level(self, state: int) -> int | None:
+        """The altitude level of a state (0, 1, 2), or None where the state has no level."""
+        return int(self.cells[state // N_HEADINGS][2]) if self.has_levels else None
+
     @cached_property
-    def _cell_rank(self) -> dict[tuple[int, int], int]:
-        return {(int(x), int(y)): i for i, (x, y) in enumerate(self.cells)}
+    def _cell_rank(self) -> dict[tuple[int, ...], int]:
+        return {tuple(int(v) for v in c): i for i, c in enumerate(self.cells)}
 
 
 def build_table(grid: GridMap, rewards: EnvRewards | None = None) -> TransitionTable:
     """Enumerate every reachable state and action once, with `move_cell` and `classify`."""
     rewards = rewards or EnvRewards()
-    cells = grid.reachable_cells()
+    levels = grid.has_heights
+    cells = grid.reachable_voxels() if levels else grid.reachable_cells()
     rank = {c: i for i, c in enumerate(cells)}
     n_states = len(cells) * N_HEADINGS
     next_state = np.zeros((n_states, N_ACTIONS), dtype=np.int64)
     outcome = np.zeros((n_states, N_ACTIONS), dtype=np.int64)
     terminal = np.zeros(n_states, dtype=bool)
     by_outcome = np.array(rewards.by_outcome(), dtype=np.float64)
-    for (x, y), r in rank.items():
+    for cell, r in rank.items():
+        x, y = cell[:2]
+        z = cell[2] if levels else None
         for h in range(N_HEADINGS):
             s = r * N_HEADINGS + h
             if (x, y) == grid.target:
@@ -170,12 +207,14 @@ def build_table(grid: GridMap, rewards: EnvRewards | None = None) -> TransitionT
                 outcome[s, :] = Outcome.TARGET
                 continue
             for a in range(N_ACTIONS):
-                nx, ny, nh, collided = move_cell(grid, x, y, h, a)
-                next_state[s, a] = rank[(nx, ny)] * N_HEADINGS + nh
+                nx, ny, nz, nh, collided = move_pose(grid, x, y, z, h, a)
+                key = (nx, ny, nz) if levels else (nx, ny)
+                next_state[s, a] = rank[key] * N_HEADINGS + nh
                 outcome[s, a] = classify(grid, (x, y), (nx, ny), collided)
     reward = by_outcome[outcome]
     reward[terminal] = 0.0
-    start = rank[grid.start] * N_HEADINGS + Heading.N
+    start_key = (*grid.start, START_LEVEL) if levels else grid.start
+    start = rank[start_key] * N_HEADINGS + Heading.N
     return TransitionTable(
         grid=grid,
         rewards=rewards,
@@ -236,8 +275,10 @@ def move_outcomes(
     slip: float,
     stall: float,
     overshoot: float,
+    level: int | None = None,
 ) -> list[tuple[float, int, int, int, Outcome]]:
-    """(probability, x, y, heading, outcome) of one action under actuation noise.
+    """(probability, x, y, heading, outcome) of one action under actuation noise, at `level`
+    in a map with heights (which the noise never changes).
 
     Only moves are noisy: with probability `slip` the drone moves to the cell beside it on
     the left or right of the commanded direction instead (half each), `stall` it stays put
@@ -245,7 +286,7 @@ def move_outcomes(
     blocked, as its proximity sensor sees it, or at the target). A slip into an obstacle is a
     collision. Turns, altitude changes and stop are exact.
     """
-    nx, ny, nh, collided = move_cell(grid, x, y, heading, action)
+    nx, ny, _, nh, collided = move_pose(grid, x, y, level, heading, action)
     nominal = (nx, ny, nh, classify(grid, (x, y), (nx, ny), collided))
     if Action(action) not in MOVE_OFFSETS or not (slip or stall or overshoot):
         return [(1.0, *nominal)]
@@ -253,7 +294,7 @@ def move_outcomes(
     out = [(1.0 - slip - stall - overshoot, *nominal)]
     for side in (1, -1):
         dx, dy = Heading((direction + side) % N_HEADINGS).vector
-        if grid.is_free(x + dx, y + dy):
+        if grid.is_free(x + dx, y + dy, level):
             cell = (x + dx, y + dy)
             out.append((slip / 2, *cell, heading, classify(grid, (x, y), cell, False)))
         else:
@@ -264,7 +305,7 @@ def move_outcomes(
     else:
         dx, dy = Heading(direction).vector
         far = (nx + dx, ny + dy)
-        end = far if grid.is_free(*far) else (nx, ny)
+        end = far if grid.is_free(*far, level) else (nx, ny)
         out.append((overshoot, *end, heading, classify(grid, (x, y), end, False)))
     return [o for o in out if o[0] > 0]
 
@@ -288,10 +329,14 @@ def with_noise(
         if table.terminal[s]:
             continue
         x, y, h = table.pose(s)
+        z = table.level(s)
         for a in range(n_actions):
+            if Action(a) not in MOVE_OFFSETS:
+                continue  # exact: the nominal outcome already in row 0
             merged: dict[tuple[int, int], float] = {}
-            for p, ox, oy, oh, o in move_outcomes(grid, x, y, h, a, slip, stall, overshoot):
-                key = (rank[(ox, oy)] * N_HEADINGS + oh, int(o))
+            for p, ox, oy, oh, o in move_outcomes(grid, x, y, h, a, slip, stall, overshoot, z):
+                cell = (ox, oy) if z is None else (ox, oy, z)
+                key = (rank[cell] * N_HEADINGS + oh, int(o))
                 merged[key] = merged.get(key, 0.0) + p
             for k, ((ns, o), p) in enumerate(merged.items()):
                 next_states[s, a, k], outcomes[s, a, k], probs[s, a, k] = ns, o, p

@@ -4,8 +4,10 @@
 The drone starts in the bottom-left cell (0, 0) facing north, hovering at 1.5 m, and must reach
 the exit in the top-right cell (9, 9). x grows east, y grows north. Scenario "open" has no
 obstacles; "pillars" has 11 pillars of 0.8 m diameter at cells (2,8) (7,8) (5,7) (1,6) (8,6)
-(4,5) (3,4) (7,4) (1,2) (5,2) (8,1), which block many shortest paths. Any map file in the
-format of `dronecoach.core.grid` can be passed instead of a scenario name.
+(4,5) (3,4) (7,4) (1,2) (5,2) (8,1), which block many shortest paths. Scenario "house" is a
+12 m x 10 m apartment of four rooms with walls and furniture of several heights (a table is
+flown over, a cupboard under; docs/world.md). Any map file in the format of
+`dronecoach.core.grid` can be passed instead of a scenario name.
 
 ## Action space
 `Discrete(9)`, the paper's order: 0 up, 1 down, 2 go right, 3 go left, 4 go forward, 5 go back,
@@ -14,12 +16,14 @@ up/down change altitude by 1 m within 0.5-2.5 m (a request past a limit is not e
 
 ## Observation space
 `Discrete(n)`: state = cell_rank * 4 + heading, over the reachable free cells in row-major
-order (see `dronecoach.core.transitions`): n = 400 open, 356 with pillars.
+order (see `dronecoach.core.transitions`): n = 400 open, 356 with pillars. In a map with
+heights the ranks are of reachable (x, y, altitude level) voxels instead: the house has 1124.
 
 ## Rewards
 A move into a wall or pillar is not executed: -20 ("collision"). Reaching the exit: +1000.
 Otherwise +1.5 if the cell centre got closer to the exit (Euclidean), else -1 ("further";
-turns, stop and altitude changes included). Values live in `dronecoach.core.rewards`.
+turns, stop and altitude changes included). In a map with heights a climb or descent into
+furniture is a collision too. Values live in `dronecoach.core.rewards`.
 
 ## Dynamics
 The transition table (`dronecoach.core.transitions`) is a distribution. In a stochastic world
@@ -33,11 +37,12 @@ Terminated on reaching the exit; truncated after `max_steps` steps (default
 
 ## Info
 `x`, `y`, `heading` ("N"/"E"/"S"/"W"), `altitude` (m), `sensors` (front/right/back/left 1 m
-proximity, metres or inf), `collided`, `outcome` ("collision", "further", "closer", "target";
+proximity at the drone's altitude, metres or inf), `collided`, `outcome` ("collision", "further", "closer", "target";
 after `reset`, "further" with nothing collided), `steps`.
 
 ## Rendering
-"ansi": a text grid with the drone as an arrow; "rgb_array": a top-down picture.
+"ansi": a text grid (the map's characters) with the drone as an arrow; "rgb_array": a
+top-down picture, furniture shaded by height.
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ import gymnasium as gym
 import numpy as np
 
 from dronecoach.core.actions import OUTCOME_NAMES, Action, Heading, Outcome
-from dronecoach.core.grid import load_scenario
+from dronecoach.core.grid import KINDS, LEVELS, load_scenario
 from dronecoach.core.rewards import EnvRewards
 from dronecoach.core.sensors import proximity
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS, TransitionTable, build_table
@@ -87,13 +92,14 @@ class UAVGridEnv(gym.Env):
 
     def _info(self) -> dict[str, Any]:
         x, y, h = self.table.pose(self.state)
+        level = self.table.level(self.state)
         outcome, collided = self._last
         return {
             "x": x,
             "y": y,
             "heading": Heading(h).name,
             "altitude": self.altitude,
-            "sensors": proximity(self.grid, x, y, h),
+            "sensors": proximity(self.grid, x, y, h, level),
             "collided": collided,
             "outcome": OUTCOME_NAMES[outcome],
             "steps": self.steps,
@@ -116,7 +122,9 @@ class UAVGridEnv(gym.Env):
         outcome = Outcome(table.outcomes[s, a, k])
         reward = float(table.rewards_k[s, a, k])
         self.state = int(table.next_states[s, a, k])
-        if a == Action.UP:
+        if table.has_levels:
+            self.altitude = LEVELS[table.level(self.state)]
+        elif a == Action.UP:
             self.altitude = min(ALTITUDE_MAX, self.altitude + ALTITUDE_STEP)
         elif a == Action.DOWN:
             self.altitude = max(ALTITUDE_MIN, self.altitude - ALTITUDE_STEP)
@@ -143,10 +151,10 @@ class UAVGridEnv(gym.Env):
                     row.append(_ARROWS[Heading(h)])
                 elif (x, y) == self.grid.target:
                     row.append("T")
-                elif (x, y) in self.grid.pillars:
-                    row.append("#")
-                else:
+                elif (x, y) == self.grid.start:
                     row.append(".")
+                else:
+                    row.append(self.grid.char_at(x, y))
             lines.append(" ".join(row))
         lines.append(f"altitude {self.altitude:.1f} m, step {self.steps}")
         return "\n".join(lines) + "\n"
@@ -165,6 +173,16 @@ class UAVGridEnv(gym.Env):
         img[cell(*self.grid.target)] = (120, 200, 120)
         for p in self.grid.pillars:
             img[cell(*p)][disc] = (90, 90, 90)
+        square = (np.abs(xx - _PX / 2) <= 0.4 * _PX) & (np.abs(yy - _PX / 2) <= 0.4 * _PX)
+        for (ox, oy), char in self.grid.obstacles.items():
+            kind = KINDS[char]
+            if kind.footprint >= 1.0:
+                img[cell(ox, oy)] = (70, 70, 70)
+                continue
+            # Darker for higher tops; hanging pieces (bottom above the floor) bluish.
+            shade = int(200 - 40 * kind.top)
+            colour = (shade, shade, 230) if kind.bottom > 0 else (230, shade, shade - 40)
+            img[cell(ox, oy)][square] = colour
         x0, y0, hd = self.table.pose(self.state)
         # A triangle pointing along the heading: rotate the cell coordinates into the body frame.
         u, v = xx - _PX / 2, _PX / 2 - yy

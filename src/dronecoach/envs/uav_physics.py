@@ -191,7 +191,7 @@ class UAVPhysicsEnv(gym.Env):
             settled=flight.settled,
             sim_steps=flight.sim_steps,
         )
-        self.state = self.table.state_index(*flight.cell, flight.heading)
+        self.state = self.table.state_index(*flight.cell, flight.heading, flight.level)
         reward = float(self._by_outcome[outcome])
         terminated = bool(self.table.terminal[self.state])
         truncated = not terminated and self.steps >= self.max_steps

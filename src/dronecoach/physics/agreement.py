@@ -1,7 +1,8 @@
 """Agreement between the physics backend and the grid model's transition table.
 
 For each chosen (state, action), the drone is placed in a settled hover at the state's cell
-centre and heading (at `level`), the action is flown once, and the resulting cell, heading and
+centre and heading (at `level`; in a map with heights at the state's own level), the action
+is flown once, and the resulting cell, heading and
 outcome are compared with `TransitionTable.next_state` and `.outcome`.
 """
 
@@ -84,7 +85,8 @@ def measure(
     result = Agreement()
     for s, a in pairs:
         x, y, h = table.pose(s)
-        ex.place(x, y, h, level)
+        at = table.level(s)
+        ex.place(x, y, h, level if at is None else at)
         gust = tuple(float(v) for v in rng.normal(0.0, wind, size=2)) if wind > 0 else (0.0, 0.0)
         flight = ex.execute(a, gust)
         outcome = classify(table.grid, (x, y), flight.cell, flight.collided)

@@ -47,6 +47,7 @@ def plot_trajectory(
         ax.text(tx + 0.5, ty + 0.85, "exit", ha="center", va="center", fontsize=8, zorder=3)
     for x, y in grid.pillars:
         ax.add_patch(Circle((x + 0.5, y + 0.5), PILLAR_DIAMETER / 2, color="0.4", zorder=2))
+    draw_boxes(ax, grid)
     if len(path):
         ax.plot(path[:, 0], path[:, 1], color="tab:blue", lw=1.6, zorder=4, label="flown path")
         ax.plot(*path[0, :2], "o", color="tab:green", zorder=5, label="start")
@@ -66,6 +67,35 @@ def plot_trajectory(
     fig.savefig(out)
     plt.close(fig)
     return out
+
+
+def draw_boxes(ax, grid: GridMap) -> None:
+    """Walls and furniture of a map with heights on a top-down matplotlib axes: a wall fills
+    its cell, furniture is its footprint shaded by its top (hanging pieces blue), labelled
+    with its heights in metres."""
+    from matplotlib.patches import Rectangle
+
+    tops = {1.0: "#f6d58a", 2.0: "#d9933d", 3.0: "#8c5a2b"}
+    for x, y, kind in grid.boxes():
+        if kind.char == "#":
+            continue
+        if kind.footprint >= CELL_SIZE:
+            ax.add_patch(Rectangle((x, y), CELL_SIZE, CELL_SIZE, color="0.3", zorder=2))
+            continue
+        m = (CELL_SIZE - kind.footprint) / 2
+        colour = "#9cc3e6" if kind.bottom > 0 else tops.get(kind.top, "0.5")
+        ax.add_patch(
+            Rectangle((x + m, y + m), kind.footprint, kind.footprint, color=colour, zorder=2)
+        )
+        ax.text(
+            x + 0.5,
+            y + 0.5,
+            f"{kind.bottom:g}-{kind.top:g}",
+            ha="center",
+            va="center",
+            fontsize=6,
+            zorder=3,
+        )
 
 
 def write_animation(frames: Sequence[np.ndarray], out: str | Path, fps: int) -> Path:

@@ -12,7 +12,9 @@ cut off at 1 m, like the grid world's proximity sensors.
 
 Arena: a floor, walls 0.1 m thick and 3 m high around the map, a 1 m opening in the outer wall
 next to the target cell (the exit), and a 3 m high cylinder of 0.8 m diameter centred in every
-pillar cell.
+pillar cell. Walls and furniture of a map with heights (`GridMap.boxes`) are boxes of their
+footprint spanning their kind's heights: a `W` wall fills its cell from floor to 3 m, a table
+0.8 m x 0.8 m from 0 to 1 m, a hanging lamp from 2 to 3 m.
 """
 
 from __future__ import annotations
@@ -50,6 +52,9 @@ class Quadrotor:
         """+1 for a rotor whose reaction torque on the body is +z (it spins clockwise)."""
         return (1, -1, 1, -1)
 
+
+# The MJCF default class (colour) of each obstacle kind of a map with heights.
+_BOX_CLASS = {"W": "room_wall", "_": "low", "=": "tall", "-": "hanging", "~": "cupboard"}
 
 # Body-frame ray direction of each proximity sensor (x forward, y left, z up).
 SENSOR_AXES = {"front": "1 0 0", "right": "0 -1 0", "back": "-1 0 0", "left": "0 1 0"}
@@ -154,6 +159,15 @@ def build_mjcf(grid: GridMap, quad: Quadrotor | None = None) -> str:
         f'size="{r:g} {WALL_HEIGHT / 2:g}"/>'
         for x, y in sorted(grid.pillars)
     ]
+    for x, y, kind in grid.boxes():
+        if kind.char == "#":
+            continue
+        half, mid, tall = kind.footprint / 2, (kind.bottom + kind.top) / 2, kind.top - kind.bottom
+        pillars.append(
+            f'<geom name="{kind.name.replace(" ", "_")}_{x}_{y}" type="box" '
+            f'class="{_BOX_CLASS[kind.char]}" pos="{(x + 0.5) * CELL_SIZE:g} '
+            f'{(y + 0.5) * CELL_SIZE:g} {mid:g}" size="{half:g} {half:g} {tall / 2:g}"/>'
+        )
     tx, ty = grid.target
     drone, actuators = _drone(quad)
     sensors = "\n".join(
@@ -173,6 +187,11 @@ def build_mjcf(grid: GridMap, quad: Quadrotor | None = None) -> str:
 <geom contype="1" conaffinity="1" friction="0.6 0.005 0.0001"/>
 <default class="wall"><geom rgba="0.75 0.72 0.65 0.35"/></default>
 <default class="pillar"><geom rgba="0.45 0.45 0.5 1"/></default>
+<default class="room_wall"><geom rgba="0.93 0.91 0.86 1"/></default>
+<default class="low"><geom rgba="0.62 0.42 0.25 1"/></default>
+<default class="tall"><geom rgba="0.45 0.3 0.18 1"/></default>
+<default class="hanging"><geom rgba="0.95 0.8 0.3 1"/></default>
+<default class="cupboard"><geom rgba="0.55 0.62 0.7 1"/></default>
 </default>
 <worldbody>
 <light pos="{w / 2:g} {h / 2:g} 8" dir="0 0 -1" directional="true"/>

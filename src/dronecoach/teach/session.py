@@ -464,7 +464,8 @@ class TeachSession:
             return out
 
     def arena(self) -> dict[str, Any]:
-        """The static map: size, pillars, start and exit cells."""
+        """The static map: size, pillars, walls and furniture with their heights (m), start
+        and exit cells."""
         g = self.table.grid
         return {
             "width": g.width,
@@ -472,6 +473,11 @@ class TeachSession:
             "start": list(g.start),
             "target": list(g.target),
             "pillars": sorted(list(p) for p in g.pillars),
+            "obstacles": [
+                {"x": x, "y": y, "kind": k.name, "bottom": k.bottom, "top": k.top}
+                for x, y, k in g.boxes()
+                if k.char != "#"
+            ],
             "name": g.name,
         }
 

@@ -72,6 +72,16 @@ function drawArena(s) {
   g.fillStyle = "#e0e7ff"; g.fillRect(X(a.start[0]), Y(a.start[1] + 1), cell, cell);
   g.fillStyle = "#475569";
   for (const [px, py] of a.pillars) { g.beginPath(); g.arc(X(px + 0.5), Y(py + 0.5), cell * 0.4, 0, 2 * Math.PI); g.fill(); }
+  // Walls and furniture: a wall fills its cell; furniture is a square shaded by its top, hanging
+  // pieces bluish, with its heights in metres written on it (e.g. "0-1").
+  for (const o of a.obstacles || []) {
+    if (o.kind === "wall") { g.fillStyle = "#334155"; g.fillRect(X(o.x), Y(o.y + 1), cell, cell); continue; }
+    g.fillStyle = o.bottom > 0 ? "#bfdbfe" : ["#fde68a", "#fdba74", "#d97706"][Math.min(2, Math.round(o.top) - 1)];
+    g.fillRect(X(o.x + 0.1), Y(o.y + 0.9), cell * 0.8, cell * 0.8);
+    g.fillStyle = "#1e293b"; g.font = `${cell * 0.26}px sans-serif`;
+    g.fillText(`${o.bottom}-${o.top}`, X(o.x + 0.17), Y(o.y + 0.4));
+  }
+  g.fillStyle = "#475569";
   g.strokeStyle = "#334155"; g.lineWidth = 3; g.strokeRect(1.5, 1.5, X(a.width) - 3, cv.height - Y(a.height) - 3 + Y(a.height) - 0);
   g.lineWidth = 1;
   if (s.trail && s.trail.length) {
@@ -86,6 +96,10 @@ function drawArena(s) {
   g.fillStyle = "#dc2626"; g.beginPath();
   g.moveTo(0, -cell * 0.38); g.lineTo(cell * 0.26, cell * 0.28); g.lineTo(0, cell * 0.14); g.lineTo(-cell * 0.26, cell * 0.28);
   g.closePath(); g.fill(); g.restore();
+  if ((a.obstacles || []).length && s.altitude != null) {
+    g.fillStyle = "#0f172a"; g.font = `${cell * 0.3}px sans-serif`;
+    g.fillText(`${Number(s.altitude).toFixed(1)} m`, X(x) + cell * 0.3, Y(y) - cell * 0.3);
+  }
 }
 
 function drawCurve(s) {
