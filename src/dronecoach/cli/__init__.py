@@ -10,7 +10,7 @@ from dronecoach.errors import UserError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dronecoach.cli import fit, physics, run, speech, sweep, teach
+    from dronecoach.cli import fit, physics, run, speech, study, sweep, teach
 
     parser = argparse.ArgumentParser(
         prog="dronecoach",
@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"dronecoach {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (run, speech, sweep, fit, physics, teach):
+    for module in (run, speech, sweep, fit, physics, teach, study):
         module.add_commands(sub)
     return parser
 

@@ -36,6 +36,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("experiment", help="preset name or experiment .toml")
     c.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 1,4,7 (default 0-9)")
     c.add_argument("--out", type=Path, required=True, metavar="DIR")
+    c.add_argument(
+        "--agents",
+        metavar="N,N,...",
+        help="power analysis instead: for each number of agents (e.g. 10,20,50,100,200), the "
+        "share of seeds each claim holds clearly; writes power.md, power.csv, power.png",
+    )
     add_executor_options(c)
     c.set_defaults(func=cmd_claims)
 
@@ -91,6 +97,10 @@ def cmd_claims(args: argparse.Namespace) -> int:
     console = _console()
     config = load_config(args.experiment)
     seeds = parse_seeds(args.seeds)
+    if args.agents is not None:
+        from dronecoach.cli.power import cmd_power
+
+        return cmd_power(args, config, seeds, console)
     check_writable(Path(args.out), 1 << 20)
     with make_executor(*executor_settings(args)) as executor:
         rows = claims_across_seeds(config, seeds, executor)

@@ -19,7 +19,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         description="Start a local web page where you advise a learning drone by voice, "
         "buttons or keys; the session is saved under --out.",
     )
-    p.add_argument("--scenario", default="pillars", help="open, pillars or a map file")
+    p.add_argument("--scenario", default="pillars", help="open, pillars, house or a map file")
     p.add_argument("--lang", default="en", help="speech language (en, es; default en)")
     p.add_argument("--port", type=int, default=8765, help="port (0: any free one)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
@@ -31,6 +31,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--backend", choices=("grid", "physics"), default="grid")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--participant",
+        metavar="ID",
+        help="a participant ID the person chooses (e.g. P07; never a name): names the session "
+        "folder and is kept in session.json, for `dronecoach study`",
+    )
     p.add_argument("--speed", type=float, default=2.0, help="steps per second (default 2)")
     p.add_argument("--max-steps", type=int, default=None, help="step limit per episode")
     p.add_argument(
@@ -83,9 +89,10 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     if args.max_steps is not None and args.max_steps < 1:
         raise UserError(f"--max-steps must be >= 1, got {args.max_steps}")
-    from dronecoach.teach.session import _check_speed
+    from dronecoach.teach.session import _check_speed, check_participant
 
     _check_speed(args.speed)
+    check_participant(args.participant)
     sock = _bind(args.host, args.port)
     port = sock.getsockname()[1]
 
@@ -97,7 +104,14 @@ def cmd_teach(args: argparse.Namespace) -> int:
     from dronecoach.teach.session import open_session
 
     session = open_session(
-        args.scenario, args.backend, args.out, args.lang, args.seed, args.speed, args.max_steps
+        args.scenario,
+        args.backend,
+        args.out,
+        args.lang,
+        args.seed,
+        args.speed,
+        args.max_steps,
+        participant=args.participant,
     )
     listener = Listener(dictionary)
     token = new_token()

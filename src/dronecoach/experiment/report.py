@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dronecoach.experiment.advice_effect import advice_effect_section
 from dronecoach.experiment.config import WorldConfig
 from dronecoach.experiment.readings import (
     PAPER_CLAIMS,
@@ -396,6 +397,7 @@ def write_report(
             ours,
         ),
         *readings_sections(result.cells),
+        *advice_effect_section(result.cells),
         "## Learning curves (paper Fig. 5)",
         "Mean return over the agents per episode; the band is one standard deviation over the "
         "agents. Top: the environment's return; bottom: the return the agents received (the "

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import threading
 import time
 from collections import deque
@@ -496,9 +497,28 @@ def _check_speed(speed: float) -> float:
     return speed
 
 
-def session_folder(out: Path) -> Path:
-    """A new folder for this session under `out` (sessions never overwrite each other)."""
+PARTICIPANT_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,39}")
+
+
+def check_participant(participant: str | None) -> str | None:
+    """A participant ID the person chooses (a pseudonym: letters, digits, _ and -, at most 40
+    characters); UserError otherwise. Nothing else about the person is stored."""
+    if participant is None:
+        return None
+    if not PARTICIPANT_ID.fullmatch(participant):
+        raise UserError(
+            f"--participant {participant!r}: use 1-40 letters, digits, '_' or '-', starting "
+            "with a letter or digit (a pseudonym such as P07, never a name)"
+        )
+    return participant
+
+
+def session_folder(out: Path, participant: str | None = None) -> Path:
+    """A new folder for this session under `out` (sessions never overwrite each other),
+    named `<participant>-<stamp>` when the session has a participant ID."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    if participant:
+        stamp = f"{participant}-{stamp}"
     folder = Path(out) / stamp
     n = 2
     while folder.exists():
@@ -514,16 +534,20 @@ def open_session(
     seed: int = 0,
     speed: float = 2.0,
     max_steps: int | None = None,
+    participant: str | None = None,
 ) -> TeachSession:
-    """A new session of `scenario` on `backend`, saved in a fresh folder under `out`."""
+    """A new session of `scenario` on `backend`, saved in a fresh folder under `out`;
+    `participant` (a chosen ID, `check_participant`) names it and is kept in session.json."""
     from dronecoach.core.grid import load_scenario
     from dronecoach.core.transitions import DEFAULT_MAX_STEPS
     from dronecoach.envs import make_env
 
+    participant = check_participant(participant)
     grid = load_scenario(scenario)  # a bad map fails here, before anything starts
     max_steps = max_steps or DEFAULT_MAX_STEPS
     env = make_env(backend, scenario, max_steps=max_steps)
     meta = {
+        "participant": participant,
         "scenario": str(scenario),
         "scenario_label": grid.name,
         "backend": backend,
@@ -536,4 +560,4 @@ def open_session(
     }
     if backend == "physics":
         env.reset(seed=seed)  # the wind and start jitter of this session
-    return TeachSession(env, session_folder(out), meta, seed=seed, speed=speed)
+    return TeachSession(env, session_folder(out, participant), meta, seed=seed, speed=speed)
