@@ -17,10 +17,11 @@ from dronecoach.experiment.readings import LEVEL, PAPER_CONDITIONS, CellStatisti
 from dronecoach.reporting import md_table
 
 BASE = PAPER_CONDITIONS[0]  # autonomous
+TASK = Reading("env", "agents")  # the environment's return: the task measure
 
 
 def advice_effects(
-    cells: dict[tuple[str, str], CellStatistics], reading: Reading = Reading("env", "agents")
+    cells: dict[tuple[str, str], CellStatistics], reading: Reading = TASK
 ) -> list[dict]:
     """Per scenario x advised condition: difference of mean to autonomous, interval, ratio."""
     col = reading.mean_column
