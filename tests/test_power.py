@@ -40,6 +40,15 @@ def test_tables_and_needed_agents(small, tmp_path):
     assert set(need.values()) == {4}  # every claim "reaches" a share of 0 at the first N
     paths = write_power(result, tmp_path)
     text = paths["report"].read_text()
+    # The markdown shows the headline reading's shares (not another reading's).
+    for row in table:
+        if row["reading"] == "received/curve" and row["agents"] == 8:
+            line = next(
+                ln
+                for ln in text.splitlines()
+                if ln.startswith(f"| {row['claim']} | {row['scenario']} |")
+            )
+            assert line.split(" | ")[3] == f"{100 * row['clearly']:.0f} %"
     assert "agents needed" in text and paths["figure"].stat().st_size > 10_000
     rows = list(csv.DictReader(paths["by_seed"].open()))
     assert len(rows) == len(result.rows)

@@ -30,7 +30,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
             "fly.gif (or .mp4), trajectory.png and flight.json into --out."
         ),
     )
-    p.add_argument("--scenario", default="pillars", help='"open", "pillars" or a map file')
+    p.add_argument("--scenario", default="pillars", help='"open", "pillars", "house" or a map file')
     p.add_argument("--trainer", type=Path, help="trainer Q-table .npz; default: train one now")
     p.add_argument(
         "--train-episodes",

@@ -20,13 +20,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from dronecoach.experiment.config import ExperimentConfig
 from dronecoach.experiment.protocol import build_channel, make_trainer, pick_trainer
 from dronecoach.experiment.readings import (
     HOLDS,
     PAPER_CLAIMS,
     Reading,
-    statistics_by_cell,
+    cell_statistics,
     verdicts,
 )
 from dronecoach.experiment.results import write_csv
@@ -133,29 +135,70 @@ def power_rows(
     advised_by: dict[tuple[int, str, int | None], list[AgentResult]] = {}
     for owner, result in zip(owners, ran, strict=True):
         advised_by.setdefault(owner, []).append(result)
-    # Judge every claim of every (N, seed).
-    rows = []
-    order = {c.name: i for i, c in enumerate(config.conditions)}
+    # Judge every claim of every (N, seed): the bootstraps run on the executor too.
+    jobs = []
     for s in seeds:
         for n in agents:
             results = [r for r in by_seed[s] if r.agent < n]
             for scenario in config.scenarios if advised else ():
                 key = trainer_of[(s, scenario, n)][0]
                 results += [r for r in advised_by[(s, scenario, key)] if r.agent < n]
-            results.sort(key=lambda r: (r.scenario, order[r.condition], r.agent))
-            for v in verdicts(statistics_by_cell(results)):
-                rows.append(
-                    {
-                        "agents": n,
-                        "seed": s,
-                        "reading": v.reading.short,
-                        "claim": v.claim.text,
-                        "scenario": v.scenario,
-                        "verdict": v.verdict,
-                        "clearly": int(v.verdict == HOLDS),
-                    }
-                )
+            jobs.append((n, s, _returns(results, config)))
+    judged = _run_jobs(executor, jobs, progress)
+    rows = [row for chunk in judged for row in chunk]
     return PowerResult(config.name, agents, tuple(seeds), rows)
+
+
+def _returns(results: list[AgentResult], config: ExperimentConfig) -> list[tuple]:
+    """(scenario, condition, env returns, received returns) per cell, in the config's order."""
+    order = {c.name: i for i, c in enumerate(config.conditions)}
+    scen = {scenario_label(sc): i for i, sc in enumerate(config.scenarios)}
+    groups: dict[tuple[str, str], list[AgentResult]] = {}
+    for r in sorted(results, key=lambda r: (scen[r.scenario], order[r.condition], r.agent)):
+        groups.setdefault((r.scenario, r.condition), []).append(r)
+    return [
+        (
+            sc,
+            cond,
+            np.array([[e.env_return for e in a.episodes] for a in g]),
+            np.array([[e.received_return for e in a.episodes] for a in g]),
+        )
+        for (sc, cond), g in groups.items()
+    ]
+
+
+def judge_jobs(jobs: list[tuple]) -> list[list[dict]]:
+    """Rows of every claim under every reading for each (N, seed, cells) job (a worker's)."""
+    out = []
+    for n, seed, cells in jobs:
+        stats = {(sc, c): cell_statistics(sc, c, env, rec) for sc, c, env, rec in cells}
+        out.append(
+            [
+                {
+                    "agents": n,
+                    "seed": seed,
+                    "reading": v.reading.short,
+                    "claim": v.claim.text,
+                    "scenario": v.scenario,
+                    "verdict": v.verdict,
+                    "clearly": int(v.verdict == HOLDS),
+                }
+                for v in verdicts(stats)
+            ]
+        )
+    return out
+
+
+def _run_jobs(executor: Executor, jobs: list, progress: Progress | None) -> list[list[dict]]:
+    chunks = chunked(jobs, max(1, executor.workers) * 4)
+    done = [0]
+
+    def on_done(_i, chunk):
+        done[0] += len(chunk)
+        if progress:
+            progress("bootstrapped (agents, seed)", done[0], len(jobs))
+
+    return [rows for chunk in executor.run(judge_jobs, chunks, on_done) for rows in chunk]
 
 
 def power_table(result: PowerResult) -> list[dict]:
@@ -210,7 +253,9 @@ def power_markdown(
         "| claim | scenario | " + " | ".join(f"{n}" for n in result.agents) + f" | {unit} needed |",
         "|" + "---|" * (3 + len(result.agents)),
     ]
-    cells = {(r["claim"], r["scenario"], r["agents"]): r for r in table}
+    cells = {
+        (r["claim"], r["scenario"], r["agents"]): r for r in table if r["reading"] == reading.short
+    }
     for (claim, scenario), n in need.items():
         shares = [
             f"{100 * cells[(claim, scenario, a)]['clearly']:.0f} %"
