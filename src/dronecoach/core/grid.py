@@ -22,7 +22,8 @@ from pathlib import Path
 
 from dronecoach.errors import UserError
 
-SCENARIOS = ("open", "pillars", "house")
+SCENARIOS = ("open", "pillars", "house")  # the built-in maps, by name
+PAPER_SCENARIOS = ("open", "pillars")  # the paper's two arenas: an experiment's default
 CELL_SIZE = 1.0
 PILLAR_DIAMETER = 0.8
 FURNITURE_SIZE = 0.8  # m: the square footprint of a piece of furniture, centred in its cell

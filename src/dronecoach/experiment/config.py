@@ -28,7 +28,7 @@ from pydantic import (
 )
 
 from dronecoach.backends import Backend
-from dronecoach.core.grid import SCENARIOS, load_scenario
+from dronecoach.core.grid import PAPER_SCENARIOS, SCENARIOS, load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import DEFAULT_MAX_STEPS
 from dronecoach.errors import UserError
@@ -202,7 +202,7 @@ class ExperimentConfig(_Strict):
 
     name: str = "experiment"
     seed: int = Field(0, ge=0)
-    scenarios: list[str] = Field(default_factory=lambda: list(SCENARIOS), min_length=1)
+    scenarios: list[str] = Field(default_factory=lambda: list(PAPER_SCENARIOS), min_length=1)
     agents: int = Field(20, ge=1)
     episodes: int = Field(20, ge=1)
     max_steps: int = Field(DEFAULT_MAX_STEPS, ge=1)
