@@ -145,7 +145,6 @@ def test_house_env_reports_altitude_from_the_state():
     assert info["altitude"] == 0.5 and env.table.level(s) == 0 and r == -1
     s, r, *_, info = env.step(A.DOWN)
     assert info["altitude"] == 0.5 and r == -1  # the floor level: not executed
-    assert "=" in env.render() if env.render_mode else True
 
 
 # -- property tests over random height maps ------------------------------------------------
@@ -245,3 +244,15 @@ def test_env_agrees_with_the_table_on_random_height_maps(text, actions, slip):
         if terminated:
             assert (x, y) == grid.target
             break
+
+
+def test_house_env_passes_gymnasium_checks():
+    from gymnasium.utils.env_checker import check_env
+
+    env = UAVGridEnv("house", render_mode="rgb_array")
+    check_env(env, skip_render_check=False)
+    env.reset(seed=0)
+    assert env.render().shape == (10 * 24, 12 * 24, 3)
+    text = UAVGridEnv("house", render_mode="ansi")
+    text.reset(seed=0)
+    assert "=" in text.render() and "~" in text.render()
