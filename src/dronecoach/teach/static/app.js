@@ -82,7 +82,7 @@ function drawArena(s) {
     g.fillText(`${o.bottom}-${o.top}`, X(o.x + 0.17), Y(o.y + 0.4));
   }
   g.fillStyle = "#475569";
-  g.strokeStyle = "#334155"; g.lineWidth = 3; g.strokeRect(1.5, 1.5, X(a.width) - 3, cv.height - Y(a.height) - 3 + Y(a.height) - 0);
+  g.strokeStyle = "#334155"; g.lineWidth = 3; g.strokeRect(1.5, Y(a.height) + 1.5, X(a.width) - 3, a.height * cell - 3);
   g.lineWidth = 1;
   if (s.trail && s.trail.length) {
     g.strokeStyle = "#f97316aa"; g.lineWidth = 2; g.beginPath();
