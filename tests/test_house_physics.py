@@ -47,3 +47,18 @@ def test_rangefinders_see_by_altitude():
     assert flight.cell == (1, 0) and not flight.collided
     flight = ex.execute(Action.DOWN)  # onto the table: a contact, put back
     assert flight.collided and flight.contact and flight.level == 1
+
+
+def test_calm_calibration_of_a_height_map_reproduces_its_table(tmp_path):
+    """`dronecoach calibrate` flies each state at its own level where the state has one."""
+    import numpy as np
+
+    from dronecoach.core.transition_file import read_distribution
+    from dronecoach.physics.calibrate import calibrate
+
+    grid = GridMap.from_text("S~T\n", name="hatch")
+    table = build_table(grid)
+    cal = calibrate(grid, "calm", rollouts=1, seed=0)
+    assert np.array_equal(cal.next_state[:, :, 0], table.next_state)
+    assert np.array_equal(cal.outcome[:, :, 0], table.outcome)
+    assert read_distribution(cal.save(tmp_path / "hatch.npz"), table).source.startswith("physics")

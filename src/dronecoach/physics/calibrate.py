@@ -59,9 +59,12 @@ def fly_pair(
     """Counter of (next_state, outcome) over `rollouts` flights of one pair."""
     level = flyer.disturbance
     x, y, h = table.pose(state)
+    at = table.level(state)  # a map with heights: the state's own level
     counts: Counter = Counter()
     for _ in range(rollouts):
         altitude = int(rng.integers(len(ALTITUDES)))
+        if at is not None:
+            altitude = at
         if level.stochastic:
             flyer.place_settled(x, y, h, altitude, rng)
             flight = flyer.execute(action, rng=rng)
@@ -70,7 +73,7 @@ def fly_pair(
             wind = tuple(float(v) for v in rng.normal(0.0, level.steady_force, size=2))
             flight = flyer.execute(action, wind)
         outcome = classify(table.grid, (x, y), flight.cell, flight.collided)
-        counts[(table.state_index(*flight.cell, flight.heading), int(outcome))] += 1
+        counts[(table.state_index(*flight.cell, flight.heading, flight.level), int(outcome))] += 1
     return counts
 
 
