@@ -47,6 +47,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("experiment", help="preset name or experiment .toml")
     c.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 1,4,7 (default 0-9)")
     c.add_argument("--out", type=Path, required=True, metavar="DIR")
+    c.add_argument(
+        "--agents",
+        metavar="N,N,...",
+        help="power analysis instead: for each number of agents (e.g. 10,20,50,100,200), the "
+        "share of seeds each claim holds clearly; writes power.md, power.csv, power.png",
+    )
     add_executor_options(c)
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     _again_options(c, "finish the claims DIR holds (same experiment): finished seeds are kept")
@@ -176,6 +182,20 @@ def cmd_claims(args: argparse.Namespace) -> int:
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
     check_inputs(config)
     spec = claims.claims_spec(config)
+    if args.agents is not None:
+        # The power analysis: its own outputs, the same folder checks and lock; --resume
+        # reruns it whole (its runs are nested, not journaled per seed).
+        from dronecoach.cli.power import POWER_OUTPUTS, cmd_power, parse_agents
+
+        agents = parse_agents(args.agents)
+        spec += f"\n# power analysis over agents = {agents}\n"
+        prepare_folder(out, "claims", spec, POWER_OUTPUTS, args.force, args.resume)
+        check_writable(out, 1 << 20)
+        with FolderLock(out, "claims"):
+            prepare_folder(out, "claims", spec, POWER_OUTPUTS, args.force, args.resume)
+            clear_outputs(out, "claims", POWER_OUTPUTS)
+            (out / claims.SPEC).write_text(spec)
+            return cmd_power(args, config, seeds, console)
     prepare_folder(out, "claims", spec, claims.OUTPUTS, args.force, args.resume)
     check_writable(out, 1 << 20)
     with FolderLock(out, "claims"):

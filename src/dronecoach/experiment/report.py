@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dronecoach.experiment.advice_effect import advice_effect_section
 from dronecoach.experiment.config import WorldConfig, schedule_peak
 from dronecoach.experiment.readings import (
     PAPER_CLAIMS,
@@ -593,6 +594,7 @@ def write_report(
         table_text,
         md_table(header, rows),
         *readings_sections(result.cells, paper),
+        *advice_effect_section(result.cells),
         *([] if paper else comparison_sections(result)),
         curve_title,
         "Mean return over the agents per episode; the band is the 95 % interval of that mean "
