@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from speech_helpers import small_corpus
 
-from dronecoach.channels.voice import recognize_clips
 from dronecoach.speech import evaluation as ev
 from dronecoach.speech import protocol as pr
 from dronecoach.speech.corpus import load_clip_set
 from dronecoach.speech.dictionary import kind_of, load_dictionary
+from dronecoach.speech.harness import recognize_clips
 from dronecoach.speech.pipeline import PipelineOptions
 from dronecoach.speech.report import write_protocol_report
 
@@ -49,6 +49,6 @@ def test_metrics_curve_and_report(tmp_path):
     assert np.isclose(m["correct"], m["accuracy_on_accepted"] * accepted / 100.0)
     lines = write_protocol_report(sets, D, tmp_path / "rep", 0.5)
     assert any(line.startswith("| en | tuning 40 dB |") for line in lines)
-    assert (tmp_path / "rep" / "threshold-curve-en.png").stat().st_size > 5000
+    assert (tmp_path / "rep" / "threshold-curve-en-pocketsphinx.png").stat().st_size > 5000
     saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
     assert 0.0 <= saved["chosen"]["en"] <= 1.0 and len(saved["rows"]) == 2

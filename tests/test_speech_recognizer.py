@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from speech_helpers import pinned_versions, small_corpus
 
-from dronecoach.channels.voice import evaluate_clips
 from dronecoach.speech.corpus import load_clip_set
 from dronecoach.speech.dictionary import kind_of, load_dictionary
+from dronecoach.speech.harness import evaluate_clips
 from dronecoach.speech.recognizer import Recognizer, jsgf, trim
 
 D = load_dictionary()

@@ -4,173 +4,29 @@ For each intended command the table holds one entry per clip of that command (in
 configured language(s) and noise level): the index the speech pipeline
 (`dronecoach.speech.pipeline`, the same code path as `listen`) made of it, or NOTHING (-1)
 when it rejected the clip. The engine's uniform draw then picks a recording at random.
-Recognition results persist in a cache keyed by clip content hash, recogniser fingerprint
-(model files, mode, decoder options, phone loop, lexicon, dictionary, trimming) and expected
-kind; matching and confidence are re-run on every build (well under 1 ms per clip) so
-threshold or matcher changes need no decoding.
+Decoding and its cache are speech's (`dronecoach.speech.harness`: keyed by clip content hash,
+the recogniser and its model, mode, decoder options, dictionary, expected kind); matching and
+confidence are re-run on every build (well under 1 ms per clip) so threshold or matcher
+changes need no decoding. The channel only builds its table from the results.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import shutil
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from pathlib import Path
 
 from dronecoach.channels import NOTHING, ChannelTable, TableChannel
 from dronecoach.core.actions import Action, Evaluation
 from dronecoach.errors import UserError
-from dronecoach.speech.audio import DEFAULT_MAX_SECONDS
 from dronecoach.speech.config import VoiceChannelConfig
 from dronecoach.speech.corpus import BASE_SNR, Clip, build_corpus, load_clip_set, snr_dir
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of, load_dictionary
-from dronecoach.speech.pipeline import PipelineOptions, SpeechPipeline, Understanding
-from dronecoach.speech.recognizer import Hypothesis
+from dronecoach.speech.harness import ClipResult, default_cache_dir, evaluate_clips
 
 Progress = Callable[[str, int, int], None]
-
-
-def default_cache_dir() -> Path:
-    """$DRONECOACH_CACHE, else $XDG_CACHE_HOME/dronecoach, else ~/.cache/dronecoach."""
-    if env := os.environ.get("DRONECOACH_CACHE"):
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "dronecoach"
-
-
-class RecognitionCache:
-    """Hypotheses on disk, one JSON file per recogniser fingerprint."""
-
-    def __init__(self, root: Path | None, fingerprint: str):
-        self.path = None if root is None else Path(root) / "recognition" / f"{fingerprint}.json"
-        self.data: dict[str, list] = {}
-        self.dirty = False
-        if self.path is not None and self.path.is_file():
-            try:
-                self.data = json.loads(self.path.read_text("utf-8"))
-            except (json.JSONDecodeError, UnicodeDecodeError):
-                self.data = {}  # a damaged cache is only lost time
-
-    def get(self, key: str) -> Hypothesis | None:
-        v = self.data.get(key)
-        try:
-            return None if v is None else Hypothesis.from_json(v)
-        except (TypeError, IndexError, ValueError):
-            return None  # an entry of another layout: decode again
-
-    def put(self, key: str, hyp: Hypothesis) -> None:
-        self.data[key] = hyp.to_json()
-        self.dirty = True
-
-    def save(self) -> None:
-        if self.path is None or not self.dirty:
-            return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        try:  # another process may have added results meanwhile: keep them too
-            on_disk = json.loads(self.path.read_text("utf-8"))
-            self.data = {**on_disk, **self.data}
-        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
-            pass
-        tmp = self.path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(self.data, ensure_ascii=False), "utf-8")
-        os.replace(tmp, self.path)
-        self.dirty = False
-
-
-@dataclass(frozen=True)
-class ClipResult:
-    """One clip through the pipeline."""
-
-    clip: Clip
-    hypothesis: Hypothesis
-    understanding: Understanding
-    seconds: float  # CPU seconds decoding took (0.0 when it came from the cache)
-
-    @property
-    def command(self) -> str | None:
-        return self.understanding.command
-
-    @property
-    def correct(self) -> bool:
-        return self.understanding.command == self.clip.command
-
-
-_DECODERS: dict[tuple, SpeechPipeline] = {}
-
-
-def pipeline_for(dictionary: Dictionary, lang: str, options: PipelineOptions) -> SpeechPipeline:
-    """A SpeechPipeline with the given options; its decoder is shared per (dictionary,
-    language, mode, decoder options) in this process (decoders are costly to load)."""
-    key = (dictionary.digest(), lang, options.mode, repr(sorted((options.decoder or {}).items())))
-    if key not in _DECODERS:
-        _DECODERS[key] = SpeechPipeline(dictionary, lang, options)
-    return _DECODERS[key].with_options(options)
-
-
-def recognize_clips(
-    clips: list[Clip],
-    dictionary: Dictionary,
-    options: PipelineOptions,
-    cache_dir: Path | None,
-    progress: Progress | None = None,
-    kinds: list[str] | None = None,
-) -> list[tuple[Hypothesis, float]]:
-    """(hypothesis, decode CPU seconds) per clip, decoding only what the cache lacks.
-    Each clip is decoded as its command's kind, or as `kinds[i]` where given."""
-    import time
-
-    out: list[tuple[Hypothesis, float] | None] = [None] * len(clips)
-    caches: dict[str, RecognitionCache] = {}
-    todo = []
-    for i, clip in enumerate(clips):
-        rec = pipeline_for(dictionary, clip.lang, options)
-        cache = caches.get(clip.lang) or caches.setdefault(
-            clip.lang, RecognitionCache(cache_dir, rec.fingerprint)
-        )
-        hit = cache.get(f"{clip.digest}:{kinds[i] if kinds else kind_of(clip.command)}")
-        if hit is not None:
-            out[i] = (hit, 0.0)
-        else:
-            todo.append(i)
-    for n, i in enumerate(todo):
-        clip = clips[i]
-        rec = pipeline_for(dictionary, clip.lang, options)
-        t0 = time.process_time()
-        kind = kinds[i] if kinds else kind_of(clip.command)
-        hyp = rec.hear(clip.samples, kind)
-        out[i] = (hyp, time.process_time() - t0)
-        caches[clip.lang].put(f"{clip.digest}:{kind}", hyp)
-        if progress:
-            progress(f"decoding {options.mode}", n + 1, len(todo))
-        if (n + 1) % 200 == 0:
-            for c in caches.values():
-                c.save()
-    for c in caches.values():
-        c.save()
-    return [o for o in out if o is not None]
-
-
-def evaluate_clips(
-    clips: list[Clip],
-    dictionary: Dictionary,
-    mode: str = "grammar",
-    matcher: str = "phoneme",
-    threshold: float = 0.5,
-    cache_dir: Path | None = None,
-    progress: Progress | None = None,
-    max_seconds: float = DEFAULT_MAX_SECONDS,
-) -> list[ClipResult]:
-    """Every clip through the speech pipeline (restricted to the clip's kind)."""
-    options = PipelineOptions(mode, matcher, threshold, max_seconds)
-    hyps = recognize_clips(clips, dictionary, options, cache_dir, progress)
-    results = []
-    for clip, (hyp, secs) in zip(clips, hyps, strict=True):
-        u = pipeline_for(dictionary, clip.lang, options).judge(hyp, kind_of(clip.command))
-        results.append(ClipResult(clip, hyp, u, secs))
-    return results
 
 
 def channel_table(results: Iterable[ClipResult]) -> ChannelTable:
@@ -281,9 +137,11 @@ def build_voice_channel(
     cache_dir = _resolve(cfg.cache_dir, base_dir) or default_cache_dir()
     results = evaluate_clips(
         clips, dictionary, cfg.decoding, cfg.matcher, cfg.threshold, cache_dir, progress,
-        cfg.max_clip_seconds,
+        cfg.max_clip_seconds, cfg.recognizer,
     )  # fmt: skip
     name = f"voice-{cfg.language}-{cfg.decoding}-{cfg.matcher}"
+    if cfg.recognizer != "pocketsphinx":
+        name = f"voice-{cfg.language}-{cfg.recognizer}"
     if cfg.snr_db is not None:
         name += f"-snr{cfg.snr_db:g}"
     return TableChannel(channel_table(results), name)

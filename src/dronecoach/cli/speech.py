@@ -57,7 +57,9 @@ def _listen(args: argparse.Namespace) -> int:
     d = load_dictionary(args.dictionary)
     if args.lang is not None:
         d.require(args.lang)
-    options = PipelineOptions(args.mode, args.matcher, args.threshold, args.max_seconds)
+    options = PipelineOptions(
+        args.mode, args.matcher, args.threshold, args.max_seconds, recognizer=args.recognizer
+    )
     files = _expand(args.paths)
     pipelines: dict[str, SpeechPipeline] = {}
     bad = 0
@@ -107,9 +109,9 @@ def _print_understanding(path: Path, lang: str, u, args: argparse.Namespace) -> 
 
 
 def _speech_report(args: argparse.Namespace) -> int:
-    from dronecoach.channels.voice import default_cache_dir, evaluate_clips
     from dronecoach.speech.corpus import build_corpus, load_clip_set, snr_dir
     from dronecoach.speech.dictionary import load_dictionary
+    from dronecoach.speech.harness import default_cache_dir, evaluate_clips
     from dronecoach.speech.report import write_report
 
     d = load_dictionary(args.dictionary)
@@ -139,14 +141,16 @@ def _speech_report(args: argparse.Namespace) -> int:
         runs, open_runs = {}, {}
         for noise, folder in sets.items():
             clips = load_clip_set(folder, d, langs, args.on_bad_audio).clips
-            for mode in args.modes:
-                for matcher in ("text", "phoneme"):
-                    res = evaluate_clips(clips, d, mode, matcher, args.threshold, cache, progress)
-                    res0 = evaluate_clips(clips, d, mode, matcher, 0.0, cache)  # from the cache
-                    for lang in langs:
-                        key = (lang, noise, mode, matcher)
-                        runs[key] = [r for r in res if r.clip.lang == lang]
-                        open_runs[key] = [r for r in res0 if r.clip.lang == lang]
+            for rec, mode, matcher in _decodings(args):
+                res = evaluate_clips(
+                    clips, d, mode, matcher, args.threshold, cache, progress, recognizer=rec
+                )
+                res0 = evaluate_clips(clips, d, mode, matcher, 0.0, cache, recognizer=rec)
+                label = mode if rec == "pocketsphinx" else rec
+                for lang in langs:
+                    key = (lang, noise, label, matcher)
+                    runs[key] = [r for r in res if r.clip.lang == lang]
+                    open_runs[key] = [r for r in res0 if r.clip.lang == lang]
     path = write_report(runs, d, Path(args.out), _command_line(args), open_runs)
     if args.protocol:
         from dronecoach.speech import protocol
@@ -154,12 +158,34 @@ def _speech_report(args: argparse.Namespace) -> int:
         from dronecoach.speech.report import write_protocol_report
 
         plangs = [lg for lg in langs if lg in HELD_OUT]
+        psets, skipped = [], []
         with rich_progress() as progress:
-            psets, skipped = protocol.build_sets(d, plangs, cache, progress=progress)
+            for rec in dict.fromkeys(_resolved(r) for r in args.recognizer):
+                got, skip = protocol.build_sets(d, plangs, cache, progress=progress, recognizer=rec)
+                psets += got
+                skipped += skip
         extra = write_protocol_report(psets, d, Path(args.out), args.threshold, skipped)
         path.write_text(path.read_text("utf-8") + "\n" + "\n".join(extra), "utf-8")
     print(path.read_text("utf-8"))
     return 0
+
+
+def _resolved(recognizer: str) -> str:
+    from dronecoach.speech.pipeline import AUTO
+
+    return AUTO if recognizer == "auto" else recognizer
+
+
+def _decodings(args: argparse.Namespace) -> list[tuple[str, str, str]]:
+    """(recogniser, pocketsphinx mode, matcher) of each corpus table row: pocketsphinx in
+    every --modes with both matchers; Whisper (free) with the phoneme matcher."""
+    out: list[tuple[str, str, str]] = []
+    for rec in dict.fromkeys(_resolved(r) for r in args.recognizer):
+        if rec == "pocketsphinx":
+            out += [(rec, m, mt) for m in args.modes for mt in ("text", "phoneme")]
+        else:
+            out.append((rec, "grammar", "phoneme"))
+    return out
 
 
 def _command_line(args: argparse.Namespace) -> str:
@@ -172,6 +198,7 @@ def _command_line(args: argparse.Namespace) -> str:
     parts.append("--modes " + " ".join(args.modes))
     if args.lang:
         parts.append("--lang " + " ".join(args.lang))
+    parts.append("--recognizer " + " ".join(args.recognizer))
     parts.append(f"--threshold {args.threshold:g}")
     if not args.protocol:
         parts.append("--no-protocol")
@@ -197,6 +224,21 @@ def _positive(text: str) -> float:
 # Cheap constants (kept here so that `--help` imports no numpy/pocketsphinx).
 DEFAULT_THRESHOLD = 0.5
 DEFAULT_MAX_SECONDS = 10.0
+RECOGNIZERS = ("pocketsphinx", "whisper", "auto")
+DEFAULT_RECOGNIZER = "auto"
+
+
+def add_recognizer_option(p: argparse.ArgumentParser, many: bool = False) -> None:
+    """`--recognizer` (one, or several to compare side by side)."""
+    help_ = (
+        "pocketsphinx (grammar + phone loop), whisper (Whisper base, free transcription "
+        "matched by phonemes) or auto (the measured best, docs/voice.md; default)"
+    )
+    if many:
+        p.add_argument("--recognizer", nargs="+", choices=RECOGNIZERS,
+                       default=[DEFAULT_RECOGNIZER], help=help_ + "; several: side by side")  # fmt: skip
+    else:
+        p.add_argument("--recognizer", choices=RECOGNIZERS, default=DEFAULT_RECOGNIZER, help=help_)
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -243,6 +285,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         help=f"longest utterance accepted (default {DEFAULT_MAX_SECONDS:g} s)")  # fmt: skip
     listen.add_argument("--strict", action="store_true",
                         help="stop at the first bad file (default: report it, go on)")  # fmt: skip
+    add_recognizer_option(listen)
     listen.add_argument("--dictionary", default=None, help="extra dictionary TOML")
     listen.add_argument("--json", action="store_true", help="one JSON object per line")
     listen.set_defaults(func=_listen)
@@ -265,6 +308,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="languages (default: those of --corpus, else the dictionary's)")  # fmt: skip
     rep.add_argument("--threshold", type=_unit, default=DEFAULT_THRESHOLD,
                      help=f"minimum acoustic confidence (default {DEFAULT_THRESHOLD:g})")  # fmt: skip
+    add_recognizer_option(rep, many=True)
     rep.add_argument("--dictionary", default=None, help="extra dictionary TOML")
     rep.add_argument("--cache-dir", default=None, help="decoding cache (default: DRONECOACH_CACHE)")
     rep.add_argument("--on-bad-audio", choices=("skip", "error"), default="skip",

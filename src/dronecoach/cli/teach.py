@@ -9,6 +9,7 @@ import sys
 import threading
 from pathlib import Path
 
+from dronecoach.cli.speech import add_recognizer_option
 from dronecoach.errors import UserError
 
 
@@ -41,6 +42,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--takes", type=int, default=3, help="recordings per command (default 3)")
     p.add_argument("--dictionary", default=None, help="extra dictionary TOML")
+    add_recognizer_option(p)
     p.add_argument(
         "--no-baseline",
         action="store_true",
@@ -99,7 +101,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     session = open_session(
         args.scenario, args.backend, args.out, args.lang, args.seed, args.speed, args.max_steps
     )
-    listener = Listener(dictionary)
+    listener = Listener(dictionary, recognizer=args.recognizer)
     token = new_token()
     host = f"[{args.host}]" if ":" in args.host else args.host
     app = create_app(

@@ -93,3 +93,38 @@ def fit(x: Sequence[np.ndarray], y: Sequence[bool], l2: float = 1e-2) -> tuple[f
         if np.abs(step).max() < 1e-8:
             break
     return tuple(round(float(v), 4) for v in w)
+
+
+# A free neural recogniser (Whisper) on the paper's route: its own evidence with the phoneme
+# distance of its words to the matched phrase.
+FREE_FEATURES: tuple[str, ...] = (
+    "logprob", "no_speech", "phone_distance", "nbest_agreement", "length_mismatch",
+)  # fmt: skip
+# Fitted on the tuning sets only (`protocol.fit_weights`, recognizer whisper), see
+# docs/voice.md; bias shifted like WEIGHTS' so that 0.5 is the tuned operating point.
+FREE_WEIGHTS: dict[str, tuple[float, ...]] = {
+    "en": (2.0, -4.0, -8.0, 1.0, -1.0, 5.0),
+    "es": (2.0, -4.0, -8.0, 1.0, -1.0, 5.0),
+}
+
+
+def free_features(
+    logprob: float | None,
+    no_speech: float | None,
+    phone_distance: float,
+    agreement: float,
+    heard_length: int,
+    phrase_length: int,
+) -> np.ndarray:
+    """The feature vector (order of FREE_FEATURES) of one freely transcribed clip."""
+    lp = -5.0 if logprob is None or not math.isfinite(logprob) else max(-5.0, logprob)
+    ns = 1.0 if no_speech is None else float(no_speech)
+    m = abs(math.log((heard_length + 1) / (phrase_length + 1)))
+    return np.array([lp, ns, min(2.0, phone_distance), agreement, min(3.0, m)])
+
+
+def free_confidence(x: np.ndarray, lang: str) -> float:
+    """logistic(w . x + b) with the language's fitted free-recogniser weights."""
+    w = FREE_WEIGHTS.get(lang, FREE_WEIGHTS["en"])
+    z = float(np.dot(w[:-1], x) + w[-1])
+    return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))

@@ -26,6 +26,11 @@ class VoiceChannelConfig(BaseModel):
         None, description="clip set LANG/COMMAND/*.wav or built corpus root; None: synthesised"
     )
     dictionary: Path | None = Field(None, description="TOML merged onto the built-in one")
+    recognizer: Literal["pocketsphinx", "whisper", "auto"] = Field(
+        "pocketsphinx",
+        description="pocketsphinx (grammar + phone loop), whisper (Whisper base, the paper's "
+        "free-recogniser route) or auto (the measured best: docs/voice.md)",
+    )
     decoding: Literal["grammar", "free"] = "grammar"
     matcher: Literal["phoneme", "text"] = "phoneme"
     snr_db: float | None = Field(

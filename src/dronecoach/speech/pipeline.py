@@ -27,11 +27,15 @@ from dronecoach.errors import UserError
 from dronecoach.speech import confidence as conf
 from dronecoach.speech import phonemes
 from dronecoach.speech.audio import DEFAULT_MAX_SECONDS, SAMPLE_RATE, decode_audio, to_int16
-from dronecoach.speech.dictionary import KINDS, Dictionary, kind_of
+from dronecoach.speech.dictionary import KINDS, Dictionary, kind_of, normalize_text
 from dronecoach.speech.matcher import PhonemeMatcher, make_matcher
 from dronecoach.speech.recognizer import MODES, Hypothesis, Recognizer
 
 DEFAULT_THRESHOLD = 0.5
+# The recognisers behind the seam; "auto" is the one the measurements chose (`AUTO`,
+# docs/voice.md). The options' `mode` and `decoder` are pocketsphinx's; Whisper is free.
+RECOGNIZERS: tuple[str, ...] = ("pocketsphinx", "whisper", "auto")
+AUTO = "whisper"
 QUIET_DBFS = -65.0  # loudest 10 ms below this: nothing to decode (a quiet room, a muted mic)
 MIN_PHONES = 2  # a phone loop that hears fewer phones heard noise, claps or a click
 
@@ -51,7 +55,9 @@ class PipelineOptions:
     mode: "grammar" (JSGF of the phrases) or "free" (general English LM, the paper's setting);
     matcher: "phoneme" or "text" matching of the recognised text; threshold: minimum
     acoustic confidence to accept; max_seconds: longest utterance accepted;
-    decoder: pocketsphinx options (None: the tuned defaults of `recognizer.DECODER_OPTIONS`).
+    decoder: pocketsphinx options (None: the tuned defaults of `recognizer.DECODER_OPTIONS`);
+    recognizer: "pocketsphinx", "whisper" or "auto" (resolved to `AUTO`; see `resolved`);
+    prompt: Whisper's initial prompt (None, or "phrases": the dictionary's phrases).
     """
 
     mode: str = "grammar"
@@ -59,8 +65,14 @@ class PipelineOptions:
     threshold: float = DEFAULT_THRESHOLD
     max_seconds: float = DEFAULT_MAX_SECONDS
     decoder: dict | None = field(default=None, hash=False)
+    recognizer: str = "pocketsphinx"
+    prompt: str | None = None
 
     def __post_init__(self) -> None:
+        if self.recognizer not in RECOGNIZERS:
+            raise UserError(
+                f"recognizer {self.recognizer!r} must be one of {', '.join(RECOGNIZERS)}"
+            )
         if self.mode not in MODES:
             raise UserError(f"decoding mode {self.mode!r} must be one of {', '.join(MODES)}")
         if self.matcher not in ("phoneme", "text"):
@@ -69,6 +81,18 @@ class PipelineOptions:
             raise UserError(f"threshold {self.threshold} must be within 0..1")
         if not self.max_seconds > 0:
             raise UserError(f"max_seconds {self.max_seconds} must be positive")
+
+    @property
+    def resolved(self) -> str:
+        """The recogniser that decodes: "pocketsphinx" or "whisper"."""
+        return AUTO if self.recognizer == "auto" else self.recognizer
+
+    @property
+    def decoding_key(self) -> tuple:
+        """What decides decoding (pipelines equal in it share a loaded recogniser)."""
+        if self.resolved == "whisper":
+            return ("whisper", self.prompt)
+        return ("pocketsphinx", self.mode, repr(sorted((self.decoder or {}).items())))
 
 
 @dataclass(frozen=True)
@@ -118,17 +142,21 @@ class SpeechPipeline:
         dictionary.require(lang)
         self.dictionary, self.lang = dictionary, lang
         self.options = options or PipelineOptions()
-        self.recognizer = Recognizer(
-            dictionary, lang, self.options.mode, options=self.options.decoder
-        )
+        if self.options.resolved == "whisper":
+            from dronecoach.speech.whisper import WhisperRecognizer
+
+            self.recognizer = WhisperRecognizer(dictionary, lang, self.options.prompt)
+        else:
+            self.recognizer = Recognizer(
+                dictionary, lang, self.options.mode, options=self.options.decoder
+            )
 
     def with_options(self, options: PipelineOptions) -> SpeechPipeline:
         """The same pipeline judging with other options (shares the loaded decoder when the
         mode and decoder options are the same)."""
         if options == self.options:
             return self
-        same = (options.mode, options.decoder) == (self.options.mode, self.options.decoder)
-        if not same:
+        if options.decoding_key != self.options.decoding_key:
             return SpeechPipeline(self.dictionary, self.lang, options)
         p = SpeechPipeline.__new__(SpeechPipeline)
         p.dictionary, p.lang, p.options, p.recognizer = (
@@ -166,15 +194,33 @@ class SpeechPipeline:
     def hear(self, samples: np.ndarray, kind: str | None = None) -> Hypothesis:
         """Decode (the expensive part, cached by the voice channel). Nothing is decoded from
         audio quieter than QUIET_DBFS: an empty hypothesis with 0 frames."""
-        x = self.check(samples)
-        if loudest_dbfs(x) < QUIET_DBFS:
-            return Hypothesis("", (), self.recognizer.text_lang)
-        return self.recognizer.decode(x, kind)
+        return self.hear_many([samples], [kind])[0]
+
+    def hear_many(self, clips: list[np.ndarray], kinds: list[str | None]) -> list[Hypothesis]:
+        """`hear` of many clips (Whisper decodes them in batches; same results as one by
+        one)."""
+        xs = [self.check(c) for c in clips]
+        out: list[Hypothesis | None] = [None] * len(xs)
+        loud = []
+        for i, x in enumerate(xs):
+            if loudest_dbfs(x) < QUIET_DBFS:
+                out[i] = Hypothesis("", (), self.recognizer.text_lang)
+            else:
+                loud.append(i)
+        if self.options.resolved == "whisper":
+            for i, h in zip(loud, self.recognizer.decode_many([xs[i] for i in loud]), strict=True):
+                out[i] = h
+        else:
+            for i in loud:
+                out[i] = self.recognizer.decode(xs[i], kinds[i])
+        return [h for h in out if h is not None]
 
     def judge(self, hyp: Hypothesis, kind: str | None = None) -> Understanding:
         """Match and score a decoded utterance (cheap: re-run whenever options change)."""
         if kind is not None and kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS} or None")
+        if self.options.resolved == "whisper":
+            return self._judge_free(hyp, kind)
         phones = " ".join(hyp.phones)
         if not hyp.text:
             why = "too quiet: no sound to decode" if hyp.frames == 0 else "no speech heard"
@@ -204,6 +250,51 @@ class SpeechPipeline:
         return Understanding(
             hyp.text, phones, m.phrase, m.command, kind_of(m.command), d_phrase, c, None
         )
+
+    @cached_property
+    def _free_matcher(self) -> PhonemeMatcher:
+        return PhonemeMatcher(self.dictionary, self.lang, 0.0)
+
+    def _judge_free(self, hyp: Hypothesis, kind: str | None) -> Understanding:
+        """The paper's route for a free recogniser: its words -> phonemes -> Levenshtein to
+        every phrase -> the closest command, accepted if the confidence (the recogniser's
+        evidence with the phoneme distance, `confidence.free_confidence`) reaches the
+        threshold."""
+        voice = self.dictionary.voices[self.lang]
+        phones = " ".join(phonemes.arpabet(normalize_text(hyp.text), voice)) if hyp.text else ""
+        if not normalize_text(hyp.text):
+            why = "too quiet: no sound to decode" if hyp.frames == 0 else "no speech heard"
+            return Understanding(hyp.text, phones, None, None, None, None, 0.0, why)
+        m, x = self.free_evidence(hyp, kind)
+        if m.phrase is None:
+            return Understanding(hyp.text, phones, None, None, None, None, 0.0, "no words heard")
+        d = float(x[conf.FREE_FEATURES.index("phone_distance")])
+        c = conf.free_confidence(x, self.lang)
+        if c < self.options.threshold:
+            return Understanding(
+                hyp.text, phones, m.phrase, None, None, d, c,
+                f"low confidence {c:.2f} < threshold {self.options.threshold:g} "
+                f"(heard {hyp.text!r}, phoneme distance {d:.2f} to {m.phrase!r})",
+            )  # fmt: skip
+        return Understanding(hyp.text, phones, m.phrase, m.command, kind_of(m.command), d, c, None)
+
+    def free_evidence(self, hyp: Hypothesis, kind: str | None = None):
+        """(phoneme match of the best text, free-recogniser feature vector) of a non-empty
+        hypothesis: log-probability, no-speech probability, normalised phoneme distance,
+        n-best agreement and length mismatch (`confidence.FREE_FEATURES`)."""
+        pm = self._free_matcher
+        m = pm.match(hyp.text, kind, self.lang)
+        if m.phrase is None:
+            return m, None
+        code = pm.phrase_code(m.phrase)
+        heard = pm.encode_hypothesis(hyp.text, self.lang)
+        others = [pm.match(t, kind, self.lang).command for t in hyp.nbest if normalize_text(t)]
+        agree = (1 + sum(c == m.command for c in others)) / (1 + len(others))
+        x = conf.free_features(
+            hyp.logprob, hyp.no_speech, m.distance / max(1, len(code)), agree,
+            len(heard), len(code),
+        )  # fmt: skip
+        return m, x
 
     def evidence(self, hyp: Hypothesis, kind: str | None = None):
         """(text match, confidence feature vector or None) of a non-empty hypothesis."""

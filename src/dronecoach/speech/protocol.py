@@ -10,7 +10,7 @@ clips that became advice, decoded as either kind).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,11 @@ class Decoded:
     kinds: list[str]
     hyps: list[Hypothesis] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
+    recognizer: str = "pocketsphinx"
+
+    @property
+    def options(self) -> PipelineOptions:
+        return PipelineOptions(recognizer=self.recognizer)
 
 
 def build_sets(
@@ -45,10 +50,12 @@ def build_sets(
     snrs: tuple[float, ...] = (40.0, 20.0),
     conditions_every: int = 2,
     progress: Progress | None = None,
+    recognizer: str = "pocketsphinx",
 ) -> tuple[list[Decoded], list[str]]:
-    """All sets of the protocol, decoded (grammar mode); (sets, skipped voices)."""
-    from dronecoach.channels.voice import recognize_clips
+    """All sets of the protocol, decoded by `recognizer` (pocketsphinx: grammar mode);
+    (sets, skipped voices)."""
     from dronecoach.speech import evaluation as ev
+    from dronecoach.speech.harness import recognize_clips
 
     root = cache_dir / f"corpus-{dictionary.digest()}-seed0"
     missing = [s for s in snrs if not all((root / snr_dir(s) / lg).is_dir() for lg in langs)]
@@ -72,8 +79,9 @@ def build_sets(
             both = [c for c in clips for _ in (0, 1)]
             kinds = ["action", "evaluation"] * len(clips)
             sets.append(Decoded(f"rejection ({which})", lang, False, both, kinds))
-    options = PipelineOptions()
+    options = PipelineOptions(recognizer=recognizer)
     for s in sets:
+        s.recognizer = recognizer
         if not s.kinds:
             s.kinds = [kind_of(c.command) for c in s.clips]
         out = recognize_clips(s.clips, dictionary, options, cache_dir, progress, s.kinds)
@@ -83,9 +91,9 @@ def build_sets(
 
 
 def judge(s: Decoded, dictionary: Dictionary, threshold: float = 0.0) -> list[Understanding]:
-    from dronecoach.channels.voice import pipeline_for
+    from dronecoach.speech.harness import pipeline_for
 
-    p = pipeline_for(dictionary, s.lang, PipelineOptions(threshold=threshold))
+    p = pipeline_for(dictionary, s.lang, replace(s.options, threshold=threshold))
     return [p.judge(h, k) for h, k in zip(s.hyps, s.kinds, strict=True)]
 
 
@@ -107,17 +115,18 @@ def metrics(s: Decoded, us: list[Understanding], threshold: float) -> dict:
 def training_data(sets: list[Decoded], dictionary: Dictionary, lang: str):
     """(features, labels) of the tuning sets of a language: label True = in-domain clip
     whose decoded phrase is the intended command; False = wrong decode or rejection clip."""
-    from dronecoach.channels.voice import pipeline_for
+    from dronecoach.speech.harness import pipeline_for
 
-    p = pipeline_for(dictionary, lang, PipelineOptions(threshold=0.0))
     xs, ys = [], []
     for s in sets:
         if s.lang != lang or not (s.name.startswith("tuning") or s.name == "rejection (tuning)"):
             continue
+        p = pipeline_for(dictionary, lang, replace(s.options, threshold=0.0))
+        free = s.options.resolved == "whisper"
         for c, h, k in zip(s.clips, s.hyps, s.kinds, strict=True):
-            if not h.text:
+            if not h.text.strip():
                 continue
-            m, x = p.evidence(h, k)
+            m, x = p.free_evidence(h, k) if free else p.evidence(h, k)
             if x is None:
                 continue
             xs.append(x)

@@ -78,15 +78,22 @@ class Hypothesis:
     loop_ascore: float | None = None
     loop_score: float | None = None
     loop_frames: int = 0
+    # A neural recogniser's own evidence (Whisper; None for pocketsphinx): length-normalised
+    # log-probability of the best text, and the probability that the clip holds no speech.
+    logprob: float | None = None
+    no_speech: float | None = None
 
     def to_json(self) -> list:
-        return [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
-                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score,
-                self.loop_frames]  # fmt: skip
+        out = [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
+               self.path_ascore, self.path_score, self.loop_ascore, self.loop_score,
+               self.loop_frames]  # fmt: skip
+        if self.logprob is not None or self.no_speech is not None:
+            out += [self.logprob, self.no_speech]
+        return out
 
     @classmethod
     def from_json(cls, v: list) -> Hypothesis:
-        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:10])
+        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:12])
 
 
 def _ln(p: float) -> float | None:

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dronecoach.channels.voice import ClipResult
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
 from dronecoach.reporting import plot_confusion
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of
+from dronecoach.speech.harness import ClipResult
 
 # Contreras, Ayala & Cruz 2020 (Computers 9(3):75), cloud recogniser, human speakers.
 REFERENCE = {"en": (74.8, 93.3), "es": (97.0, 100.0)}
@@ -139,24 +139,24 @@ def write_protocol_report(
         "acceptance = rejection-set decodes (each clip as an action and as an evaluation) "
         "that became advice.",
         "",
-        "| language | set | clips | accuracy on accepted % | false rejection % | correct % | false acceptance % | CPU ms/clip |",
-        "|---|---|---|---|---|---|---|---|",
+        "| language | recogniser | set | clips | accuracy on accepted % | false rejection % | correct % | false acceptance % | CPU ms/clip |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     rows = []
-    for lang in sorted({s.lang for s in sets}):
-        mine = [s for s in sets if s.lang == lang]
+    for lang, rec in sorted({(s.lang, s.recognizer) for s in sets}):
+        mine = [s for s in sets if (s.lang, s.recognizer) == (lang, rec)]
         judged = [(s, pr.judge(s, dictionary)) for s in mine]
         for s, us in judged:
             m = pr.metrics(s, us, threshold)
             secs = [t for t in s.seconds if t > 0]
             ms = f"{1000 * statistics.fmean(secs):.0f}" if secs else "cached"
-            rows.append({"language": lang, "set": s.name, **m})
+            rows.append({"language": lang, "recognizer": rec, "set": s.name, "cpu_ms": ms, **m})
 
             def f(key: str, m=m) -> str:
                 return f"{m[key]:.1f}" if key in m else "-"
 
             lines.append(
-                f"| {lang} | {s.name} | {m['clips']} | {f('accuracy_on_accepted')} | "
+                f"| {lang} | {rec} | {s.name} | {m['clips']} | {f('accuracy_on_accepted')} | "
                 f"{f('false_rejection')} | {f('correct')} | {f('false_acceptance')} | {ms} |"
             )
         fig, ax = plt.subplots(figsize=(5, 4))
@@ -175,19 +175,24 @@ def write_protocol_report(
             ax.plot([fa[i]], [fr[i]], "o", color=ax.lines[-1].get_color())
         ax.set_xlabel("false acceptance % (rejection set)")
         ax.set_ylabel("false rejection % (in-domain)")
-        ax.set_title(f"{lang}: threshold 0..1 (dot: {threshold:g})")
+        ax.set_title(f"{lang}, {rec}: threshold 0..1 (dot: {threshold:g})")
         ax.set_xlim(0, 100)
         ax.set_ylim(0, 100)
         ax.legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(out / f"threshold-curve-{lang}.png", dpi=110)
+        fig.savefig(out / f"threshold-curve-{lang}-{rec}.png", dpi=110)
         plt.close(fig)
-    chosen = {lang: pr.choose_threshold(sets, dictionary, lang) for lang in {s.lang for s in sets}}
+    chosen = {
+        f"{lang} {rec}": pr.choose_threshold(
+            [s for s in sets if s.recognizer == rec], dictionary, lang
+        )
+        for lang, rec in sorted({(s.lang, s.recognizer) for s in sets})
+    }
     lines += [
         "",
         "Threshold minimising false rejection + false acceptance on the tuning sets: "
         + ", ".join(f"{k} {v:g}" for k, v in sorted(chosen.items()))
-        + ". Curves: `threshold-curve-LANG.png`.",
+        + ". Curves: `threshold-curve-LANG-RECOGNISER.png`.",
     ]
     if skipped:
         lines.append(f"Held-out voices skipped (engine not installed): {', '.join(skipped)}.")

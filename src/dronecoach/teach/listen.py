@@ -51,11 +51,19 @@ class Listener:
     """One `SpeechPipeline` per language, built on first use; one utterance at a time (a
     pipeline holds one pocketsphinx decoder)."""
 
-    def __init__(self, dictionary: Dictionary, mode: str = "grammar", threshold: float = 0.5):
+    def __init__(
+        self,
+        dictionary: Dictionary,
+        mode: str = "grammar",
+        threshold: float = 0.5,
+        recognizer: str = "pocketsphinx",
+    ):
         from dronecoach.speech.pipeline import PipelineOptions
 
         self.dictionary = dictionary
-        self.options = PipelineOptions(mode=mode, threshold=threshold, max_seconds=MAX_SECONDS)
+        self.options = PipelineOptions(
+            mode=mode, threshold=threshold, max_seconds=MAX_SECONDS, recognizer=recognizer
+        )
         self._pipes: dict[str, Any] = {}
         self._lock = threading.Lock()
 
@@ -75,6 +83,30 @@ class Listener:
         with self._lock:
             understood = self._pipeline(lang).understand(samples)
         return understood.to_json()
+
+    def hear_text(self, text: str, lang: str) -> dict[str, Any]:
+        """A browser recogniser's hypothesis (Web Speech API) through the domain matcher:
+        its words -> phonemes -> Levenshtein to every phrase, as the paper did. There is no
+        acoustic evidence here, so the match confidence (1 - normalised distance) decides."""
+        from dronecoach.speech.matcher import PhonemeMatcher
+
+        self.dictionary.require(lang)
+        text = str(text)[:200]
+        with self._lock:
+            key = f"text-{lang}"
+            if key not in self._pipes:
+                self._pipes[key] = PhonemeMatcher(self.dictionary, lang, self.options.threshold)
+            m = self._pipes[key].match(text, None, lang)
+        reason = None
+        if m.command is None:
+            reason = "no words heard" if m.phrase is None else (
+                f"words far from every phrase (match {m.confidence:.2f} < "
+                f"{self.options.threshold:g})"
+            )  # fmt: skip
+        return {
+            "text": text, "phrase": m.phrase, "command": m.command, "kind": m.kind,
+            "confidence": round(m.confidence, 4), "reason": reason, "route": "browser",
+        }  # fmt: skip
 
     def warm_up(self, lang: str) -> None:
         """Build the language's decoder now (the first utterance would otherwise wait)."""

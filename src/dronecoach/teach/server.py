@@ -267,6 +267,29 @@ def create_app(
         reply["reason"] = event.reason
         return JSONResponse(reply, headers=SECURITY_HEADERS)
 
+    @app.post("/api/hypothesis")
+    async def post_hypothesis(request: Request) -> JSONResponse:
+        """The browser route (the paper's): the browser's own recogniser (Web Speech API)
+        sent the audio to its vendor's service; its text goes through the domain matcher."""
+        guard(request)
+        data = await read_json(request)
+        text, lg = data.get("text"), data.get("lang", lang)
+        if not isinstance(text, str) or len(text) > 200:
+            raise HTTPError(400, 'give "text": the recogniser\'s hypothesis (at most 200 chars)')
+        if not isinstance(lg, str) or lg not in dictionary.languages:
+            raise HTTPError(
+                400, f"unknown language {lg!r}; use {', '.join(dictionary.languages)}"
+            )
+        heard = listener.hear_text(text, lg)
+        if heard["command"] is not None:
+            event = session.advise(heard["command"], "voice", text, heard["confidence"])
+        else:
+            event = session.reject("voice", text, heard["confidence"], heard["reason"])
+        reply = advice_reply(event, text=text, confidence=heard["confidence"], route="browser")
+        reply["command"] = heard["command"]
+        reply["reason"] = event.reason
+        return JSONResponse(reply, headers=SECURITY_HEADERS)
+
     @app.post("/api/control")
     async def post_control(request: Request) -> JSONResponse:
         guard(request)

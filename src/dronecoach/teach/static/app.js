@@ -250,6 +250,36 @@ async function sendSpeech(blob) {
   } catch (e) { showHeard(`error: ${e.message}`, "rejected"); }
 }
 
+// ---- the browser route (Web Speech API; audio goes to the browser vendor) --------------------
+function browserSpeech() {
+  const SR = window.SpeechRecognition || window.webkitSpeechRecognition;
+  if (!SR) return; // no such recogniser here: the offline push-to-talk only
+  document.getElementById("browser-speech").hidden = false;
+  const button = document.getElementById("bsr");
+  const listen = () => {
+    const lang = document.getElementById("lang").value;
+    const r = new SR();
+    r.lang = lang === "es" ? "es-ES" : lang === "en" ? "en-US" : lang;
+    r.interimResults = false; r.maxAlternatives = 1;
+    r.onresult = (e) => sendHypothesis(e.results[0][0].transcript, lang);
+    r.onerror = (e) => showHeard(`browser speech: ${e.error}`, "rejected");
+    showHeard("listening (browser speech)…");
+    r.start();
+  };
+  button.addEventListener("click", listen);
+  document.addEventListener("keydown", (e) => { if (e.key === "b" && !e.repeat && activeTab() === "teach" && !typing(e)) { e.preventDefault(); listen(); } });
+}
+
+async function sendHypothesis(text, lang) {
+  try {
+    const r = await api("/api/hypothesis", { json: { text, lang } });
+    const conf = `match ${(100 * r.confidence).toFixed(0)} %`;
+    if (r.command && r.applied) showHeard(`browser heard “${r.text}” → ${label(r.command)} (${conf})`, "accepted");
+    else if (r.command) showHeard(`browser heard “${r.text}” → ${label(r.command)} (${conf}), not applied: ${r.reason}`, "rejected");
+    else showHeard(`browser heard “${r.text}” — rejected: ${r.reason}`, "rejected");
+  } catch (e) { showHeard(`error: ${e.message}`, "rejected"); }
+}
+
 // ---- recording tab ---------------------------------------------------------------------------
 const rec = { queue: [], index: 0 };
 
@@ -316,6 +346,7 @@ async function main() {
   });
   pushToTalk(document.getElementById("ptt"), () => activeTab() === "teach", sendSpeech);
   pushToTalk(document.getElementById("rec-ptt"), () => activeTab() === "record", saveTake);
+  browserSpeech();
   document.getElementById("rec-start").addEventListener("click", startRecording);
   document.getElementById("rec-skip").addEventListener("click", () => { rec.index++; prompt(); });
   try {

@@ -1,0 +1,110 @@
+"""Whisper on the tuning sets only: choose its settings, fit its confidence.
+
+    python benchmarks/bench_whisper.py --every 3                 # window and prompt choice
+    python benchmarks/bench_whisper.py --fit                     # FREE_WEIGHTS for confidence.py
+
+Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
+rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
+docs/voice.md as a result is measured here. Prints, per language and setting: accuracy of the
+closest phrase (threshold 0), CPU seconds per clip (batched), and with --fit the weights and
+the threshold minimising false rejection + false acceptance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from dronecoach.speech import confidence as conf
+from dronecoach.speech import evaluation as ev
+from dronecoach.speech import harness, whisper
+from dronecoach.speech.corpus import build_corpus, load_clip_set, snr_dir
+from dronecoach.speech.dictionary import kind_of, load_dictionary
+from dronecoach.speech.harness import default_cache_dir, pipeline_for, recognize_clips
+from dronecoach.speech.pipeline import PipelineOptions
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--every", type=int, default=1)
+    ap.add_argument("--lang", nargs="+", default=["en", "es"])
+    ap.add_argument("--window", type=float, nargs="+", default=[whisper.WINDOW_SECONDS])
+    ap.add_argument("--prompt", nargs="+", default=["none"], choices=["none", "phrases"])
+    ap.add_argument("--fit", action="store_true")
+    args = ap.parse_args()
+    d = load_dictionary()
+    cache = default_cache_dir()
+    root = cache / f"corpus-{d.digest()}-seed0"
+    if not all((root / snr_dir(40.0) / lg).is_dir() for lg in args.lang):
+        build_corpus(root, d, args.lang, (40.0,), 0)
+    for lang in args.lang:
+        clips = load_clip_set(root / snr_dir(40.0), d, [lang]).clips[:: args.every]
+        ood, _ = ev.rejection_clips(lang, "tuning")
+        for window in args.window:
+            for prompt in args.prompt:
+                whisper.WINDOW_SECONDS = window  # the recogniser reads it at construction
+                harness._DECODERS.clear()
+                opts = PipelineOptions(
+                    recognizer="whisper", threshold=0.0, prompt=None if prompt == "none" else prompt
+                )
+                t0 = time.process_time()
+                hyps = recognize_clips(clips, d, opts, cache)
+                hyps_ood = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+                p = pipeline_for(d, lang, opts)
+                us = [p.judge(h, kind_of(c.command)) for c, (h, _) in zip(clips, hyps, strict=True)]
+                acc = 100 * np.mean([u.command == c.command for u, c in zip(us, clips, strict=True)])
+                secs = [s for _, s in hyps + hyps_ood if s > 0]
+                cpu = statistics.fmean(secs) if secs else float("nan")
+                print(f"{lang} window {window:g} prompt {prompt}: closest-phrase accuracy "
+                      f"{acc:.1f}% of {len(clips)}; CPU {cpu:.2f} s/clip "
+                      f"(run {time.process_time() - t0:.0f} s)", flush=True)  # fmt: skip
+                for u, c in zip(us, clips, strict=True):
+                    if u.command != c.command:
+                        print(f"   {c.command}: {u.text!r} -> {u.command}")
+                if args.fit:
+                    fit(d, lang, p, clips, hyps, ood, hyps_ood)
+
+
+def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
+    xs, ys = [], []
+    sets = [(c, h, kind_of(c.command), True) for c, (h, _) in zip(clips, hyps, strict=True)]
+    for kind in ("action", "evaluation"):
+        sets += [(c, h, kind, False) for c, (h, _) in zip(ood, hyps_ood, strict=True)]
+    for c, h, k, pos in sets:
+        if not h.text.strip():
+            continue
+        m, x = p.free_evidence(h, k)
+        if x is None:
+            continue
+        xs.append(x)
+        ys.append(pos and m.command == c.command)
+    w = conf.fit(xs, ys)
+    print(f"   weights {lang}: {w}")
+    # threshold minimising FR + FA on the same tuning sets
+    conf.FREE_WEIGHTS[lang] = w
+    best = (9e9, 0.5)
+    for t in np.round(np.linspace(0.05, 0.95, 91), 2):
+        fr = fa = n_in = n_out = 0
+        for c, h, k, pos in sets:
+            u = p.judge(h, k)
+            ok = u.command is not None and u.confidence >= t
+            if pos:
+                n_in += 1
+                fr += not ok
+            else:
+                n_out += 1
+                fa += ok
+        cost = fr / max(1, n_in) + fa / max(1, n_out)
+        if cost < best[0] - 1e-12:
+            best = (cost, float(t))
+    import math
+
+    t = best[1]
+    print(f"   threshold {t:g} (FR+FA {100 * best[0]:.1f}); bias shift {-math.log(t / (1 - t)):.4f}")
+
+
+if __name__ == "__main__":
+    main()
