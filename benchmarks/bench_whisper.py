@@ -13,6 +13,7 @@ the threshold minimising false rejection + false acceptance.
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 
@@ -34,7 +35,14 @@ def main() -> None:
     ap.add_argument("--window", type=float, nargs="+", default=[whisper.WINDOW_SECONDS])
     ap.add_argument("--prompt", nargs="+", default=["none"], choices=["none", "phrases"])
     ap.add_argument("--fit", action="store_true")
+    ap.add_argument("--protocol", metavar="OUT", default=None,
+                    help="run the evaluation protocol (tuning 40 dB) and write its report to OUT")
+    ap.add_argument("--recognizer", nargs="+", default=["whisper"])
+    ap.add_argument("--held-out-every", type=int, default=2)
+    ap.add_argument("--conditions-every", type=int, default=4)
     args = ap.parse_args()
+    if args.protocol:
+        return protocol(args)
     d = load_dictionary()
     cache = default_cache_dir()
     root = cache / f"corpus-{d.digest()}-seed0"
@@ -55,7 +63,9 @@ def main() -> None:
                 hyps_ood = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
                 p = pipeline_for(d, lang, opts)
                 us = [p.judge(h, kind_of(c.command)) for c, (h, _) in zip(clips, hyps, strict=True)]
-                acc = 100 * np.mean([u.command == c.command for u, c in zip(us, clips, strict=True)])
+                acc = 100 * np.mean(
+                    [u.command == c.command for u, c in zip(us, clips, strict=True)]
+                )
                 secs = [s for _, s in hyps + hyps_ood if s > 0]
                 cpu = statistics.fmean(secs) if secs else float("nan")
                 print(f"{lang} window {window:g} prompt {prompt}: closest-phrase accuracy "
@@ -66,6 +76,43 @@ def main() -> None:
                         print(f"   {c.command}: {u.text!r} -> {u.command}")
                 if args.fit:
                     fit(d, lang, p, clips, hyps, ood, hyps_ood)
+
+
+def protocol(args) -> None:
+    """The protocol per recogniser, fitted and thresholded on its tuning sets only."""
+    from pathlib import Path
+
+    from dronecoach.speech import protocol as pr
+    from dronecoach.speech.report import write_protocol_report
+
+    d = load_dictionary()
+    cache = default_cache_dir()
+    sets, skipped = [], []
+    for rec in args.recognizer:
+        t0 = time.time()
+        got, skip = pr.build_sets(
+            d, args.lang, cache, (40.0,), args.conditions_every, None, rec,
+            args.held_out_every, args.every,
+        )  # fmt: skip
+        print(f"{rec}: decoded in {time.time() - t0:.0f} s", flush=True)
+        sets += got
+        skipped += skip
+        if rec == "whisper":
+            for lang in args.lang:
+                mine = [s for s in got if s.lang == lang]
+                xs, ys = pr.training_data(mine, d, lang)
+                w = conf.fit(xs, ys)
+                conf.FREE_WEIGHTS[lang] = w
+                t = pr.choose_threshold(mine, d, lang)
+                t = min(0.99, max(0.01, t))
+                shifted = (*w[:-1], round(w[-1] - math.log(t / (1 - t)), 4))
+                conf.FREE_WEIGHTS[lang] = shifted
+                print(f"whisper {lang}: fitted on {len(xs)} tuning clips: {w}; threshold {t:g} "
+                      f"-> FREE_WEIGHTS[{lang!r}] = {shifted}", flush=True)  # fmt: skip
+    out = Path(args.protocol)
+    lines = write_protocol_report(sets, d, out, 0.5, sorted(set(skipped)))
+    (out / "protocol.md").write_text("\n".join(lines), "utf-8")
+    print("\n".join(lines))
 
 
 def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
@@ -88,7 +135,7 @@ def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
     best = (9e9, 0.5)
     for t in np.round(np.linspace(0.05, 0.95, 91), 2):
         fr = fa = n_in = n_out = 0
-        for c, h, k, pos in sets:
+        for _, h, k, pos in sets:
             u = p.judge(h, k)
             ok = u.command is not None and u.confidence >= t
             if pos:
@@ -100,10 +147,10 @@ def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
         cost = fr / max(1, n_in) + fa / max(1, n_out)
         if cost < best[0] - 1e-12:
             best = (cost, float(t))
-    import math
-
     t = best[1]
-    print(f"   threshold {t:g} (FR+FA {100 * best[0]:.1f}); bias shift {-math.log(t / (1 - t)):.4f}")
+    print(
+        f"   threshold {t:g} (FR+FA {100 * best[0]:.1f}); bias shift {-math.log(t / (1 - t)):.4f}"
+    )
 
 
 if __name__ == "__main__":

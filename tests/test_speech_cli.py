@@ -12,7 +12,7 @@ from speech_helpers import run_cli, small_corpus
 def test_listen_json_one_object_per_file(capsys):
     root = small_corpus()
     files = [root / "en" / "turn_left" / "en1-t1.wav", root / "en" / "perfect" / "en2-t2.wav"]
-    assert run_cli(["listen", *map(str, files), "--json"]) == 0
+    assert run_cli(["listen", "--recognizer", "pocketsphinx", *map(str, files), "--json"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r["path"] for r in rows] == [str(f) for f in files]
     for r in rows:
@@ -29,7 +29,22 @@ def test_listen_json_one_object_per_file(capsys):
 
 def test_listen_kind_and_language(capsys):
     f = small_corpus() / "es" / "very_bad" / "es1-t1.wav"
-    assert run_cli(["listen", str(f), "--lang", "es", "--kind", "evaluation", "--json"]) == 0
+    assert (
+        run_cli(
+            [
+                "listen",
+                "--recognizer",
+                "pocketsphinx",
+                str(f),
+                "--lang",
+                "es",
+                "--kind",
+                "evaluation",
+                "--json",
+            ]
+        )
+        == 0
+    )
     row = json.loads(capsys.readouterr().out)
     assert row["command"] == "very_bad" and row["text"] == "muy mal"
 
@@ -38,7 +53,7 @@ def test_listen_takes_the_language_from_the_corpus_layout(capsys):
     """Without --lang, a clip under es/COMMAND/ is heard as Spanish, one under en/ as English."""
     root = small_corpus()
     es, en = root / "es" / "very_bad" / "es1-t1.wav", root / "en" / "turn_left" / "en1-t1.wav"
-    assert run_cli(["listen", str(es), str(en), "--json"]) == 0
+    assert run_cli(["listen", "--recognizer", "pocketsphinx", str(es), str(en), "--json"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert (rows[0]["text"], rows[0]["command"]) == ("muy mal", "very_bad")
     assert rows[1]["command"] == "turn_left"
@@ -47,7 +62,7 @@ def test_listen_takes_the_language_from_the_corpus_layout(capsys):
 def test_listen_rejected_noise_prints_null(tmp_path, capsys):
     f = tmp_path / "hum.wav"
     sf.write(f, np.random.default_rng(0).standard_normal(16000) * 0.001, 16000)
-    assert run_cli(["listen", str(f), "--json"]) == 0
+    assert run_cli(["listen", "--recognizer", "pocketsphinx", str(f), "--json"]) == 0
     row = json.loads(capsys.readouterr().out)
     assert row["command"] is None and row["kind"] is None
     assert row["confidence"] < 0.5 and row["reason"]
@@ -73,7 +88,9 @@ def test_listen_bad_audio_files_are_each_reported_and_the_rest_heard(tmp_path, c
     good = small_corpus() / "en" / "stop" / "en1-t1.wav"
     ogg = tmp_path / "good.ogg"  # folder scans take every format the reader decodes
     sf.write(ogg, sf.read(good)[0], 16000, format="OGG")
-    assert run_cli(["listen", str(tmp_path), str(good), "--json"]) == 1
+    assert (
+        run_cli(["listen", "--recognizer", "pocketsphinx", str(tmp_path), str(good), "--json"]) == 1
+    )
     out, err = capsys.readouterr()
     rows = {json.loads(line)["path"]: json.loads(line) for line in out.splitlines()}
     assert set(rows) == {str(p) for p in [*bad, ogg, good]}
@@ -87,17 +104,24 @@ def test_listen_bad_audio_files_are_each_reported_and_the_rest_heard(tmp_path, c
 def test_listen_strict_stops_at_the_first_bad_file_and_length_is_configurable(tmp_path, capsys):
     bad = _bad_files(tmp_path)
     long = next(p for p in bad if p.name == "long.wav")
-    assert run_cli(["listen", str(long), "--strict"]) == 2
+    assert run_cli(["listen", "--recognizer", "pocketsphinx", str(long), "--strict"]) == 2
     assert "atmost10s" in "".join(capsys.readouterr().err.split())
-    assert run_cli(["listen", str(long), "--max-seconds", "12", "--json"]) == 0
+    assert (
+        run_cli(
+            ["listen", "--recognizer", "pocketsphinx", str(long), "--max-seconds", "12", "--json"]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["path"] == str(long)
-    assert run_cli(["listen", str(tmp_path / "nope.wav")]) == 2  # a missing file: nothing to do
+    assert (
+        run_cli(["listen", "--recognizer", "pocketsphinx", str(tmp_path / "nope.wav")]) == 2
+    )  # a missing file: nothing to do
     assert "doesnotexist" in "".join(capsys.readouterr().err.split())
 
 
 def test_listen_unknown_language(capsys):
     f = small_corpus() / "en" / "up" / "en1-t1.wav"
-    assert run_cli(["listen", str(f), "--lang", "fr"]) == 2
+    assert run_cli(["listen", "--recognizer", "pocketsphinx", str(f), "--lang", "fr"]) == 2
     assert "unknownlanguage'fr'" in "".join(capsys.readouterr().err.split())
 
 
@@ -108,7 +132,7 @@ def test_corpus_build_and_speech_report(tmp_path, capsys):
     assert len(list((out / "snr10" / "es").rglob("*.wav"))) == 13 * 3
     capsys.readouterr()
     rep = tmp_path / "report"
-    argv = ["speech-report", "--corpus", str(out), "--out", str(rep), "--modes", "grammar",
+    argv = ["speech-report", "--recognizer", "pocketsphinx", "--corpus", str(out), "--out", str(rep), "--modes", "grammar",
             "--lang", "es", "--cache-dir", str(tmp_path / "cache"), "--no-protocol"]  # fmt: skip
     assert run_cli(argv) == 0
     text = (rep / "report.md").read_text()

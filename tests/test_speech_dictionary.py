@@ -83,7 +83,9 @@ def test_cli_reports_bad_dictionary_entry(tmp_path, capsys):
     f.write_text('[commands.hover]\nen = ["hover"]\n', "utf-8")
     wav = tmp_path / "x.wav"
     wav.write_bytes(b"")
-    assert run_cli(["listen", str(wav), "--dictionary", str(f)]) == 2
+    assert (
+        run_cli(["listen", "--recognizer", "pocketsphinx", str(wav), "--dictionary", str(f)]) == 2
+    )
     err = "".join(capsys.readouterr().err.split())  # rich wraps long lines
     assert "commands.hover" in err and "unknowncommand" in err
     assert "Traceback" not in err

@@ -120,7 +120,7 @@ def test_web_speech_route_in_chromium(tmp_path):
             while len(session.snapshot()["advice"]) < 2 and time.monotonic() - t0 < 5:
                 time.sleep(0.02)
             advice = session.snapshot()["advice"]
-            assert [(e["command"], e["status"]) for e in advice][0] == ("turn_left", "queued")
+            assert (advice[0]["command"], advice[0]["status"]) == ("turn_left", "queued")
             assert advice[1]["status"] == "rejected"
             assert errors == []
             browser.close()

@@ -243,3 +243,61 @@ def rejection_clips(lang: str, which: str, seed: int = 0) -> tuple[list[Clip], l
             x = to_int16(_pad(synthesize(text, v), rng))
             clips.append(Clip(Path(f"rejection/{lang}/speech/{v.name}-{i + 1}.wav"), lang, "", x))
     return clips + non_speech(lang, seed), skipped
+
+
+# The obvious clips (issue 15): what a new user makes first to try `listen`: espeak-ng's stock
+# voices saying the paper's command names (each command's first phrase) at three rates, as the
+# `espeak-ng -w` command line writes them (22 kHz, no silence around the word, no noise).
+STOCK_VOICES: dict[str, tuple[str, ...]] = {"en": ("en", "en-us"), "es": ("es", "es-419")}
+STOCK_RATES = (130, 175, 230)
+# Out-of-domain sentences never used before, by those stock voices (new speakers for every
+# rejection set; some near the domain's words).
+NEW_OOD: dict[str, tuple[str, ...]] = {
+    "en": ("where is the kitchen", "I am hungry", "call my mother", "the dog is sleeping",
+           "turn off the lights", "it is cold outside", "read me a story",
+           "what is your name", "see you tomorrow", "happy birthday"),
+    "es": ("dónde está la cocina", "tengo hambre", "llama a mi madre", "el perro duerme",
+           "apaga la luz", "hace frío afuera", "léeme un cuento", "cómo te llamas",
+           "hasta mañana", "feliz cumpleaños"),
+}  # fmt: skip
+
+
+def stock_espeak(text: str, voice: str, rate: int = 175) -> np.ndarray:
+    """int16 16 kHz samples of the `espeak-ng -v VOICE -s RATE -w x.wav TEXT` file, read back
+    as `listen` reads any file (UserError-free: the command line's own output)."""
+    from dronecoach.speech.audio import decode_audio
+
+    exe = shutil.which("espeak-ng")
+    if exe is None:
+        raise FileNotFoundError("espeak-ng")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "x.wav"
+        subprocess.run([exe, "-v", voice, "-s", str(rate), "-w", str(out), text], check=True,
+                       capture_output=True, timeout=60)  # fmt: skip
+        return to_int16(decode_audio(out, 30.0) * 32768.0)
+
+
+def obvious_clips(dictionary: Dictionary, lang: str) -> tuple[list[Clip], list[str]]:
+    """(clips, skipped): each stock voice says each command's first phrase at each rate."""
+    if shutil.which("espeak-ng") is None or lang not in STOCK_VOICES:
+        return [], [f"espeak-ng CLI ({lang})"]
+    clips = []
+    for v in STOCK_VOICES[lang]:
+        for rate in STOCK_RATES:
+            for cmd in COMMANDS:
+                phrase = dictionary.phrases[lang][cmd][0]
+                x = stock_espeak(phrase, v, rate)
+                clips.append(Clip(Path(f"obvious/{lang}/{cmd}/{v}-s{rate}.wav"), lang, cmd, x))
+    return clips, []
+
+
+def new_voice_rejection_clips(lang: str) -> tuple[list[Clip], list[str]]:
+    """Out-of-domain sentences (`NEW_OOD`) by the stock voices, as the CLI writes them."""
+    if shutil.which("espeak-ng") is None or lang not in STOCK_VOICES:
+        return [], [f"espeak-ng CLI ({lang})"]
+    clips = [
+        Clip(Path(f"rejection/{lang}/new/{v}-{i + 1}.wav"), lang, "", stock_espeak(t, v))
+        for i, t in enumerate(NEW_OOD[lang])
+        for v in STOCK_VOICES[lang]
+    ]
+    return clips, []

@@ -279,17 +279,25 @@ class SpeechPipeline:
         return Understanding(hyp.text, phones, m.phrase, m.command, kind_of(m.command), d, c, None)
 
     def free_evidence(self, hyp: Hypothesis, kind: str | None = None):
-        """(phoneme match of the best text, free-recogniser feature vector) of a non-empty
+        """(phoneme match of the closest beam, free-recogniser feature vector) of a non-empty
         hypothesis: log-probability, no-speech probability, normalised phoneme distance,
         n-best agreement and length mismatch (`confidence.FREE_FEATURES`)."""
         pm = self._free_matcher
-        m = pm.match(hyp.text, kind, self.lang)
+        texts = [t for t in (hyp.text, *hyp.nbest) if normalize_text(t)] or [hyp.text]
+        matches = [pm.match(t, kind, self.lang) for t in texts]
+        # n-best: the beam closest to a phrase (ties: the better beam) gives the command;
+        # agreement = share of the beams whose closest command is the same.
+        dist = [
+            x.distance / max(1, len(pm.phrase_code(x.phrase))) if x.phrase else 9.0
+            for x in matches
+        ]
+        i = min(range(len(matches)), key=lambda j: (round(dist[j], 6), j))
+        m, text = matches[i], texts[i]
         if m.phrase is None:
             return m, None
         code = pm.phrase_code(m.phrase)
-        heard = pm.encode_hypothesis(hyp.text, self.lang)
-        others = [pm.match(t, kind, self.lang).command for t in hyp.nbest if normalize_text(t)]
-        agree = (1 + sum(c == m.command for c in others)) / (1 + len(others))
+        heard = pm.encode_hypothesis(text, self.lang)
+        agree = sum(x.command == m.command for x in matches) / len(matches)
         x = conf.free_features(
             hyp.logprob, hyp.no_speech, m.distance / max(1, len(code)), agree,
             len(heard), len(code),

@@ -51,9 +51,12 @@ def build_sets(
     conditions_every: int = 2,
     progress: Progress | None = None,
     recognizer: str = "pocketsphinx",
+    held_out_every: int = 1,
+    tuning_every: int = 1,
 ) -> tuple[list[Decoded], list[str]]:
     """All sets of the protocol, decoded by `recognizer` (pocketsphinx: grammar mode);
-    (sets, skipped voices)."""
+    (sets, skipped voices). `held_out_every` N > 1 keeps every N-th held-out clip (a
+    cheaper run; the report names the clip counts)."""
     from dronecoach.speech import evaluation as ev
     from dronecoach.speech.harness import recognize_clips
 
@@ -66,15 +69,22 @@ def build_sets(
     skipped: list[str] = []
     for lang in langs:
         for snr in snrs:
-            clips = load_clip_set(root / snr_dir(snr), dictionary, [lang]).clips
+            clips = load_clip_set(root / snr_dir(snr), dictionary, [lang]).clips[::tuning_every]
             sets.append(Decoded(f"tuning {snr:g} dB", lang, True, clips, []))
         held, skip = ev.held_out_clips(dictionary, lang)
         skipped += skip
+        held = held[::held_out_every]
         sets.append(Decoded("held-out", lang, True, held, []))
+        clips, skip = ev.obvious_clips(dictionary, lang)
+        skipped += skip
+        sets.append(Decoded("obvious (espeak-ng stock voices)", lang, True, clips, []))
         for cond, clips in ev.condition_clips(held[::conditions_every]).items():
             sets.append(Decoded(f"held-out + {cond}", lang, True, clips, []))
-        for which in ("tuning", "held-out"):
-            clips, skip = ev.rejection_clips(lang, which)
+        for which in ("tuning", "held-out", "new voices"):
+            if which == "new voices":
+                clips, skip = ev.new_voice_rejection_clips(lang)
+            else:
+                clips, skip = ev.rejection_clips(lang, which)
             skipped += skip
             both = [c for c in clips for _ in (0, 1)]
             kinds = ["action", "evaluation"] * len(clips)

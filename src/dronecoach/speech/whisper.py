@@ -29,7 +29,7 @@ FASTER_WHISPER = "1.2.1"  # the version pinned in pyproject (part of the fingerp
 MAX_NEW_TOKENS = 12
 BEAM = 3  # beams (and n-best kept): agreement of the beams is confidence evidence
 BATCH = 8
-WINDOW_SECONDS = 30.0
+WINDOW_SECONDS = 10.0  # 30 s (Whisper's training window) cost ~4x the CPU per clip
 THREADS = 2
 DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates caches)
 # Initial prompt: None (plain transcription) or "phrases" (the dictionary's phrases of the

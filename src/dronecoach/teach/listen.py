@@ -109,6 +109,8 @@ class Listener:
         }  # fmt: skip
 
     def warm_up(self, lang: str) -> None:
-        """Build the language's decoder now (the first utterance would otherwise wait)."""
+        """Build the language's decoder (load the model) now, decoding 0.3 s of noise: the
+        first utterance would otherwise wait."""
+        noise = np.random.default_rng(0).normal(0, 3000, 4800).astype(np.int16)  # decoded
         with self._lock:
-            self._pipeline(lang).understand(np.zeros(1600, np.int16))
+            self._pipeline(lang).understand(noise)

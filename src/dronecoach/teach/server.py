@@ -277,9 +277,7 @@ def create_app(
         if not isinstance(text, str) or len(text) > 200:
             raise HTTPError(400, 'give "text": the recogniser\'s hypothesis (at most 200 chars)')
         if not isinstance(lg, str) or lg not in dictionary.languages:
-            raise HTTPError(
-                400, f"unknown language {lg!r}; use {', '.join(dictionary.languages)}"
-            )
+            raise HTTPError(400, f"unknown language {lg!r}; use {', '.join(dictionary.languages)}")
         heard = listener.hear_text(text, lg)
         if heard["command"] is not None:
             event = session.advise(heard["command"], "voice", text, heard["confidence"])

@@ -1,0 +1,107 @@
+"""Whisper on the paper's route, with the real model from the default install. Few clips on
+purpose (each costs about half a second of CPU)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dronecoach.speech import confidence as conf
+from dronecoach.speech.dictionary import load_dictionary
+from dronecoach.speech.evaluation import stock_espeak
+from dronecoach.speech.harness import RecognitionCache, recognize_clips
+from dronecoach.speech.pipeline import PipelineOptions, SpeechPipeline
+from dronecoach.speech.recognizer import Hypothesis
+
+pytestmark = pytest.mark.skipif(
+    subprocess.run(["which", "espeak-ng"], capture_output=True).returncode != 0,
+    reason="the espeak-ng command line makes the clips",
+)
+
+
+@pytest.fixture(scope="module")
+def d():
+    return load_dictionary()
+
+
+@pytest.fixture(scope="module")
+def pipelines(d):
+    return {lg: SpeechPipeline(d, lg, PipelineOptions(recognizer="whisper")) for lg in ("en", "es")}
+
+
+def test_the_obvious_clip_is_heard_in_both_languages(pipelines):
+    """`espeak-ng -w x.wav "go back"`: 22 kHz, no padding (pocketsphinx heard nothing).
+    Rates 150/200: not those of the reported "obvious" set (130/175/230)."""
+    en = [stock_espeak("go back", "en-us", 150), stock_espeak("turn left", "en", 200)]
+    es = [stock_espeak("izquierda", "es", 150), stock_espeak("muy mal", "es-419", 200)]
+    got = [pipelines["en"].understand(x) for x in en] + [pipelines["es"].understand(x) for x in es]
+    assert [u.command for u in got] == ["back", "turn_left", "left", "very_bad"], got
+    assert all(u.confidence >= 0.5 and u.reason is None for u in got)
+    assert got[0].kind == "action" and got[0].distance is not None
+
+
+def test_out_of_domain_speech_is_rejected_with_a_reason(pipelines):
+    u = pipelines["en"].understand(stock_espeak("where is the kitchen", "en-us"))
+    assert u.command is None and "confidence" in u.reason and u.text
+
+
+def test_batched_decoding_equals_one_by_one_and_is_cached(pipelines, d, tmp_path):
+    from dronecoach.speech.corpus import Clip
+
+    p = pipelines["es"]
+    xs = [stock_espeak(w, "es") for w in ("bien", "atrás", "sube")]
+    xs.append(np.zeros(8000, np.int16))  # silence: not decoded at all
+    batch = p.hear_many(xs, [None] * 4)
+    assert batch == [p.hear(x) for x in xs]
+    assert batch[-1].text == "" and p.judge(batch[-1]).reason.startswith("too quiet")
+    clips = [Clip(Path(f"{i}.wav"), "es", "well", x) for i, x in enumerate(xs)]
+    opts = PipelineOptions(recognizer="whisper")
+    first = recognize_clips(clips, d, opts, tmp_path)
+    again = recognize_clips(clips, d, opts, tmp_path)
+    assert [h for h, _ in again] == [h for h, _ in first] and all(s == 0.0 for _, s in again)
+    # the cache is keyed by recogniser + model: pocketsphinx's file is another one
+    fp = p.fingerprint
+    assert RecognitionCache(tmp_path, fp).path.is_file()
+    assert SpeechPipeline(d, "es").fingerprint != fp
+
+
+def test_listen_cli_names_the_command_with_a_confidence(tmp_path):
+    wav = tmp_path / "x.wav"
+    subprocess.run(["espeak-ng", "-v", "es", "-w", str(wav), "derecha"], check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "dronecoach", "listen", "--recognizer", "whisper", "--lang", "es",
+         "--json", str(wav)],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    row = json.loads(out.stdout)
+    assert row["command"] == "right" and row["confidence"] >= 0.5 and row["text"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.text(max_size=40),
+    st.one_of(st.none(), st.floats(allow_nan=False, allow_infinity=True)),
+    st.one_of(st.none(), st.floats(0, 1)),
+    st.lists(st.text(max_size=20), max_size=3),
+)
+def test_judging_any_hypothesis_gives_a_command_or_a_reason(
+    pipelines, text, logprob, no_speech, nbest
+):
+    p = pipelines["en"]
+    h = Hypothesis(text, tuple(nbest), "en", frames=100, logprob=logprob, no_speech=no_speech)
+    u = p.judge(h)
+    assert 0.0 <= u.confidence <= 1.0
+    assert (u.command is None) == (u.reason is not None)
+    assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h
+
+
+def test_free_features_are_bounded():
+    x = conf.free_features(float("nan"), None, 9.0, 0.0, 100, 1)
+    assert np.isfinite(x).all() and x[2] == 2.0 and x[4] == 3.0
