@@ -35,12 +35,24 @@ def main() -> None:
     ap.add_argument("--window", type=float, nargs="+", default=[whisper.WINDOW_SECONDS])
     ap.add_argument("--prompt", nargs="+", default=["none"], choices=["none", "phrases"])
     ap.add_argument("--fit", action="store_true")
-    ap.add_argument("--protocol", metavar="OUT", default=None,
-                    help="run the evaluation protocol (tuning 40 dB) and write its report to OUT")
+    ap.add_argument(
+        "--protocol",
+        metavar="OUT",
+        default=None,
+        help="run the evaluation protocol (tuning 40 dB) and write its report to OUT",
+    )
     ap.add_argument("--recognizer", nargs="+", default=["whisper"])
     ap.add_argument("--held-out-every", type=int, default=2)
     ap.add_argument("--conditions-every", type=int, default=4)
+    ap.add_argument(
+        "--cached-only",
+        action="store_true",
+        help="report only the clips already in the recognition cache (a partial "
+        "run's figures; each set names its clip count)",
+    )
     args = ap.parse_args()
+    if args.cached_only:
+        _cached_only()
     if args.protocol:
         return protocol(args)
     d = load_dictionary()
@@ -76,6 +88,32 @@ def main() -> None:
                         print(f"   {c.command}: {u.text!r} -> {u.command}")
                 if args.fit:
                     fit(d, lang, p, clips, hyps, ood, hyps_ood)
+
+
+MISSING = "\x00uncached"
+
+
+def _cached_only() -> None:
+    """Decode nothing: clips missing from the cache get a marker and are dropped per set."""
+    from dronecoach.speech import protocol as pr
+    from dronecoach.speech.pipeline import SpeechPipeline
+    from dronecoach.speech.recognizer import Hypothesis
+
+    harness.RecognitionCache.save = lambda self: None
+    SpeechPipeline.hear_many = lambda self, clips, kinds: [Hypothesis(MISSING, (), "")] * len(clips)
+    build = pr.build_sets
+
+    def build_cached(*a, **k):
+        sets, skipped = build(*a, **k)
+        for s in sets:
+            keep = [i for i, h in enumerate(s.hyps) if h.text != MISSING]
+            s.clips = [s.clips[i] for i in keep]
+            s.kinds = [s.kinds[i] for i in keep]
+            s.hyps = [s.hyps[i] for i in keep]
+            s.seconds = [s.seconds[i] for i in keep]
+        return [s for s in sets if s.clips], skipped
+
+    pr.build_sets = build_cached
 
 
 def protocol(args) -> None:

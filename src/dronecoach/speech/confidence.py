@@ -100,10 +100,11 @@ def fit(x: Sequence[np.ndarray], y: Sequence[bool], l2: float = 1e-2) -> tuple[f
 FREE_FEATURES: tuple[str, ...] = (
     "logprob", "no_speech", "phone_distance", "nbest_agreement", "length_mismatch",
 )  # fmt: skip
-# Fitted on the tuning sets only (`protocol.fit_weights`, recognizer whisper), see
-# docs/voice.md; bias shifted like WEIGHTS' so that 0.5 is the tuned operating point.
+# Fitted on the tuning sets only (every 4th clip of the project corpus at 40 dB + the tuning
+# rejection set; `benchmarks/bench_whisper.py --protocol`), see docs/voice.md; each bias is
+# shifted like WEIGHTS' so that 0.5 is the operating point chosen on those sets (en 0.37).
 FREE_WEIGHTS: dict[str, tuple[float, ...]] = {
-    "en": (2.0, -4.0, -8.0, 1.0, -1.0, 5.0),
+    "en": (0.7267, -3.0286, -12.2538, 0.6688, -3.3628, 6.8498 + 0.5322),
     "es": (2.0, -4.0, -8.0, 1.0, -1.0, 5.0),
 }
 
