@@ -288,8 +288,7 @@ class SpeechPipeline:
         # n-best: the beam closest to a phrase (ties: the better beam) gives the command;
         # agreement = share of the beams whose closest command is the same.
         dist = [
-            x.distance / max(1, len(pm.phrase_code(x.phrase))) if x.phrase else 9.0
-            for x in matches
+            x.distance / max(1, len(pm.phrase_code(x.phrase))) if x.phrase else 9.0 for x in matches
         ]
         i = min(range(len(matches)), key=lambda j: (round(dist[j], 6), j))
         m, text = matches[i], texts[i]
