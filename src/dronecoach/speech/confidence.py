@@ -102,10 +102,11 @@ FREE_FEATURES: tuple[str, ...] = (
 )  # fmt: skip
 # Fitted on the tuning sets only (every 4th clip of the project corpus at 40 dB + the tuning
 # rejection set; `benchmarks/bench_whisper.py --protocol`), see docs/voice.md; each bias is
-# shifted like WEIGHTS' so that 0.5 is the operating point chosen on those sets (en 0.37).
+# shifted like WEIGHTS' so that 0.5 is the operating point chosen on those sets (en 0.37,
+# es 0.39).
 FREE_WEIGHTS: dict[str, tuple[float, ...]] = {
     "en": (0.7267, -3.0286, -12.2538, 0.6688, -3.3628, 6.8498 + 0.5322),
-    "es": (2.0, -4.0, -8.0, 1.0, -1.0, 5.0),
+    "es": (-1.1647, -9.0719, -6.0302, 0.1665, -3.7282, 3.1408 + 0.4473),
 }
 
 
