@@ -22,9 +22,10 @@ import numpy as np
 from dronecoach.speech import confidence as conf
 from dronecoach.speech import evaluation as ev
 from dronecoach.speech import harness, whisper
+from dronecoach.speech.config import default_cache_dir
 from dronecoach.speech.corpus import build_corpus, load_clip_set, snr_dir
 from dronecoach.speech.dictionary import kind_of, load_dictionary
-from dronecoach.speech.harness import default_cache_dir, pipeline_for, recognize_clips
+from dronecoach.speech.harness import pipeline_for, recognize_clips
 from dronecoach.speech.pipeline import PipelineOptions
 
 

@@ -21,10 +21,10 @@ from pathlib import Path
 from dronecoach.channels import NOTHING, ChannelTable, TableChannel
 from dronecoach.core.actions import Action, Evaluation
 from dronecoach.errors import UserError
-from dronecoach.speech.config import VoiceChannelConfig
+from dronecoach.speech.config import VoiceChannelConfig, default_cache_dir
 from dronecoach.speech.corpus import BASE_SNR, Clip, build_corpus, load_clip_set, snr_dir
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of, load_dictionary
-from dronecoach.speech.harness import ClipResult, default_cache_dir, evaluate_clips
+from dronecoach.speech.harness import ClipResult, evaluate_clips
 
 Progress = Callable[[str, int, int], None]
 

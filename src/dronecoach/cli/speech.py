@@ -109,9 +109,10 @@ def _print_understanding(path: Path, lang: str, u, args: argparse.Namespace) -> 
 
 
 def _speech_report(args: argparse.Namespace) -> int:
+    from dronecoach.speech.config import default_cache_dir
     from dronecoach.speech.corpus import build_corpus, load_clip_set, snr_dir
     from dronecoach.speech.dictionary import load_dictionary
-    from dronecoach.speech.harness import default_cache_dir, evaluate_clips
+    from dronecoach.speech.harness import evaluate_clips
     from dronecoach.speech.report import write_report
 
     d = load_dictionary(args.dictionary)

@@ -6,6 +6,7 @@ member. Paths are resolved against the experiment file's folder by `build_voice_
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from typing import Literal
@@ -66,3 +67,11 @@ class VoiceChannelConfig(BaseModel):
         if not 0.0 <= v <= 1.0:
             raise ValueError(f"threshold {v} must be within 0..1 (confidence of a match)")
         return v
+
+
+def default_cache_dir() -> Path:
+    """$DRONECOACH_CACHE, else $XDG_CACHE_HOME/dronecoach, else ~/.cache/dronecoach."""
+    if env := os.environ.get("DRONECOACH_CACHE"):
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "dronecoach"

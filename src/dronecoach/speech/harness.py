@@ -26,14 +26,6 @@ Progress = Callable[[str, int, int], None]
 BATCH = 8  # clips per Whisper call
 
 
-def default_cache_dir() -> Path:
-    """$DRONECOACH_CACHE, else $XDG_CACHE_HOME/dronecoach, else ~/.cache/dronecoach."""
-    if env := os.environ.get("DRONECOACH_CACHE"):
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "dronecoach"
-
-
 class RecognitionCache:
     """Hypotheses on disk, one JSON file per recogniser fingerprint."""
 

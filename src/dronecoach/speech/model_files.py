@@ -148,7 +148,7 @@ def model_dir(cache_dir: Path | None = None) -> Path:
     """The verified local model folder, joined into the cache on first use (once per
     process the files are hashed again: a damaged cache is refused, not loaded)."""
     if cache_dir is None:
-        from dronecoach.speech.harness import default_cache_dir
+        from dronecoach.speech.config import default_cache_dir
 
         cache_dir = default_cache_dir()
     dest = Path(cache_dir) / "whisper" / f"base-{fingerprint()}"
