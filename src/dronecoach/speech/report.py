@@ -16,7 +16,7 @@ import numpy as np
 
 from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
 from dronecoach.reporting import plot_confusion
-from dronecoach.speech.dictionary import Dictionary, index_of, kind_of
+from dronecoach.speech.dictionary import Dictionary, index_of, kind_of, normalize_text
 from dronecoach.speech.harness import ClipResult
 
 # Contreras, Ayala & Cruz 2020 (Computers 9(3):75), cloud recogniser, human speakers.
@@ -40,7 +40,10 @@ def accuracy(results: Sequence[ClipResult]) -> float:
 
 
 def recogniser_alone(results: Sequence[ClipResult], dictionary: Dictionary) -> float:
-    ok = sum(r.hypothesis.text in dictionary.phrases[r.clip.lang][r.clip.command] for r in results)
+    ok = sum(
+        normalize_text(r.hypothesis.text) in dictionary.phrases[r.clip.lang][r.clip.command]
+        for r in results
+    )  # normalised: a free recogniser writes "Go back."
     return 100.0 * ok / max(1, len(results))
 
 
