@@ -48,7 +48,7 @@ def test_metrics_curve_and_report(tmp_path):
     accepted = 100.0 - m["false_rejection"]
     assert np.isclose(m["correct"], m["accuracy_on_accepted"] * accepted / 100.0)
     lines = write_protocol_report(sets, D, tmp_path / "rep", 0.5)
-    assert any(line.startswith("| en | tuning 40 dB |") for line in lines)
+    assert any(line.startswith("| en | pocketsphinx | tuning 40 dB |") for line in lines)
     assert (tmp_path / "rep" / "threshold-curve-en-pocketsphinx.png").stat().st_size > 5000
     saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
     assert 0.0 <= saved["chosen"]["en"] <= 1.0 and len(saved["rows"]) == 2

@@ -116,8 +116,13 @@ def cmd_teach(args: argparse.Namespace) -> int:
     )
     session.baseline_result = None
 
+    warmed = threading.Event()
+
     def background() -> None:
-        listener.warm_up(args.lang)
+        try:
+            listener.warm_up(args.lang)
+        finally:
+            warmed.set()
         if not args.no_baseline:
             session.baseline_result = simulated_baseline(args.scenario)
             session.baseline = baseline_curves(session.baseline_result)
@@ -149,6 +154,9 @@ def cmd_teach(args: argparse.Namespace) -> int:
     finally:
         session.close()
         session.save()
+        # A recogniser still loading in the helper thread must finish before the interpreter
+        # exits (CTranslate2 aborts the process when its thread is torn down mid-call).
+        warmed.wait(timeout=120)
         if not args.no_baseline:
             helper.join(timeout=120)
         path = write_report(session)
