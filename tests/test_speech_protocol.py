@@ -51,4 +51,4 @@ def test_metrics_curve_and_report(tmp_path):
     assert any(line.startswith("| en | pocketsphinx | tuning 40 dB |") for line in lines)
     assert (tmp_path / "rep" / "threshold-curve-en-pocketsphinx.png").stat().st_size > 5000
     saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
-    assert 0.0 <= saved["chosen"]["en"] <= 1.0 and len(saved["rows"]) == 2
+    assert 0.0 <= saved["chosen"]["en pocketsphinx"] <= 1.0 and len(saved["rows"]) == 2
