@@ -9,6 +9,7 @@ import sys
 import threading
 from pathlib import Path
 
+from dronecoach.cli.speech import add_recognizer_option
 from dronecoach.errors import UserError
 
 
@@ -65,6 +66,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="most recordings kept per language and command; more are refused (default 20)",
     )
     p.add_argument("--dictionary", default=None, help="extra dictionary TOML")
+    add_recognizer_option(p)
     p.add_argument(
         "--no-baseline",
         action="store_true",
@@ -136,7 +138,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
         args.max_steps,
         participant=args.participant,
     )
-    listener = Listener(dictionary)
+    listener = Listener(dictionary, recognizer=args.recognizer)
     token = new_token()
     app = create_app(
         session,
@@ -151,8 +153,13 @@ def cmd_teach(args: argparse.Namespace) -> int:
     )
     session.baseline_result = None
 
+    warmed = threading.Event()
+
     def background() -> None:
-        listener.warm_up(args.lang)
+        try:
+            listener.warm_up(args.lang)
+        finally:
+            warmed.set()
         if not args.no_baseline:
             session.baseline_result = simulated_baseline(args.scenario)
             session.baseline = baseline_curves(session.baseline_result)
@@ -191,6 +198,9 @@ def cmd_teach(args: argparse.Namespace) -> int:
     finally:
         session.close()
         session.save()
+        # A recogniser still loading in the helper thread must finish before the interpreter
+        # exits (CTranslate2 aborts the process when its thread is torn down mid-call).
+        warmed.wait(timeout=120)
         if not args.no_baseline:
             helper.join(timeout=120)
         path = write_report(session)

@@ -1,0 +1,196 @@
+"""Whisper on the tuning sets only: choose its settings, fit its confidence.
+
+    python benchmarks/bench_whisper.py --every 3                 # window and prompt choice
+    python benchmarks/bench_whisper.py --fit                     # FREE_WEIGHTS for confidence.py
+
+Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
+rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
+docs/voice.md as a result is measured here. Prints, per language and setting: accuracy of the
+closest phrase (threshold 0), CPU seconds per clip (batched), and with --fit the weights and
+the threshold minimising false rejection + false acceptance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+
+import numpy as np
+
+from dronecoach.speech import confidence as conf
+from dronecoach.speech import evaluation as ev
+from dronecoach.speech import harness, whisper
+from dronecoach.speech.config import default_cache_dir
+from dronecoach.speech.corpus import build_corpus, load_clip_set, snr_dir
+from dronecoach.speech.dictionary import kind_of, load_dictionary
+from dronecoach.speech.harness import pipeline_for, recognize_clips
+from dronecoach.speech.pipeline import PipelineOptions
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--every", type=int, default=1)
+    ap.add_argument("--lang", nargs="+", default=["en", "es"])
+    ap.add_argument("--window", type=float, nargs="+", default=[whisper.WINDOW_SECONDS])
+    ap.add_argument("--prompt", nargs="+", default=["none"], choices=["none", "phrases"])
+    ap.add_argument("--fit", action="store_true")
+    ap.add_argument(
+        "--protocol",
+        metavar="OUT",
+        default=None,
+        help="run the evaluation protocol (tuning 40 dB) and write its report to OUT",
+    )
+    ap.add_argument("--recognizer", nargs="+", default=["whisper"])
+    ap.add_argument("--held-out-every", type=int, default=2)
+    ap.add_argument("--conditions-every", type=int, default=4)
+    ap.add_argument(
+        "--cached-only",
+        action="store_true",
+        help="report only the clips already in the recognition cache (a partial "
+        "run's figures; each set names its clip count)",
+    )
+    args = ap.parse_args()
+    if args.cached_only:
+        _cached_only()
+    if args.protocol:
+        return protocol(args)
+    d = load_dictionary()
+    cache = default_cache_dir()
+    root = cache / f"corpus-{d.digest()}-seed0"
+    if not all((root / snr_dir(40.0) / lg).is_dir() for lg in args.lang):
+        build_corpus(root, d, args.lang, (40.0,), 0)
+    for lang in args.lang:
+        clips = load_clip_set(root / snr_dir(40.0), d, [lang]).clips[:: args.every]
+        ood, _ = ev.rejection_clips(lang, "tuning")
+        for window in args.window:
+            for prompt in args.prompt:
+                whisper.WINDOW_SECONDS = window  # the recogniser reads it at construction
+                harness._DECODERS.clear()
+                opts = PipelineOptions(
+                    recognizer="whisper", threshold=0.0, prompt=None if prompt == "none" else prompt
+                )
+                t0 = time.process_time()
+                hyps = recognize_clips(clips, d, opts, cache)
+                hyps_ood = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+                p = pipeline_for(d, lang, opts)
+                us = [p.judge(h, kind_of(c.command)) for c, (h, _) in zip(clips, hyps, strict=True)]
+                acc = 100 * np.mean(
+                    [u.command == c.command for u, c in zip(us, clips, strict=True)]
+                )
+                secs = [s for _, s in hyps + hyps_ood if s > 0]
+                cpu = statistics.fmean(secs) if secs else float("nan")
+                print(f"{lang} window {window:g} prompt {prompt}: closest-phrase accuracy "
+                      f"{acc:.1f}% of {len(clips)}; CPU {cpu:.2f} s/clip "
+                      f"(run {time.process_time() - t0:.0f} s)", flush=True)  # fmt: skip
+                for u, c in zip(us, clips, strict=True):
+                    if u.command != c.command:
+                        print(f"   {c.command}: {u.text!r} -> {u.command}")
+                if args.fit:
+                    fit(d, lang, p, clips, hyps, ood, hyps_ood)
+
+
+MISSING = "\x00uncached"
+
+
+def _cached_only() -> None:
+    """Decode nothing: clips missing from the cache get a marker and are dropped per set."""
+    from dronecoach.speech import protocol as pr
+    from dronecoach.speech.pipeline import SpeechPipeline
+    from dronecoach.speech.recognizer import Hypothesis
+
+    harness.RecognitionCache.save = lambda self: None
+    SpeechPipeline.hear_many = lambda self, clips, kinds: [Hypothesis(MISSING, (), "")] * len(clips)
+    build = pr.build_sets
+
+    def build_cached(*a, **k):
+        sets, skipped = build(*a, **k)
+        for s in sets:
+            keep = [i for i, h in enumerate(s.hyps) if h.text != MISSING]
+            s.clips = [s.clips[i] for i in keep]
+            s.kinds = [s.kinds[i] for i in keep]
+            s.hyps = [s.hyps[i] for i in keep]
+            s.seconds = [s.seconds[i] for i in keep]
+        return [s for s in sets if s.clips], skipped
+
+    pr.build_sets = build_cached
+
+
+def protocol(args) -> None:
+    """The protocol per recogniser, fitted and thresholded on its tuning sets only."""
+    from pathlib import Path
+
+    from dronecoach.speech import protocol as pr
+    from dronecoach.speech.report import write_protocol_report
+
+    d = load_dictionary()
+    cache = default_cache_dir()
+    sets, skipped = [], []
+    for rec in args.recognizer:
+        t0 = time.time()
+        got, skip = pr.build_sets(
+            d, args.lang, cache, (40.0,), args.conditions_every, None, rec,
+            args.held_out_every, args.every,
+        )  # fmt: skip
+        print(f"{rec}: decoded in {time.time() - t0:.0f} s", flush=True)
+        sets += got
+        skipped += skip
+        if rec == "whisper":
+            for lang in args.lang:
+                mine = [s for s in got if s.lang == lang]
+                xs, ys = pr.training_data(mine, d, lang)
+                w = conf.fit(xs, ys)
+                conf.FREE_WEIGHTS[lang] = w
+                t = pr.choose_threshold(mine, d, lang)
+                t = min(0.99, max(0.01, t))
+                shifted = (*w[:-1], round(w[-1] - math.log(t / (1 - t)), 4))
+                conf.FREE_WEIGHTS[lang] = shifted
+                print(f"whisper {lang}: fitted on {len(xs)} tuning clips: {w}; threshold {t:g} "
+                      f"-> FREE_WEIGHTS[{lang!r}] = {shifted}", flush=True)  # fmt: skip
+    out = Path(args.protocol)
+    lines = write_protocol_report(sets, d, out, 0.5, sorted(set(skipped)))
+    (out / "protocol.md").write_text("\n".join(lines), "utf-8")
+    print("\n".join(lines))
+
+
+def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
+    xs, ys = [], []
+    sets = [(c, h, kind_of(c.command), True) for c, (h, _) in zip(clips, hyps, strict=True)]
+    for kind in ("action", "evaluation"):
+        sets += [(c, h, kind, False) for c, (h, _) in zip(ood, hyps_ood, strict=True)]
+    for c, h, k, pos in sets:
+        if not h.text.strip():
+            continue
+        m, x = p.free_evidence(h, k)
+        if x is None:
+            continue
+        xs.append(x)
+        ys.append(pos and m.command == c.command)
+    w = conf.fit(xs, ys)
+    print(f"   weights {lang}: {w}")
+    # threshold minimising FR + FA on the same tuning sets
+    conf.FREE_WEIGHTS[lang] = w
+    best = (9e9, 0.5)
+    for t in np.round(np.linspace(0.05, 0.95, 91), 2):
+        fr = fa = n_in = n_out = 0
+        for _, h, k, pos in sets:
+            u = p.judge(h, k)
+            ok = u.command is not None and u.confidence >= t
+            if pos:
+                n_in += 1
+                fr += not ok
+            else:
+                n_out += 1
+                fa += ok
+        cost = fr / max(1, n_in) + fa / max(1, n_out)
+        if cost < best[0] - 1e-12:
+            best = (cost, float(t))
+    t = best[1]
+    print(
+        f"   threshold {t:g} (FR+FA {100 * best[0]:.1f}); bias shift {-math.log(t / (1 - t)):.4f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
