@@ -1,6 +1,6 @@
 """The deep agents: Double DQN learns to fly out of a tiny map (not timed); seeded runs repeat;
-the deep experiment runs, resumes and writes its table and figure; the default start-up does
-not import the framework."""
+the default start-up and `--help` do not import the framework (the deep experiment through
+`dronecoach run`: test_deep_cli.py)."""
 
 import subprocess
 import sys
@@ -59,32 +59,15 @@ def test_sac_trains_on_continuous_commands_and_repeats():
     assert all(np.array_equal(a, b) for a, b in zip(w1, w2, strict=True))
 
 
-def test_deep_experiment_writes_and_resumes(tmp_path):
-    from dronecoach.deep import experiment
-
-    args = ["--preset", "deep-quick", "--out", str(tmp_path), "--steps", "300",
-            "--eval-every", "150", "--agents", "1",
-            "--conditions", "autonomous", "policy_shaping"]  # fmt: skip
-    assert experiment.main(args) == 0
-    runs = sorted(p.name for p in (tmp_path / "runs").iterdir())
-    assert runs == ["tiny_autonomous_0.json", "tiny_policy_shaping_0.json"]
-    summary = (tmp_path / "summary.csv").read_text().splitlines()
-    assert summary[0].startswith("scenario,condition,agents,final_success_mean")
-    assert len(summary) == 3
-    assert (tmp_path / "learning_curves.png").stat().st_size > 1000
-    stamp = (tmp_path / "runs" / runs[0]).stat().st_mtime_ns
-    assert experiment.main(args) == 0  # again: both kept, not rerun
-    assert (tmp_path / "runs" / runs[0]).stat().st_mtime_ns == stamp
-    with pytest.raises(SystemExit):  # other settings into the same folder: refused, kept
-        experiment.main([*args[:4], "--steps", "400"])
-    assert (tmp_path / "runs" / runs[0]).stat().st_mtime_ns == stamp
-
-
 def test_import_and_help_do_not_import_the_framework():
-    code = (
-        "import sys, dronecoach, dronecoach.deep, dronecoach.deep.advice;"
-        "from dronecoach.cli import main;"
-        "print('torch' in sys.modules, 'jax' in sys.modules)"
-    )
+    code = """
+import contextlib, io, sys
+import dronecoach, dronecoach.deep, dronecoach.deep.advice, dronecoach.deep.config
+from dronecoach.cli import main
+for argv in (["--help"], ["run", "--help"]):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
+        main(argv)
+print("torch" in sys.modules, "jax" in sys.modules)
+"""
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

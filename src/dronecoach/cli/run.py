@@ -52,6 +52,10 @@ def _console():
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from dronecoach.deep.config import is_deep
+
+    if is_deep(args.experiment):  # a deep preset, or a file with a [deep] table
+        return _run_deep(args)
     from dronecoach.reporting import Painter
 
     # First, while this process is light: the figure process imports matplotlib and waits for
@@ -175,6 +179,41 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
         f"{ran} in {result.wall_seconds:.2f} s"
         + (f" (channel built in {result.channel_seconds:.1f} s)" if channel is not None else "")
         + f". Wrote {out}/: {', '.join(written)}",
+        highlight=False,
+    )
+    return 0
+
+
+def _run_deep(args: argparse.Namespace) -> int:
+    """The deep protocol (dronecoach.deep.experiment) into a folder checked and locked as a
+    tabular run's; everything that can be checked is checked before the folder is touched."""
+    from dronecoach.deep.config import load_deep_config
+    from dronecoach.deep.experiment import check_framework, run_experiment
+
+    config = load_deep_config(args.experiment)
+    if args.seed is not None:
+        if args.seed < 0:
+            raise UserError(f"--seed must be >= 0, got {args.seed}")
+        config = config.model_copy(update={"seed": args.seed})
+    if args.backend is not None:
+        raise UserError("--backend does not apply to a deep experiment: it flies UAVFlight-v0")
+    executor_settings(args)
+    if args.executor not in (None, "serial") or args.workers != 1:
+        raise UserError(
+            "a deep experiment trains its agents one after another in this process; "
+            "drop --executor and --workers"
+        )
+    check_framework()
+    console = _console()
+    out = args.out or Path("runs") / config.name
+    echo = (
+        (lambda line: None) if args.quiet else (lambda line: console.print(line, highlight=False))
+    )
+    done = run_experiment(config, out, force=args.force, resume=args.resume, echo=echo)
+    before = f" ({done['before']} from before)" if done["before"] else ""
+    console.print(
+        f"{done['ran']} runs{before} in {done['wall_s']:.1f} s. "
+        f"Wrote {out}/: {', '.join(done['written'])}",
         highlight=False,
     )
     return 0

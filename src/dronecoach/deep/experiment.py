@@ -1,82 +1,58 @@
 """The paper's conditions on the flying drone with a deep agent: runs, curves, table, figure.
 
-`python -m dronecoach.deep.experiment --preset deep-quick --out DIR` trains Double DQN agents
-on UAVFlight-v0 under the conditions of a preset (autonomous, policy shaping, reward shaping,
-both), with the lifted tabular trainer (the best of `trainer_agents` tabular agents of the
-paper's protocol on the same map's grid) or the best autonomous DQN as trainer. One JSON file
-per (scenario, condition, agent) in DIR/runs/ holds the per-episode and per-evaluation curves;
-a run whose file exists is not run again (resumable: run the same command again). At the end
-DIR/summary.csv (the table), DIR/curves.csv (per episode and env step) and
-DIR/learning_curves.png.
+`dronecoach run deep-quick --out DIR` (or `deep-paper`, or any experiment file with a `[deep]`
+table, see `deep.config`) trains Double DQN agents on UAVFlight-v0 under the paper's conditions
+(autonomous, policy shaping, reward shaping, both), with the lifted tabular trainer: the best of
+`trainer_agents` tabular agents of the paper's protocol on the same map's grid. The folder is
+checked and locked as `run`'s is (a used folder is refused unless `--resume` or `--force`).
+One JSON file per (scenario, condition, agent) in DIR/runs/ holds the per-episode and
+per-evaluation curves, written atomically as each run finishes; `--resume` runs only the
+missing ones. At the end DIR/summary.csv (the table), DIR/curves.csv (per episode and env
+step), DIR/learning_curves.png and DIR/report.md.
 
-Presets (see docs/deep.md): `deep-quick` (minutes: a 3 x 3 map, 2 agents, 3,000 steps) and
-`deep-paper` (open and pillars, 4 conditions x 10 agents; hours on 2 cores). `--steps`,
-`--agents`, `--scenario`, `--conditions`, `--minutes` override a preset's values.
+`python -m dronecoach.deep.experiment --preset deep-quick --out DIR` does the same, with
+`--steps`, `--agents`, `--scenario`, `--conditions`, `--eval-every`, `--minutes` overriding a
+preset's values (the commands of docs/deep.md's measurements).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import math
+import shutil
 import time
-from dataclasses import dataclass, replace
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from dronecoach.channels import DirectChannel
-from dronecoach.core.grid import GridMap, load_scenario
 from dronecoach.core.transitions import build_table
+from dronecoach.deep.config import DeepExperimentConfig, grid_of, load_deep_config
 from dronecoach.errors import UserError
+from dronecoach.output_folder import FOLDER_KINDS, FolderLock, check_writable
 
-TINY_MAP = "..T\n...\nS..\n"
 CONDITIONS = {
     "autonomous": (0.0, 0.0),
     "policy_shaping": (0.15, 0.0),
     "reward_shaping": (0.0, 0.15),
     "policy_and_reward_shaping": (0.15, 0.15),
 }  # (policy shaping, reward shaping) probabilities: the paper's four conditions
+DEEP_PRESETS = ("deep-quick", "deep-paper")
+# What a deep run writes; --force removes exactly these (never other files a user keeps there).
+OUTPUTS = ("config.toml", "runs", "summary.csv", "curves.csv", "learning_curves.png", "report.md")
 
 
-@dataclass(frozen=True)
-class Preset:
-    name: str
-    scenarios: tuple[str, ...]
-    conditions: tuple[str, ...]
-    agents: int
-    steps: int  # env steps of training per agent
-    eval_every: int
-    eval_episodes: int
-    time_limit: float  # s of flight per episode
-    trainer_agents: int = 20  # tabular agents trained for the lifted trainer; the best advises
-    trainer_episodes: int = 50
-    seed: int = 2022
-    minutes: float | None = None  # wall-clock cap per agent
-
-
-PRESETS = {
-    "deep-quick": Preset("deep-quick", ("tiny",), tuple(CONDITIONS), 2, 3_000, 500, 5, 10.0, 5, 20),
-    "deep-paper": Preset(
-        "deep-paper", ("open", "pillars"), tuple(CONDITIONS), 10, 100_000, 5_000, 10, 60.0
-    ),
-}
-
-
-def grid_of(scenario: str) -> GridMap:
-    if scenario == "tiny":
-        return GridMap.from_text(TINY_MAP, name="tiny")
-    return load_scenario(scenario)
-
-
-def make_env(scenario: str, preset: Preset):
+def make_env(scenario: str, config: DeepExperimentConfig):
     from dronecoach.envs.uav_flight import UAVFlightEnv
 
-    return UAVFlightEnv(table=build_table(grid_of(scenario)), time_limit=preset.time_limit)
+    return UAVFlightEnv(table=build_table(grid_of(scenario)), time_limit=config.deep.time_limit)
 
 
-def tabular_trainer(scenario: str, preset: Preset):
+def tabular_trainer(scenario: str, config: DeepExperimentConfig):
     """The best of `trainer_agents` tabular Q-learners on the map's grid (highest last-5
     episodes' return), as the paper's trainer is the best autonomous agent."""
     from dronecoach.learning import kernel
@@ -85,10 +61,10 @@ def tabular_trainer(scenario: str, preset: Preset):
 
     table = build_table(grid_of(scenario))
     best, best_score = None, -math.inf
-    seeds = np.random.SeedSequence(preset.seed).spawn(preset.trainer_agents)
+    seeds = np.random.SeedSequence(config.seed).spawn(config.deep.trainer_agents)
     for ss in seeds:
         res = kernel.run_agent(
-            table, np.random.default_rng(ss), preset.trainer_episodes, 500, QLearningConfig()
+            table, np.random.default_rng(ss), config.deep.trainer_episodes, 500, QLearningConfig()
         )
         score = float(np.mean([e.env_return for e in res.episodes[-5:]]))
         if score > best_score:
@@ -96,32 +72,31 @@ def tabular_trainer(scenario: str, preset: Preset):
     return Trainer(best)
 
 
-def run_one(scenario: str, condition: str, agent: int, preset: Preset, trainer) -> dict:
+def run_one(
+    scenario: str, condition: str, agent: int, config: DeepExperimentConfig, trainer
+) -> dict:
     from dronecoach.deep import dqn
     from dronecoach.deep.advice import Shaping
 
     ps, rs = CONDITIONS[condition]
-    seed = preset.seed * 1000 + agent
-    env = make_env(scenario, preset)
+    seed = config.seed * 1000 + agent
+    env = make_env(scenario, config)
     if ps or rs:
         env = Shaping(env, trainer, DirectChannel(), ps, rs, seed=seed)
-    cfg = dqn.Config(
-        total_steps=preset.steps,
-        learning_starts=min(1_000, preset.steps // 5),
-        seed=seed,
-    )
-    deadline = None if preset.minutes is None else preset.minutes * 60.0
+    deep = config.deep
+    cfg = dqn.Config(total_steps=deep.steps, learning_starts=min(1_000, deep.steps // 5), seed=seed)
+    deadline = None if deep.minutes is None else deep.minutes * 60.0
     res = dqn.train(
         env,
         cfg,
-        eval_env=make_env(scenario, preset),
-        eval_every=preset.eval_every,
-        eval_episodes=preset.eval_episodes,
+        eval_env=make_env(scenario, config),
+        eval_every=deep.eval_every,
+        eval_episodes=deep.eval_episodes,
         deadline_s=deadline,
     )
     final = res.evaluations[-1]["success"] if res.evaluations else float("nan")
     return {
-        "scenario": scenario,
+        "scenario": grid_of(scenario).name,
         "condition": condition,
         "agent": agent,
         "seed": seed,
@@ -141,11 +116,122 @@ def steps_to(evaluations: list[dict], level: float) -> float:
     return math.inf
 
 
+def check_framework() -> None:
+    """The deep protocol needs PyTorch (the `deep` extra): a clear error before any folder is
+    touched, found without importing it (`import dronecoach` stays light)."""
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None:
+        from dronecoach.deep.config import DEEP_EXTRA
+
+        raise UserError(f"the deep protocol needs PyTorch, which is not installed: {DEEP_EXTRA}")
+
+
+def expected_bytes(config: DeepExperimentConfig) -> int:
+    """A generous estimate of what a deep run writes: run files, curves.csv, figure, report."""
+    runs = len(config.scenarios) * len(config.conditions) * config.agents
+    return runs * config.deep.steps * 30 + 2_000_000  # <= 30 bytes per step of JSON and CSV
+
+
+@contextlib.contextmanager
+def open_folder(out: Path, config: DeepExperimentConfig, force: bool, resume: bool):
+    """Check, lock and prepare `out` as `dronecoach run` does, before any training: a folder
+    holding a run is refused unless `resume` (same config: finish it) or `force` (its outputs
+    are removed first, nothing else). Yields while the lock is held."""
+    if force and resume:
+        raise UserError("--force starts over and --resume continues: give one of them")
+    check_writable(out, expected_bytes(config))
+    with FolderLock(out, "run"):
+        for kind, names in FOLDER_KINDS.items():
+            hit = [n for n in names if n != "config.toml" and (out / n).exists()]  # ours too
+            if hit:
+                raise UserError(
+                    f"{out} holds a dronecoach {kind} ({hit[0]}), not a deep run; "
+                    "choose another --out"
+                )
+        existing = [n for n in OUTPUTS if (out / n).exists()]
+        saved = out / "config.toml"
+        if existing and not (force or resume):
+            raise UserError(
+                f"{out} already holds a run ({', '.join(existing)}); pass --resume to finish "
+                "it, --force to replace it, or choose another --out"
+            )
+        if resume and saved.exists():
+            text = saved.read_text()
+            if text != config.to_toml():
+                raise UserError(
+                    f"{out} holds a run of a different config (config.toml differs); resume "
+                    "with the same experiment and options, or pass --force to replace it"
+                )
+        elif resume and existing:
+            raise UserError(
+                f"{out} has outputs but no config.toml, so there is nothing to resume safely; "
+                "pass --force to replace them"
+            )
+        if force:
+            for name in existing:
+                path = out / name
+                shutil.rmtree(path) if path.is_dir() else path.unlink()
+        (out / "runs").mkdir(exist_ok=True)
+        _write(saved, config.to_toml())
+        yield
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def run_experiment(
+    config: DeepExperimentConfig,
+    out: Path,
+    *,
+    force: bool = False,
+    resume: bool = False,
+    echo: Callable[[str], None] = print,
+) -> dict:
+    """Every run of `config` into `out` (checked and locked first), then the table, curves,
+    figure and report. Returns what happened: runs done now / before, wall time, files."""
+    check_framework()
+    start = time.perf_counter()
+    with open_folder(out, config, force, resume):
+        results, before = [], 0
+        runs = out / "runs"
+        for scenario in config.scenarios:
+            label = grid_of(scenario).name
+            trainer = None
+            for condition in config.conditions:
+                for agent in range(config.agents):
+                    path = runs / f"{label}_{condition}_{agent}.json"
+                    if path.exists():
+                        results.append(json.loads(path.read_text()))
+                        before += 1
+                        continue
+                    if trainer is None and condition != "autonomous":
+                        trainer = tabular_trainer(scenario, config)
+                    t = time.perf_counter()
+                    r = run_one(scenario, condition, agent, config, trainer)
+                    _write(path, json.dumps(r))
+                    results.append(r)
+                    echo(
+                        f"{label} {condition} agent {agent}: {r['env_steps']} steps, final greedy "
+                        f"success {r['final_success']:.2f}, {time.perf_counter() - t:.0f} s"
+                    )
+        written = write_outputs(out, results, config)
+    return {
+        "ran": len(results) - before,
+        "before": before,
+        "wall_s": time.perf_counter() - start,
+        "written": ["config.toml", *written, f"runs/ ({len(results)} files)"],
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m dronecoach.deep.experiment", description=__doc__.splitlines()[0]
     )
-    p.add_argument("--preset", default="deep-quick", choices=sorted(PRESETS))
+    p.add_argument("--preset", default="deep-quick", choices=DEEP_PRESETS)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--scenario", nargs="+")
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS))
@@ -153,72 +239,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int)
     p.add_argument("--eval-every", type=int)
     p.add_argument("--minutes", type=float, help="wall-clock cap per agent")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="finish the run --out holds")
+    again.add_argument("--force", action="store_true", help="replace the run --out holds")
     a = p.parse_args(argv)
-    preset = PRESETS[a.preset]
-    over = {
-        "scenarios": tuple(a.scenario) if a.scenario else None,
-        "conditions": tuple(a.conditions) if a.conditions else None,
-        "agents": a.agents,
-        "steps": a.steps,
-        "eval_every": a.eval_every,
-        "minutes": a.minutes,
-    }
-    preset = replace(preset, **{k: v for k, v in over.items() if v is not None})
-    for s in preset.scenarios:
-        if s != "tiny":
-            try:
-                load_scenario(s)
-            except UserError as exc:
-                p.error(str(exc))
-    spec = json.dumps(preset.__dict__, indent=1, default=list)
-    stamp = a.out / "preset.json"
-    if stamp.exists() and _same_runs(stamp.read_text(), spec) is False:
-        p.error(
-            f"{a.out} holds runs of another preset or other settings ({stamp}); "
-            "give a new --out, or the settings it was made with"
-        )
-    runs = a.out / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
-    stamp.write_text(spec)
-    results = []
-    for scenario in preset.scenarios:
-        trainer = None
-        for condition in preset.conditions:
-            for agent in range(preset.agents):
-                path = runs / f"{scenario}_{condition}_{agent}.json"
-                if path.exists():
-                    results.append(json.loads(path.read_text()))
-                    print(f"{path.name}: done before, kept", flush=True)
-                    continue
-                if trainer is None and condition != "autonomous":
-                    trainer = tabular_trainer(scenario, preset)
-                t = time.perf_counter()
-                r = run_one(scenario, condition, agent, preset, trainer)
-                tmp = path.with_suffix(".tmp")
-                tmp.write_text(json.dumps(r))
-                tmp.replace(path)
-                results.append(r)
-                print(
-                    f"{scenario} {condition} agent {agent}: {r['env_steps']} steps, final greedy "
-                    f"success {r['final_success']:.2f}, {time.perf_counter() - t:.0f} s",
-                    flush=True,
-                )
-    write_outputs(a.out, results)
+    from dronecoach.deep.config import parse_deep_config
+
+    data = load_deep_config(a.preset).model_dump(mode="json", exclude_none=True)
+    top = {"scenarios": a.scenario, "conditions": a.conditions, "agents": a.agents}
+    deep = {"steps": a.steps, "eval_every": a.eval_every, "minutes": a.minutes}
+    data.update({k: v for k, v in top.items() if v is not None})
+    data["deep"].update({k: v for k, v in deep.items() if v is not None})
+    try:
+        config = parse_deep_config(data, f"preset {a.preset} with options")
+        done = run_experiment(config, a.out, force=a.force, resume=a.resume)
+    except UserError as exc:
+        p.error(str(exc))
+    print(f"Wrote {a.out}/: {', '.join(done['written'])}")
     return 0
 
 
-def _same_runs(old: str, new: str) -> bool:
-    """Whether two presets train the same runs (scenarios, conditions and agents may differ:
-    a later command may add or collect runs)."""
-    a, b = json.loads(old), json.loads(new)
-    for key in ("scenarios", "conditions", "agents"):
-        a.pop(key, None)
-        b.pop(key, None)
-    return a == b
-
-
-def write_outputs(out: Path, results: list[dict]) -> None:
-    """summary.csv (one row per scenario and condition), curves.csv, learning_curves.png."""
+def write_outputs(out: Path, results: list[dict], config: DeepExperimentConfig) -> list[str]:
+    """summary.csv (one row per scenario and condition), curves.csv, learning_curves.png,
+    report.md; returns their names."""
     from scipy import stats
 
     with open(out / "curves.csv", "w", newline="") as f:
@@ -261,7 +304,59 @@ def write_outputs(out: Path, results: list[dict]) -> None:
         w.writeheader()
         w.writerows(rows)
     figure(out / "learning_curves.png", groups)
-    print(f"Wrote {out / 'summary.csv'}, {out / 'curves.csv'}, {out / 'learning_curves.png'}")
+    _write(out / "report.md", report(config, rows, results))
+    return ["summary.csv", "curves.csv", "learning_curves.png", "report.md"]
+
+
+def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) -> str:
+    """The run's report: what was run, the table per scenario x condition with intervals,
+    the learning-curve figure, and the times."""
+    deep = config.deep
+    cap = f", at most {deep.minutes:g} min each" if deep.minutes else ""
+    lines = [
+        f"# {config.name}: Double DQN on UAVFlight-v0 with the paper's advice",
+        "",
+        f"Scenarios {', '.join(r for r in dict.fromkeys(r['scenario'] for r in rows))}; "
+        f"conditions {', '.join(config.conditions)}; {config.agents} agent"
+        f"{'s' if config.agents != 1 else ''} each, "
+        f"{deep.steps:,} environment steps of 0.2 s per agent{cap}; root seed {config.seed} "
+        f"(agent i: seed {config.seed}000 + i, the same in every condition). Advice 15 % from "
+        f"the lifted tabular trainer (the best of {deep.trainer_agents} tabular agents x "
+        f"{deep.trainer_episodes} episodes on the map's grid), direct channel. Greedy "
+        f"evaluation: {deep.eval_episodes} episodes every {deep.eval_every:,} steps.",
+        "",
+        "## Final greedy success",
+        "",
+        "| scenario | condition | agents | final greedy success (mean ± t 95 %) | reached 90 % "
+        "| median env steps to 90 % | env steps (mean) | wall s per agent (mean) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ci = "" if math.isnan(r["final_success_ci95"]) else f" ± {r['final_success_ci95']:.2f}"
+        median = r["steps_to_90pct_median"]
+        reach = f"{median:,.0f}" if math.isfinite(median) else "never (median)"
+        lines.append(
+            f"| {r['scenario']} | {r['condition'].replace('_', ' ')} | {r['agents']} "
+            f"| {r['final_success_mean']:.2f}{ci} | {r['reached_90pct']} | {reach} "
+            f"| {r['env_steps_mean']:,.0f} | {r['wall_s_mean']:.1f} |"
+        )
+    total = sum(r["wall_s"] for r in results)
+    steps = sum(r["env_steps"] for r in results)
+    lines += [
+        "",
+        "## Learning curves",
+        "",
+        "![Greedy success rate against environment steps, mean ± 1.96 SE](learning_curves.png)",
+        "",
+        "Per episode and per evaluation: curves.csv; one file per run: runs/.",
+        "",
+        "## Times",
+        "",
+        f"Training and evaluation of {len(results)} runs: {total:.1f} s of wall time in all "
+        f"({steps:,} environment steps, {steps / total if total else 0:.0f} steps/s).",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def figure(path: Path, groups: dict) -> None:

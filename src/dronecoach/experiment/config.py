@@ -405,6 +405,8 @@ def parse_config(
                 if key in channel:
                     channel[key] = resolve(channel[key])
             data["channel"] = channel
+    if isinstance(data.get("deep"), dict):  # dronecoach.deep.config's schema
+        raise ConfigError(f"{source}: a deep experiment ([deep]); only `dronecoach run` runs it")
     try:
         return ExperimentConfig.model_validate(data)
     except ValidationError as exc:
