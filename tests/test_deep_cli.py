@@ -27,6 +27,8 @@ time_limit = 5.0
 trainer_agents = 2
 trainer_episodes = 5
 """
+
+
 def _said(text: str) -> str:
     return " ".join(text.split())  # rich wraps long lines
 
