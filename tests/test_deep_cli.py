@@ -4,11 +4,13 @@ is touched (unknown keys, no PyTorch)."""
 
 import json
 import sys
+import tomllib
+from pathlib import Path
 
 import pytest
 
 from dronecoach.cli import main
-from dronecoach.deep.config import load_deep_config
+from dronecoach.deep.config import load_deep_config, parse_deep_config
 from dronecoach.experiment.config import ConfigError
 
 TINY = """
@@ -118,3 +120,10 @@ def test_presets_are_the_deep_protocols_and_the_tabular_loader_refuses_them():
 
     with pytest.raises(ConfigError, match="deep experiment"):
         load_config("deep-quick")  # sweep, fit and claims take presets through it
+
+
+def test_the_documented_deep_file_is_valid():
+    text = (Path(__file__).parents[1] / "docs" / "deep.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    config = parse_deep_config(tomllib.loads(block), "docs/deep.md")
+    assert config.deep.minutes == 15 and config.conditions == ["autonomous", "policy_shaping"]
