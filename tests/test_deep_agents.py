@@ -24,6 +24,7 @@ def tiny_env():
 
 def test_dqn_learns_to_reach_the_exit_of_a_tiny_map():
     cfg = dqn.Config(total_steps=3000, learning_starts=500, seed=0)
+    torch.manual_seed(cfg.seed)  # the network train starts from, whatever ran before
     before = dqn.evaluate(tiny_env(), dqn.greedy_policy(dqn.QNetwork(14, 9, cfg.hidden)), 5)
     res = dqn.train(tiny_env(), cfg, eval_env=tiny_env(), eval_every=500, eval_episodes=5)
     best = max(ev["success"] for ev in res.evaluations)

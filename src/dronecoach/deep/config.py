@@ -98,7 +98,7 @@ def is_deep(name_or_path: str | Path) -> bool:
     A file that cannot be read is not deep: the tabular loader reports it."""
     try:
         return isinstance(_read(name_or_path)[0].get("deep"), dict)
-    except UserError:
+    except (UserError, OSError):
         return False
 
 
