@@ -86,6 +86,25 @@ def test_run_trains_reports_refuses_a_used_folder_and_resumes(tmp_path, capsys):
         experiment.main(["--preset", "deep-quick", "--out", str(out), "--resume"])
     assert (out / "runs" / runs[0]).stat().st_mtime_ns == stamp
 
+    # --force replaces the run's own outputs, nothing else.
+    (out / "notes.txt").write_text("mine")
+    assert main(["run", str(exp), "--out", str(out), "--force", "--quiet"]) == 0
+    assert (out / "notes.txt").read_text() == "mine"
+    assert "steps = 400" in (out / "config.toml").read_text()
+    assert json.loads((out / "runs" / runs[0]).read_text())["env_steps"] == 400
+
+
+def test_a_tabular_run_folder_is_refused(tmp_path, capsys):
+    pytest.importorskip("torch", reason="the deep extra (PyTorch) is not installed")
+    exp = tmp_path / "tiny.toml"
+    exp.write_text(TINY)
+    out = tmp_path / "tabular"
+    out.mkdir()
+    (out / "agents.jsonl").write_text("")
+    assert main(["run", str(exp), "--out", str(out), "--force"]) == 2
+    assert "holds a dronecoach run (agents.jsonl), not a deep run" in _said(capsys.readouterr().err)
+    assert sorted(p.name for p in out.iterdir()) == ["agents.jsonl"]
+
 
 def test_unknown_keys_are_named_before_any_folder(tmp_path, capsys):
     exp = tmp_path / "bad.toml"
