@@ -209,7 +209,11 @@ def _run_deep(args: argparse.Namespace) -> int:
     echo = (
         (lambda line: None) if args.quiet else (lambda line: console.print(line, highlight=False))
     )
-    done = run_experiment(config, out, force=args.force, resume=args.resume, echo=echo)
+    try:
+        done = run_experiment(config, out, force=args.force, resume=args.resume, echo=echo)
+    except KeyboardInterrupt:  # each finished run's file is already in place
+        console.print(f"[yellow]interrupted:[/] finished runs kept in {out}/runs/; --resume")
+        return 130
     before = f" ({done['before']} from before)" if done["before"] else ""
     console.print(
         f"{done['ran']} runs{before} in {done['wall_s']:.1f} s. "
