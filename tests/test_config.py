@@ -80,6 +80,9 @@ def test_bad_toml_and_missing_file(tmp_path):
         load_config(tmp_path / "bad.toml")
     with pytest.raises(ConfigError, match="no such experiment file"):
         load_config(tmp_path / "none.toml")
+    (tmp_path / "runs").mkdir()
+    with pytest.raises(ConfigError, match="is a folder"):
+        load_config(tmp_path / "runs")
 
 
 def test_trainer_files_keys_resolve_like_scenarios(tmp_path):

@@ -535,7 +535,11 @@ def read_toml(path: Path, what: str, error: type[UserError] = ConfigError) -> di
     """The table of a TOML file (experiment, sweep or fit file); `error` names what is wrong."""
     if not path.exists():
         raise error(f"{path}: no such {what}")
+    if path.is_dir():
+        raise error(f"{path} is a folder, not a file: no such {what}")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise error(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
