@@ -147,4 +147,8 @@ def test_corpus_build_and_speech_report(tmp_path, capsys):
     assert acc[("40 dB", "phoneme")] > acc[("10 dB", "phoneme")]
     assert "Contreras et al. 2020" in text and "97.0" in text
     assert "dronecoach speech-report --out" in text and "--modes grammar --lang es" in text
-    assert (rep / "confusion-es-40 dB-grammar-phoneme-action.png").stat().st_size > 1000
+    assert (rep / "confusion-es-40dB-grammar-phoneme-action.png").stat().st_size > 1000
+    # every figure is embedded in the report, and no file name has a space
+    pngs = sorted(p.name for p in rep.glob("confusion-*.png"))
+    assert pngs and not any(" " in n for n in pngs)
+    assert all(f"]({n})" in text for n in pngs)

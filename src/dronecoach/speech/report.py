@@ -7,6 +7,7 @@ wrong). "recogniser alone" = the hypothesis is literally one of the command's ph
 from __future__ import annotations
 
 import json
+import re
 import statistics
 from collections import defaultdict
 from collections.abc import Sequence
@@ -47,6 +48,13 @@ def recogniser_alone(results: Sequence[ClipResult], dictionary: Dictionary) -> f
     return 100.0 * ok / max(1, len(results))
 
 
+def figure_name(*parts: str) -> str:
+    """A confusion figure's file name: the parts joined by '-', no spaces or other characters
+    a shell or a markdown link would trip on ("40 dB" -> "40dB")."""
+    slug = ("-".join(parts)).replace(" ", "")
+    return "confusion-" + re.sub(r"[^A-Za-z0-9._+-]", "_", slug) + ".png"
+
+
 def write_report(
     runs: dict[tuple[str, str, str, str], list[ClipResult]],
     dictionary: Dictionary,
@@ -59,6 +67,7 @@ def write_report(
     open_runs = open_runs or {}
     out.mkdir(parents=True, exist_ok=True)
     rows, speakers, latency = [], defaultdict(list), defaultdict(list)
+    figures: list[tuple[str, str]] = []
     for key, res in sorted(runs.items()):
         lang, noise, mode, matcher = key
         rows.append({
@@ -75,11 +84,12 @@ def write_report(
         if secs:
             latency[(lang, mode)].extend(secs)
         for kind, labels in (("action", ACTION_NAMES), ("evaluation", EVALUATION_NAMES)):
+            name = figure_name(lang, noise, mode, matcher, kind)
             plot_confusion(
-                confusion_counts(res, kind), labels, [*labels, "rejected"],
-                out / f"confusion-{lang}-{noise}-{mode}-{matcher}-{kind}.png",
+                confusion_counts(res, kind), labels, [*labels, "rejected"], out / name,
                 f"{lang} {noise} {mode}+{matcher} ({kind}s)",
             )  # fmt: skip
+            figures.append((f"{lang}, {noise}, {mode}+{matcher}, {kind}s", name))
     lines = [
         "# Speech report", "", f"Measured with `{command_line}`.", "",
         "| language | noise | decoding | matcher | clips | recogniser alone % | command accuracy % | rejected % | accuracy, threshold 0 % |",
@@ -113,7 +123,9 @@ def write_report(
         )
     if not latency:
         lines.append("| (all results came from the cache) | | | | | |")
-    lines += ["", "Confusion figures: `confusion-LANG-NOISE-MODE-MATCHER-KIND.png`.", ""]
+    lines += ["", "## Confusion matrices (rows: the command meant, normalised)", ""]
+    lines += [f"![{title}]({name})" for title, name in figures]
+    lines.append("")
     (out / "report.md").write_text("\n".join(lines), "utf-8")
     (out / "results.json").write_text(json.dumps({"rows": rows, "reference": REFERENCE}, indent=1))
     return out / "report.md"
