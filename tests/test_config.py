@@ -140,7 +140,7 @@ def test_typo_in_the_voice_channel_names_the_path_in_the_file():
         ({"agent": {"alfa": 0.1}}, "did you mean 'alpha'?"),
         (
             {"scenarios": ["opne"]},
-            "unknown scenario 'opne'; use one of open, pillars or a map file path; did you mean 'open'?",
+            "unknown scenario 'opne'; use one of open, pillars, house or a map file path; did you mean 'open'?",
         ),
         (
             {"conditions": [{"name": "a", "policy_shaping": 1.5}]},
