@@ -140,7 +140,7 @@ def protocol(args) -> None:
             for lang in args.lang:
                 mine = [s for s in got if s.lang == lang]
                 xs, ys = pr.training_data(mine, d, lang)
-                w = conf.fit(xs, ys)
+                w = conf.fit(xs, ys, conf.FREE_L2, conf.FREE_SIGNS)
                 conf.FREE_WEIGHTS[lang] = w
                 t = pr.choose_threshold(mine, d, lang)
                 t = min(0.99, max(0.01, t))
@@ -167,7 +167,7 @@ def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
             continue
         xs.append(x)
         ys.append(pos and m.command == c.command)
-    w = conf.fit(xs, ys)
+    w = conf.fit(xs, ys, conf.FREE_L2, conf.FREE_SIGNS)
     print(f"   weights {lang}: {w}")
     # threshold minimising FR + FA on the same tuning sets
     conf.FREE_WEIGHTS[lang] = w

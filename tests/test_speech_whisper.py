@@ -45,12 +45,9 @@ def test_the_obvious_clip_is_heard_in_both_languages(pipelines):
     assert [u.command for u in got] == ["back", "turn_left"], got
     assert all(u.confidence >= 0.5 and u.reason is None for u in got)
     assert got[0].kind == "action" and got[0].distance is not None
-    # Spanish: the words match the right phrase; the confidence may still reject (its false
-    # rejection is measured in docs/voice.md), but never delivers a wrong command.
     got = [pipelines["es"].understand(x) for x in es]
     assert [u.phrase for u in got] == ["izquierda", "muy mal"], got
-    assert all(u.command in (None, c) for u, c in zip(got, ["left", "very_bad"], strict=True))
-    assert got[0].command == "left"
+    assert [u.command for u in got] == ["left", "very_bad"], got
 
 
 def test_out_of_domain_speech_is_rejected_with_a_reason(pipelines):
@@ -109,5 +106,48 @@ def test_judging_any_hypothesis_gives_a_command_or_a_reason(
 
 
 def test_free_features_are_bounded():
-    x = conf.free_features(float("nan"), None, 9.0, 0.0, 100, 1)
-    assert np.isfinite(x).all() and x[2] == 2.0 and x[4] == 3.0
+    x = conf.free_features(float("nan"), None, 9.0, float("nan"), -3.0)
+    assert np.isfinite(x).all() and x[0] == 1.5 and x[1] == 0.0 and x[4] == 1.0
+
+
+@pytest.mark.parametrize("lang,text", [("es", "muy mal."), ("es", "mal."), ("en", "Go back!")])
+def test_an_exact_phoneme_match_is_accepted_with_high_confidence(pipelines, lang, text):
+    """The first fit gave an exact "muy mal." 0.16 (its no-speech weight was -9): with the
+    no-speech probability Whisper gives short speech clips (0.3-0.6) an exact match of a
+    phrase with agreeing beams must still be delivered."""
+    h = Hypothesis(text, (text, text), lang, frames=100, logprob=-1.2, no_speech=0.6)
+    u = pipelines[lang].judge(h)
+    assert u.distance == 0.0 and u.command is not None and u.confidence >= 0.8, u
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.sampled_from(["en", "es"]),
+    st.floats(0, 2), st.floats(0, 2), st.floats(-1, 2), st.floats(0, 1),
+    st.floats(-6, 0), st.floats(0, 1),
+)  # fmt: skip
+def test_free_confidence_is_monotone_in_the_phoneme_distance(lang, d1, d2, margin, ag, lp, ns):
+    """A better-matching hypothesis (smaller distance, same other evidence; its margin to
+    the other commands grows by as much) never gets a lower confidence."""
+    lo, hi = sorted((d1, d2))
+    near = conf.free_confidence(conf.free_features(lp, ns, lo, ag, margin + hi - lo), lang)
+    far = conf.free_confidence(conf.free_features(lp, ns, hi, ag, margin), lang)
+    assert near >= far
+
+
+def test_every_fitted_weight_has_its_sign():
+    for w in conf.FREE_WEIGHTS.values():
+        assert all(s * v >= 0 for s, v in zip(conf.FREE_SIGNS, w[:-1], strict=True))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_the_constrained_fit_keeps_the_signs_whatever_the_data(seed):
+    """Random (adversarial) tuning data: the unconstrained fit may flip a sign, the
+    constrained one never does, and it still separates what it can."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(80, len(conf.FREE_SIGNS)))
+    y = rng.random(80) < 0.5
+    w = conf.fit(list(x), list(y), conf.FREE_L2, conf.FREE_SIGNS)
+    assert len(w) == len(conf.FREE_SIGNS) + 1 and np.isfinite(w).all()
+    assert all(s * v >= 0 for s, v in zip(conf.FREE_SIGNS, w[:-1], strict=True))

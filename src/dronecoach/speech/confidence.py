@@ -76,37 +76,63 @@ def confidence(x: np.ndarray, lang: str) -> float:
     return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))
 
 
-def fit(x: Sequence[np.ndarray], y: Sequence[bool], l2: float = 1e-2) -> tuple[float, ...]:
+def fit(
+    x: Sequence[np.ndarray],
+    y: Sequence[bool],
+    l2: float = 1e-2,
+    signs: Sequence[int] | None = None,
+) -> tuple[float, ...]:
     """Logistic regression (Newton steps, L2 on the weights, not the bias): the weights and
-    bias separating accepted (y True: in-domain, correctly decoded) from rejected clips."""
+    bias separating accepted (y True: in-domain, correctly decoded) from rejected clips.
+    `signs` (+1 / -1 / 0 = free, per feature) constrains each weight's sign: a weight that
+    the fit would push across zero is held at 0 and the rest refitted (active set), so the
+    confidence stays monotone in each feature whatever the tuning data."""
     a = np.column_stack([np.asarray(x, float), np.ones(len(x))])
     t = np.asarray(y, float)
-    w = np.zeros(a.shape[1])
-    reg = np.full(a.shape[1], l2)
+    k = a.shape[1]
+    s = np.zeros(k) if signs is None else np.array([*signs, 0], float)
+    fixed = np.zeros(k, bool)
+    reg = np.full(k, l2)
     reg[-1] = 0.0
-    for _ in range(50):
-        p = 1.0 / (1.0 + np.exp(-np.clip(a @ w, -50, 50)))
-        grad = a.T @ (p - t) + reg * w
-        hess = (a * (p * (1 - p))[:, None]).T @ a + np.diag(reg + 1e-9)
-        step = np.linalg.solve(hess, grad)
-        w -= step
-        if np.abs(step).max() < 1e-8:
-            break
-    return tuple(round(float(v), 4) for v in w)
+    while True:
+        w = np.zeros(k)
+        free = ~fixed
+        for _ in range(100):
+            p = 1.0 / (1.0 + np.exp(-np.clip(a @ w, -50, 50)))
+            grad = (a.T @ (p - t) + reg * w)[free]
+            af = a[:, free]
+            hess = (af * (p * (1 - p))[:, None]).T @ af + np.diag(reg[free] + 1e-9)
+            step = np.linalg.solve(hess, grad)
+            w[free] -= step
+            if np.abs(step).max() < 1e-8:
+                break
+        bad = (s * w < 0) & free
+        if not bad.any():
+            return tuple(round(float(v), 4) + 0.0 for v in w)
+        fixed[np.argmax(np.where(bad, -s * w, -np.inf))] = True
 
 
 # A free neural recogniser (Whisper) on the paper's route: its own evidence with the phoneme
-# distance of its words to the matched phrase.
+# distance of its words to the matched phrase. The rule is monotone by construction: each
+# weight has a fixed sign (FREE_SIGNS, enforced by `fit(signs=...)`), so a hypothesis closer
+# to its phrase, further from every other command, with more beams agreeing, a higher
+# log-probability or a lower no-speech probability never gets a lower confidence. The first
+# fit (issue 15, unconstrained, with a length feature) gave Spanish a negative log-prob
+# weight and a no-speech weight of -9, so an exact "muy mal." got 0.16: Whisper's no-speech
+# probability is 0.3-0.7 on short clips that are speech (the clip is padded to 10 s), and a
+# free fit on ~150 clips of one voice family learned that accident.
 FREE_FEATURES: tuple[str, ...] = (
-    "logprob", "no_speech", "phone_distance", "nbest_agreement", "length_mismatch",
+    "phone_distance", "phone_margin", "nbest_agreement", "logprob", "no_speech",
 )  # fmt: skip
+FREE_SIGNS: tuple[int, ...] = (-1, 1, 1, 1, -1)
+FREE_L2 = 1.0  # a few hundred tuning clips: shrink towards "the phoneme distance decides"
 # Fitted on the tuning sets only (every 4th clip of the project corpus at 40 dB + the tuning
 # rejection set; `benchmarks/bench_whisper.py --protocol`), see docs/voice.md; each bias is
-# shifted like WEIGHTS' so that 0.5 is the operating point chosen on those sets (en 0.37,
-# es 0.39).
+# shifted like WEIGHTS' so that 0.5 is the operating point chosen on those sets (en 0.40,
+# es 0.34).
 FREE_WEIGHTS: dict[str, tuple[float, ...]] = {
-    "en": (0.7267, -3.0286, -12.2538, 0.6688, -3.3628, 6.8498 + 0.5322),
-    "es": (-1.1647, -9.0719, -6.0302, 0.1665, -3.7282, 3.1408 + 0.4473),
+    "en": (-4.1342, 1.4939, 0.2713, 0.5613, -0.643, 1.8538 + 0.4055),
+    "es": (-3.5825, 0.7543, 0.2884, 0.2351, -1.9432, 1.6377 + 0.6633),
 }
 
 
@@ -115,14 +141,17 @@ def free_features(
     no_speech: float | None,
     phone_distance: float,
     agreement: float,
-    heard_length: int,
-    phrase_length: int,
+    margin: float,
 ) -> np.ndarray:
-    """The feature vector (order of FREE_FEATURES) of one freely transcribed clip."""
-    lp = -5.0 if logprob is None or not math.isfinite(logprob) else max(-5.0, logprob)
-    ns = 1.0 if no_speech is None else float(no_speech)
-    m = abs(math.log((heard_length + 1) / (phrase_length + 1)))
-    return np.array([lp, ns, min(2.0, phone_distance), agreement, min(3.0, m)])
+    """The feature vector (order of FREE_FEATURES) of one freely transcribed clip: distance
+    capped at 1.5, margin (normalised distance to the closest phrase of another command minus
+    `phone_distance`) clipped to [0, 1], log-probability floored at -5."""
+    lp = -5.0 if logprob is None or not math.isfinite(logprob) else min(0.0, max(-5.0, logprob))
+    ns = 1.0 if no_speech is None or not math.isfinite(no_speech) else float(no_speech)
+    d = 1.5 if not math.isfinite(phone_distance) else min(1.5, max(0.0, phone_distance))
+    mg = 0.0 if not math.isfinite(margin) else min(1.0, max(0.0, margin))
+    ag = 0.0 if not math.isfinite(agreement) else min(1.0, max(0.0, agreement))
+    return np.array([d, mg, ag, lp, min(1.0, max(0.0, ns))])
 
 
 def free_confidence(x: np.ndarray, lang: str) -> float:

@@ -98,6 +98,10 @@ class PhonemeMatcher(_Matcher):
         out.sort(key=lambda t: (t[0], t[1]))  # stable: ties keep file order
         return [(d, cmd, phrase) for _, d, cmd, phrase in out]
 
+    def choices(self, kind: str | None = None) -> tuple[list[str], list[tuple[str, str]]]:
+        """(encoded phrases, (command, phrase) entries) of `kind`, in file order."""
+        return self._choices[kind]
+
     def phrase_code(self, phrase: str) -> str:
         return self.encode_phrase(phrase)
 

@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 from functools import cached_property
 
 import numpy as np
+from rapidfuzz.distance import Levenshtein
 
 from dronecoach.errors import UserError
 from dronecoach.speech import confidence as conf
@@ -280,8 +281,9 @@ class SpeechPipeline:
 
     def free_evidence(self, hyp: Hypothesis, kind: str | None = None):
         """(phoneme match of the closest beam, free-recogniser feature vector) of a non-empty
-        hypothesis: log-probability, no-speech probability, normalised phoneme distance,
-        n-best agreement and length mismatch (`confidence.FREE_FEATURES`)."""
+        hypothesis: normalised phoneme distance, margin to the closest phrase of another
+        command, n-best agreement, log-probability and no-speech probability
+        (`confidence.FREE_FEATURES`)."""
         pm = self._free_matcher
         texts = [t for t in (hyp.text, *hyp.nbest) if normalize_text(t)] or [hyp.text]
         matches = [pm.match(t, kind, self.lang) for t in texts]
@@ -294,13 +296,15 @@ class SpeechPipeline:
         m, text = matches[i], texts[i]
         if m.phrase is None:
             return m, None
-        code = pm.phrase_code(m.phrase)
         heard = pm.encode_hypothesis(text, self.lang)
+        others = [
+            Levenshtein.distance(heard, c) / max(1, len(c))
+            for c, (cmd, _) in zip(*pm.choices(kind), strict=True)
+            if cmd != m.command
+        ]
+        margin = (min(others) if others else 1.0) - dist[i]
         agree = sum(x.command == m.command for x in matches) / len(matches)
-        x = conf.free_features(
-            hyp.logprob, hyp.no_speech, m.distance / max(1, len(code)), agree,
-            len(heard), len(code),
-        )  # fmt: skip
+        x = conf.free_features(hyp.logprob, hyp.no_speech, dist[i], agree, margin)
         return m, x
 
     def evidence(self, hyp: Hypothesis, kind: str | None = None):
