@@ -43,6 +43,12 @@ def main() -> None:
         help="run the evaluation protocol (tuning 40 dB) and write its report to OUT",
     )
     ap.add_argument("--recognizer", nargs="+", default=["whisper"])
+    ap.add_argument(
+        "--protocol-prompt",
+        choices=["none", "phrases"],
+        default="none",
+        help="Whisper's initial prompt in the --protocol run (every set decoded with it)",
+    )
     ap.add_argument("--held-out-every", type=int, default=2)
     ap.add_argument("--conditions-every", type=int, default=4)
     ap.add_argument(
@@ -124,6 +130,10 @@ def protocol(args) -> None:
     from dronecoach.speech import protocol as pr
     from dronecoach.speech.report import write_protocol_report
 
+    if args.protocol_prompt != "none":
+        import functools
+
+        pr.PipelineOptions = functools.partial(PipelineOptions, prompt=args.protocol_prompt)
     d = load_dictionary()
     cache = default_cache_dir()
     sets, skipped = [], []
