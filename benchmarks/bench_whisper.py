@@ -45,9 +45,10 @@ def main() -> None:
     ap.add_argument("--recognizer", nargs="+", default=["whisper"])
     ap.add_argument(
         "--protocol-prompt",
-        choices=["none", "phrases"],
-        default="none",
-        help="Whisper's initial prompt in the --protocol run (every set decoded with it)",
+        choices=["tuned", "none", "phrases"],
+        default="tuned",
+        help="Whisper's initial prompt in the --protocol run (every set decoded with it; "
+        "tuned: whisper.TUNED_PROMPT of the language)",
     )
     ap.add_argument("--held-out-every", type=int, default=2)
     ap.add_argument("--conditions-every", type=int, default=4)
@@ -130,10 +131,11 @@ def protocol(args) -> None:
     from dronecoach.speech import protocol as pr
     from dronecoach.speech.report import write_protocol_report
 
-    if args.protocol_prompt != "none":
+    if args.protocol_prompt != "tuned":
         import functools
 
-        pr.PipelineOptions = functools.partial(PipelineOptions, prompt=args.protocol_prompt)
+        prompt = None if args.protocol_prompt == "none" else args.protocol_prompt
+        pr.PipelineOptions = functools.partial(PipelineOptions, prompt=prompt)
     d = load_dictionary()
     cache = default_cache_dir()
     sets, skipped = [], []

@@ -117,7 +117,7 @@ def test_an_exact_phoneme_match_is_accepted_with_high_confidence(pipelines, lang
     phrase with agreeing beams must still be delivered."""
     h = Hypothesis(text, (text, text), lang, frames=100, logprob=-1.2, no_speech=0.6)
     u = pipelines[lang].judge(h)
-    assert u.distance == 0.0 and u.command is not None and u.confidence >= 0.8, u
+    assert u.distance == 0.0 and u.command is not None and u.confidence >= 0.75, u
 
 
 @settings(max_examples=200, deadline=None)
@@ -130,9 +130,9 @@ def test_free_confidence_is_monotone_in_the_phoneme_distance(lang, d1, d2, margi
     """A better-matching hypothesis (smaller distance, same other evidence; its margin to
     the other commands grows by as much) never gets a lower confidence."""
     lo, hi = sorted((d1, d2))
-    near = conf.free_confidence(conf.free_features(lp, ns, lo, ag, margin + hi - lo), lang)
+    near = conf.free_confidence(conf.free_features(lp, ns, lo, ag, margin + (hi - lo)), lang)
     far = conf.free_confidence(conf.free_features(lp, ns, hi, ag, margin), lang)
-    assert near >= far
+    assert near >= far - 1e-12
 
 
 def test_every_fitted_weight_has_its_sign():

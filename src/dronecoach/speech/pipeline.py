@@ -58,7 +58,9 @@ class PipelineOptions:
     acoustic confidence to accept; max_seconds: longest utterance accepted;
     decoder: pocketsphinx options (None: the tuned defaults of `recognizer.DECODER_OPTIONS`);
     recognizer: "pocketsphinx", "whisper" or "auto" (resolved to `AUTO`; see `resolved`);
-    prompt: Whisper's initial prompt (None, or "phrases": the dictionary's phrases).
+    prompt: Whisper's initial prompt: None, "phrases" (the dictionary's phrases of the
+    language) or "tuned" (the one chosen per language on the tuning sets,
+    `whisper.TUNED_PROMPT`).
     """
 
     mode: str = "grammar"
@@ -67,9 +69,11 @@ class PipelineOptions:
     max_seconds: float = DEFAULT_MAX_SECONDS
     decoder: dict | None = field(default=None, hash=False)
     recognizer: str = "pocketsphinx"
-    prompt: str | None = None
+    prompt: str | None = "tuned"
 
     def __post_init__(self) -> None:
+        if self.prompt not in (None, "phrases", "tuned"):
+            raise UserError(f"prompt {self.prompt!r} must be None, 'phrases' or 'tuned'")
         if self.recognizer not in RECOGNIZERS:
             raise UserError(
                 f"recognizer {self.recognizer!r} must be one of {', '.join(RECOGNIZERS)}"
@@ -144,9 +148,11 @@ class SpeechPipeline:
         self.dictionary, self.lang = dictionary, lang
         self.options = options or PipelineOptions()
         if self.options.resolved == "whisper":
-            from dronecoach.speech.whisper import WhisperRecognizer
+            from dronecoach.speech.whisper import TUNED_PROMPT, WhisperRecognizer
 
-            self.recognizer = WhisperRecognizer(dictionary, lang, self.options.prompt)
+            prompt = self.options.prompt
+            prompt = TUNED_PROMPT.get(lang) if prompt == "tuned" else prompt
+            self.recognizer = WhisperRecognizer(dictionary, lang, prompt)
         else:
             self.recognizer = Recognizer(
                 dictionary, lang, self.options.mode, options=self.options.decoder
