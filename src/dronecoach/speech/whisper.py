@@ -36,9 +36,10 @@ DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates c
 # language listed before the clip, which primes the model towards them).
 PROMPTS = (None, "phrases")
 # Chosen on the tuning sets only (false rejection + false acceptance, docs/voice.md): the
-# phrases prompt helps Spanish (tuning 40 dB every 4th + tuning rejection: FR 3.4 + FA 2.2 %
-# against 6.8 + 8.9 % without); English is measured in the same way.
-TUNED_PROMPT: dict[str, str | None] = {"en": None, "es": "phrases"}
+# phrases prompt helps both languages (tuning 40 dB every 4th + tuning rejection, false
+# rejection + false acceptance: en 3.4 + 2.2 % against 11.9 + 1.1 % without, es 3.4 + 2.2 %
+# against 6.8 + 8.9 %).
+TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 
 
 @lru_cache(maxsize=2)
