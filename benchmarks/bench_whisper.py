@@ -43,6 +43,13 @@ def main() -> None:
         help="run the evaluation protocol (tuning 40 dB) and write its report to OUT",
     )
     ap.add_argument("--recognizer", nargs="+", default=["whisper"])
+    ap.add_argument(
+        "--protocol-prompt",
+        choices=["tuned", "none", "phrases"],
+        default="tuned",
+        help="Whisper's initial prompt in the --protocol run (every set decoded with it; "
+        "tuned: whisper.TUNED_PROMPT of the language)",
+    )
     ap.add_argument("--held-out-every", type=int, default=2)
     ap.add_argument("--conditions-every", type=int, default=4)
     ap.add_argument(
@@ -124,6 +131,11 @@ def protocol(args) -> None:
     from dronecoach.speech import protocol as pr
     from dronecoach.speech.report import write_protocol_report
 
+    if args.protocol_prompt != "tuned":
+        import functools
+
+        prompt = None if args.protocol_prompt == "none" else args.protocol_prompt
+        pr.PipelineOptions = functools.partial(PipelineOptions, prompt=prompt)
     d = load_dictionary()
     cache = default_cache_dir()
     sets, skipped = [], []
@@ -140,7 +152,7 @@ def protocol(args) -> None:
             for lang in args.lang:
                 mine = [s for s in got if s.lang == lang]
                 xs, ys = pr.training_data(mine, d, lang)
-                w = conf.fit(xs, ys)
+                w = conf.fit(xs, ys, conf.FREE_L2, conf.FREE_SIGNS)
                 conf.FREE_WEIGHTS[lang] = w
                 t = pr.choose_threshold(mine, d, lang)
                 t = min(0.99, max(0.01, t))
@@ -167,7 +179,7 @@ def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
             continue
         xs.append(x)
         ys.append(pos and m.command == c.command)
-    w = conf.fit(xs, ys)
+    w = conf.fit(xs, ys, conf.FREE_L2, conf.FREE_SIGNS)
     print(f"   weights {lang}: {w}")
     # threshold minimising FR + FA on the same tuning sets
     conf.FREE_WEIGHTS[lang] = w

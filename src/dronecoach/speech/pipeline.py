@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 from functools import cached_property
 
 import numpy as np
+from rapidfuzz.distance import Levenshtein
 
 from dronecoach.errors import UserError
 from dronecoach.speech import confidence as conf
@@ -57,7 +58,9 @@ class PipelineOptions:
     acoustic confidence to accept; max_seconds: longest utterance accepted;
     decoder: pocketsphinx options (None: the tuned defaults of `recognizer.DECODER_OPTIONS`);
     recognizer: "pocketsphinx", "whisper" or "auto" (resolved to `AUTO`; see `resolved`);
-    prompt: Whisper's initial prompt (None, or "phrases": the dictionary's phrases).
+    prompt: Whisper's initial prompt: None, "phrases" (the dictionary's phrases of the
+    language) or "tuned" (the one chosen per language on the tuning sets,
+    `whisper.TUNED_PROMPT`).
     """
 
     mode: str = "grammar"
@@ -66,9 +69,11 @@ class PipelineOptions:
     max_seconds: float = DEFAULT_MAX_SECONDS
     decoder: dict | None = field(default=None, hash=False)
     recognizer: str = "pocketsphinx"
-    prompt: str | None = None
+    prompt: str | None = "tuned"
 
     def __post_init__(self) -> None:
+        if self.prompt not in (None, "phrases", "tuned"):
+            raise UserError(f"prompt {self.prompt!r} must be None, 'phrases' or 'tuned'")
         if self.recognizer not in RECOGNIZERS:
             raise UserError(
                 f"recognizer {self.recognizer!r} must be one of {', '.join(RECOGNIZERS)}"
@@ -143,9 +148,11 @@ class SpeechPipeline:
         self.dictionary, self.lang = dictionary, lang
         self.options = options or PipelineOptions()
         if self.options.resolved == "whisper":
-            from dronecoach.speech.whisper import WhisperRecognizer
+            from dronecoach.speech.whisper import TUNED_PROMPT, WhisperRecognizer
 
-            self.recognizer = WhisperRecognizer(dictionary, lang, self.options.prompt)
+            prompt = self.options.prompt
+            prompt = TUNED_PROMPT.get(lang) if prompt == "tuned" else prompt
+            self.recognizer = WhisperRecognizer(dictionary, lang, prompt)
         else:
             self.recognizer = Recognizer(
                 dictionary, lang, self.options.mode, options=self.options.decoder
@@ -280,8 +287,9 @@ class SpeechPipeline:
 
     def free_evidence(self, hyp: Hypothesis, kind: str | None = None):
         """(phoneme match of the closest beam, free-recogniser feature vector) of a non-empty
-        hypothesis: log-probability, no-speech probability, normalised phoneme distance,
-        n-best agreement and length mismatch (`confidence.FREE_FEATURES`)."""
+        hypothesis: normalised phoneme distance, margin to the closest phrase of another
+        command, n-best agreement, log-probability and no-speech probability
+        (`confidence.FREE_FEATURES`)."""
         pm = self._free_matcher
         texts = [t for t in (hyp.text, *hyp.nbest) if normalize_text(t)] or [hyp.text]
         matches = [pm.match(t, kind, self.lang) for t in texts]
@@ -294,13 +302,15 @@ class SpeechPipeline:
         m, text = matches[i], texts[i]
         if m.phrase is None:
             return m, None
-        code = pm.phrase_code(m.phrase)
         heard = pm.encode_hypothesis(text, self.lang)
+        others = [
+            Levenshtein.distance(heard, c) / max(1, len(c))
+            for c, (cmd, _) in zip(*pm.choices(kind), strict=True)
+            if cmd != m.command
+        ]
+        margin = (min(others) if others else 1.0) - dist[i]
         agree = sum(x.command == m.command for x in matches) / len(matches)
-        x = conf.free_features(
-            hyp.logprob, hyp.no_speech, m.distance / max(1, len(code)), agree,
-            len(heard), len(code),
-        )  # fmt: skip
+        x = conf.free_features(hyp.logprob, hyp.no_speech, dist[i], agree, margin)
         return m, x
 
     def evidence(self, hyp: Hypothesis, kind: str | None = None):

@@ -35,6 +35,11 @@ DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates c
 # Initial prompt: None (plain transcription) or "phrases" (the dictionary's phrases of the
 # language listed before the clip, which primes the model towards them).
 PROMPTS = (None, "phrases")
+# Chosen on the tuning sets only (false rejection + false acceptance, docs/voice.md): the
+# phrases prompt helps both languages (tuning 40 dB every 4th + tuning rejection, false
+# rejection + false acceptance: en 3.4 + 2.2 % against 11.9 + 1.1 % without, es 3.4 + 2.2 %
+# against 6.8 + 8.9 %).
+TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 
 
 @lru_cache(maxsize=2)
