@@ -231,21 +231,12 @@ def cmd_claims(args: argparse.Namespace) -> int:
 def _claims_with_progress(args, config, seeds, done, settings, base_dir, journal) -> list[dict]:
     """Run the seeds not in `done`, each journaled as it finishes, under a progress bar of
     agents."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
+    from dronecoach.cli.progress import agents_progress
     from dronecoach.experiment import claims
 
     per_seed = len(config.scenarios) * len(config.conditions) * config.agents
     todo = [s for s in seeds if s not in done]
-    progress = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("agents"),
-        TimeElapsedColumn(),
-        console=_console(),
-        disable=args.no_progress,
-    )
+    progress = agents_progress(_console(), args.no_progress)
     with progress, make_executor(*settings) as executor:
         bar = progress.add_task(f"{config.name}: {len(todo)} seeds", total=per_seed * len(todo))
         return claims.claims_across_seeds(

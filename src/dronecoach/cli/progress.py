@@ -32,3 +32,19 @@ def rich_progress() -> Iterator[Callable[[str, int, int], None]]:
             prog.update(bars[description], completed=done, total=total)
 
         yield update
+
+
+def agents_progress(console, disable: bool):
+    """The bar of trained agents that `run` and `claims` draw (description, bar, done/total
+    "agents", elapsed)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("agents"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=disable,
+    )

@@ -111,8 +111,7 @@ def _checked_run(args: argparse.Namespace, painter) -> int:
 
 
 def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
+    from dronecoach.cli.progress import agents_progress
     from dronecoach.experiment.config import DirectChannelConfig
     from dronecoach.experiment.protocol import run_experiment
     from dronecoach.experiment.report import write_report
@@ -123,15 +122,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
 
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
     total = len(config.scenarios) * len(config.conditions) * config.agents
-    progress = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("agents"),
-        TimeElapsedColumn(),
-        console=console,
-        disable=args.quiet,
-    )
+    progress = agents_progress(console, args.quiet)
     channel = _channel(config, base_dir, args.quiet, console)
     # A lossy channel's cost in learning: the same seeds through the lossless channel (cheap on
     # the grid; on the physics backend it would double the run, so it is skipped there).
