@@ -37,6 +37,7 @@ from dronecoach.physics.controller import (
     P_KXZ,
     P_MASS,
     P_YAW_PRIORITY,
+    _yaw_within_limits,
 )
 from dronecoach.physics.model import GRAVITY
 
@@ -136,16 +137,7 @@ def velocity_control(qpos, qvel, ctrl, force, w, par, noise):
     mz = jz * (-par[P_KRZ] * erz - par[P_KWZ] * (wbz - e22 * r)) + (jy - jx) * wbx * wby
     fmax = par[P_FMAX]
     if par[P_YAW_PRIORITY] > 0.5:
-        lo, hi = -math.inf, math.inf
-        for i in range(4):
-            o = 17 + 4 * i
-            a = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my
-            b = par[o + 3]
-            if b > 0.0:
-                lo, hi = max(lo, -a / b), min(hi, (fmax - a) / b)
-            elif b < 0.0:
-                lo, hi = max(lo, (fmax - a) / b), min(hi, -a / b)
-        mz = 0.0 if lo > hi else _clip(mz, lo, hi)
+        mz = _yaw_within_limits(thrust, mx, my, mz, par, fmax)
     for i in range(4):
         o = 17 + 4 * i
         u = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my + par[o + 3] * mz
