@@ -71,16 +71,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _checked_run(args, painter)
 
 
+def _with_seed(config, seed: int | None):
+    """The config with `--seed` as its root seed (tabular or deep: both are pydantic)."""
+    if seed is None:
+        return config
+    if seed < 0:
+        raise UserError(f"--seed must be >= 0, got {seed}")
+    return config.model_copy(update={"seed": seed})
+
+
 def _checked_run(args: argparse.Namespace, painter) -> int:
     from dronecoach.experiment.config import load_config
     from dronecoach.experiment.run_folder import RunFolder
 
     console = _console()
     config = load_config(args.experiment)
-    if args.seed is not None:
-        if args.seed < 0:
-            raise UserError(f"--seed must be >= 0, got {args.seed}")
-        config = config.model_copy(update={"seed": args.seed})
+    config = _with_seed(config, args.seed)
     if args.backend is not None:
         config = config.model_copy(update={"backend": args.backend})
     executor_settings(args)
@@ -197,10 +203,7 @@ def _run_deep(args: argparse.Namespace) -> int:
     from dronecoach.deep.experiment import check_framework, run_experiment
 
     config = load_deep_config(args.experiment)
-    if args.seed is not None:
-        if args.seed < 0:
-            raise UserError(f"--seed must be >= 0, got {args.seed}")
-        config = config.model_copy(update={"seed": args.seed})
+    config = _with_seed(config, args.seed)
     if args.backend is not None:
         raise UserError("--backend does not apply to a deep experiment: it flies UAVFlight-v0")
     executor_settings(args)
