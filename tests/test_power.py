@@ -67,11 +67,15 @@ def test_claims_agents_cli(tmp_path, capsys):
     )
     out = tmp_path / "power"
     assert main(["claims", str(exp), "--agents", "2,4", "--seeds", "0-1", "--out", str(out)]) == 0
+    assert "━" in capsys.readouterr().err  # the progress bar is drawn by default
     assert (out / "power.md").exists() and (out / "power.png").exists()
     assert (
         "not reached at 4" in (out / "power.md").read_text()
         or "| 2 |" in (out / "power.md").read_text()
     )
+    quiet = ["--no-progress", "--out", str(tmp_path / "quiet")]
+    assert main(["claims", str(exp), "--agents", "2", "--seeds", "0", *quiet]) == 0
+    assert "━" not in capsys.readouterr().err  # --no-progress: no bar at all
     assert main(["claims", str(exp), "--agents", "1,x", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
     assert "--agents" in capsys.readouterr().err

@@ -32,7 +32,7 @@ def cmd_power(args: argparse.Namespace, config, seeds: list[int], console) -> in
     agents = parse_agents(args.agents)  # before any folder is touched
     settings = executor_settings(args)
     t0 = time.perf_counter()
-    with make_executor(*settings) as executor, rich_progress() as progress:
+    with make_executor(*settings) as executor, rich_progress(args.no_progress) as progress:
         result = power_rows(config, agents, seeds, executor, progress)
     paths = write_power(result, Path(args.out))
     for (claim, scenario), n in needed(power_table(result), HEADLINE.short).items():

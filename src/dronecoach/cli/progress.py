@@ -7,8 +7,9 @@ from contextlib import contextmanager
 
 
 @contextmanager
-def rich_progress() -> Iterator[Callable[[str, int, int], None]]:
-    """A `progress(description, done, total)` callback drawing rich progress bars."""
+def rich_progress(disable: bool = False) -> Iterator[Callable[[str, int, int], None]]:
+    """A `progress(description, done, total)` callback drawing rich progress bars (none when
+    `disable`; messages still print)."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
@@ -21,6 +22,7 @@ def rich_progress() -> Iterator[Callable[[str, int, int], None]]:
         TimeRemainingColumn(),
         console=console,
         transient=False,
+        disable=disable,
     ) as prog:
 
         def update(description: str, done: int, total: int) -> None:
