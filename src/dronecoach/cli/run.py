@@ -156,6 +156,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
             done=done,
             on_trainer=folder.save_trainer,
             keep_q=False,  # the journal keeps the tables a resume needs
+            pack=folder.packer(MAIN),  # journal lines and rows formatted on the workers
         )
         baseline = None
         if baseline_config is not None:
@@ -167,6 +168,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
                 on_batch=recorder(BASELINE, bar),
                 done=done,
                 keep_q=False,
+                pack=folder.packer(BASELINE),
             )
         result.compute_cells(executor)  # the bootstrap on the workers, while they are there
     try:

@@ -160,8 +160,8 @@ def _returns(results: list[AgentResult], config: ExperimentConfig) -> list[tuple
         (
             sc,
             cond,
-            np.array([[e.env_return for e in a.episodes] for a in g]),
-            np.array([[e.received_return for e in a.episodes] for a in g]),
+            np.array([a.column("env_return") for a in g]).reshape(len(g), -1),
+            np.array([a.column("received_return") for a in g]).reshape(len(g), -1),
         )
         for (sc, cond), g in groups.items()
     ]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 
 import numpy as np
@@ -112,6 +112,39 @@ def _drop_q(agents: list[AgentResult]) -> None:
 _NO_Q = np.zeros((0, 0))
 
 
+def _trainer_key(r: AgentResult) -> tuple:
+    return (-r.mean_return, r.std_return, r.agent)  # pick_trainer's order
+
+
+def _best_per_scenario(agents: list[AgentResult], pool: str) -> dict[str, AgentResult]:
+    best: dict[str, AgentResult] = {}
+    for r in agents:
+        if r.condition == pool and (
+            r.scenario not in best or _trainer_key(r) < _trainer_key(best[r.scenario])
+        ):
+            best[r.scenario] = r
+    return best
+
+
+def _run_chunk(
+    pack: Callable[[list[AgentResult]], list[AgentResult]] | None,
+    keep_q: bool,
+    pool: str | None,
+    tasks: list[AgentTask],
+) -> list[AgentResult]:
+    """A worker chunk: train (run_tasks), then `pack` it (a run folder formats its journal
+    lines here), then, unless `keep_q`, drop the Q-tables nothing will ask for before they
+    travel back: all of them, or with a trainer `pool` condition all but the chunk's best
+    pool agent per scenario (the trainer is the best of the chunks' best)."""
+    results = run_tasks(tasks)
+    if pack is not None:
+        results = pack(results)
+    if not keep_q:
+        best = _best_per_scenario(results, pool) if pool is not None else {}
+        _drop_q([r for r in results if best.get(r.scenario) is not r])
+    return results
+
+
 def run_experiment(
     config: ExperimentConfig,
     executor: Executor | None = None,
@@ -123,6 +156,7 @@ def run_experiment(
     on_trainer: Callable[[str, np.ndarray], None] | None = None,
     on_batch: Callable[[list[AgentResult]], None] | None = None,
     keep_q: bool = True,
+    pack: Callable[[list[AgentResult]], list[AgentResult]] | None = None,
 ) -> ExperimentResult:
     """Run every phase of the experiment; `on_agent` is called as each agent finishes.
 
@@ -132,8 +166,13 @@ def run_experiment(
     (a resumed run). `on_trainer(label, q)` is called as each scenario's trainer is chosen.
     `on_batch(agents)` is called with each chunk of agents as it comes back from a worker
     (after `on_agent` for each of them). `keep_q=False` drops each agent's Q-table once
-    nothing in the protocol needs it (after the callbacks, and after the trainer choice for
-    the pool): the result then holds episodes only, which is what bounds a large run's memory.
+    nothing in the protocol needs it (after the callbacks, or with a `pack` after the pack;
+    the pool's as soon as a better pool agent comes back, the best after the trainer choice):
+    the result then holds episodes only, which is what bounds a large run's memory. With a
+    `pack` the tables are dropped on the workers already (all but each chunk's best pool
+    agent per scenario), so they never travel back. `pack(chunk)` runs on the worker after training (it
+    must be picklable and return the chunk's agents, e.g. a run folder's `packer`): what
+    `on_batch` then receives.
     """
     done = done or {}
     executor = executor or SerialExecutor()
@@ -149,10 +188,24 @@ def run_experiment(
         scenario_label(s): transition_table(s, rewards, config.world) for s in config.scenarios
     }
 
-    def execute(tasks: list[AgentTask]) -> list[AgentResult]:
+    best: dict[str, AgentResult] = {}  # the trainer pool's best so far, per scenario
+
+    def execute(tasks: list[AgentTask], pool: str | None) -> list[AgentResult]:
         keys = [(scenario_label(t.scenario), t.condition.name, t.agent) for t in tasks]
         kept = [done[k] for k in keys if k in done]
         todo = [t for t, k in zip(tasks, keys, strict=True) if k not in done]
+
+        def _keep_best(chunk: list[AgentResult]) -> None:
+            # Only the best pool agent per scenario keeps its Q-table (pick_trainer's choice).
+            for label, r in _best_per_scenario(chunk, pool).items():
+                if label not in best or _trainer_key(r) < _trainer_key(best[label]):
+                    if label in best:
+                        _drop_q([best[label]])
+                    best[label] = r
+            _drop_q([r for r in chunk if best.get(r.scenario) is not r])
+
+        if not keep_q and pool is not None:
+            _keep_best(kept)
 
         def on_done(i: int, chunk: list[AgentResult]) -> None:
             for r in chunk:
@@ -160,17 +213,23 @@ def run_experiment(
                     on_agent(r)
             if on_batch:
                 on_batch(chunk)
-            if not keep_q and (advised_phase or not advised):
-                _drop_q(chunk)
+            if not keep_q:
+                if pool is None:
+                    _drop_q(chunk)
+                else:
+                    _keep_best(chunk)
 
         n_chunks = max(executor.workers * 4, -(-len(todo) // CHUNK_AGENTS))
-        ran = executor.run(run_tasks, chunked(todo, n_chunks), on_done)
+        # Without a pack the callbacks here may still need the tables: drop them after those.
+        work = partial(_run_chunk, pack, keep_q or pack is None, pool)
+        ran = executor.run(work, chunked(todo, n_chunks), on_done)
         return kept + [r for chunk in ran for r in chunk]
 
     plain = [c for c in config.conditions if not c.advised]
     advised = [c for c in config.conditions if c.advised]
-    advised_phase = False
-    results = execute(make_tasks(config, plain))  # phase 1
+    # The pool the trainer is picked from (its agents' Q-tables are needed until then).
+    pool = plain[0].name if plain and advised and config.trainer.source != "files" else None
+    results = execute(make_tasks(config, plain), pool)  # phase 1
 
     trainers: dict[str, Trainer] = {}
     trainer_tables: dict[str, np.ndarray] = {}
@@ -184,8 +243,7 @@ def run_experiment(
                 on_trainer(label, trainer_tables[label])
         if not keep_q:
             _drop_q(results)  # the pool's tables: the trainers are chosen
-        advised_phase = True
-        results += execute(make_tasks(config, advised, trainers, channel_table))  # phase 3
+        results += execute(make_tasks(config, advised, trainers, channel_table), None)  # phase 3
     order = {c.name: i for i, c in enumerate(config.conditions)}
     scen = {scenario_label(s): i for i, s in enumerate(config.scenarios)}
     results.sort(key=lambda r: (scen[r.scenario], order[r.condition], r.agent))

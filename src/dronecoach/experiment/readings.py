@@ -239,8 +239,8 @@ def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str],
         (
             scenario,
             condition,
-            np.array([[e.env_return for e in a.episodes] for a in group]),
-            np.array([[e.received_return for e in a.episodes] for a in group]),
+            _returns(group, "env_return"),
+            _returns(group, "received_return"),
         )
         for (scenario, condition), group in groups.items()
     ]
@@ -249,6 +249,11 @@ def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str],
     else:
         cells = [cell_statistics_of(item) for item in items]
     return {(c.scenario, c.condition): c for c in cells}
+
+
+def _returns(group: Sequence, name: str) -> np.ndarray:
+    """(agents, episodes) of one return field of AgentResults (read column-wise)."""
+    return np.array([a.column(name) for a in group]).reshape(len(group), -1)
 
 
 def cell_statistics_of(item: tuple[str, str, np.ndarray, np.ndarray]) -> CellStatistics:

@@ -20,7 +20,7 @@ from dronecoach.experiment.readings import (
 from dronecoach.experiment.results import ExperimentResult
 from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.experiment.tasks import scenario_label
-from dronecoach.learning.qlearning import EpisodeStats
+from dronecoach.learning.qlearning import EpisodeStats, EpisodeTable
 from dronecoach.reporting import REJECTED, Painter, md_table
 
 # Millán-Arias et al., SCCC 2022, Table "Average and standard deviation of the reward obtained
@@ -53,10 +53,11 @@ def channel_sections(
     from dronecoach.core.actions import ACTION_NAMES, EVALUATION_NAMES
 
     name = result.channel_name
-    episodes = [e for a in result.agents for e in a.episodes]
     empty = EpisodeStats()
-    act = sum((e.action_confusion for e in episodes), empty.action_confusion)
-    ev = sum((e.evaluation_confusion for e in episodes), empty.evaluation_confusion)
+    act, ev = empty.action_confusion, empty.evaluation_confusion
+    for a in result.agents:  # summed agent by agent from the tables (no object per episode)
+        a_act, a_ev = EpisodeTable.of(a.episodes).confusion_totals()
+        act, ev = act + a_act, ev + a_ev
     expected = result.channel.confusion() if result.channel is not None else None
     rows, drawn = [], []
     for kind, m, labels, exp in (
@@ -99,7 +100,7 @@ def channel_sections(
         advised = {
             (a.scenario, a.condition)
             for a in result.agents
-            if any(e.action_advice_intended + e.reward_advice_intended for e in a.episodes)
+            if (a.column("action_advice_intended") + a.column("reward_advice_intended")).any()
         }
         painter.draw(
             "dronecoach.experiment.figures:channel_comparison",
@@ -410,7 +411,7 @@ def per_agent_cost(result: ExperimentResult) -> dict[tuple[str, str], tuple[list
     for a in result.agents:
         wall, steps = out.setdefault((a.scenario, a.condition), ([], []))
         wall.append(float(sum(a.wall_seconds)))
-        steps.append(int(sum(e.steps for e in a.episodes)))
+        steps.append(int(a.column("steps").sum()))
     return out
 
 
@@ -435,7 +436,7 @@ def trainer_curves(result: ExperimentResult) -> dict[str, np.ndarray]:
     for scenario in dict.fromkeys(a.scenario for a in result.agents):
         pool = [a for a in result.agents if a.scenario == scenario and a.condition == plain[0]]
         if pool:
-            out[scenario] = np.array([e.env_return for e in pick_trainer(pool).episodes])
+            out[scenario] = pick_trainer(pool).column("env_return")
     return out
 
 

@@ -24,6 +24,7 @@ from dronecoach.core.transitions import TransitionTable
 from dronecoach.experiment.config import ExperimentConfig
 from dronecoach.experiment.readings import READINGS, CellStatistics, statistics_by_cell
 from dronecoach.experiment.tasks import AgentResult
+from dronecoach.learning.qlearning import STATS, EpisodeTable
 from dronecoach.learning.trainer import save_q
 
 EPISODE_COLUMNS = (
@@ -128,7 +129,7 @@ def curves_of(agents: Iterable[AgentResult]) -> Curves:
     return {
         scenario: {
             cond: tuple(
-                np.array([[getattr(e, attr) for e in a.episodes] for a in group])
+                np.array([a.column(attr) for a in group]).reshape(len(group), -1)
                 for attr in ("env_return", "received_return")
             )
             for cond, group in conds.items()
@@ -142,40 +143,45 @@ def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
     return [dict(zip(EPISODE_COLUMNS, row, strict=True)) for row in episode_tuples(agents)]
 
 
+# episodes.csv's integer columns after the two returns, as slots of the learners' stats vector
+_INT_STATS = [
+    STATS.index(n)
+    for n in (
+        "steps",
+        "collisions",
+        "reached",
+        "action_advice_intended",
+        "action_advice_delivered",
+        "action_advice_different",
+        "reward_advice_intended",
+        "reward_advice_delivered",
+        "reward_advice_different",
+    )
+]
+_RETURNS = [STATS.index("env_return"), STATS.index("received_return")]
+
+
 def episode_tuples(agents: Iterable[AgentResult]) -> list[tuple]:
     """The per-episode table's rows as tuples in EPISODE_COLUMNS order (what a writer needs
-    without building a dict per row)."""
+    without building a dict per row), read column-wise from each agent's EpisodeTable."""
     rows = []
     for a in agents:
-        for i, (e, wall) in enumerate(zip(a.episodes, a.wall_seconds, strict=True)):
-            intended = e.action_advice_intended + e.reward_advice_intended
-            delivered = e.action_advice_delivered + e.reward_advice_delivered
-            different = e.action_advice_different + e.reward_advice_different
-            rows.append(
-                (
-                    a.scenario,
-                    a.condition,
-                    a.agent,
-                    i,
-                    e.env_return,
-                    e.received_return,
-                    e.steps,
-                    e.collisions,
-                    int(e.reached),
-                    e.action_advice_intended,
-                    e.action_advice_delivered,
-                    e.action_advice_different,
-                    e.reward_advice_intended,
-                    e.reward_advice_delivered,
-                    e.reward_advice_different,
-                    intended,
-                    delivered,
-                    different,
-                    different,  # advice_misheard
-                    intended - delivered,  # advice_rejected
-                    wall,
-                )
-            )
+        stats = EpisodeTable.of(a.episodes).stats
+        if len(stats) != len(a.wall_seconds):
+            raise ValueError(f"{len(stats)} episodes but {len(a.wall_seconds)} wall times")
+        counts = stats[:, _INT_STATS].astype(np.int64)
+        intended = counts[:, 3] + counts[:, 6]
+        delivered = counts[:, 4] + counts[:, 7]
+        different = counts[:, 5] + counts[:, 8]
+        ints = np.column_stack(
+            [counts, intended, delivered, different, different, intended - delivered]
+        ).tolist()  # the last two: advice_misheard, advice_rejected
+        returns = stats[:, _RETURNS].tolist()
+        head = (a.scenario, a.condition, a.agent)
+        rows += [
+            (*head, i, *r, *n, wall)
+            for i, (r, n, wall) in enumerate(zip(returns, ints, a.wall_seconds, strict=True))
+        ]
     return rows
 
 
@@ -203,33 +209,32 @@ def summary_rows(
     stats = cells if cells is not None else statistics_by_cell(agents)
     rows = []
     for (scenario, condition), group in groups.items():
-        mean, std, lo, hi = mean_ci([a.mean_return for a in group])
-        received = [float(np.mean([e.received_return for e in a.episodes])) for a in group]
+        # Agent-wise means row by row (numpy reduces each row as it would the agent alone).
+        table = np.stack([EpisodeTable.of(a.episodes).stats for a in group])
+        means = table[:, :, _RETURNS[0]].copy().mean(axis=-1)
+        mean, std, lo, hi = mean_ci(means.tolist())
+        received = table[:, :, _RETURNS[1]].copy().mean(axis=-1).tolist()
         _, _, rlo, rhi = mean_ci(received)
-        eps = [e for a in group for e in a.episodes]
+        flat = table.reshape(-1, table.shape[-1])
+        counts = flat[:, _INT_STATS].astype(np.int64)
+        steps = counts[:, 0]
         cell = stats[(scenario, condition)]
         row = {
             "scenario": scenario,
             "condition": condition,
             "agents": len(group),
-            "episodes": len(group[0].episodes),
+            "episodes": table.shape[1],
             "mean_return": mean,
             "std_return": std,
             "ci95_low": lo,
             "ci95_high": hi,
             "mean_received_return": float(np.mean(received)),
-            "mean_steps": float(np.mean([e.steps for e in eps])),
-            "reached_rate": float(np.mean([e.reached for e in eps])),
-            "total_steps": int(sum(e.steps for e in eps)),
-            "advice_intended": sum(
-                e.action_advice_intended + e.reward_advice_intended for e in eps
-            ),
-            "advice_delivered": sum(
-                e.action_advice_delivered + e.reward_advice_delivered for e in eps
-            ),
-            "advice_different": sum(
-                e.action_advice_different + e.reward_advice_different for e in eps
-            ),
+            "mean_steps": float(np.mean(steps)),
+            "reached_rate": float(np.mean(counts[:, 2] != 0)),
+            "total_steps": int(steps.sum()),
+            "advice_intended": int(counts[:, 3].sum() + counts[:, 6].sum()),
+            "advice_delivered": int(counts[:, 4].sum() + counts[:, 7].sum()),
+            "advice_different": int(counts[:, 5].sum() + counts[:, 8].sum()),
             "wall_seconds": float(sum(sum(a.wall_seconds) for a in group)),
             "mean_received": float(np.mean(received)),
             "ci95_received_low": rlo,

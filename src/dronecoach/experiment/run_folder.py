@@ -22,6 +22,7 @@ import base64
 import contextlib
 import csv
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -38,7 +39,7 @@ from dronecoach.errors import UserError
 from dronecoach.experiment.config import ExperimentConfig
 from dronecoach.experiment.results import EPISODE_COLUMNS, episode_tuples
 from dronecoach.experiment.tasks import AgentResult, scenario_label, transition_table
-from dronecoach.learning.qlearning import EpisodeStats
+from dronecoach.learning.qlearning import STATS, EpisodeStats, EpisodeTable
 from dronecoach.output_folder import FolderLock, check_writable, disk_error
 
 JOURNAL = "agents.jsonl"
@@ -87,26 +88,46 @@ def _unpack(value: dict[str, Any]) -> np.ndarray:
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(EpisodeStats))
+_CAST = {f.name: f.type for f in dataclasses.fields(EpisodeStats)}
 
 
-def _columns(episodes: list[EpisodeStats]) -> dict[str, Any]:
-    """Episodes field by field (every EpisodeStats field; arrays stacked, floats exact)."""
+def _columns(episodes: Sequence[EpisodeStats]) -> dict[str, Any]:
+    """Episodes field by field (every EpisodeStats field; arrays stacked, floats exact), read
+    from the episodes' table: the learners' float vector cast back to each field's type."""
+    table = EpisodeTable.of(episodes)
+    if not len(table):
+        return {name: [] for name in _FIELDS}
     out: dict[str, Any] = {}
     for name in _FIELDS:
-        values = [getattr(e, name) for e in episodes]
-        if values and isinstance(values[0], np.ndarray):
-            out[name] = _pack(np.stack(values))
-        elif any(isinstance(v, np.generic) for v in values):
-            out[name] = [v.item() if isinstance(v, np.generic) else v for v in values]
+        if name == "action_confusion":
+            out[name] = _pack(table.action_confusion)
+        elif name == "evaluation_confusion":
+            out[name] = _pack(table.evaluation_confusion)
         else:
-            out[name] = values  # plain Python numbers already (the learners' casts)
+            col = table.stats[:, STATS.index(name)]
+            cast = _CAST[name]
+            out[name] = (
+                col.tolist()
+                if cast == "float"
+                else (col != 0).tolist()
+                if cast == "bool"
+                else col.astype(np.int64).tolist()
+            )
     return out
 
 
-def _episodes(columns: dict[str, Any]) -> list[EpisodeStats]:
+def _episodes(columns: dict[str, Any]) -> EpisodeTable:
+    if set(columns) == set(_FIELDS) and all(isinstance(columns[n], list) for n in STATS):
+        n = len(columns[STATS[0]])
+        if n == 0:
+            return EpisodeTable(np.zeros((0, len(STATS))))
+        stats = np.array([columns[name] for name in STATS], np.float64).T
+        return EpisodeTable(
+            stats, _unpack(columns["action_confusion"]), _unpack(columns["evaluation_confusion"])
+        )
     values = {k: (_unpack(v) if isinstance(v, dict) else v) for k, v in columns.items()}
     n = len(next(iter(values.values()))) if values else 0
-    return [EpisodeStats(**{k: v[i] for k, v in values.items()}) for i in range(n)]
+    return EpisodeTable.of([EpisodeStats(**{k: v[i] for k, v in values.items()}) for i in range(n)])
 
 
 def journal_line(phase: str, agent: AgentResult, keep_q: bool) -> str:
@@ -117,7 +138,7 @@ def journal_line(phase: str, agent: AgentResult, keep_q: bool) -> str:
         "condition": agent.condition,
         "agent": agent.agent,
         "episodes": _columns(agent.episodes),
-        "wall_seconds": list(agent.wall_seconds),
+        "wall_seconds": [float(w) for w in agent.wall_seconds],
         "q": _pack(agent.q) if keep_q else None,
     }
     text = json.dumps(body, separators=(",", ":"))
@@ -136,6 +157,26 @@ def episode_text(agents: Iterable[AgentResult]) -> list[str]:
         buffer.seek(0)
         buffer.truncate()
     return out
+
+
+class Batch(list):
+    """The agents of one worker chunk with their journal lines and (main run) episode rows,
+    formatted on the worker that trained them (`pack_batch`): `record_batch` then only writes
+    the text, so the run's own process spends a write per chunk, not a format per agent."""
+
+    phase: str = MAIN
+    journal: str | None = None
+    rows: list[str] | None = None
+
+
+def pack_batch(phase: str, q_conditions: frozenset[str], agents: list[AgentResult]) -> Batch:
+    """A chunk's journal text (Q-tables of the conditions in `q_conditions`) and rows; runs
+    on a worker (`RunFolder.packer`), the same text `record_batch` would format."""
+    batch = Batch(agents)
+    batch.phase = phase
+    batch.journal = "".join(journal_line(phase, a, a.condition in q_conditions) for a in agents)
+    batch.rows = episode_text(agents) if phase == MAIN else None
+    return batch
 
 
 def read_journal(path: Path) -> tuple[dict[str, dict[AgentKey, AgentResult]], int]:
@@ -280,6 +321,11 @@ class RunFolder:
             tmp.unlink(missing_ok=True)
             raise self.failure(exc) from None
 
+    def packer(self, phase: str = MAIN):
+        """What a worker applies to its chunk (picklable): `pack_batch` for this run."""
+        conds = frozenset(c.name for c in self.config.conditions if self._keeps_q(c.name))
+        return functools.partial(pack_batch, phase, conds)
+
     def record(self, agent: AgentResult, phase: str = MAIN) -> None:
         """Keep one finished agent (a batch of one)."""
         self.record_batch([agent], phase)
@@ -289,25 +335,34 @@ class RunFolder:
         run) their episode rows, formatted once. On return they are on disk and count done."""
         if not agents:
             return
-        keep = self._keeps_q
-        text = "".join(journal_line(phase, a, keep(a.condition)) for a in agents)
+        packed = isinstance(agents, Batch) and agents.phase == phase and agents.journal is not None
+        if packed:  # formatted on the worker
+            text, rows = agents.journal, agents.rows
+        else:
+            keep = self._keeps_q
+            text = "".join(journal_line(phase, a, keep(a.condition)) for a in agents)
+            rows = None
         try:
             self._journal.write(text)
             self._journal.flush()
             os.fsync(self._journal.fileno())
             self.fsyncs += 1
             if phase == MAIN:
-                self._append_rows(agents)
+                self._append_rows(agents, rows)
         except OSError as exc:
             raise self.failure(exc) from None
+        if packed:
+            agents.journal = agents.rows = None  # on disk now: the text need not stay in memory
         done = self.done.setdefault(phase, {})
         for a in agents:
             done[(a.scenario, a.condition, a.agent)] = a
         self.recorded += len(agents)
 
-    def _append_rows(self, agents: Sequence[AgentResult]) -> None:
-        """Append agents' episode rows and remember where each agent's rows lie."""
-        texts = episode_text(agents)
+    def _append_rows(self, agents: Sequence[AgentResult], texts: list[str] | None = None) -> None:
+        """Append agents' episode rows (`texts`: already formatted) and remember where each
+        agent's rows lie."""
+        if texts is None:
+            texts = episode_text(agents)
         at = self._rows_at
         for agent, t in zip(agents, texts, strict=True):
             size = len(t.encode(self._episodes.encoding))

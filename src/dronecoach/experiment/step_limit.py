@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+
 from dronecoach.core.transitions import TransitionTable
 from dronecoach.experiment.tasks import AgentResult
 
@@ -21,8 +23,9 @@ def cut_off(agents: Sequence[AgentResult], max_steps: int) -> dict[str, tuple[in
     out: dict[str, tuple[int, int]] = {}
     for a in agents:
         hit, n = out.get(a.scenario, (0, 0))
-        hit += sum(not e.reached and e.steps >= max_steps for e in a.episodes)
-        out[a.scenario] = (hit, n + len(a.episodes))
+        steps, reached = a.column("steps"), a.column("reached")
+        hit += int(np.sum((reached == 0) & (steps >= max_steps)))
+        out[a.scenario] = (hit, n + len(steps))
     return out
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -27,7 +28,12 @@ from dronecoach.core.transitions import (
 )
 from dronecoach.experiment.config import ConditionConfig, ExperimentConfig, WorldConfig
 from dronecoach.learning import kernel
-from dronecoach.learning.qlearning import EpisodeStats, QLearningConfig, run_episode
+from dronecoach.learning.qlearning import (
+    EpisodeStats,
+    EpisodeTable,
+    QLearningConfig,
+    run_episode,
+)
 from dronecoach.learning.schedule import advice_rate
 from dronecoach.learning.trainer import Trainer
 
@@ -60,22 +66,32 @@ class AgentTask:
 
 @dataclass
 class AgentResult:
-    """One trained agent: per-episode statistics, wall time per episode, final Q-table."""
+    """One trained agent: per-episode statistics, wall time per episode, final Q-table.
+
+    `episodes` is a sequence of EpisodeStats; the learners give an EpisodeTable (the same
+    episodes as arrays), which is what a large run keeps (`column` reads it without building
+    an object per episode)."""
 
     scenario: str
     condition: str
     agent: int
-    episodes: list[EpisodeStats]
-    wall_seconds: list[float]
+    episodes: Sequence[EpisodeStats]
+    wall_seconds: Sequence[float]
     q: np.ndarray
+
+    def column(self, name: str = "env_return") -> np.ndarray:
+        """One scalar field of every episode as a float64 array (`env_return` by default)."""
+        if isinstance(self.episodes, EpisodeTable):
+            return self.episodes.column(name)
+        return np.array([getattr(e, name) for e in self.episodes], np.float64)
 
     @property
     def mean_return(self) -> float:
-        return float(np.mean([e.env_return for e in self.episodes]))
+        return float(np.mean(self.column()))
 
     @property
     def std_return(self) -> float:
-        return float(np.std([e.env_return for e in self.episodes]))
+        return float(np.std(self.column()))
 
 
 def agent_seed(root: int, scenario: str, condition: str, agent: int) -> np.random.SeedSequence:
@@ -185,7 +201,7 @@ def run_task(task: AgentTask) -> AgentResult:
         episodes.append(stats)
         steps += stats.steps
         walls.append(time.perf_counter() - t0)
-    return AgentResult(label, cond.name, task.agent, episodes, walls, q)
+    return AgentResult(label, cond.name, task.agent, EpisodeTable.of(episodes), walls, q)
 
 
 def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:

@@ -51,7 +51,7 @@ from dronecoach.learning.qlearning import (
     RS_ADVICE,
     STATS,
     STEPS,
-    EpisodeStats,
+    EpisodeTable,
     QLearningConfig,
 )
 from dronecoach.learning.schedule import AdviceRate, advice_rate
@@ -183,7 +183,7 @@ def run_episodes(q, world, learner, advice, channel, out, rng, world_rng, max_st
 class AgentRun:
     """Everything one agent's training produced."""
 
-    episodes: list[EpisodeStats]
+    episodes: EpisodeTable  # a Sequence[EpisodeStats], kept as the kernel's arrays
     wall_seconds: list[float]
     q: np.ndarray
 
@@ -252,10 +252,7 @@ def run_agent(
     # One call runs every episode: split its wall time over episodes by their steps.
     steps = out.stats[:, STEPS]
     walls = list(wall * steps / max(steps.sum(), 1))
-    result = [
-        EpisodeStats.from_record(*parts)
-        for parts in zip(out.stats, out.action_confusion, out.evaluation_confusion, strict=True)
-    ]
+    result = EpisodeTable(out.stats, out.action_confusion, out.evaluation_confusion)
     return AgentRun(result, walls, q)
 
 

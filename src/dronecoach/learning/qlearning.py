@@ -117,6 +117,122 @@ _CASTS = tuple(
 )
 
 
+def _small(counts: np.ndarray) -> np.ndarray | None:
+    """Non-negative counts in the smallest unsigned dtype that holds them (None: all zero)."""
+    top = int(counts.max()) if counts.size else 0
+    if top == 0:
+        return None
+    for dtype in (np.uint8, np.uint16, np.uint32):
+        if top <= np.iinfo(dtype).max:
+            return counts.astype(dtype)
+    return np.ascontiguousarray(counts, np.int64)
+
+
+class EpisodeTable(Sequence[EpisodeStats]):
+    """An agent's episodes as the learner's arrays: what a list of EpisodeStats holds, column
+    by column, in about a tenth of the memory (the kernel's record, kept as it comes).
+
+    `stats` is (episodes, len(STATS)) float64 in STATS order (the vector both learners fill);
+    the confusion matrices are kept in the smallest dtype that holds their counts, or not at
+    all where they are zero (an unadvised agent). Indexing or iterating gives the same
+    EpisodeStats the list would; `column(name)` and the `*_confusion` arrays (int64) are what
+    tables, statistics and the journal read without building an object per episode.
+    """
+
+    __slots__ = ("_action", "_evaluation", "stats")
+
+    def __init__(
+        self,
+        stats: np.ndarray,
+        action_confusion: np.ndarray | None = None,
+        evaluation_confusion: np.ndarray | None = None,
+    ):
+        self.stats = np.ascontiguousarray(stats, np.float64).reshape(-1, len(STATS))
+        self._action = None if action_confusion is None else _small(action_confusion)
+        self._evaluation = None if evaluation_confusion is None else _small(evaluation_confusion)
+
+    @classmethod
+    def of(cls, episodes: Sequence[EpisodeStats]) -> EpisodeTable:
+        """The table of episodes (itself when it already is one)."""
+        if isinstance(episodes, EpisodeTable):
+            return episodes
+        stats = np.array([[getattr(e, n) for n in STATS] for e in episodes], np.float64)
+        if not episodes:
+            return cls(stats.reshape(0, len(STATS)))
+        act = np.stack([e.action_confusion for e in episodes])
+        ev = np.stack([e.evaluation_confusion for e in episodes])
+        return cls(stats, act, ev)
+
+    def __len__(self) -> int:
+        return self.stats.shape[0]
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            act, ev = self._action, self._evaluation
+            return EpisodeTable(
+                self.stats[i],
+                None if act is None else act[i],
+                None if ev is None else ev[i],
+            )
+        act, ev = self.action_confusion_of(i), self.evaluation_confusion_of(i)
+        return EpisodeStats.from_record(self.stats[i], act, ev)
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self[i]
+
+    def __reduce__(self):
+        return (_table_from, (self.stats, self._action, self._evaluation))
+
+    def column(self, name: str) -> np.ndarray:
+        """One scalar field over the episodes, a contiguous float64 array (ints and bools as
+        their float values, as the learners count them)."""
+        return self.stats[:, STATS.index(name)].copy()
+
+    def action_confusion_of(self, i: int) -> np.ndarray:
+        if self._action is None:
+            return _action_confusion()
+        return self._action[i].astype(np.int64)
+
+    def evaluation_confusion_of(self, i: int) -> np.ndarray:
+        if self._evaluation is None:
+            return _evaluation_confusion()
+        return self._evaluation[i].astype(np.int64)
+
+    @property
+    def action_confusion(self) -> np.ndarray:
+        """(episodes, *ACTION_CONFUSION) int64."""
+        if self._action is None:
+            return np.zeros((len(self), *ACTION_CONFUSION), np.int64)
+        return self._action.astype(np.int64)
+
+    @property
+    def evaluation_confusion(self) -> np.ndarray:
+        """(episodes, *EVALUATION_CONFUSION) int64."""
+        if self._evaluation is None:
+            return np.zeros((len(self), *EVALUATION_CONFUSION), np.int64)
+        return self._evaluation.astype(np.int64)
+
+    def confusion_totals(self) -> tuple[np.ndarray, np.ndarray]:
+        """Both confusion matrices summed over the episodes (int64)."""
+        act = np.zeros(ACTION_CONFUSION, np.int64)
+        ev = np.zeros(EVALUATION_CONFUSION, np.int64)
+        if self._action is not None:
+            act += self._action.sum(axis=0, dtype=np.int64)
+        if self._evaluation is not None:
+            ev += self._evaluation.sum(axis=0, dtype=np.int64)
+        return act, ev
+
+    def __repr__(self) -> str:
+        return f"EpisodeTable({len(self)} episodes)"
+
+
+def _table_from(stats, action, evaluation) -> EpisodeTable:
+    table = EpisodeTable.__new__(EpisodeTable)
+    table.stats, table._action, table._evaluation = stats, action, evaluation
+    return table
+
+
 @dataclass
 class Held:
     """Step t between its two halves: taken, not yet learned from."""
