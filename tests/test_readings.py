@@ -136,6 +136,29 @@ def test_chunked_bootstrap_gives_the_bits_of_the_whole_array(
         np.testing.assert_array_equal(got.replicates[col], reps, err_msg=col)
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.one_of(st.integers(0, 300), st.integers(300, 200_000)),
+    scale=st.floats(1e-3, 1e9),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_compiled_pairwise_sum_is_numpys_sum_bit_for_bit(n, scale, seed):
+    """The compiled sums the bootstrap uses add in numpy's own pairwise order, for any length
+    (blocks, halvings at multiples of 8) and values whose sums round."""
+    from dronecoach.experiment.pairwise import gathered_sums, pairwise_sum
+
+    rng = np.random.default_rng(seed)
+    a = rng.normal(0, scale, size=(2, n))
+    assert pairwise_sum(a[1], 0, n) == np.add.reduce(a[1])
+    assert pairwise_sum(a.ravel(), n, n) == np.add.reduce(a, axis=1)[1]
+    if n:
+        x = a[:, : max(1, n // 50)].T.copy()  # (agents, episodes)
+        idx = rng.integers(0, len(x), size=(3, len(x)))
+        out = np.empty(3)
+        gathered_sums(x, idx, out)
+        np.testing.assert_array_equal(out, np.add.reduce(x[idx].reshape(3, -1), axis=1))
+
+
 def test_bootstrap_memory_is_bounded_by_the_chunk():
     """The gather buffer holds at most CHUNK_BYTES whatever the resamples (one resample's
     returns when that is larger)."""

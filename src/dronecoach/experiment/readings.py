@@ -118,7 +118,10 @@ def cell_statistics(
     reductions as the whole (samples, agents, episodes) array would, so the replicates are
     the same bits in bounded memory.
     """
-    returns = {"env": np.asarray(env, float), "received": np.asarray(received, float)}
+    returns = {
+        "env": np.ascontiguousarray(env, float),
+        "received": np.ascontiguousarray(received, float),
+    }
     agents, episodes = returns["env"].shape
     rng = bootstrap_rng(scenario, condition)
     defined = {"agents": agents > 1, "curve": episodes > 1, "episodes": agents * episodes > 1}
@@ -132,10 +135,14 @@ def cell_statistics(
             )
         for col in (Reading(measure, "agents").mean_column, *_spread_columns(measure)):
             reps[col] = np.full(samples, np.nan)
-    rows = chunk_rows(agents, episodes)
-    buffer = np.empty((min(rows, samples), agents, episodes))  # gathered returns, reused
     agent_means = {m: x.mean(axis=-1) for m, x in returns.items()}
     exact = {m: sums_are_exact(x) for m, x in returns.items()}
+    if all(exact.values()):  # nothing is gathered: a chunk holds its draws and their counts
+        rows = max(1, CHUNK_BYTES // max(1, agents * 8))
+        buffer = np.empty((0, agents, episodes))
+    else:
+        rows = chunk_rows(agents, episodes)
+        buffer = np.empty((min(rows, samples), agents, episodes))  # gathered returns, reused
     for start in range(0, samples, rows):
         stop = min(start + rows, samples)
         idx = rng.integers(0, agents, size=(stop - start, agents))
@@ -212,18 +219,21 @@ def _resample(
         if not defined["episodes"]:
             out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
             return
-    np.take(x, idx, axis=0, out=boot, mode="clip")  # x[idx]; indices are in range
-    if not exact and defined["curve"]:
-        out[Reading(measure, "curve").std_column][:] = spread(boot, "curve")
-    flat = boot.reshape(rows, n_flat)
+    from dronecoach.experiment.pairwise import gathered_sums, squared_deviation_sums
+
     if not exact:
-        mean = np.add.reduce(flat, axis=1, keepdims=True)
+        if defined["curve"]:
+            np.take(x, idx, axis=0, out=boot, mode="clip")  # x[idx]; indices are in range
+            out[Reading(measure, "curve").std_column][:] = spread(boot, "curve")
+        mean = np.empty((rows, 1))
+        gathered_sums(x, idx, mean[:, 0])  # np.add.reduce(x[idx].reshape(rows, -1), axis=1)
         np.true_divide(mean, n_flat, out=mean)
     out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
     if defined["episodes"]:
-        np.subtract(flat, mean, out=flat)
-        np.multiply(flat, flat, out=flat)
-        var = np.add.reduce(flat, axis=1)
+        # The flat variance as numpy's two-pass _var does it on the gathered chunk, fused:
+        # the squared deviations summed in numpy's pairwise order (`pairwise`).
+        var = np.empty(rows)
+        squared_deviation_sums(x, idx, np.ascontiguousarray(mean[:, 0]), var)
         np.true_divide(var, n_flat - 1, out=var)
         out[Reading(measure, "episodes").std_column][:] = np.sqrt(var)
 

@@ -1,0 +1,117 @@
+"""NumPy's pairwise summation, compiled, for the bootstrap's gathered sums (`readings`).
+
+`np.add.reduce` over a contiguous row of float64 does not add left to right: it adds blocks
+of up to 128 values with eight running sums and halves longer rows recursively (NumPy's
+`pairwise_sum`). The bootstrap's spread over all episodes is a sum of squared deviations in
+that order, so a faster form must keep the order to keep the bits. `pairwise_sum` is that
+order; `squared_deviation_sums` and `gathered_sums` gather each resampled row into a reused
+buffer and sum it so, in one compiled pass per resample instead of four array passes.
+`tests/test_readings.py` holds them to NumPy's own reductions, bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+BLOCK = 128  # NumPy's PW_BLOCKSIZE
+
+
+@njit(cache=True)
+def _block_sum(a, lo, n):
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    end = n - (n % 8)
+    while i < end:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def pairwise_sum(a, lo, n):
+    """a[lo:lo + n] summed in NumPy's pairwise order: blocks of at most 128, longer runs cut
+    in halves at a multiple of 8 and the halves' sums added. Without recursion (Numba's cache
+    does not keep recursive functions): a stack of runs and one of their sums; a run is
+    split when first met and its halves' sums added when met again (addition commutes, so
+    which half is summed first does not change a bit)."""
+    if n <= BLOCK:
+        return _block_sum(a, lo, n)
+    size = 130  # 2 x the depth (< 64 halvings) + 1
+    los = np.empty(size, np.int64)
+    ns = np.empty(size, np.int64)
+    split = np.zeros(size, np.bool_)
+    sums = np.empty(size, np.float64)
+    los[0], ns[0] = lo, n
+    top, held = 1, 0
+    while top > 0:
+        i = top - 1
+        m = ns[i]
+        if m <= BLOCK:
+            sums[held] = _block_sum(a, los[i], m)
+            held += 1
+            top -= 1
+        elif not split[i]:
+            split[i] = True
+            half = m // 2
+            half -= half % 8
+            los[top], ns[top], split[top] = los[i], half, False
+            los[top + 1], ns[top + 1], split[top + 1] = los[i] + half, m - half, False
+            top += 2
+        else:
+            held -= 1
+            sums[held - 1] = sums[held - 1] + sums[held]
+            top -= 1
+    return sums[0]
+
+
+@njit(cache=True)
+def squared_deviation_sums(x, idx, means, out):
+    """out[r] = np.add.reduce((x[idx[r]].ravel() - means[r]) ** 2): the bootstrap's sum of
+    squared deviations of resample r over all its agents' episodes, in NumPy's order."""
+    rows, agents = idx.shape
+    episodes = x.shape[1]
+    buf = np.empty(agents * episodes)
+    for r in range(rows):
+        m = means[r]
+        k = 0
+        for j in range(agents):
+            a = idx[r, j]
+            for e in range(episodes):
+                d = x[a, e] - m
+                buf[k] = d * d
+                k += 1
+        out[r] = pairwise_sum(buf, 0, k)
+
+
+@njit(cache=True)
+def gathered_sums(x, idx, out):
+    """out[r] = np.add.reduce(x[idx[r]].ravel()), in NumPy's order."""
+    rows, agents = idx.shape
+    episodes = x.shape[1]
+    buf = np.empty(agents * episodes)
+    for r in range(rows):
+        k = 0
+        for j in range(agents):
+            a = idx[r, j]
+            for e in range(episodes):
+                buf[k] = x[a, e]
+                k += 1
+        out[r] = pairwise_sum(buf, 0, k)
