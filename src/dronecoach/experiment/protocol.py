@@ -119,8 +119,10 @@ def _trainer_key(r: AgentResult) -> tuple:
 def _best_per_scenario(agents: list[AgentResult], pool: str) -> dict[str, AgentResult]:
     best: dict[str, AgentResult] = {}
     for r in agents:
-        if r.condition == pool and (
-            r.scenario not in best or _trainer_key(r) < _trainer_key(best[r.scenario])
+        if (
+            r.condition == pool
+            and r.q.size
+            and (r.scenario not in best or _trainer_key(r) < _trainer_key(best[r.scenario]))
         ):
             best[r.scenario] = r
     return best
@@ -176,7 +178,7 @@ def run_experiment(
     """
     done = done or {}
     executor = executor or SerialExecutor()
-    if config.backend == "grid":
+    if config.backend == "grid" and executor.workers == 1:  # workers warm up their own
         kernel.warm_up()
     built = channel or build_channel(config, base_dir, channel_progress)
     t0 = time.perf_counter()

@@ -169,12 +169,28 @@ class Batch(list):
     rows: list[str] | None = None
 
 
+def batch_lines(phase: str, q_conditions: frozenset[str], agents: Sequence[AgentResult]) -> str:
+    """A batch's journal lines. Of the trainer pool's conditions (`q_conditions`) only the
+    batch's best agent per scenario (pick_trainer's choice) keeps its Q-table: the best of any
+    set of journalled agents is the best of its own batch, so a resume that picks the trainer
+    again always finds its table, and the other pool agents' tables (28.8 KB each on the
+    paper's maps) are neither formatted nor written."""
+    from dronecoach.experiment.protocol import pick_trainer
+
+    pools: dict[tuple[str, str], list[AgentResult]] = {}
+    for a in agents:
+        if a.condition in q_conditions and a.q.size:
+            pools.setdefault((a.scenario, a.condition), []).append(a)
+    keep = {id(pick_trainer(pool)) for pool in pools.values()}
+    return "".join(journal_line(phase, a, id(a) in keep) for a in agents)
+
+
 def pack_batch(phase: str, q_conditions: frozenset[str], agents: list[AgentResult]) -> Batch:
-    """A chunk's journal text (Q-tables of the conditions in `q_conditions`) and rows; runs
-    on a worker (`RunFolder.packer`), the same text `record_batch` would format."""
+    """A chunk's journal text (`batch_lines`) and rows; runs on a worker (`RunFolder.packer`),
+    the same text `record_batch` would format."""
     batch = Batch(agents)
     batch.phase = phase
-    batch.journal = "".join(journal_line(phase, a, a.condition in q_conditions) for a in agents)
+    batch.journal = batch_lines(phase, q_conditions, agents)
     batch.rows = episode_text(agents) if phase == MAIN else None
     return batch
 
@@ -288,7 +304,7 @@ class RunFolder:
         # torn by the interruption never survives into the finished folder.
         keep_q = self._keeps_q
         lines = [
-            journal_line(phase, a, keep_q(a.condition))
+            journal_line(phase, a, keep_q(a.condition) and a.q.size > 0)
             for phase, d in self.done.items()
             for a in d.values()
         ]
@@ -323,8 +339,10 @@ class RunFolder:
 
     def packer(self, phase: str = MAIN):
         """What a worker applies to its chunk (picklable): `pack_batch` for this run."""
-        conds = frozenset(c.name for c in self.config.conditions if self._keeps_q(c.name))
-        return functools.partial(pack_batch, phase, conds)
+        return functools.partial(pack_batch, phase, self._q_conditions())
+
+    def _q_conditions(self) -> frozenset[str]:
+        return frozenset(c.name for c in self.config.conditions if self._keeps_q(c.name))
 
     def record(self, agent: AgentResult, phase: str = MAIN) -> None:
         """Keep one finished agent (a batch of one)."""
@@ -339,9 +357,7 @@ class RunFolder:
         if packed:  # formatted on the worker
             text, rows = agents.journal, agents.rows
         else:
-            keep = self._keeps_q
-            text = "".join(journal_line(phase, a, keep(a.condition)) for a in agents)
-            rows = None
+            text, rows = batch_lines(phase, self._q_conditions(), agents), None
         try:
             self._journal.write(text)
             self._journal.flush()

@@ -14,6 +14,7 @@ import numpy as np
 
 from dronecoach.core.transitions import TransitionTable
 from dronecoach.experiment.tasks import AgentResult
+from dronecoach.learning.qlearning import REACHED, STEPS, EpisodeTable
 
 WARN_FRACTION = 0.03  # "more than a few percent"
 
@@ -23,9 +24,9 @@ def cut_off(agents: Sequence[AgentResult], max_steps: int) -> dict[str, tuple[in
     out: dict[str, tuple[int, int]] = {}
     for a in agents:
         hit, n = out.get(a.scenario, (0, 0))
-        steps, reached = a.column("steps"), a.column("reached")
-        hit += int(np.sum((reached == 0) & (steps >= max_steps)))
-        out[a.scenario] = (hit, n + len(steps))
+        stats = EpisodeTable.of(a.episodes).stats
+        hit += int(np.count_nonzero((stats[:, REACHED] == 0) & (stats[:, STEPS] >= max_steps)))
+        out[a.scenario] = (hit, n + len(stats))
     return out
 
 

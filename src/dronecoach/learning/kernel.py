@@ -184,7 +184,7 @@ class AgentRun:
     """Everything one agent's training produced."""
 
     episodes: EpisodeTable  # a Sequence[EpisodeStats], kept as the kernel's arrays
-    wall_seconds: list[float]
+    wall_seconds: np.ndarray
     q: np.ndarray
 
 
@@ -251,7 +251,7 @@ def run_agent(
     wall = time.perf_counter() - t0
     # One call runs every episode: split its wall time over episodes by their steps.
     steps = out.stats[:, STEPS]
-    walls = list(wall * steps / max(steps.sum(), 1))
+    walls = wall * steps / max(steps.sum(), 1)  # an array: 20 floats, not 20 objects
     result = EpisodeTable(out.stats, out.action_confusion, out.evaluation_confusion)
     return AgentRun(result, walls, q)
 
