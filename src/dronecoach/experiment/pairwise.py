@@ -115,3 +115,28 @@ def gathered_sums(x, idx, out):
                 buf[k] = x[a, e]
                 k += 1
         out[r] = pairwise_sum(buf, 0, k)
+
+
+@njit(cache=True)
+def resampled_sums(x, idx, curve, total):
+    """curve[r] = x[idx[r]].sum(axis=0) and total[r] = x[idx[r]].sum(), added in draw order:
+    only where every sum of x is exact (`readings.sums_are_exact`), so any order gives numpy's
+    bits; no matrix product (a threaded BLAS spins on small products)."""
+    rows, agents = idx.shape
+    episodes = x.shape[1]
+    sums = np.empty(x.shape[0])
+    for a in range(x.shape[0]):
+        s = 0.0
+        for e in range(episodes):
+            s += x[a, e]
+        sums[a] = s
+    for r in range(rows):
+        t = 0.0
+        for e in range(episodes):
+            curve[r, e] = 0.0
+        for j in range(agents):
+            a = idx[r, j]
+            for e in range(episodes):
+                curve[r, e] += x[a, e]
+            t += sums[a]
+        total[r] = t

@@ -137,7 +137,7 @@ def cell_statistics(
             reps[col] = np.full(samples, np.nan)
     agent_means = {m: x.mean(axis=-1) for m, x in returns.items()}
     exact = {m: sums_are_exact(x) for m, x in returns.items()}
-    if all(exact.values()):  # nothing is gathered: a chunk holds its draws and their counts
+    if all(exact.values()):  # nothing is gathered: a chunk holds its draws and their sums
         rows = max(1, CHUNK_BYTES // max(1, agents * 8))
         buffer = np.empty((0, agents, episodes))
     else:
@@ -179,13 +179,6 @@ def sums_are_exact(x: np.ndarray) -> bool:
     return x.size * float(np.abs(scaled).max()) < 2.0**52  # an agent drawn every time
 
 
-def _counts(idx: np.ndarray, agents: int) -> np.ndarray:
-    """How often each agent is drawn in each resample, (resamples, agents) as floats."""
-    rows = idx.shape[0]
-    flat = (idx + agents * np.arange(rows)[:, None]).ravel()
-    return np.bincount(flat, minlength=rows * agents).reshape(rows, agents).astype(float)
-
-
 def _resample(
     measure: str,
     x: np.ndarray,
@@ -201,26 +194,30 @@ def _resample(
     The operations are numpy's own for x[idx].mean((1, 2)) and `spread`, row by row: an
     agent's mean is the same whether gathered before or after, and the flat mean and variance
     are numpy's two-pass `_var`, done in place on the gathered chunk. Where sums are `exact`
-    in any order, the sums over resampled agents (curve, mean) come from draw counts by a
-    matrix product: the same values, without gathering for them."""
+    in any order, the sums over resampled agents (curve, mean) are added in draw order by a
+    compiled loop (`pairwise.resampled_sums`): the same values, without gathering for them;
+    the spread over all episodes is a compiled pass in numpy's pairwise order."""
     rows, agents = idx.shape
     episodes = x.shape[1]
     n_flat = agents * episodes
     if defined["agents"]:
         out[Reading(measure, "agents").std_column][:] = agent_means[idx].std(axis=-1, ddof=1)
+    from dronecoach.experiment.pairwise import (
+        gathered_sums,
+        resampled_sums,
+        squared_deviation_sums,
+    )
+
     if exact:
-        counts = _counts(idx, agents)
+        curve, mean = np.empty((rows, episodes)), np.empty((rows, 1))
+        resampled_sums(x, idx, curve, mean[:, 0])
         if defined["curve"]:
-            curve = counts @ x
             np.true_divide(curve, agents, out=curve)
             out[Reading(measure, "curve").std_column][:] = curve.std(axis=-1, ddof=1)
-        mean = (counts @ x.sum(axis=-1))[:, None]
         np.true_divide(mean, n_flat, out=mean)
         if not defined["episodes"]:
             out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
             return
-    from dronecoach.experiment.pairwise import gathered_sums, squared_deviation_sums
-
     if not exact:
         if defined["curve"]:
             np.take(x, idx, axis=0, out=boot, mode="clip")  # x[idx]; indices are in range

@@ -33,6 +33,7 @@ from dronecoach.experiment.readings import (
     verdicts,
 )
 from dronecoach.fit.score import FitScore, score_setting
+from dronecoach.learning.qlearning import STATS
 from dronecoach.sweep.spec import Plan, SweepSpec, _set_path, axis_value_label, expand
 from dronecoach.sweep.store import Store
 
@@ -130,36 +131,42 @@ def collect(
 
     reading = parse_reading(spec.reading)
     axes = fitted_axes(plan)
-    stored = store.get(r.key for r in plan.runs)
-    groups: dict[str, dict[tuple[str, str], list]] = {}
+    # Runs by setting, then one setting at a time from the store (episodes decoded straight
+    # into arrays, no Q-tables loaded): memory holds one setting's episodes, not the fit's.
+    runs_of: dict[str, list] = {}
     values: dict[str, dict[str, Any]] = {}
-    broken: set[str] = set()
     for run in plan.runs:
         cell = dict(run.cell)
         setting = {a: cell[a] for a in axes}
         sid = json.dumps(setting, sort_keys=True, default=str)
         values[sid] = setting
-        key = (axis_value_label("scenario", cell["scenario"]), cell["condition"])
-        o = stored.get(run.key)
-        if o is None or not o.ok:
-            broken.add(sid)
-            continue
-        groups.setdefault(sid, {}).setdefault(key, []).append((run.replicate, o.episodes))
+        runs_of.setdefault(sid, []).append(run)
     settings = []
-    for sid, cells in groups.items():
-        if sid in broken:
-            continue
+    for sid, runs in runs_of.items():
+        stored = store.get((r.key for r in runs), with_q=False)
+        if any(r.key not in stored or not stored[r.key].ok for r in runs):
+            continue  # a missing or failed run: the setting is left out
+        cells: dict[tuple[str, str], list] = {}
+        for run in runs:
+            cell = dict(run.cell)
+            key = (axis_value_label("scenario", cell["scenario"]), cell["condition"])
+            cells.setdefault(key, []).append((run.replicate, stored[run.key].episode_stats()))
+        del stored
         stats, steps = {}, {}
-        for key, runs in cells.items():
-            runs.sort(key=lambda r: r[0])
-            env = np.array([[e.env_return for e in eps] for _, eps in runs])
-            received = np.array([[e.received_return for e in eps] for _, eps in runs])
+        for key, reps in cells.items():
+            reps.sort(key=lambda r: r[0])
+            table = np.array([t for _, t in reps]).reshape(len(reps), -1, len(STATS))
+            env = table[:, :, _RETURN].copy()
+            received = table[:, :, _RECEIVED].copy()
             stats[key] = cell_statistics(*key, env, received)
-            steps[key] = np.array([[e.steps for e in eps] for _, eps in runs])
+            steps[key] = table[:, :, _STEPS].astype(np.int64)
         score = score_setting(stats, steps, target or PAPER_TABLE, reading, spec.time_weight)
         settings.append(Setting(values[sid], stats, steps, score))
     settings.sort(key=lambda s: s.score.score)
     return settings
+
+
+_RETURN, _RECEIVED, _STEPS = (STATS.index(n) for n in ("env_return", "received_return", "steps"))
 
 
 def fitted_config(plan: Plan, setting: Setting, name: str = "paper-fitted") -> dict[str, Any]:

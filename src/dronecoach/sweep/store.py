@@ -97,6 +97,12 @@ class RunOutcome:
     def episodes(self) -> list[EpisodeStats] | None:
         return decode_episodes(self.episodes_json) if self.episodes_json is not None else None
 
+    def episode_stats(self) -> np.ndarray:
+        """The episodes as an (episodes, len(STATS)) float64 array, the learners' stats
+        vectors (what statistics read), without an EpisodeStats per episode."""
+        rows = json.loads(self.episodes_json or "[]")
+        return np.array(rows, np.float64).reshape(len(rows), len(EPISODE_FIELDS))
+
 
 def encode_episodes(episodes: Iterable[EpisodeStats]) -> str:
     """Episodes as JSON rows of EPISODE_FIELDS (floats round-trip exactly)."""
@@ -192,15 +198,17 @@ class Store:
         """Keys of runs finished successfully."""
         return {k for (k,) in self._db.execute("SELECT key FROM runs WHERE status = 'ok'")}
 
-    def get(self, keys: Iterable[str]) -> dict[str, RunOutcome]:
-        """Stored outcomes of the keys that have one."""
+    def get(self, keys: Iterable[str], with_q: bool = True) -> dict[str, RunOutcome]:
+        """Stored outcomes of the keys that have one (`with_q=False`: without Q-tables)."""
         keys = list(keys)
         out: dict[str, RunOutcome] = {}
+        q_column = "q" if with_q else "NULL"
         for i in range(0, len(keys), 500):
             part = keys[i : i + 500]
             marks = ",".join("?" * len(part))
             for key, status, error, episodes, q, wall in self._db.execute(
-                f"SELECT key, status, error, episodes, q, wall_seconds FROM runs WHERE key IN ({marks})",
+                f"SELECT key, status, error, episodes, {q_column}, wall_seconds FROM runs "
+                f"WHERE key IN ({marks})",
                 part,
             ):
                 out[key] = RunOutcome(
