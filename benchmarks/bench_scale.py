@@ -61,7 +61,12 @@ def timed(phase, fn, nested=None):
                 inside[phase][1] += dc
     return wrapper
 
-RunFolder.record_batch = timed("journaling", RunFolder.record_batch)
+worker_format = [0.0]  # seconds the workers spent formatting journal lines and rows
+_record_batch = RunFolder.record_batch
+def record_batch(self, agents, phase="main"):
+    worker_format[0] += getattr(agents, "seconds", 0.0)
+    return _record_batch(self, agents, phase)
+RunFolder.record_batch = timed("journaling", record_batch)
 RunFolder.finish_episodes = timed("journaling", RunFolder.finish_episodes)
 results.statistics_by_cell = timed("statistics", results.statistics_by_cell)
 protocol.run_experiment = timed("learning", protocol.run_experiment, "journaling")
@@ -73,6 +78,7 @@ me = resource.getrusage(resource.RUSAGE_SELF)
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)
 print("BENCH " + json.dumps({
     "code": code, "wall": wall, "phases": spent, "phase_cpu": cpu,
+    "worker_format": worker_format[0],
     "rss_mb": me.ru_maxrss / 1024, "child_rss_mb": kids.ru_maxrss / 1024,
     "cpu": me.ru_utime + me.ru_stime, "child_cpu": kids.ru_utime + kids.ru_stime,
 }))
@@ -135,6 +141,36 @@ def measure(total: int, workers: int, tmp: Path) -> dict:
     return m
 
 
+def print_goals(rows: list[dict]) -> None:
+    """Issue 20's goals beside what this run measured (peak: the run's own process)."""
+    by = {m["total"]: m for m in rows}
+    print("\nissue 20 goals | goal | measured | met")
+    if 16_000 in by:
+        m = by[16_000]
+        share = 100 * m["phases"]["learning"] / m["wall"]
+        for what, goal, got, ok in (
+            ("16,000 agents, wall", "<= 15 s", f"{m['wall']:.1f} s", m["wall"] <= 15),
+            ("16,000 agents, learning share", ">= 60 %", f"{share:.0f} %", share >= 60),
+            (
+                "16,000 agents, peak memory",
+                "<= 600 MB",
+                f"{m['rss_mb']:.0f} MB",
+                m["rss_mb"] <= 600,
+            ),
+        ):
+            print(f"{what} | {goal} | {got} | {'yes' if ok else 'no'}")
+    if 160_000 in by:
+        m = by[160_000]
+        ok = m["code"] == 0 and m["rss_mb"] <= 2048
+        print(
+            f"160,000 agents | completes, peak <= 2 GB | exit {m['code']}, {m['rss_mb']:.0f} MB "
+            f"({m['wall']:.0f} s) | {'yes' if ok else 'no'}"
+        )
+    else:
+        print("160,000 agents | completes, peak <= 2 GB | not run (--quick) | -")
+    print("paper preset summary.csv, episodes.csv | byte-identical | scripts/identity_check.py | -")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="leave out 160,000 agents")
@@ -181,6 +217,13 @@ def main() -> None:
         f"{probe['per agent']:.0f}, one fsync per batch of 500 {probe['per batch']:.0f}"
     )
     print(f"load average {os.getloadavg()[0]:.1f} at the end (wall times are under that load)")
+    print(
+        "learning = the protocol's training on the workers, which now includes formatting "
+        "journal lines and rows there (per size, worker seconds: "
+        + ", ".join(f"{m['total']:,}: {m.get('worker_format', 0.0):.1f}" for m in rows)
+        + "); journaling = the run process's writes and fsyncs"
+    )
+    print_goals(rows)
     if args.json:
         args.json.write_text(json.dumps({"sizes": rows, "fsync": probe}, indent=1))
 

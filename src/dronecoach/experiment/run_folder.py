@@ -27,6 +27,7 @@ import hashlib
 import io
 import json
 import os
+import time
 import tomllib
 import zlib
 from collections.abc import Iterable, Sequence
@@ -167,6 +168,7 @@ class Batch(list):
     phase: str = MAIN
     journal: str | None = None
     rows: list[str] | None = None
+    seconds: float = 0.0  # the worker's time formatting them
 
 
 def batch_lines(phase: str, q_conditions: frozenset[str], agents: Sequence[AgentResult]) -> str:
@@ -188,10 +190,12 @@ def batch_lines(phase: str, q_conditions: frozenset[str], agents: Sequence[Agent
 def pack_batch(phase: str, q_conditions: frozenset[str], agents: list[AgentResult]) -> Batch:
     """A chunk's journal text (`batch_lines`) and rows; runs on a worker (`RunFolder.packer`),
     the same text `record_batch` would format."""
+    t0 = time.perf_counter()
     batch = Batch(agents)
     batch.phase = phase
     batch.journal = batch_lines(phase, q_conditions, agents)
     batch.rows = episode_text(agents) if phase == MAIN else None
+    batch.seconds = time.perf_counter() - t0
     return batch
 
 

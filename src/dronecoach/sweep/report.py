@@ -59,9 +59,11 @@ TRAINER_COLUMNS = (
 def run_rows(plan: Plan, store: Store, episodes: list[list] | None = None) -> list[dict]:
     """One row per run: axis values, replicate, key, status, error, metrics; `episodes`, if
     given, gets the per-episode rows of the finished runs (`episode_columns`)."""
-    stored = store.get(r.key for r in plan.runs)
     rows = []
-    for run in plan.runs:
+    stored: dict = {}
+    for at, run in enumerate(plan.runs):
+        if at % 2000 == 0:  # the outcomes a block of runs at a time, without Q-tables
+            stored = store.get((r.key for r in plan.runs[at : at + 2000]), with_q=False)
         row = {"run": run.index, **cell_label(run.cell), "replicate": run.replicate}
         row["seed"] = run.config.seed
         row["key"] = run.key

@@ -15,6 +15,7 @@ verified rows in a fresh file (the damaged one is kept beside it) so only the re
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.errors import UserError
-from dronecoach.learning.qlearning import STATS, EpisodeStats
+from dronecoach.learning.qlearning import STATS, EpisodeStats, EpisodeTable
 
 EPISODE_FIELDS = STATS  # the scalar fields of EpisodeStats, in their declared order
 
@@ -105,8 +106,23 @@ class RunOutcome:
 
 
 def encode_episodes(episodes: Iterable[EpisodeStats]) -> str:
-    """Episodes as JSON rows of EPISODE_FIELDS (floats round-trip exactly)."""
+    """Episodes as JSON rows of EPISODE_FIELDS (floats round-trip exactly); an EpisodeTable
+    is read column-wise, each field cast back to its type (the same text)."""
+    if isinstance(episodes, EpisodeTable):
+        stats = episodes.stats
+        columns = [
+            stats[:, i].tolist()
+            if _TYPES[f] == "float"
+            else (stats[:, i] != 0).tolist()
+            if _TYPES[f] == "bool"
+            else stats[:, i].astype(np.int64).tolist()
+            for i, f in enumerate(EPISODE_FIELDS)
+        ]
+        return json.dumps([list(row) for row in zip(*columns, strict=True)])
     return json.dumps([[getattr(e, f) for f in EPISODE_FIELDS] for e in episodes])
+
+
+_TYPES = {f.name: f.type for f in dataclasses.fields(EpisodeStats)}
 
 
 def decode_episodes(text: str) -> list[EpisodeStats]:
