@@ -118,7 +118,10 @@ def cell_statistics(
     reductions as the whole (samples, agents, episodes) array would, so the replicates are
     the same bits in bounded memory.
     """
-    returns = {"env": np.asarray(env, float), "received": np.asarray(received, float)}
+    returns = {
+        "env": np.ascontiguousarray(env, float),
+        "received": np.ascontiguousarray(received, float),
+    }
     agents, episodes = returns["env"].shape
     rng = bootstrap_rng(scenario, condition)
     defined = {"agents": agents > 1, "curve": episodes > 1, "episodes": agents * episodes > 1}
@@ -132,10 +135,14 @@ def cell_statistics(
             )
         for col in (Reading(measure, "agents").mean_column, *_spread_columns(measure)):
             reps[col] = np.full(samples, np.nan)
-    rows = chunk_rows(agents, episodes)
-    buffer = np.empty((min(rows, samples), agents, episodes))  # gathered returns, reused
     agent_means = {m: x.mean(axis=-1) for m, x in returns.items()}
     exact = {m: sums_are_exact(x) for m, x in returns.items()}
+    if all(exact.values()):  # nothing is gathered: a chunk holds its draws and their sums
+        rows = max(1, CHUNK_BYTES // max(1, agents * 8))
+        buffer = np.empty((0, agents, episodes))
+    else:
+        rows = chunk_rows(agents, episodes)
+        buffer = np.empty((min(rows, samples), agents, episodes))  # gathered returns, reused
     for start in range(0, samples, rows):
         stop = min(start + rows, samples)
         idx = rng.integers(0, agents, size=(stop - start, agents))
@@ -172,13 +179,6 @@ def sums_are_exact(x: np.ndarray) -> bool:
     return x.size * float(np.abs(scaled).max()) < 2.0**52  # an agent drawn every time
 
 
-def _counts(idx: np.ndarray, agents: int) -> np.ndarray:
-    """How often each agent is drawn in each resample, (resamples, agents) as floats."""
-    rows = idx.shape[0]
-    flat = (idx + agents * np.arange(rows)[:, None]).ravel()
-    return np.bincount(flat, minlength=rows * agents).reshape(rows, agents).astype(float)
-
-
 def _resample(
     measure: str,
     x: np.ndarray,
@@ -194,36 +194,43 @@ def _resample(
     The operations are numpy's own for x[idx].mean((1, 2)) and `spread`, row by row: an
     agent's mean is the same whether gathered before or after, and the flat mean and variance
     are numpy's two-pass `_var`, done in place on the gathered chunk. Where sums are `exact`
-    in any order, the sums over resampled agents (curve, mean) come from draw counts by a
-    matrix product: the same values, without gathering for them."""
+    in any order, the sums over resampled agents (curve, mean) are added in draw order by a
+    compiled loop (`pairwise.resampled_sums`): the same values, without gathering for them;
+    the spread over all episodes is a compiled pass in numpy's pairwise order."""
     rows, agents = idx.shape
     episodes = x.shape[1]
     n_flat = agents * episodes
     if defined["agents"]:
         out[Reading(measure, "agents").std_column][:] = agent_means[idx].std(axis=-1, ddof=1)
+    from dronecoach.experiment.pairwise import (
+        gathered_sums,
+        resampled_sums,
+        squared_deviation_sums,
+    )
+
     if exact:
-        counts = _counts(idx, agents)
+        curve, mean = np.empty((rows, episodes)), np.empty((rows, 1))
+        resampled_sums(x, idx, curve, mean[:, 0])
         if defined["curve"]:
-            curve = counts @ x
             np.true_divide(curve, agents, out=curve)
             out[Reading(measure, "curve").std_column][:] = curve.std(axis=-1, ddof=1)
-        mean = (counts @ x.sum(axis=-1))[:, None]
         np.true_divide(mean, n_flat, out=mean)
         if not defined["episodes"]:
             out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
             return
-    np.take(x, idx, axis=0, out=boot, mode="clip")  # x[idx]; indices are in range
-    if not exact and defined["curve"]:
-        out[Reading(measure, "curve").std_column][:] = spread(boot, "curve")
-    flat = boot.reshape(rows, n_flat)
     if not exact:
-        mean = np.add.reduce(flat, axis=1, keepdims=True)
+        if defined["curve"]:
+            np.take(x, idx, axis=0, out=boot, mode="clip")  # x[idx]; indices are in range
+            out[Reading(measure, "curve").std_column][:] = spread(boot, "curve")
+        mean = np.empty((rows, 1))
+        gathered_sums(x, idx, mean[:, 0])  # np.add.reduce(x[idx].reshape(rows, -1), axis=1)
         np.true_divide(mean, n_flat, out=mean)
     out[Reading(measure, "agents").mean_column][:] = mean[:, 0]
     if defined["episodes"]:
-        np.subtract(flat, mean, out=flat)
-        np.multiply(flat, flat, out=flat)
-        var = np.add.reduce(flat, axis=1)
+        # The flat variance as numpy's two-pass _var does it on the gathered chunk, fused:
+        # the squared deviations summed in numpy's pairwise order (`pairwise`).
+        var = np.empty(rows)
+        squared_deviation_sums(x, idx, np.ascontiguousarray(mean[:, 0]), var)
         np.true_divide(var, n_flat - 1, out=var)
         out[Reading(measure, "episodes").std_column][:] = np.sqrt(var)
 
@@ -239,8 +246,8 @@ def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str],
         (
             scenario,
             condition,
-            np.array([[e.env_return for e in a.episodes] for a in group]),
-            np.array([[e.received_return for e in a.episodes] for a in group]),
+            _returns(group, "env_return"),
+            _returns(group, "received_return"),
         )
         for (scenario, condition), group in groups.items()
     ]
@@ -249,6 +256,11 @@ def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str],
     else:
         cells = [cell_statistics_of(item) for item in items]
     return {(c.scenario, c.condition): c for c in cells}
+
+
+def _returns(group: Sequence, name: str) -> np.ndarray:
+    """(agents, episodes) of one return field of AgentResults (read column-wise)."""
+    return np.array([a.column(name) for a in group]).reshape(len(group), -1)
 
 
 def cell_statistics_of(item: tuple[str, str, np.ndarray, np.ndarray]) -> CellStatistics:

@@ -51,7 +51,7 @@ from dronecoach.learning.qlearning import (
     RS_ADVICE,
     STATS,
     STEPS,
-    EpisodeStats,
+    EpisodeTable,
     QLearningConfig,
 )
 from dronecoach.learning.schedule import AdviceRate, advice_rate
@@ -183,8 +183,8 @@ def run_episodes(q, world, learner, advice, channel, out, rng, world_rng, max_st
 class AgentRun:
     """Everything one agent's training produced."""
 
-    episodes: list[EpisodeStats]
-    wall_seconds: list[float]
+    episodes: EpisodeTable  # a Sequence[EpisodeStats], kept as the kernel's arrays
+    wall_seconds: np.ndarray
     q: np.ndarray
 
 
@@ -251,11 +251,8 @@ def run_agent(
     wall = time.perf_counter() - t0
     # One call runs every episode: split its wall time over episodes by their steps.
     steps = out.stats[:, STEPS]
-    walls = list(wall * steps / max(steps.sum(), 1))
-    result = [
-        EpisodeStats.from_record(*parts)
-        for parts in zip(out.stats, out.action_confusion, out.evaluation_confusion, strict=True)
-    ]
+    walls = wall * steps / max(steps.sum(), 1)  # an array: 20 floats, not 20 objects
+    result = EpisodeTable(out.stats, out.action_confusion, out.evaluation_confusion)
     return AgentRun(result, walls, q)
 
 
