@@ -74,7 +74,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=3000, help="control steps per measurement")
     p.add_argument("--scenario", nargs="+", default=["open", "pillars"])
-    p.add_argument("--repeats", type=int, default=3, help="best of this many, each measured")
+    p.add_argument("--repeats", type=int, default=5, help="floor/env pairs measured")
     p.add_argument("--agents", action="store_true", help="also the agents' training speed")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seconds", type=float, default=20.0, help="per agent, with --agents")
@@ -82,12 +82,16 @@ def main() -> None:
     for scenario in a.scenario:
         env = UAVFlightEnv(scenario)
         env_rate(env, 50)  # compile
-        fl = max(floor(env, a.steps) for _ in range(a.repeats))
-        rate = max(env_rate(env, a.steps) for _ in range(a.repeats))
+        # Floor and env back to back in each repeat (a shared machine's load changes between
+        # repeats): the best of each, and the median of the paired ratios.
+        pairs = [(floor(env, a.steps), env_rate(env, a.steps)) for _ in range(a.repeats)]
+        fl, rate = max(p[0] for p in pairs), max(p[1] for p in pairs)
+        paired = float(np.median([r / f for f, r in pairs]))
         print(
             f"{scenario:8s} physics {env.physics_step * 1e3:g} ms x {env.substeps} per control "
             f"step: floor {fl:7.0f} control steps/s, UAVFlight-v0 {rate:7.0f} control "
-            f"steps/s, ratio {rate / fl:.2f} (best of {a.repeats} x {a.steps})"
+            f"steps/s, ratio {rate / fl:.2f} of the bests, {paired:.2f} median of "
+            f"{a.repeats} back-to-back pairs of {a.steps} steps"
         )
     if a.agents:
         agents(a.threads, a.seconds)

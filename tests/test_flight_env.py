@@ -103,6 +103,33 @@ def test_seeded_runs_repeat_exactly(wind):
     assert not np.array_equal(a, c)
 
 
+@pytest.mark.parametrize(("scenario", "wind"), [("pillars", "calm"), ("open", "gusty")])
+def test_one_compiled_call_flies_the_python_loops_trajectory(scenario, wind):
+    """physics.velocity.fly (mj_step called from compiled code) against the same physics
+    steps from Python: the same observations, rewards and infos, bit for bit, collisions
+    (put back and terminated) included."""
+
+    def run(compiled, terminate):
+        env = UAVFlightEnv(scenario, wind=wind, terminate_on_collision=terminate)
+        assert env._ptrs is not None  # this MuJoCo build allows the compiled path
+        if not compiled:
+            env._ptrs = None
+        rng = np.random.default_rng(11)
+        out, outcomes = [env.reset(seed=2)[0]], set()
+        for _ in range(400):
+            obs, r, term, trunc, info = env.step(int(rng.integers(9)))
+            out += [obs, np.float32(r), np.float32(info["sim_steps"])]
+            outcomes.add(info["outcome"])
+            if term or trunc:
+                out.append(env.reset()[0])
+        return np.concatenate([np.atleast_1d(o) for o in out]), outcomes
+
+    for terminate in (True, False):
+        (a, seen), (b, _) = run(True, terminate), run(False, terminate)
+        assert np.array_equal(a, b)
+        assert "collision" in seen
+
+
 def test_continuous_command_is_the_discrete_one():
     d = UAVFlightEnv("open", start_jitter=0.0)
     c = UAVFlightEnv("open", start_jitter=0.0, action_mode="continuous")

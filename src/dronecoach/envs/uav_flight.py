@@ -89,6 +89,7 @@ from dronecoach.physics.model import (
 PHYSICS_STEP = 0.01  # s (100 Hz): flies the 2 ms trajectories to within millimetres; docs/deep.md
 OBS_SIZE = 14
 MAX_SPEED_OBS = 2.0  # m/s that maps to 1 in the observation
+HEADING_NAMES = tuple(h.name for h in Heading)
 
 
 class UAVFlightEnv(gym.Env):
@@ -161,6 +162,9 @@ class UAVFlightEnv(gym.Env):
         self._nominal_gain = self.model.actuator_gainprm[:, 0].copy()
         body = self.model.body("drone").id
         self._force = self.data.xfrc_applied[body]
+        # A control step in one compiled call where this MuJoCo build allows it (else the
+        # same physics steps from Python; physics.velocity says why).
+        self._ptrs = vel.mj_pointers(self.model, self.data)
         self._w = np.zeros(vel.W_SIZE)  # command, carrot, steady force, step counter
         self._w[vel.W_DT] = physics_step
         self._noise = np.zeros((1, 4))  # per physics step: estimate error, air velocity
@@ -202,10 +206,12 @@ class UAVFlightEnv(gym.Env):
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
         """The observation and info of the current state (also updates the cell state)."""
         d = self.data
-        qx, qy, qz = d.qpos[:3].tolist()
+        qx, qy, qz, q0, q1, q2, q3 = d.qpos.tolist()  # read once: each NumPy access costs
         vx, vy, vz = d.qvel[:3].tolist()
-        ex, ey = self._estimate()
-        yaw = self.yaw()
+        k = min(self.sim_steps, len(self._noise) - 1)
+        e0, e1 = self._noise[k, :2].tolist()
+        ex, ey = qx + e0, qy + e1  # as _estimate
+        yaw = math.atan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))  # as yaw()
         c, s = math.cos(yaw), math.sin(yaw)
         cell = (math.floor(ex / CELL_SIZE), math.floor(ey / CELL_SIZE))
         if cell in self._reachable:
@@ -224,11 +230,12 @@ class UAVFlightEnv(gym.Env):
             (c * dx + s * dy) / diag,
             (-s * dx + c * dy) / diag,
         ]  # fmt: skip
-        obs = np.clip(np.array(o, dtype=np.float32), -1.0, 1.0)
+        # Clipped in Python (np.clip costs more than the rest of the observation).
+        obs = np.array([-1.0 if x < -1.0 else 1.0 if x > 1.0 else x for x in o], np.float32)
         info = {
             "x": self.cell[0],
             "y": self.cell[1],
-            "heading": Heading(self.heading).name,
+            "heading": HEADING_NAMES[self.heading],
             "state": int(self.state),
             "altitude": qz,
             "sensors": {
@@ -286,9 +293,10 @@ class UAVFlightEnv(gym.Env):
         return self._observe()
 
     def step(self, action):
-        if not self.action_space.contains(
-            np.asarray(action, dtype=np.float32) if self.action_mode == "continuous" else action
-        ) and not (self.action_mode == "discrete" and _is_int(action, len(Action))):
+        if not (self.action_mode == "discrete" and _is_int(action, len(Action))) and not (
+            self.action_mode == "continuous"
+            and self.action_space.contains(np.asarray(action, dtype=np.float32))
+        ):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         d = self.data
         w = self._w
@@ -298,10 +306,11 @@ class UAVFlightEnv(gym.Env):
                 0.0, self.disturbance.steady_force, size=2
             )
         before = self._distance()
-        start = (d.qpos[:3].copy(), self.yaw())
+        start = None if self.terminate_on_collision else (d.qpos[:3].copy(), self.yaw())
         collided = self._fly()
         self.steps += 1
-        reward, terminated = 0.0, False
+        terminated = False
+        after = self._distance()
         if collided:
             self._outcome = Outcome.COLLISION
             terminated = self.terminate_on_collision
@@ -313,12 +322,12 @@ class UAVFlightEnv(gym.Env):
             if cell == self.grid.target:
                 self._outcome, terminated = Outcome.TARGET, True
             else:
-                self._outcome = Outcome.CLOSER if self._distance() < before else Outcome.FURTHER
+                self._outcome = Outcome.CLOSER if after < before else Outcome.FURTHER
         self._collided = collided
         if self._outcome in (Outcome.COLLISION, Outcome.TARGET):
             reward = self._by_outcome[self._outcome]
         else:
-            change = (before - self._distance()) / self.move_length
+            change = (before - after) / self.move_length
             r = self.rewards
             reward = r.closer * change if change > 0 else r.further * -change
         truncated = not terminated and self.steps >= self.max_steps
@@ -327,24 +336,32 @@ class UAVFlightEnv(gym.Env):
 
     def _fly(self) -> bool:
         """One control step of physics; True on a contact (the flight stops there)."""
-        m, d = self.model, self.data
-        qpos, qvel, ctrl, force = d.qpos, d.qvel, d.ctrl, self._force
-        w, par, noise = self._w, self.par, self._noise
-        control, step = vel.velocity_control, mujoco.mj_step
-        contact = False
-        for i in range(self.substeps):
-            control(qpos, qvel, ctrl, force, w, par, noise)
-            step(m, d)
-            if d.ncon:
-                contact = True
-                self.sim_steps += i + 1
-                break
+        d, w, par, noise, force = self.data, self._w, self.par, self._noise, self._force
+        if self._ptrs is not None:
+            n = vel.fly(self._ptrs, self.substeps, d.qpos, d.qvel, d.ctrl, force, w, par, noise)
+            self.sim_steps += abs(n)
+            contact = n < 0
         else:
-            self.sim_steps += self.substeps
+            contact = self._fly_from_python()
         force[:2] = 0.0
         # No mj_forward here: the rangefinders read are those of the last physics step's
         # start (10 ms old), which saves a whole forward pass per control step.
         return contact
+
+    def _fly_from_python(self) -> bool:
+        """`_fly`'s physics steps from Python, where `physics.velocity.fly` cannot run."""
+        m, d = self.model, self.data
+        qpos, qvel, ctrl, force = d.qpos, d.qvel, d.ctrl, self._force
+        w, par, noise = self._w, self.par, self._noise
+        control, step = vel.velocity_control, mujoco.mj_step
+        for i in range(self.substeps):
+            control(qpos, qvel, ctrl, force, w, par, noise)
+            step(m, d)
+            if d.ncon:
+                self.sim_steps += i + 1
+                return True
+        self.sim_steps += self.substeps
+        return False
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -385,6 +402,8 @@ def nearest_command(action) -> int:
 
 
 def _is_int(action, n: int) -> bool:
+    if type(action) is int:  # the common case, without the exception machinery
+        return 0 <= action < n
     try:
         return int(action) == action and 0 <= int(action) < n
     except (TypeError, ValueError):
