@@ -4,7 +4,12 @@ Read top to bottom: the hyper-parameters (`Config`), the Q-network, the replay b
 training loop, greedy evaluation. PyTorch on the CPU (the optional extra `dronecoach[deep]`;
 why PyTorch: docs/deep.md). Double DQN: the online network picks the next action, the target
 network (copied every `target_network_frequency` steps) values it; Huber loss; linear
-epsilon decay.
+epsilon decay over `exploration_steps`; n-step returns (`n_step`: the reward of the exit
+reaches the start of a 60-step flight in fewer updates).
+
+The agent sees the environment's rewards times `reward_scale` (the env keeps the paper's
+values: +1000 at the exit, -20 a collision, about +-1.5 a step of progress); with 0.01 the
+exit is worth 10 and a step of progress 0.015 inside the Huber loss.
 
 Advice: train it on an env wrapped in `deep.advice.Shaping` (or PolicyShaping /
 RewardShaping) and it stores the *executed* action (`info["action"]`) and the reward it got,
@@ -33,11 +38,13 @@ class Config:
     learning_rate: float = 5e-4
     buffer_size: int = 100_000
     gamma: float = 0.99
+    n_step: int = 3  # rewards summed over so many steps before bootstrapping
     target_network_frequency: int = 500  # env steps between target copies
     batch_size: int = 128
     start_e: float = 1.0
     end_e: float = 0.05
-    exploration_fraction: float = 0.3  # of total_steps to decay epsilon over
+    exploration_fraction: float = 0.3  # of total_steps to decay epsilon over ...
+    exploration_steps: int | None = None  # ... or over so many env steps (wins if given)
     learning_starts: int = 1_000
     train_frequency: int = 4  # env steps per gradient step
     hidden: int = 128
@@ -46,8 +53,8 @@ class Config:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.total_steps < 1 or self.batch_size < 1 or self.train_frequency < 1:
-            raise ValueError("total_steps, batch_size and train_frequency must be >= 1")
+        if min(self.total_steps, self.batch_size, self.train_frequency, self.n_step) < 1:
+            raise ValueError("total_steps, batch_size, train_frequency and n_step must be >= 1")
         if not 0.0 <= self.end_e <= self.start_e <= 1.0:
             raise ValueError("need 0 <= end_e <= start_e <= 1")
 
@@ -68,21 +75,22 @@ class QNetwork(nn.Module):
 
 
 class Replay:
-    """A ring buffer of transitions (observation, action, reward, next observation, done)."""
+    """A ring buffer of n-step transitions: observation, action, the discounted reward sum
+    R, the observation n steps later, and the discount of its value (gamma^n, 0 past the
+    episode's end). The target is R + discount * Q_target(next, argmax Q(next))."""
 
     def __init__(self, size: int, n_obs: int):
         self.obs = np.zeros((size, n_obs), np.float32)
         self.next_obs = np.zeros((size, n_obs), np.float32)
         self.actions = np.zeros(size, np.int64)
         self.rewards = np.zeros(size, np.float32)
-        self.dones = np.zeros(size, np.float32)
+        self.discounts = np.zeros(size, np.float32)
         self.size, self.n, self.i = size, 0, 0
 
-    def add(self, o, a, r, o2, done) -> None:
+    def add(self, o, a, r, o2, discount) -> None:
         i = self.i
-        self.obs[i], self.actions[i], self.rewards[i], self.next_obs[i], self.dones[i] = (
-            o, a, r, o2, done,
-        )  # fmt: skip
+        self.obs[i], self.actions[i], self.rewards[i], self.next_obs[i] = o, a, r, o2
+        self.discounts[i] = discount
         self.i = (i + 1) % self.size
         self.n = min(self.n + 1, self.size)
 
@@ -93,12 +101,30 @@ class Replay:
             torch.from_numpy(self.actions[j]),
             torch.from_numpy(self.rewards[j]),
             torch.from_numpy(self.next_obs[j]),
-            torch.from_numpy(self.dones[j]),
+            torch.from_numpy(self.discounts[j]),
         )
 
 
+class NStep:
+    """The last n steps of the episode; `push` gives the n-step transitions now complete."""
+
+    def __init__(self, n: int, gamma: float):
+        self.n, self.gamma, self.steps = n, gamma, []
+
+    def push(self, o, a, r, o2, terminated: bool, ended: bool) -> list[tuple]:
+        self.steps.append((o, a, r))
+        out = []
+        while self.steps and (len(self.steps) == self.n or ended):
+            ret = sum(r_ * self.gamma**k for k, (_o, _a, r_) in enumerate(self.steps))
+            discount = 0.0 if terminated else self.gamma ** len(self.steps)
+            o0, a0, _ = self.steps.pop(0)
+            out.append((o0, a0, ret, o2, discount))
+        return out
+
+
 def epsilon(cfg: Config, step: int) -> float:
-    span = max(1.0, cfg.exploration_fraction * cfg.total_steps)
+    span = cfg.exploration_steps or cfg.exploration_fraction * cfg.total_steps
+    span = max(1.0, span)
     return max(cfg.end_e, cfg.start_e + (cfg.end_e - cfg.start_e) * step / span)
 
 
@@ -116,10 +142,65 @@ class Result:
 
 def greedy_policy(q: QNetwork) -> Callable[[np.ndarray], int]:
     def act(obs) -> int:
-        with torch.no_grad():
-            return int(q(torch.as_tensor(obs, dtype=torch.float32)[None]).argmax(1).item())
+        with torch.inference_mode():
+            return int(q(torch.as_tensor(obs, dtype=torch.float32)[None]).argmax())
 
     return act
+
+
+class Agent:
+    """One Double-DQN agent's learning state: the networks, the optimiser, the replay and the
+    n-step queue, with its own generator (exploration, replay sampling). `train` drives it
+    over an env; a live teaching session (`deep.teach`) drives it one step at a time."""
+
+    def __init__(self, n_obs: int, n_actions: int, cfg: Config):
+        torch.set_num_threads(cfg.threads)
+        torch.manual_seed(cfg.seed)
+        self.cfg, self.n_actions = cfg, n_actions
+        self.rng = np.random.default_rng(cfg.seed)
+        self.q = QNetwork(n_obs, n_actions, cfg.hidden)
+        self.target = QNetwork(n_obs, n_actions, cfg.hidden)
+        self.target.load_state_dict(self.q.state_dict())
+        self.opt = torch.optim.Adam(self.q.parameters(), lr=cfg.learning_rate, foreach=True)
+        self.buf = Replay(min(cfg.buffer_size, cfg.total_steps), n_obs)
+        self.recent = NStep(cfg.n_step, cfg.gamma)
+        self.greedy = greedy_policy(self.q)
+        self.steps = 0  # env steps observed
+
+    def act(self, obs) -> int:
+        """Epsilon-greedy at the current step (an advice wrapper may replace the action)."""
+        if self.rng.random() < epsilon(self.cfg, self.steps):
+            return int(self.rng.integers(self.n_actions))
+        return self.greedy(obs)
+
+    def observe(self, obs, a: int, r: float, obs2, terminated: bool, ended: bool) -> None:
+        """Store the step (a: the executed action, r: the reward received), then learn: one
+        Double-DQN update every train_frequency steps, the target copied every
+        target_network_frequency steps."""
+        cfg, step = self.cfg, self.steps
+        for t in self.recent.push(obs, a, r * cfg.reward_scale, obs2, terminated, ended):
+            self.buf.add(*t)
+        if step >= cfg.learning_starts and step % cfg.train_frequency == 0:
+            self.update()
+        if step % cfg.target_network_frequency == 0:
+            self.target.load_state_dict(self.q.state_dict())
+        self.steps += 1
+
+    def update(self) -> None:
+        o, a, r, o2, discount = self.buf.sample(self.rng, self.cfg.batch_size)
+        both = self.q(torch.cat((o, o2)))  # one forward pass for both (fewer torch calls)
+        pred = both[: len(o)].gather(1, a[:, None]).squeeze(1)
+        with torch.no_grad():
+            best = both[len(o) :].argmax(1, keepdim=True)
+            y = r + discount * self.target(o2).gather(1, best).squeeze(1)
+        loss = nn.functional.smooth_l1_loss(pred, y)
+        self.opt.zero_grad()
+        loss.backward()
+        self.opt.step()
+
+    def q_values(self, obs) -> np.ndarray:
+        with torch.inference_mode():
+            return self.q(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
 
 
 def train(
@@ -132,29 +213,16 @@ def train(
     deadline_s: float | None = None,
 ) -> Result:
     """Train on `env` for cfg.total_steps env steps (or until `deadline_s` of wall time)."""
-    torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    n_obs, n_actions = env.observation_space.shape[0], env.action_space.n
-    q = QNetwork(n_obs, n_actions, cfg.hidden)
-    target = QNetwork(n_obs, n_actions, cfg.hidden)
-    target.load_state_dict(q.state_dict())
-    opt = torch.optim.Adam(q.parameters(), lr=cfg.learning_rate)
-    buf = Replay(min(cfg.buffer_size, cfg.total_steps), n_obs)
-    act = greedy_policy(q)
+    agent = Agent(env.observation_space.shape[0], env.action_space.n, cfg)
     episodes, evaluations = [], []
     start = time.perf_counter()
     obs, info = env.reset(seed=cfg.seed)
     ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
     for step in range(cfg.total_steps):
-        # Act: epsilon-greedy (an advice wrapper may replace the action).
-        if rng.random() < epsilon(cfg, step):
-            a = int(rng.integers(n_actions))
-        else:
-            a = act(obs)
+        a = agent.act(obs)
         obs2, r, term, trunc, info = env.step(a)
-        executed = int(info.get("action", a))
-        buf.add(obs, executed, r * cfg.reward_scale, obs2, float(term))
+        # What was executed and received (an advice wrapper may have replaced both).
+        agent.observe(obs, int(info.get("action", a)), r, obs2, term, term or trunc)
         ep["return"] += info.get("env_reward", r)
         ep["received"] += r
         ep["steps"] += 1
@@ -170,21 +238,8 @@ def train(
                 progress(step + 1, ep)
             ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
             obs, info = env.reset()
-        # Learn: one Double-DQN step every train_frequency env steps.
-        if step >= cfg.learning_starts and step % cfg.train_frequency == 0:
-            o, a_, r_, o2, d = buf.sample(rng, cfg.batch_size)
-            with torch.no_grad():
-                best = q(o2).argmax(1, keepdim=True)
-                y = r_ + cfg.gamma * (1.0 - d) * target(o2).gather(1, best).squeeze(1)
-            pred = q(o).gather(1, a_[:, None]).squeeze(1)
-            loss = nn.functional.smooth_l1_loss(pred, y)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        if step % cfg.target_network_frequency == 0:
-            target.load_state_dict(q.state_dict())
         if eval_env is not None and eval_every and (step + 1) % eval_every == 0:
-            ev = evaluate(eval_env, act, eval_episodes)
+            ev = evaluate(eval_env, agent.greedy, eval_episodes)
             ev["env_steps"] = step + 1
             ev["wall_s"] = time.perf_counter() - start
             evaluations.append(ev)
@@ -192,7 +247,7 @@ def train(
                 progress(step + 1, ev)
         if deadline_s is not None and time.perf_counter() - start > deadline_s:
             break
-    return Result(q, cfg, episodes, evaluations, step + 1, time.perf_counter() - start)
+    return Result(agent.q, cfg, episodes, evaluations, step + 1, time.perf_counter() - start)
 
 
 def evaluate(env: gym.Env, policy: Callable, episodes: int, seed: int = 10_000) -> dict:
