@@ -42,7 +42,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         default=Path("teach-sessions"),
         help="sessions folder; each session gets its own sub-folder",
     )
-    p.add_argument("--backend", choices=("grid", "physics"), default="grid")
+    p.add_argument(
+        "--backend",
+        choices=("grid", "physics", "flight"),
+        default=None,
+        help="grid or physics for the tabular agent (default grid); flight (UAVFlight-v0) for "
+        "--agent dqn (its default)",
+    )
+    p.add_argument(
+        "--agent",
+        choices=("qlearning", "dqn"),
+        default="qlearning",
+        help="the learner a person teaches: the paper's tabular Q-learner (default) or a "
+        "Double-DQN agent flying the drone (needs the deep extra)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--participant",
@@ -118,6 +131,15 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
     _check_speed(args.speed)
     check_participant(args.participant)
+    from dronecoach.teach.session import check_agent
+
+    if args.backend is None:
+        args.backend = "flight" if args.agent == "dqn" else "grid"
+    check_agent(args.agent, args.backend)
+    if args.agent == "dqn":
+        from dronecoach.deep.experiment import check_framework
+
+        check_framework()  # PyTorch installed? (found without importing it)
     sock = _bind(args.host, args.port)
     port = sock.getsockname()[1]
 
@@ -137,7 +159,10 @@ def cmd_teach(args: argparse.Namespace) -> int:
         args.speed,
         args.max_steps,
         participant=args.participant,
+        agent=args.agent,
     )
+    # The simulated-trainer comparison is of tabular agents on the grid: not for a flown DQN.
+    args.no_baseline = args.no_baseline or args.agent == "dqn"
     listener = Listener(dictionary, recognizer=args.recognizer)
     token = new_token()
     app = create_app(

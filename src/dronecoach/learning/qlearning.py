@@ -157,8 +157,9 @@ class Learner:
         self.advisor, self.channel = advisor, channel
         self.shaping_values = (shaping or ShapingRewards()).by_class()
         self.policy_shaping, self.reward_shaping = policy_shaping, reward_shaping
-        shape = (env.observation_space.n, env.action_space.n)
-        self.q = q if q is not None else np.full(shape, config.q_init)
+        if q is None:
+            q = np.full((env.observation_space.n, env.action_space.n), config.q_init)
+        self.q = q
         self.s, self.info = 0, {}
         self.t = 0
         self.episode, self.steps_before = 0, 0
@@ -203,7 +204,7 @@ class Learner:
     def choose(self) -> tuple[int, np.ndarray]:
         """a_t and the step's draw row: the agent's choice, or the advisor's action."""
         row = draws.step_draws(self.rng)
-        a = choose_action(self.q, self.s, row, self.config.epsilon)
+        a = self.own_action(row)
         if self.advisor is not None:
             rate = self.rate(self.policy_shaping)
             advice = self.advisor.advise_action(self.s, row, rate, self.channel)
@@ -212,6 +213,14 @@ class Learner:
                 if advice.delivered is not None:
                     a = advice.delivered
         return a, row
+
+    def own_action(self, row: np.ndarray) -> int:
+        """The agent's own a_t: epsilon-greedy on its Q-table with the row's slots."""
+        return choose_action(self.q, self.s, row, self.config.epsilon)
+
+    def q_row(self) -> np.ndarray:
+        """The agent's Q-values of the current state."""
+        return self.q[self.s]
 
     def take(self, a: int, row: np.ndarray) -> Held:
         """Take a_t in the environment; the step is then held until `learn()`."""
@@ -225,7 +234,7 @@ class Learner:
 
     def learn(self) -> None:
         """Second half of step t: r_t (maybe the advisor's evaluation), then the Q-update."""
-        h, stats, cfg = self.held, self.stats, self.config
+        h, stats = self.held, self.stats
         r = h.r
         if self.advisor is not None:
             rate = self.rate(self.reward_shaping, step=self.t)
@@ -235,7 +244,7 @@ class Learner:
                 if advice.delivered is not None:
                     r = self.shaping_values[advice.delivered]
         stats[RECEIVED] += r
-        update(self.q, h.s, h.a, r, h.s2, h.terminated, cfg.alpha, cfg.gamma)
+        self.update_q(h, r)
         self.s = h.s2
         self.t += 1
         stats[STEPS] = self.t
@@ -243,6 +252,11 @@ class Learner:
             stats[REACHED] = 1
         self.done = h.terminated or h.truncated
         self.held = None
+
+    def update_q(self, h: Held, r: float) -> None:
+        """The Q-update of the held step with the reward received."""
+        cfg = self.config
+        update(self.q, h.s, h.a, r, h.s2, h.terminated, cfg.alpha, cfg.gamma)
 
 
 def _received(advice: Advice) -> int:

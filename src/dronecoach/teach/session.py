@@ -186,20 +186,23 @@ class TeachSession:
         shaping: ShapingRewards | None = None,
         table=None,
         on_episode=None,
+        deep=None,
     ):
         self.env, self.folder, self.meta = env, Path(folder), dict(meta)
         self.table = table if table is not None else getattr(env, "table", None)
         self.advisor = HumanAdvisor()
-        self.learner = Learner(
-            env,
-            config or QLearningConfig(),
-            np.random.default_rng(seed),
-            self.advisor,
-            DirectChannel(),
-            shaping,
-        )
+        rng = np.random.default_rng(seed)
+        if deep is not None:  # a Double-DQN agent (deep.dqn.Config) on the flying drone
+            from dronecoach.deep.learner import DeepLearner
+
+            self.learner = DeepLearner(env, deep, rng, self.advisor, DirectChannel(), shaping)
+        else:
+            self.learner = Learner(
+                env, config or QLearningConfig(), rng, self.advisor, DirectChannel(), shaping
+            )
         self.on_episode = on_episode
-        self.physics = "pose" in (env.reset()[1] or {})
+        first = env.reset()[1] or {}
+        self.physics = "pose" in first or "position" in first  # flown: draw the position
         self._cond = threading.Condition(threading.RLock())
         self._paused, self._speed, self._single = paused, _check_speed(speed), 0
         self._reset = self._stop = self._flying = False
@@ -440,8 +443,8 @@ class TeachSession:
 
     def _position(self, info: dict) -> list[float]:
         """Where the drone is, metres from the arena's south-west corner (flown, in physics)."""
-        if "pose" in info:
-            p = info["pose"]["position"]
+        if "pose" in info or "position" in info:  # UAVPhysics-v0's pose, UAVFlight-v0's
+            p = info["pose"]["position"] if "pose" in info else info["position"]
             return [round(float(p[0]), 3), round(float(p[1]), 3)]
         return [info["x"] + 0.5, info["y"] + 0.5]
 
@@ -458,7 +461,9 @@ class TeachSession:
             atomic_write(
                 self.folder / "episodes.csv", lambda tmp: write_csv(tmp, rows, EPISODE_COLUMNS)
             )
-            if self.table is not None:
+            if hasattr(self.learner, "save"):  # a network (deep.learner): its weights
+                self.learner.save(self.folder)
+            elif self.table is not None:
                 # np.savez appends ".npz" to a name without it: the temporary name ends in it.
                 fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".q.npz.", suffix=".npz")
                 os.close(fd)
@@ -488,7 +493,7 @@ class TeachSession:
         with self._cond:
             lrn = self.learner
             info = lrn.info or {}
-            q_row = lrn.q[lrn.s]
+            q_row = lrn.q_row()
             held = lrn.held
             out = {
                 "version": self.version,
@@ -529,6 +534,8 @@ class TeachSession:
             }
             if self.physics and info.get("pose"):
                 out["yaw"] = float(info["pose"]["yaw"])
+            elif self.physics and "heading" in info and "position" in info:  # UAVFlight-v0
+                out["yaw"] = float(self.env.unwrapped.yaw())
             return out
 
     def arena(self) -> dict[str, Any]:
@@ -602,29 +609,61 @@ def open_session(
     speed: float = 2.0,
     max_steps: int | None = None,
     participant: str | None = None,
+    agent: str = "qlearning",
 ) -> TeachSession:
     """A new session of `scenario` on `backend`, saved in a fresh folder under `out`;
-    `participant` (a chosen ID, `check_participant`) names it and is kept in session.json."""
+    `participant` (a chosen ID, `check_participant`) names it and is kept in session.json.
+    `agent="dqn"` (backend "flight" only) teaches a Double-DQN agent flying UAVFlight-v0."""
     from dronecoach.core.grid import load_scenario
     from dronecoach.core.transitions import DEFAULT_MAX_STEPS
     from dronecoach.envs import make_env
 
     participant = check_participant(participant)
+    check_agent(agent, backend)
     grid = load_scenario(scenario)  # a bad map fails here, before anything starts
-    max_steps = max_steps or DEFAULT_MAX_STEPS
-    env = make_env(backend, scenario, max_steps=max_steps)
+    if agent == "dqn":
+        from dronecoach.deep.learner import live_config
+        from dronecoach.envs.uav_flight import UAVFlightEnv
+
+        deep = live_config(seed)
+        max_steps = max_steps or FLIGHT_MAX_STEPS
+        env = UAVFlightEnv(scenario, time_limit=max_steps * 0.2)  # 0.2 s control steps
+        learning = asdict(deep)
+    else:
+        deep = None
+        max_steps = max_steps or DEFAULT_MAX_STEPS
+        env = make_env(backend, scenario, max_steps=max_steps)
+        learning = asdict(QLearningConfig())
     meta = {
         "participant": participant,
         "scenario": str(scenario),
         "scenario_label": grid.name,
         "backend": backend,
+        "agent": agent,
         "lang": lang,
         "seed": seed,
         "max_steps": max_steps,
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
-        "learning": asdict(QLearningConfig()),
+        "learning": learning,
         "shaping": asdict(ShapingRewards()),
     }
-    if backend == "physics":
+    if backend in ("physics", "flight"):
         env.reset(seed=seed)  # the wind and start jitter of this session
-    return TeachSession(env, session_folder(out, participant), meta, seed=seed, speed=speed)
+    return TeachSession(
+        env, session_folder(out, participant), meta, seed=seed, speed=speed, deep=deep
+    )
+
+
+AGENTS = {"qlearning": ("grid", "physics"), "dqn": ("flight",)}  # agent: its backends
+FLIGHT_MAX_STEPS = 300  # control steps of 0.2 s per episode: UAVFlight-v0's 60 s
+
+
+def check_agent(agent: str, backend: str) -> None:
+    """UserError unless the agent learns on that backend (a table needs cells, DQN flies)."""
+    if agent not in AGENTS:
+        raise UserError(f"unknown --agent {agent!r}; use one of {', '.join(AGENTS)}")
+    if backend not in AGENTS[agent]:
+        raise UserError(
+            f"--agent {agent} learns on --backend {' or '.join(AGENTS[agent])}, not {backend}"
+            + (" (pass --backend flight)" if agent == "dqn" else " (pass --agent dqn)")
+        )
