@@ -146,3 +146,45 @@ def test_the_documented_deep_file_is_valid():
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
     config = parse_deep_config(tomllib.loads(block), "docs/deep.md")
     assert config.deep.minutes == 15 and config.conditions == ["autonomous", "policy_shaping"]
+
+
+def test_the_best_autonomous_deep_agent_advises_when_asked(tmp_path, capsys):
+    pytest.importorskip("torch", reason="the deep extra (PyTorch) is not installed")
+    exp = tmp_path / "tiny.toml"
+    text = TINY.replace("agents = 1", "agents = 2").replace(
+        'agent = "dqn"', 'agent = "dqn"\ntrainer = "deep"\navailability = 0.5\naccuracy = 0.9'
+    )
+    exp.write_text(text)
+    out = tmp_path / "run"
+    assert main(["run", str(exp), "--out", str(out)]) == 0
+    printed = _said(capsys.readouterr().out)
+    runs = sorted(p.name for p in (out / "runs").iterdir())
+    assert "tiny_autonomous_0.pt" in runs and "tiny_autonomous_1.pt" in runs
+    results = [json.loads((out / "runs" / f"tiny_autonomous_{i}.json").read_text()) for i in (0, 1)]
+    from dronecoach.deep.experiment import best_deep_agent
+
+    chosen = best_deep_agent(results)["agent"]
+    assert f"tiny: trainer = autonomous agent {chosen}" in printed
+    assert printed.index("trainer = autonomous") < printed.index("tiny policy_shaping agent 0")
+    report = (out / "report.md").read_text()
+    assert "best autonomous deep agent" in report and "availability 0.5, accuracy 0.9" in report
+    shaped = json.loads((out / "runs" / "tiny_policy_shaping_0.json").read_text())
+    assert sum(e["advice"] for e in shaped["episodes"]) > 0  # the deep trainer spoke
+
+
+def test_best_deep_agent_is_the_highest_mean_then_the_lowest_spread():
+    from dronecoach.deep.experiment import best_deep_agent
+
+    def run(agent, returns):
+        return {"agent": agent, "episodes": [{"return": r} for r in returns]}
+
+    a, b, c = run(0, [0, 10]), run(1, [5, 5]), run(2, [4, 4])
+    assert best_deep_agent([a, b, c])["agent"] == 1  # same mean as 0, smaller spread
+    assert best_deep_agent([c, run(3, [1, 100])])["agent"] == 3  # the mean comes first
+
+
+def test_deep_trainer_without_autonomous_agents_is_refused():
+    data = tomllib.loads(TINY.replace('agent = "dqn"', 'agent = "dqn"\ntrainer = "deep"'))
+    data["conditions"] = ["policy_shaping"]
+    with pytest.raises(ConfigError, match='add "autonomous" to conditions'):
+        parse_deep_config(data, "test")

@@ -16,7 +16,14 @@ from pathlib import Path
 from typing import Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from dronecoach.core.grid import SCENARIOS, GridMap, load_scenario
 from dronecoach.errors import UserError
@@ -54,6 +61,14 @@ class DeepSettings(_Strict):
     trainer_agents: int = Field(20, ge=1)
     trainer_episodes: int = Field(50, ge=1)
     minutes: float | None = Field(None, gt=0)  # wall-clock cap per agent
+    # Who advises: "lifted" (the best tabular agent, lifted to the flown state) or "deep"
+    # (the best autonomous deep agent of the same scenario: highest mean return over its last
+    # 20 training episodes, then the lowest spread; needs the "autonomous" condition).
+    trainer: Literal["lifted", "deep"] = "lifted"
+    judge: Literal["outcome", "q_values"] = "outcome"  # the lifted trainer's evaluations
+    availability: float = Field(1.0, ge=0, le=1)  # the trainer's, as in [trainer] of a run
+    accuracy: float = Field(1.0, ge=0, le=1)
+    channel: Literal["direct"] = "direct"  # the voice channel is not wired to deep runs yet
 
 
 class DeepExperimentConfig(_Strict):
@@ -67,6 +82,15 @@ class DeepExperimentConfig(_Strict):
         default_factory=lambda: list(ConditionName.__args__), min_length=1
     )
     deep: DeepSettings
+
+    @model_validator(mode="after")
+    def _deep_trainer_needs_autonomous(self) -> DeepExperimentConfig:
+        if self.deep.trainer == "deep" and "autonomous" not in self.conditions:
+            raise ValueError(
+                'deep.trainer = "deep" picks the best autonomous agent: add "autonomous" '
+                "to conditions"
+            )
+        return self
 
     @field_validator("conditions")
     @classmethod

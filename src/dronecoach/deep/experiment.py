@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.channels import DirectChannel
+from dronecoach.core.actions import Action
 from dronecoach.core.transitions import build_table
 from dronecoach.deep.config import DeepExperimentConfig, grid_of, load_deep_config
 from dronecoach.errors import UserError
@@ -61,20 +62,55 @@ def tabular_trainer(scenario: str, config: DeepExperimentConfig):
 
     table = build_table(grid_of(scenario))
     best, best_score = None, -math.inf
-    seeds = np.random.SeedSequence(config.seed).spawn(config.deep.trainer_agents)
+    deep = config.deep
+    seeds = np.random.SeedSequence(config.seed).spawn(deep.trainer_agents)
     for ss in seeds:
         res = kernel.run_agent(
-            table, np.random.default_rng(ss), config.deep.trainer_episodes, 500, QLearningConfig()
+            table, np.random.default_rng(ss), deep.trainer_episodes, 500, QLearningConfig()
         )
         score = float(np.mean([e.env_return for e in res.episodes[-5:]]))
         if score > best_score:
             best, best_score = res.q, score
-    return Trainer(best)
+    return Trainer(best, deep.judge, deep.availability, deep.accuracy)
+
+
+BEST_OF_LAST = 20  # training episodes the best autonomous deep agent is judged on
+
+
+def best_deep_agent(results: list[dict]) -> dict:
+    """The paper's choice of trainer among autonomous agents: the highest mean return over
+    the last BEST_OF_LAST training episodes, then the lowest spread (std) of those returns."""
+
+    def key(r: dict):
+        returns = [e["return"] for e in r["episodes"][-BEST_OF_LAST:]] or [-math.inf]
+        return (-float(np.mean(returns)), float(np.std(returns)), r["agent"])
+
+    return min(results, key=key)
+
+
+def deep_trainer(runs: Path, label: str, chosen: dict, config: DeepExperimentConfig):
+    """The chosen autonomous agent's saved network as a trainer (`PolicyTrainer`)."""
+    import torch
+
+    from dronecoach.deep import dqn
+    from dronecoach.deep.trainers import PolicyTrainer
+    from dronecoach.envs.uav_flight import OBS_SIZE
+
+    q = dqn.QNetwork(OBS_SIZE, len(Action), dqn.Config().hidden)
+    q.load_state_dict(torch.load(runs / f"{label}_autonomous_{chosen['agent']}.pt"))
+    deep = config.deep
+    return PolicyTrainer(dqn.greedy_policy(q), deep.availability, deep.accuracy)
 
 
 def run_one(
-    scenario: str, condition: str, agent: int, config: DeepExperimentConfig, trainer
+    scenario: str,
+    condition: str,
+    agent: int,
+    config: DeepExperimentConfig,
+    trainer,
+    network: Path | None = None,
 ) -> dict:
+    """One agent trained under one condition; its network saved to `network` if given."""
     from dronecoach.deep import dqn
     from dronecoach.deep.advice import Shaping
 
@@ -95,6 +131,12 @@ def run_one(
         deadline_s=deadline,
     )
     final = res.evaluations[-1]["success"] if res.evaluations else float("nan")
+    if network is not None:
+        import torch
+
+        tmp = network.with_name(f".{network.name}.tmp")
+        torch.save(res.q.state_dict(), tmp)
+        tmp.replace(network)
     return {
         "scenario": grid_of(scenario).name,
         "condition": condition,
@@ -198,10 +240,13 @@ def run_experiment(
     with open_folder(out, config, force, resume):
         results, before = [], 0
         runs = out / "runs"
+        deep_trainer_wanted = config.deep.trainer == "deep"
+        # The autonomous agents first: the deep trainer is chosen among them.
+        order = sorted(config.conditions, key=lambda c: c != "autonomous")
         for scenario in config.scenarios:
             label = grid_of(scenario).name
             trainer = None
-            for condition in config.conditions:
+            for condition in order:
                 for agent in range(config.agents):
                     path = runs / f"{label}_{condition}_{agent}.json"
                     if path.exists():
@@ -209,9 +254,22 @@ def run_experiment(
                         before += 1
                         continue
                     if trainer is None and condition != "autonomous":
-                        trainer = tabular_trainer(scenario, config)
+                        if deep_trainer_wanted:
+                            mine = [
+                                r
+                                for r in results
+                                if r["scenario"] == label and r["condition"] == "autonomous"
+                            ]
+                            chosen = best_deep_agent(mine)
+                            trainer = deep_trainer(runs, label, chosen, config)
+                            echo(f"{label}: trainer = autonomous agent {chosen['agent']}")
+                        else:
+                            trainer = tabular_trainer(scenario, config)
+                    network = None
+                    if deep_trainer_wanted and condition == "autonomous":
+                        network = runs / f"{label}_autonomous_{agent}.pt"
                     t = time.perf_counter()
-                    r = run_one(scenario, condition, agent, config, trainer)
+                    r = run_one(scenario, condition, agent, config, trainer, network)
                     _write(path, json.dumps(r))
                     results.append(r)
                     echo(
@@ -313,6 +371,13 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
     the learning-curve figure, and the times."""
     deep = config.deep
     cap = f", at most {deep.minutes:g} min each" if deep.minutes else ""
+    who = (
+        "the best autonomous deep agent of the scenario (highest mean return over its last "
+        f"{BEST_OF_LAST} training episodes, then the lowest spread)"
+        if deep.trainer == "deep"
+        else f"the lifted tabular trainer (the best of {deep.trainer_agents} tabular agents x "
+        f"{deep.trainer_episodes} episodes on the map's grid, judge {deep.judge})"
+    )
     lines = [
         f"# {config.name}: Double DQN on UAVFlight-v0 with the paper's advice",
         "",
@@ -321,8 +386,8 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
         f"{'s' if config.agents != 1 else ''} each, "
         f"{deep.steps:,} environment steps of 0.2 s per agent{cap}; root seed {config.seed} "
         f"(agent i: seed {config.seed}000 + i, the same in every condition). Advice 15 % from "
-        f"the lifted tabular trainer (the best of {deep.trainer_agents} tabular agents x "
-        f"{deep.trainer_episodes} episodes on the map's grid), direct channel. Greedy "
+        f"{who}, availability {deep.availability:g}, accuracy {deep.accuracy:g}, "
+        f"{deep.channel} channel. Greedy "
         f"evaluation: {deep.eval_episodes} episodes every {deep.eval_every:,} steps.",
         "",
         "## Final greedy success",
