@@ -121,20 +121,14 @@ def _yaw_within_limits(thrust, mx, my, mz, par, fmax):
     return lo if mz < lo else (hi if mz > hi else mz)
 
 
-@njit(cache=True)
-def control(qpos, qvel, t, ref, par, ctrl):
-    """Write rotor thrusts into `ctrl` for time t since the reference began; 1 if settled."""
-    m = par[P_MASS]
-    # Minimum-jerk profile s(tau) and its first two time derivatives.
-    dur = ref[REF_DURATION]
-    if t >= dur:
-        s, ds, dds = 1.0, 0.0, 0.0
-    else:
-        tau = t / dur
-        tau2 = tau * tau
-        s = tau2 * tau * (10.0 - 15.0 * tau + 6.0 * tau2)
-        ds = tau2 * (30.0 - 60.0 * tau + 30.0 * tau2) / dur
-        dds = tau * (60.0 - 180.0 * tau + 120.0 * tau2) / (dur * dur)
+@njit(cache=True, inline="always")
+def attitude_thrusts(qpos, qvel, fx, fy, fz, cx, cy, yaw_rate, par, ctrl):
+    """Rotor thrusts into `ctrl` for a desired force (fx, fy, fz) (N, world), a desired yaw
+    direction (cx, cy) = (cos, sin) and yaw rate: the attitude half of the controller, shared
+    by `control` (waypoints) and `physics.velocity` (velocity set-points).
+
+    A compiled caller in another file keeps its Numba cache when this changes: touch it too.
+    """
     # Rotation matrix from the quaternion (w, x, y, z).
     qw, qx, qy, qz = qpos[3], qpos[4], qpos[5], qpos[6]
     r00 = 1 - 2 * (qy * qy + qz * qz)
@@ -146,27 +140,10 @@ def control(qpos, qvel, t, ref, par, ctrl):
     r20 = 2 * (qx * qz - qw * qy)
     r21 = 2 * (qy * qz + qw * qx)
     r22 = 1 - 2 * (qx * qx + qy * qy)
-    # Translational errors and the desired force vector.
-    f = np.empty(3)
-    err2 = 0.0
-    for k in range(3):
-        d = ref[REF_P1 + k] - ref[REF_P0 + k]
-        ex = qpos[k] - (ref[REF_P0 + k] + d * s)
-        ev = qvel[k] - d * ds
-        kx = par[P_KXZ] if k == 2 else par[P_KX]
-        kv = par[P_KVZ] if k == 2 else par[P_KV]
-        f[k] = -kx * ex - kv * ev + m * d * dds
-        ge = qpos[k] - ref[REF_P1 + k]
-        err2 += ge * ge
-    f[2] += m * GRAVITY
-    thrust = f[0] * r02 + f[1] * r12 + f[2] * r22
+    thrust = fx * r02 + fy * r12 + fz * r22
     # Desired attitude: b3 along f, b1 as close as possible to the desired yaw direction.
-    nf = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-    b3x, b3y, b3z = f[0] / nf, f[1] / nf, f[2] / nf
-    dyaw = ref[REF_YAW1] - ref[REF_YAW0]
-    yaw_d = ref[REF_YAW0] + dyaw * s
-    yaw_rate_d = dyaw * ds
-    cx, cy = math.cos(yaw_d), math.sin(yaw_d)
+    nf = math.sqrt(fx * fx + fy * fy + fz * fz)
+    b3x, b3y, b3z = fx / nf, fy / nf, fz / nf
     # b2 = b3 x c / |.|, with c = (cx, cy, 0)
     b2x, b2y, b2z = -b3z * cy, b3z * cx, b3x * cy - b3y * cx
     n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
@@ -189,9 +166,9 @@ def control(qpos, qvel, t, ref, par, ctrl):
     # R^T Rd = E^T, so its third column is (e20, e21, e22).
     e22 = b3x * r02 + b3y * r12 + b3z * r22
     wx, wy, wz = qvel[3], qvel[4], qvel[5]
-    ewx = wx - e20 * yaw_rate_d
-    ewy = wy - e21 * yaw_rate_d
-    ewz = wz - e22 * yaw_rate_d
+    ewx = wx - e20 * yaw_rate
+    ewy = wy - e21 * yaw_rate
+    ewz = wz - e22 * yaw_rate
     jx, jy, jz = par[P_JX], par[P_JY], par[P_JZ]
     mx = jx * (-par[P_KR] * erx - par[P_KW] * ewx) + (jz - jy) * wy * wz
     my = jy * (-par[P_KR] * ery - par[P_KW] * ewy) + (jx - jz) * wz * wx
@@ -203,10 +180,46 @@ def control(qpos, qvel, t, ref, par, ctrl):
         o = 17 + 4 * i
         u = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my + par[o + 3] * mz
         ctrl[i] = 0.0 if u < 0.0 else (fmax if u > fmax else u)
+
+
+@njit(cache=True)
+def control(qpos, qvel, t, ref, par, ctrl):
+    """Write rotor thrusts into `ctrl` for time t since the reference began; 1 if settled."""
+    m = par[P_MASS]
+    # Minimum-jerk profile s(tau) and its first two time derivatives.
+    dur = ref[REF_DURATION]
+    if t >= dur:
+        s, ds, dds = 1.0, 0.0, 0.0
+    else:
+        tau = t / dur
+        tau2 = tau * tau
+        s = tau2 * tau * (10.0 - 15.0 * tau + 6.0 * tau2)
+        ds = tau2 * (30.0 - 60.0 * tau + 30.0 * tau2) / dur
+        dds = tau * (60.0 - 180.0 * tau + 120.0 * tau2) / (dur * dur)
+    # Translational errors and the desired force vector.
+    f = np.empty(3)
+    err2 = 0.0
+    for k in range(3):
+        d = ref[REF_P1 + k] - ref[REF_P0 + k]
+        ex = qpos[k] - (ref[REF_P0 + k] + d * s)
+        ev = qvel[k] - d * ds
+        kx = par[P_KXZ] if k == 2 else par[P_KX]
+        kv = par[P_KVZ] if k == 2 else par[P_KV]
+        f[k] = -kx * ex - kv * ev + m * d * dds
+        ge = qpos[k] - ref[REF_P1 + k]
+        err2 += ge * ge
+    f[2] += m * GRAVITY
+    dyaw = ref[REF_YAW1] - ref[REF_YAW0]
+    yaw_d = ref[REF_YAW0] + dyaw * s
+    attitude_thrusts(
+        qpos, qvel, f[0], f[1], f[2], math.cos(yaw_d), math.sin(yaw_d), dyaw * ds, par, ctrl
+    )
     if t < dur:
         return 0
-    yaw = math.atan2(r10, r00)
+    qw, qx, qy, qz = qpos[3], qpos[4], qpos[5], qpos[6]
+    yaw = math.atan2(2 * (qx * qy + qw * qz), 1 - 2 * (qy * qy + qz * qz))  # atan2(r10, r00)
     v2 = qvel[0] * qvel[0] + qvel[1] * qvel[1] + qvel[2] * qvel[2]
+    wx, wy, wz = qvel[3], qvel[4], qvel[5]
     w2 = wx * wx + wy * wy + wz * wz
     ok = (
         err2 <= par[P_TOL_POS] ** 2

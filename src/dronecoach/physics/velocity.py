@@ -32,21 +32,12 @@ from numba import njit, types
 from numba.core.extending import intrinsic
 
 from dronecoach.physics.controller import (
-    P_FMAX,
-    P_JX,
-    P_JY,
-    P_JZ,
-    P_KR,
-    P_KRZ,
     P_KV,
     P_KVZ,
-    P_KW,
-    P_KWZ,
     P_KX,
     P_KXZ,
     P_MASS,
-    P_YAW_PRIORITY,
-    _yaw_within_limits,
+    attitude_thrusts,
 )
 from dronecoach.physics.model import GRAVITY
 
@@ -104,53 +95,7 @@ def velocity_control(qpos, qvel, ctrl, force, w, par, noise):
     fx = par[P_KX] * rx - par[P_KV] * (qvel[0] - vx)
     fy = par[P_KX] * ry - par[P_KV] * (qvel[1] - vy)
     fz = par[P_KXZ] * rz - par[P_KVZ] * (qvel[2] - vz) + m * GRAVITY
-    # Rotation matrix from the quaternion (w, x, y, z).
-    qw, qx, qy, qz = qpos[3], qpos[4], qpos[5], qpos[6]
-    r00 = 1 - 2 * (qy * qy + qz * qz)
-    r01 = 2 * (qx * qy - qw * qz)
-    r02 = 2 * (qx * qz + qw * qy)
-    r10 = 2 * (qx * qy + qw * qz)
-    r11 = 1 - 2 * (qx * qx + qz * qz)
-    r12 = 2 * (qy * qz - qw * qx)
-    r20 = 2 * (qx * qz - qw * qy)
-    r21 = 2 * (qy * qz + qw * qx)
-    r22 = 1 - 2 * (qx * qx + qy * qy)
-    thrust = fx * r02 + fy * r12 + fz * r22
-    nf = math.sqrt(fx * fx + fy * fy + fz * fz)
-    b3x, b3y, b3z = fx / nf, fy / nf, fz / nf
-    # b2 = b3 x (c, s, 0) / |.|, b1 = b2 x b3
-    b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
-    n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
-    b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
-    b1x = b2y * b3z - b2z * b3y
-    b1y = b2z * b3x - b2x * b3z
-    b1z = b2x * b3y - b2y * b3x
-    # eR = 0.5 vee(Rd^T R - R^T Rd)
-    e01 = b1x * r01 + b1y * r11 + b1z * r21
-    e02 = b1x * r02 + b1y * r12 + b1z * r22
-    e10 = b2x * r00 + b2y * r10 + b2z * r20
-    e12 = b2x * r02 + b2y * r12 + b2z * r22
-    e20 = b3x * r00 + b3y * r10 + b3z * r20
-    e21 = b3x * r01 + b3y * r11 + b3z * r21
-    erx = 0.5 * (e21 - e12)
-    ery = 0.5 * (e02 - e20)
-    erz = 0.5 * (e10 - e01)
-    # Desired body rate (0, 0, yaw rate) in the desired frame, seen in the body frame (as in
-    # `controller.control`): the third column of R^T Rd is (e20, e21, e22).
-    e22 = b3x * r02 + b3y * r12 + b3z * r22
-    wbx, wby, wbz = qvel[3], qvel[4], qvel[5]
-    r = w[W_CMD + 3]
-    jx, jy, jz = par[P_JX], par[P_JY], par[P_JZ]
-    mx = jx * (-par[P_KR] * erx - par[P_KW] * (wbx - e20 * r)) + (jz - jy) * wby * wbz
-    my = jy * (-par[P_KR] * ery - par[P_KW] * (wby - e21 * r)) + (jx - jz) * wbz * wbx
-    mz = jz * (-par[P_KRZ] * erz - par[P_KWZ] * (wbz - e22 * r)) + (jy - jx) * wbx * wby
-    fmax = par[P_FMAX]
-    if par[P_YAW_PRIORITY] > 0.5:
-        mz = _yaw_within_limits(thrust, mx, my, mz, par, fmax)
-    for i in range(4):
-        o = 17 + 4 * i
-        u = par[o] * thrust + par[o + 1] * mx + par[o + 2] * my + par[o + 3] * mz
-        ctrl[i] = _clip(u, 0.0, fmax)
+    attitude_thrusts(qpos, qvel, fx, fy, fz, c, s, w[W_CMD + 3], par, ctrl)
     # Drag of the air velocity relative to the drone.
     ax, ay = wx - qvel[0], wy - qvel[1]
     c = w[W_DRAG] * math.sqrt(ax * ax + ay * ay)
