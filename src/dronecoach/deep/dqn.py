@@ -48,7 +48,8 @@ class Config:
     learning_starts: int = 1_000
     train_frequency: int = 4  # env steps per gradient step
     hidden: int = 128
-    reward_scale: float = 0.01  # the paper's rewards (+1000 at the exit) times this
+    reward_scale: float = 0.01  # the paper's rewards (+1000 at the exit) times this ...
+    step_cost: float = 0.0  # ... minus this per step (after scaling): hovering is not free
     threads: int = 1  # torch intra-op threads
     seed: int = 0
 
@@ -178,7 +179,8 @@ class Agent:
         Double-DQN update every train_frequency steps, the target copied every
         target_network_frequency steps."""
         cfg, step = self.cfg, self.steps
-        for t in self.recent.push(obs, a, r * cfg.reward_scale, obs2, terminated, ended):
+        scaled = r * cfg.reward_scale - cfg.step_cost
+        for t in self.recent.push(obs, a, scaled, obs2, terminated, ended):
             self.buf.add(*t)
         if step >= cfg.learning_starts and step % cfg.train_frequency == 0:
             self.update()
