@@ -133,10 +133,11 @@ def _c_int(typingctx, address):
     return types.int64(types.int64), codegen
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def fly(ptrs, n, qpos, qvel, ctrl, force, w, par, noise):
     """Up to n physics steps of `velocity_control` + `mj_step`; stops after the first step
-    with a contact. Returns the physics steps taken, negated when one had a contact."""
+    with a contact. Returns the physics steps taken, negated when one had a contact.
+    Releases the GIL, as the `mj_step` binding does (a teaching server's threads go on)."""
     fn, model, data = ptrs[PTR_STEP], ptrs[PTR_MODEL], ptrs[PTR_DATA]
     ncon = data + ptrs[PTR_NCON]
     for i in range(n):
