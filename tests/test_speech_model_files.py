@@ -67,6 +67,53 @@ def test_a_damaged_joined_file_is_refused(tmp_path):
         model_files.verify(dest, table)
 
 
+def test_a_same_size_rewrite_after_the_stamp_is_still_refused(tmp_path):
+    """The stamp (size + mtime) skips re-hashing only files that were not touched since."""
+    locate, table = _fake(tmp_path, {"model.bin.part1": b"A" * 1000})
+    dest = model_files.join_model(tmp_path / "m", locate, table)
+    model_files.verify(dest, table)  # hashes and writes the stamp
+    assert (dest / model_files.STAMP).is_file()
+    p = dest / "model.bin"
+    data = bytearray(p.read_bytes())
+    data[10] ^= 1  # same size, one bit flipped
+    p.write_bytes(bytes(data))
+    with pytest.raises(UserError, match=r"model\.bin has SHA-256 .*corrupted"):
+        model_files.verify(dest, table)
+    assert not (dest / model_files.STAMP).exists()  # a refused folder keeps no stamp
+    with pytest.raises(UserError, match="corrupted"):
+        model_files.verify(dest, table)
+
+
+def test_the_stamp_skips_hashing_unchanged_files_and_full_ignores_it(tmp_path, monkeypatch):
+    locate, table = _fake(tmp_path, {})
+    dest = model_files.join_model(tmp_path / "m", locate, table)
+    model_files.verify(dest, table)
+    calls = []
+    real = model_files.sha256_of
+    monkeypatch.setattr(model_files, "sha256_of", lambda ps: calls.append(ps) or real(ps))
+    model_files.verify(dest, table)
+    assert calls == []  # vouched for by the stamp
+    # a change that keeps size and mtime is invisible to the stamp, but not to full=True
+    p = dest / "config.json"
+    st = p.stat()
+    p.write_bytes(b"X" * st.st_size)
+    import os
+
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns))
+    model_files.verify(dest, table)
+    with pytest.raises(UserError, match="corrupted"):
+        model_files.verify(dest, table, full=True)
+
+
+def test_a_stamp_naming_another_hash_does_not_vouch(tmp_path):
+    locate, table = _fake(tmp_path, {})
+    dest = model_files.join_model(tmp_path / "m", locate, table)
+    model_files.verify(dest, table)
+    other = {**table, "config.json": (table["config.json"][0], "0" * 64)}
+    with pytest.raises(UserError, match="config\\.json has SHA-256"):
+        model_files.verify(dest, other)
+
+
 def test_a_package_that_is_not_installed_is_named():
     with pytest.raises(UserError, match="solidsforyou-whisper-base-9 is not installed"):
         model_files.package_data("solidsforyou_whisper_base_9")

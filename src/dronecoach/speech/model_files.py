@@ -8,11 +8,20 @@ to a temporary folder, then renamed: a killed join leaves nothing half-made), ch
 file against the SHA-256 values below and refuses with a UserError when a part is missing or
 a file differs. The model is loaded from that folder only: never by a hub name (that would be
 a network download). Imports nothing heavy.
+
+Hashing the 145 MB model costs about 0.3-0.5 s, so it is not repeated in every process: after
+a verified join or a full check, `STAMP` in the folder records each file's size, mtime (ns)
+and verified SHA-256. A later process trusts a file whose size and mtime still equal the
+stamp's and whose stamped hash is the expected one; any other file is hashed again (a
+rewritten, truncated or replaced file changes its mtime and is refused). What the stamp
+cannot see is a change that keeps size and mtime (bit rot, a deliberate `touch -d`):
+`verify(folder, full=True)` hashes everything regardless.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 from collections.abc import Callable, Iterable
@@ -22,6 +31,7 @@ from pathlib import Path
 from dronecoach.errors import UserError
 
 MODEL_NAME = "whisper-base"
+STAMP = ".verified.json"  # size + mtime + SHA-256 of each file, written after a verified check
 # What the joined folder must hold (bytes, SHA-256), measured on the 1.0.0 wheels.
 FILES: dict[str, tuple[int, str]] = {
     "model.bin": (145217607, "905e5bf8336bcc625ba4e33498d675a4b935504118c594d868c36e91a60c1a57"),
@@ -129,24 +139,66 @@ def join_model(
     return dest
 
 
-def verify(folder: Path, files: dict[str, tuple[int, str]] = FILES) -> None:
-    """UserError unless every file of the model in `folder` has its expected size and hash."""
+def _stat(p: Path) -> list[int]:
+    st = p.stat()
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _stamped(folder: Path, files: dict[str, tuple[int, str]]) -> set[str]:
+    """Names of the files whose stamp (size, mtime, hash) still vouches for them."""
+    try:
+        stamp = json.loads((folder / STAMP).read_text("utf-8"))
+    except (OSError, ValueError):
+        return set()
+    ok = set()
     for name, (want_size, want) in files.items():
+        p = folder / name
+        entry = stamp.get(name) if isinstance(stamp, dict) else None
+        try:
+            if p.is_file() and entry == [*_stat(p), want] and want_size == entry[0]:
+                ok.add(name)
+        except OSError:
+            pass
+    return ok
+
+
+def _write_stamp(folder: Path, files: dict[str, tuple[int, str]]) -> None:
+    stamp = {name: [*_stat(folder / name), digest] for name, (_, digest) in files.items()}
+    tmp = folder / f"{STAMP}.{os.getpid()}.tmp"
+    try:
+        tmp.write_text(json.dumps(stamp), "utf-8")
+        os.replace(tmp, folder / STAMP)
+    except OSError:  # a read-only cache: hash again next time
+        tmp.unlink(missing_ok=True)
+
+
+def verify(folder: Path, files: dict[str, tuple[int, str]] = FILES, full: bool = False) -> None:
+    """UserError unless every file of the model in `folder` has its expected size and hash.
+    Files that the folder's stamp vouches for (same size and mtime as when they were last
+    verified) are not hashed again unless `full`; after hashing, the stamp is rewritten."""
+    trusted = set() if full else _stamped(folder, files)
+    for name, (want_size, want) in files.items():
+        if name in trusted:
+            continue
         p = folder / name
         if not p.is_file():
             raise UserError(f"Whisper model file {p} is missing (delete {folder} to rejoin it)")
         size, digest = sha256_of([p])
         if (size, digest) != (want_size, want):
+            (folder / STAMP).unlink(missing_ok=True)
             raise UserError(
                 f"Whisper model file {p} has SHA-256 {digest}, expected {want}: refusing a "
                 f"corrupted model (delete {folder} to rejoin it from the packages)"
             )
+    if len(trusted) < len(files):
+        _write_stamp(folder, files)
 
 
 @lru_cache(maxsize=4)
 def model_dir(cache_dir: Path | None = None) -> Path:
-    """The verified local model folder, joined into the cache on first use (once per
-    process the files are hashed again: a damaged cache is refused, not loaded)."""
+    """The verified local model folder, joined into the cache on first use (a damaged cache
+    is refused, not loaded; files unchanged since their last check are vouched for by the
+    stamp, `verify`)."""
     if cache_dir is None:
         from dronecoach.speech.config import default_cache_dir
 
