@@ -1,0 +1,105 @@
+"""Push-to-talk latency of `teach` in real headless Chromium, per recogniser: from the release
+of the talk key to the advice in the session (the server's state lists it), over N takes.
+
+    python benchmarks/bench_teach_voice.py [--takes 20] [--recognizer pocketsphinx whisper]
+
+The page records from Chromium's fake microphone (a WAV of "turn left" by the project's first
+English speaker, then noise), posts the take on release, the server decodes it and queues the
+advice. Latency = wall time from `keyup` to the advice row in /api/state (polled every 5 ms),
+so it includes the browser's encoding and upload, the decode and the queueing. Prints the
+median and the 95th percentile per recogniser; pocketsphinx is the same-run baseline. Wall
+times: give the machine's load (`uptime`) with the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from teach_helpers import TOKEN, serve, spoken, write_clip
+
+from dronecoach.speech.dictionary import load_dictionary
+from dronecoach.teach.listen import Listener
+from dronecoach.teach.server import allowed_hosts, create_app
+from dronecoach.teach.session import open_session
+
+AUTH = {"X-Dronecoach-Token": TOKEN}
+
+
+def takes(recognizer: str, n: int, tmp: Path, clip: Path, hold: float) -> list[float]:
+    from playwright.sync_api import sync_playwright
+
+    listener = Listener(load_dictionary(), recognizer=recognizer)
+    listener.warm_up("en")
+    session = open_session("pillars", "grid", tmp / f"s-{recognizer}", "en", seed=0)
+    d = load_dictionary()
+
+    def app(port):
+        return create_app(session, listener, d, "en", TOKEN, allowed_hosts("127.0.0.1", port),
+                          tmp / f"rec-{recognizer}", takes=1)  # fmt: skip
+
+    session.start()
+    out: list[float] = []
+    chromium = shutil.which("chromium") or "/usr/bin/chromium"
+    args = ["--no-sandbox", "--use-fake-ui-for-media-stream",
+            "--use-fake-device-for-media-stream", f"--use-file-for-fake-audio-capture={clip}"]  # fmt: skip
+    with serve(app) as port, sync_playwright() as p:
+        base = f"http://127.0.0.1:{port}"
+        browser = p.chromium.launch(executable_path=chromium, headless=True, args=args)
+        page = browser.new_page()
+        page.goto(f"{base}/?token={TOKEN}")
+        page.wait_for_selector("#connection:has-text('live')", timeout=10000)
+        for i in range(n + 1):  # the first take warms the page's audio path: not counted
+            before = len(httpx.get(f"{base}/api/state", headers=AUTH).json()["advice"])
+            page.keyboard.down("t")
+            time.sleep(hold)
+            page.keyboard.up("t")
+            t0 = time.perf_counter()
+            while True:
+                s = httpx.get(f"{base}/api/state", headers=AUTH).json()
+                if len(s["advice"]) > before:
+                    break
+                if time.perf_counter() - t0 > 30:
+                    raise SystemExit(f"{recognizer}: no advice 30 s after take {i}")
+                time.sleep(0.005)
+            dt = time.perf_counter() - t0
+            row = s["advice"][-1]
+            if i:
+                out.append(dt)
+            print(f"  {recognizer} take {i}: {dt * 1000:.0f} ms -> {row['status']} "
+                  f"{row['command']} ({row.get('heard')!r})", flush=True)  # fmt: skip
+            httpx.post(f"{base}/api/control", json={"action": "step"}, headers=AUTH)
+            time.sleep(0.3)
+        browser.close()
+    session.close()
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--takes", type=int, default=20)
+    ap.add_argument("--recognizer", nargs="+", default=["pocketsphinx", "whisper"])
+    args = ap.parse_args()
+    samples, speech = spoken("turn left")
+    with tempfile.TemporaryDirectory() as t:
+        tmp = Path(t)
+        clip = write_clip(tmp / "turn-left.wav", samples)
+        for rec in args.recognizer:
+            ts = takes(rec, args.takes, tmp, clip, speech + 0.3)
+            p95 = float(np.percentile(ts, 95))
+            print(f"{rec}: release -> advice in the session over {len(ts)} takes: median "
+                  f"{statistics.median(ts) * 1000:.0f} ms, p95 {p95 * 1000:.0f} ms, max "
+                  f"{max(ts) * 1000:.0f} ms", flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
