@@ -2,6 +2,9 @@
 
     python benchmarks/bench_whisper.py --every 3                 # window and prompt choice
     python benchmarks/bench_whisper.py --fit                     # FREE_WEIGHTS for confidence.py
+    python benchmarks/bench_whisper.py --every 4 --window 4 6 10 --prompt phrases --fit
+    python benchmarks/bench_whisper.py --every 16 --window 4 6 10 --prompt phrases --no-cache
+                                                    # the accuracy/CPU curve (docs/voice.md)
 
 Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
 rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
@@ -37,6 +40,11 @@ def main() -> None:
     ap.add_argument("--prompt", nargs="+", default=["none"], choices=["none", "phrases"])
     ap.add_argument("--fit", action="store_true")
     ap.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="decode every clip (no recognition cache): CPU of every setting in the same run",
+    )
+    ap.add_argument(
         "--protocol",
         metavar="OUT",
         default=None,
@@ -71,16 +79,20 @@ def main() -> None:
     for lang in args.lang:
         clips = load_clip_set(root / snr_dir(40.0), d, [lang]).clips[:: args.every]
         ood, _ = ev.rejection_clips(lang, "tuning")
+        if args.no_cache:  # a CPU comparison: subsample the rejection clips too
+            ood = ood[:: args.every]
         for window in args.window:
             for prompt in args.prompt:
                 whisper.WINDOW_SECONDS = window  # the recogniser reads it at construction
+                whisper.TUNED_WINDOW = {}
                 harness._DECODERS.clear()
                 opts = PipelineOptions(
                     recognizer="whisper", threshold=0.0, prompt=None if prompt == "none" else prompt
                 )
                 t0 = time.process_time()
-                hyps = recognize_clips(clips, d, opts, cache)
-                hyps_ood = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+                rc = None if args.no_cache else cache
+                hyps = recognize_clips(clips, d, opts, rc)
+                hyps_ood = recognize_clips(ood, d, opts, rc, kinds=["action"] * len(ood))
                 p = pipeline_for(d, lang, opts)
                 us = [p.judge(h, kind_of(c.command)) for c, (h, _) in zip(clips, hyps, strict=True)]
                 acc = 100 * np.mean(

@@ -129,10 +129,11 @@ FREE_L2 = 1.0  # a few hundred tuning clips: shrink towards "the phoneme distanc
 # Fitted on the tuning sets only (every 4th clip of the project corpus at 40 dB + the tuning
 # rejection set; `benchmarks/bench_whisper.py --protocol`), see docs/voice.md; each bias is
 # shifted like WEIGHTS' so that 0.5 is the operating point chosen on those sets (en 0.34,
-# es 0.37), each with the language's tuned prompt (`whisper.TUNED_PROMPT`).
+# es 0.27), each with the language's tuned prompt and window (`whisper.TUNED_PROMPT`,
+# `TUNED_WINDOW`: en 10 s, es 6 s).
 FREE_WEIGHTS: dict[str, tuple[float, ...]] = {
     "en": (-3.8106, 1.2864, 0.0, 1.1521, -2.6818, 1.9822 + 0.6633),  # prompt "phrases"
-    "es": (-3.6738, 1.5502, 0.1807, 1.2315, -0.5698, 1.6818 + 0.5322),  # prompt "phrases"
+    "es": (-3.9428, 1.5452, 0.4778, 1.1354, -1.0484, 1.6437 + 0.9946),  # "phrases", 6 s
 }
 
 

@@ -10,8 +10,8 @@ Decoding is greedy-bounded: temperature 0 (no sampling fallback: with it a few c
 "bien, bien, bien", for 6-13 s) and at most MAX_NEW_TOKENS tokens (a command is 1-4 tokens).
 Clips are decoded in batches (`decode_many`): one encoder call and one beam search for up to
 BATCH clips. The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
-trained on 30 s windows, so `WINDOW_SECONDS` is what decides cost and quality (measured in
-docs/voice.md). faster_whisper / ctranslate2 are imported only when a clip is decoded.
+trained on 30 s windows, so the window (`TUNED_WINDOW` per language, else `WINDOW_SECONDS`)
+is what decides cost and quality (measured in docs/voice.md). faster_whisper / ctranslate2 are imported only when a clip is decoded.
 """
 
 from __future__ import annotations
@@ -30,6 +30,12 @@ MAX_NEW_TOKENS = 12
 BEAM = 3  # beams (and n-best kept): agreement of the beams is confidence evidence
 BATCH = 8
 WINDOW_SECONDS = 10.0  # 30 s (Whisper's training window) cost ~4x the CPU per clip
+# The window per language, chosen on the tuning sets only (every 4th clip of the 40 dB corpus
+# + the tuning rejection set, prompt "phrases"; `benchmarks/bench_whisper.py --window 4 6 10
+# --fit`, docs/voice.md): closest-phrase accuracy / false rejection + false acceptance at the
+# fitted threshold, en 91.5 / 16.9 (4 s), 96.6 / 9.0 (6 s), 98.3 / 5.6 % (10 s); es 88.1 / 3.9,
+# 94.9 / 4.4, 93.2 / 5.6 %. English keeps 10 s; Spanish takes 6 s (as good, and cheaper).
+TUNED_WINDOW: dict[str, float] = {"en": 10.0, "es": 6.0}
 THREADS = 2
 DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates caches)
 # Initial prompt: None (plain transcription) or "phrases" (the dictionary's phrases of the
@@ -65,7 +71,7 @@ class WhisperRecognizer:
             raise ValueError(f"prompt must be one of {PROMPTS}")
         dictionary.require(lang)
         self.dictionary, self.lang, self.prompt = dictionary, lang, prompt
-        self.window = WINDOW_SECONDS if window is None else window
+        self.window = TUNED_WINDOW.get(lang, WINDOW_SECONDS) if window is None else window
         self.text_lang = lang
         self.cache_dir = cache_dir
 
