@@ -68,7 +68,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=20)
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    listener = Listener(load_dictionary())
+    listener = Listener(load_dictionary(), recognizer="pocketsphinx")
     listener.warm_up("en")
     with tempfile.TemporaryDirectory() as tmp:
         session = open_session("pillars", "grid", Path(tmp) / "s", "en", seed=0, speed=1000)

@@ -6,7 +6,9 @@ of the talk key to the advice in the session (the server's state lists it), over
 The page records from Chromium's fake microphone (a WAV of "turn left" by the project's first
 English speaker, then noise), posts the take on release, the server decodes it and queues the
 advice. Latency = wall time from `keyup` to the advice row in /api/state (polled every 5 ms),
-so it includes the browser's encoding and upload, the decode and the queueing. Prints the
+so it includes the browser's encoding and upload, the decode and the queueing (the learner is
+paused: after 4 waiting actions the session refuses further advice as "too many actions
+waiting", which is the same path and cost). Prints the
 median and the 95th percentile per recogniser; pocketsphinx is the same-run baseline. Wall
 times: give the machine's load (`uptime`) with the numbers.
 """
@@ -59,13 +61,13 @@ def takes(recognizer: str, n: int, tmp: Path, clip: Path, hold: float) -> list[f
         page.goto(f"{base}/?token={TOKEN}")
         page.wait_for_selector("#connection:has-text('live')", timeout=10000)
         for i in range(n + 1):  # the first take warms the page's audio path: not counted
-            before = len(httpx.get(f"{base}/api/state", headers=AUTH).json()["advice"])
+            before = len(httpx.get(f"{base}/api/state", headers=AUTH, timeout=30).json()["advice"])
             page.keyboard.down("t")
             time.sleep(hold)
             page.keyboard.up("t")
             t0 = time.perf_counter()
             while True:
-                s = httpx.get(f"{base}/api/state", headers=AUTH).json()
+                s = httpx.get(f"{base}/api/state", headers=AUTH, timeout=30).json()
                 if len(s["advice"]) > before:
                     break
                 if time.perf_counter() - t0 > 30:
@@ -77,8 +79,7 @@ def takes(recognizer: str, n: int, tmp: Path, clip: Path, hold: float) -> list[f
                 out.append(dt)
             print(f"  {recognizer} take {i}: {dt * 1000:.0f} ms -> {row['status']} "
                   f"{row['command']} ({row.get('heard')!r})", flush=True)  # fmt: skip
-            httpx.post(f"{base}/api/control", json={"action": "step"}, headers=AUTH)
-            time.sleep(0.3)
+            time.sleep(0.3)  # the advice stays queued (the learner is paused): no step needed
         browser.close()
     session.close()
     return out

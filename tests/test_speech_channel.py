@@ -19,6 +19,7 @@ from dronecoach.speech.recognizer import Recognizer
 
 
 def _cfg(tmp_path, **kw):
+    kw.setdefault("recognizer", "pocketsphinx")  # issue 10's pipeline: these test the channel
     return VoiceChannelConfig(corpus=small_corpus(), cache_dir=tmp_path / "cache", **kw)
 
 
@@ -146,6 +147,7 @@ def test_voice_experiment_end_to_end(tmp_path):
     exp.write_text(
         'name = "v"\nseed = 4\nscenarios = ["open"]\nagents = 3\nepisodes = 4\n'
         f'[channel]\nkind = "voice"\nlanguage = "mix"\ncorpus = "{small_corpus()}"\n'
+        'recognizer = "pocketsphinx"\n'
         f'cache_dir = "{tmp_path / "cache"}"\n'
     )
     out = tmp_path / "run"

@@ -26,7 +26,7 @@ AUTH = {"X-Dronecoach-Token": TOKEN}
 
 @pytest.fixture(scope="module")
 def listener():
-    return Listener(load_dictionary())
+    return Listener(load_dictionary(), recognizer="pocketsphinx")
 
 
 def taught(tmp_path, listener, participant, voice: bool, episodes: int = 3):

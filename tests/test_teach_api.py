@@ -24,7 +24,7 @@ AUTH = {"X-Dronecoach-Token": TOKEN}
 
 @pytest.fixture(scope="module")
 def listener():
-    return Listener(load_dictionary())
+    return Listener(load_dictionary(), recognizer="pocketsphinx")
 
 
 @pytest.fixture
@@ -269,7 +269,10 @@ def test_a_recorded_clip_set_is_a_voice_channel_corpus(app, tmp_path):
             headers={**AUTH, "Content-Type": "audio/wav"},
         )
         assert r.status_code == 200
-    cfg = VoiceChannelConfig(corpus=app.record_dir, language="en", cache_dir=tmp_path / "cache")
+    cfg = VoiceChannelConfig(
+        corpus=app.record_dir, language="en", cache_dir=tmp_path / "cache",
+        recognizer="pocketsphinx",
+    )  # fmt: skip
     channel = build_voice_channel(cfg, tmp_path)
     actions, evaluations = channel.table().confusion()
     assert actions.shape == (9, 10) and evaluations.shape == (4, 5)

@@ -43,7 +43,7 @@ def playwright():
 
 @pytest.fixture(scope="module")
 def listener():
-    lst = Listener(load_dictionary())
+    lst = Listener(load_dictionary(), recognizer="pocketsphinx")
     lst.warm_up("en")
     return lst
 
@@ -218,7 +218,9 @@ def test_recording_tab_writes_a_clip_set_that_loads_as_a_corpus(playwright, serv
         ("stop", "02.wav"),
     ]
     assert all(0.3 < len(c.samples) / 16000 < speech_seconds + 1 for c in clips)
-    heard = Listener(load_dictionary()).hear((record_dir / "en/stop/01.wav").read_bytes(), "en")
+    heard = Listener(load_dictionary(), recognizer="pocketsphinx").hear(
+        (record_dir / "en/stop/01.wav").read_bytes(), "en"
+    )
     # What the microphone heard is what was saved: the recogniser's words, whatever its
     # confidence in a clip cut by the page's timing (accuracy is the voice protocol's to judge).
     assert heard["text"] == "stop"

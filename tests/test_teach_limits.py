@@ -36,7 +36,7 @@ FUZZ_EXAMPLES = int(os.environ.get("DRONECOACH_FUZZ_EXAMPLES", "150"))
 
 @pytest.fixture(scope="module")
 def listener():
-    return Listener(load_dictionary())
+    return Listener(load_dictionary(), recognizer="pocketsphinx")
 
 
 def make_app(session, listener, record_dir, port=PORT, **kw):

@@ -30,7 +30,13 @@ def app(tmp_path):
     session.start()
     d = load_dictionary()
     asgi = create_app(
-        session, Listener(d), d, "en", TOKEN, allowed_hosts("127.0.0.1", PORT), tmp_path / "rec"
+        session,
+        Listener(d, recognizer="pocketsphinx"),
+        d,
+        "en",
+        TOKEN,
+        allowed_hosts("127.0.0.1", PORT),
+        tmp_path / "rec",
     )
     with TestClient(asgi, base_url=BASE) as client:
         client.session_ = session
@@ -95,7 +101,9 @@ def test_web_speech_route_in_chromium(tmp_path):
 
     def build(port):
         hosts = allowed_hosts("127.0.0.1", port)
-        return create_app(session, Listener(d), d, "en", TOKEN, hosts, tmp_path / "rec")
+        return create_app(
+            session, Listener(d, recognizer="pocketsphinx"), d, "en", TOKEN, hosts, tmp_path / "rec"
+        )
 
     session.start()
     try:
@@ -136,7 +144,9 @@ def test_without_speech_recognition_the_route_is_hidden(tmp_path):
 
     def build(port):
         hosts = allowed_hosts("127.0.0.1", port)
-        return create_app(session, Listener(d), d, "en", TOKEN, hosts, tmp_path / "rec")
+        return create_app(
+            session, Listener(d, recognizer="pocketsphinx"), d, "en", TOKEN, hosts, tmp_path / "rec"
+        )
 
     session.start()
     try:

@@ -25,6 +25,7 @@ from dronecoach.speech.config import VoiceChannelConfig, default_cache_dir
 from dronecoach.speech.corpus import BASE_SNR, Clip, build_corpus, load_clip_set, snr_dir
 from dronecoach.speech.dictionary import Dictionary, index_of, kind_of, load_dictionary
 from dronecoach.speech.harness import ClipResult, evaluate_clips
+from dronecoach.speech.pipeline import PipelineOptions
 
 Progress = Callable[[str, int, int], None]
 
@@ -140,8 +141,9 @@ def build_voice_channel(
         cfg.max_clip_seconds, cfg.recognizer,
     )  # fmt: skip
     name = f"voice-{cfg.language}-{cfg.decoding}-{cfg.matcher}"
-    if cfg.recognizer != "pocketsphinx":
-        name = f"voice-{cfg.language}-{cfg.recognizer}"
+    recognizer = PipelineOptions(recognizer=cfg.recognizer).resolved  # "auto": what decoded
+    if recognizer != "pocketsphinx":
+        name = f"voice-{cfg.language}-{recognizer}"
     if cfg.snr_db is not None:
         name += f"-snr{cfg.snr_db:g}"
     return TableChannel(channel_table(results), name)

@@ -28,9 +28,9 @@ class VoiceChannelConfig(BaseModel):
     )
     dictionary: Path | None = Field(None, description="TOML merged onto the built-in one")
     recognizer: Literal["pocketsphinx", "whisper", "auto"] = Field(
-        "pocketsphinx",
+        "auto",
         description="pocketsphinx (grammar + phone loop), whisper (Whisper base, the paper's "
-        "free-recogniser route) or auto (the measured best: docs/voice.md)",
+        "free-recogniser route) or auto (the measured best, today whisper: docs/voice.md)",
     )
     decoding: Literal["grammar", "free"] = "grammar"
     matcher: Literal["phoneme", "text"] = "phoneme"

@@ -84,7 +84,7 @@ class Listener:
         dictionary: Dictionary,
         mode: str = "grammar",
         threshold: float = 0.5,
-        recognizer: str = "pocketsphinx",
+        recognizer: str = "auto",
     ):
         from dronecoach.speech.pipeline import PipelineOptions
 
