@@ -37,6 +37,11 @@ from dronecoach.teach.session import open_session
 AUTH = {"X-Dronecoach-Token": TOKEN}
 
 
+def last(state: dict) -> float | None:
+    """The time of the newest advice row (the state lists only the last 12 rows)."""
+    return state["advice"][-1]["time"] if state["advice"] else None
+
+
 def takes(recognizer: str, n: int, tmp: Path, clip: Path, hold: float) -> list[float]:
     from playwright.sync_api import sync_playwright
 
@@ -61,14 +66,14 @@ def takes(recognizer: str, n: int, tmp: Path, clip: Path, hold: float) -> list[f
         page.goto(f"{base}/?token={TOKEN}")
         page.wait_for_selector("#connection:has-text('live')", timeout=10000)
         for i in range(n + 1):  # the first take warms the page's audio path: not counted
-            before = len(httpx.get(f"{base}/api/state", headers=AUTH, timeout=30).json()["advice"])
+            before = last(httpx.get(f"{base}/api/state", headers=AUTH, timeout=30).json())
             page.keyboard.down("t")
             time.sleep(hold)
             page.keyboard.up("t")
             t0 = time.perf_counter()
             while True:
                 s = httpx.get(f"{base}/api/state", headers=AUTH, timeout=30).json()
-                if len(s["advice"]) > before:
+                if last(s) != before:
                     break
                 if time.perf_counter() - t0 > 30:
                     raise SystemExit(f"{recognizer}: no advice 30 s after take {i}")

@@ -54,7 +54,9 @@ def start(out: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
 
 def stop(proc: subprocess.Popen) -> str:
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=20)
+    # Ctrl-C saves at once, then waits for a recogniser still warming up (the default is
+    # Whisper: import, load, one decode; several seconds on a loaded machine) before exiting.
+    out, err = proc.communicate(timeout=90)
     assert proc.returncode == 0, err
     return out
 
