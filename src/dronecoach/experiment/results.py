@@ -143,20 +143,13 @@ def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
     return [dict(zip(EPISODE_COLUMNS, row, strict=True)) for row in episode_tuples(agents)]
 
 
-# episodes.csv's integer columns after the two returns, as slots of the learners' stats vector
+# episodes.csv's integer columns after the two returns (steps .. reward_advice_different), as
+# slots of the learners' stats vector
 _INT_STATS = [
     STATS.index(n)
-    for n in (
-        "steps",
-        "collisions",
-        "reached",
-        "action_advice_intended",
-        "action_advice_delivered",
-        "action_advice_different",
-        "reward_advice_intended",
-        "reward_advice_delivered",
-        "reward_advice_different",
-    )
+    for n in EPISODE_COLUMNS[
+        EPISODE_COLUMNS.index("steps") : EPISODE_COLUMNS.index("reward_advice_different") + 1
+    ]
 ]
 _RETURNS = [STATS.index("env_return"), STATS.index("received_return")]
 
