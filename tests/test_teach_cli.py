@@ -109,6 +109,21 @@ def test_teach_serves_saves_and_survives_a_restart(tmp_path):
     assert "Episodes of the taught agent" in report and "| api | applied | 1 |" in report
 
 
+@pytest.mark.slow  # three server processes
+@pytest.mark.parametrize(
+    "sig, delay", [(signal.SIGINT, 0.0), (signal.SIGINT, 0.3), (signal.SIGTERM, 0.1)]
+)
+def test_a_signal_during_start_up_still_saves_and_exits(tmp_path, sig, delay):
+    """Ctrl-C (or SIGTERM) while the server starts and the recogniser warms up in its helper
+    thread: the process saves the session and exits instead of hanging on the warm-up."""
+    proc, _, _ = start(tmp_path)
+    time.sleep(delay)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=90)
+    assert proc.returncode == 0, err
+    assert out.strip().splitlines()[-1].startswith("wrote ")
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

@@ -104,10 +104,6 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
-
-
 def cmd_teach(args: argparse.Namespace) -> int:
     from dronecoach.core.grid import load_scenario
     from dronecoach.speech.dictionary import load_dictionary
@@ -189,12 +185,31 @@ def cmd_teach(args: argparse.Namespace) -> int:
             session.baseline_result = simulated_baseline(args.scenario)
             session.baseline = baseline_curves(session.baseline_result)
 
+    config = uvicorn.Config(
+        app,
+        log_level="warning",
+        ws_max_size=4096,
+        timeout_graceful_shutdown=2,
+        lifespan="off",
+        access_log=False,
+        limit_concurrency=64,  # more open connections at once get 503
+        timeout_keep_alive=5,
+    )
+    server = uvicorn.Server(config)
+
+    # Ctrl-C or SIGTERM asks the server to stop instead of raising KeyboardInterrupt wherever
+    # the main thread is: an interrupt in the middle of an import could leave that module's
+    # import lock held, and the helper thread importing the recogniser then waits forever
+    # (seen: a Ctrl-C right after start-up hung while Whisper warmed up). uvicorn installs its
+    # own handlers while it runs and re-raises the signal to this one when it stops.
+    def request_stop(signum, frame) -> None:
+        server.should_exit = True
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
     helper = threading.Thread(target=background, name="teach-baseline", daemon=True)
     helper.start()
     session.start()
-    # uvicorn re-raises the signal that stopped it: turn SIGTERM into Ctrl-C so that the
-    # session is saved either way (also when the signal comes before uvicorn starts).
-    signal.signal(signal.SIGTERM, _interrupt)
     try:
         links = urls(args.host, port, token, args.allow_host)
         if args.host.strip("[]") not in LOOPBACK:
@@ -207,17 +222,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
         for link in links[1:]:
             print(f"  or {link}", flush=True)
         print(f"saving the session to {session.folder}/ (Ctrl-C to end)", flush=True)
-        config = uvicorn.Config(
-            app,
-            log_level="warning",
-            ws_max_size=4096,
-            timeout_graceful_shutdown=2,
-            lifespan="off",
-            access_log=False,
-            limit_concurrency=64,  # more open connections at once get 503
-            timeout_keep_alive=5,
-        )
-        uvicorn.Server(config).run(sockets=[sock])
+        if not server.should_exit:  # (a signal before this point: do not start serving)
+            server.run(sockets=[sock])
     except KeyboardInterrupt:
         pass
     finally:
