@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import shutil
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -93,8 +94,10 @@ window.SpeechRecognition = class {
 """
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed")
-def test_web_speech_route_in_chromium(tmp_path):
+@contextmanager
+def page_of_a_session(tmp_path, init_script: str):
+    """(Chromium page on a live teach server, its session, the page's script errors), with
+    `init_script` run before the page's own scripts."""
     sync_api = pytest.importorskip("playwright.sync_api")
     session = open_session("pillars", "grid", tmp_path / "sessions", "en", seed=0)
     d = load_dictionary()
@@ -114,53 +117,40 @@ def test_web_speech_route_in_chromium(tmp_path):
             page = browser.new_page()
             errors: list[str] = []
             page.on("pageerror", lambda e: errors.append(str(e)))
-            page.add_init_script(STUB + "window.__say = 'turn left';")
+            page.add_init_script(init_script)
             page.goto(f"http://127.0.0.1:{port}/?token={TOKEN}")
-            sync_api.expect(page.locator("#browser-speech")).to_be_visible(timeout=5000)
-            sync_api.expect(page.locator("#bsr-note")).to_contain_text("browser vendor")
-            page.click("#bsr")
-            sync_api.expect(page.locator("#heard")).to_contain_text("turn left", timeout=5000)
-            sync_api.expect(page.locator("#heard")).to_contain_text("→ turn left")
-            page.evaluate("window.__say = 'open the door please'")
-            page.keyboard.press("b")
-            sync_api.expect(page.locator("#heard")).to_contain_text("rejected", timeout=5000)
-            t0 = time.monotonic()
-            while len(session.snapshot()["advice"]) < 2 and time.monotonic() - t0 < 5:
-                time.sleep(0.02)
-            advice = session.snapshot()["advice"]
-            assert (advice[0]["command"], advice[0]["status"]) == ("turn_left", "queued")
-            assert advice[1]["status"] == "rejected"
-            assert errors == []
+            yield page, session, errors
             browser.close()
     finally:
         session.close()
 
 
 @pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed")
+def test_web_speech_route_in_chromium(tmp_path):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    say = STUB + "window.__say = 'turn left';"
+    with page_of_a_session(tmp_path, say) as (page, session, errors):
+        sync_api.expect(page.locator("#browser-speech")).to_be_visible(timeout=5000)
+        sync_api.expect(page.locator("#bsr-note")).to_contain_text("browser vendor")
+        page.click("#bsr")
+        sync_api.expect(page.locator("#heard")).to_contain_text("turn left", timeout=5000)
+        sync_api.expect(page.locator("#heard")).to_contain_text("→ turn left")
+        page.evaluate("window.__say = 'open the door please'")
+        page.keyboard.press("b")
+        sync_api.expect(page.locator("#heard")).to_contain_text("rejected", timeout=5000)
+        t0 = time.monotonic()
+        while len(session.snapshot()["advice"]) < 2 and time.monotonic() - t0 < 5:
+            time.sleep(0.02)
+        advice = session.snapshot()["advice"]
+        assert (advice[0]["command"], advice[0]["status"]) == ("turn_left", "queued")
+        assert advice[1]["status"] == "rejected"
+        assert errors == []
+
+
+@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed")
 def test_without_speech_recognition_the_route_is_hidden(tmp_path):
     sync_api = pytest.importorskip("playwright.sync_api")
-    session = open_session("pillars", "grid", tmp_path / "sessions", "en", seed=0)
-    d = load_dictionary()
-
-    def build(port):
-        hosts = allowed_hosts("127.0.0.1", port)
-        return create_app(
-            session, Listener(d, recognizer="pocketsphinx"), d, "en", TOKEN, hosts, tmp_path / "rec"
-        )
-
-    session.start()
-    try:
-        with serve(build) as port, sync_api.sync_playwright() as p:
-            browser = p.chromium.launch(
-                executable_path=CHROMIUM, headless=True, args=["--no-sandbox"]
-            )
-            page = browser.new_page()
-            page.add_init_script(
-                "delete window.SpeechRecognition; delete window.webkitSpeechRecognition;"
-            )
-            page.goto(f"http://127.0.0.1:{port}/?token={TOKEN}")
-            sync_api.expect(page.locator("#connection")).to_have_text("live", timeout=5000)
-            assert page.locator("#browser-speech").is_hidden()
-            browser.close()
-    finally:
-        session.close()
+    hide = "delete window.SpeechRecognition; delete window.webkitSpeechRecognition;"
+    with page_of_a_session(tmp_path, hide) as (page, _, _errors):
+        sync_api.expect(page.locator("#connection")).to_have_text("live", timeout=5000)
+        assert page.locator("#browser-speech").is_hidden()
