@@ -44,7 +44,7 @@ PARTICIPANT_COLUMNS = (
     "voice_accepted",
     "voice_rejected",
 )
-EPISODE_COLUMNS = (
+STUDY_EPISODE_COLUMNS = (  # study_episodes.csv: one row per participant episode
     "participant",
     "session",
     "scenario",
@@ -253,7 +253,7 @@ def write_study(
     paths = {"participants": out / "participants.csv", "episodes": out / "study_episodes.csv"}
     people = participant_table(sessions)
     _write_csv(paths["participants"], people, PARTICIPANT_COLUMNS)
-    _write_csv(paths["episodes"], episode_table(sessions), EPISODE_COLUMNS)
+    _write_csv(paths["episodes"], episode_table(sessions), STUDY_EPISODE_COLUMNS)
     scenarios = list(dict.fromkeys(s.scenario for s in sessions))
     sections = [
         "# Study: taught sessions side by side",
