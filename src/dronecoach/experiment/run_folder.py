@@ -26,6 +26,8 @@ import functools
 import hashlib
 import io
 import json
+import math
+import operator
 import os
 import time
 import tomllib
@@ -40,7 +42,13 @@ from dronecoach.errors import UserError
 from dronecoach.experiment.config import ExperimentConfig
 from dronecoach.experiment.results import EPISODE_COLUMNS, episode_tuples
 from dronecoach.experiment.tasks import AgentResult, scenario_label, transition_table
-from dronecoach.learning.qlearning import STATS, EpisodeStats, EpisodeTable
+from dronecoach.learning.qlearning import (
+    ACTION_CONFUSION,
+    EVALUATION_CONFUSION,
+    STATS,
+    EpisodeStats,
+    EpisodeTable,
+)
 from dronecoach.output_folder import FolderLock, check_writable, disk_error
 
 JOURNAL = "agents.jsonl"
@@ -160,6 +168,174 @@ def episode_text(agents: Iterable[AgentResult]) -> list[str]:
     return out
 
 
+# --- The same text built by hand for the fixed schema ---------------------------------------
+# journal_line (json.dumps) and episode_text (the csv writer) are the general formatters. For
+# the learners' EpisodeTable with ordinary values, `agent_text` builds the same bytes straight
+# from the arrays: each float (returns, wall times) is repr'd once for both texts, as json and
+# csv both write a finite float, and each integer once. Anything unusual (non-finite or huge
+# values, other types, mismatched lengths, a schema that is not the one below) goes through
+# the general formatters instead. tests/test_journal_text.py holds the two to the same bytes.
+_RETURN_SLOTS = [STATS.index("env_return"), STATS.index("received_return")]
+_REACHED = STATS.index("reached")
+_FAST = (
+    _FIELDS[: len(STATS)] == STATS
+    and _FIELDS[len(STATS) :] == ("action_confusion", "evaluation_confusion")
+    and [_CAST[n] for n in STATS]
+    == ["float", "float"] + ["bool" if n == "reached" else "int" for n in STATS[2:]]
+    and EPISODE_COLUMNS[4:6] == ("return", "received_return")
+    and EPISODE_COLUMNS[6:15] == STATS[2:]
+    and EPISODE_COLUMNS[15:]
+    == (
+        "advice_intended",
+        "advice_delivered",
+        "advice_different",
+        "advice_misheard",
+        "advice_rejected",
+        "wall_seconds",
+    )
+)
+_KEYS = [json.dumps(name) + ":" for name in _FIELDS]
+_N_INTS = len(STATS) - 2 + 5  # episodes.csv's integer columns: the stats', then five sums
+_SAFE = 2.0**53  # below this every float stat casts to int64 exactly
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_pack(shape: tuple[int, ...]) -> str:
+    """The packed JSON of an all-zero int64 confusion stack (an unadvised agent's)."""
+    return json.dumps(_pack(np.zeros(shape, np.int64)), separators=(",", ":"))
+
+
+@functools.lru_cache(maxsize=256)
+def _head(scenario: str, condition: str) -> tuple[str, str]:
+    """(the journal's scenario and condition members, episodes.csv's first two fields)."""
+    buffer = io.StringIO()
+    csv.writer(buffer).writerow([scenario, condition, ""])
+    return (
+        f'"scenario":{json.dumps(scenario)},"condition":{json.dumps(condition)}',
+        buffer.getvalue()[: -len("\r\n")],  # "scenario,condition," as the writer quotes them
+    )
+
+
+def _plain_walls(walls) -> list[float] | None:
+    if isinstance(walls, np.ndarray):
+        return walls.tolist() if walls.dtype == np.float64 and walls.ndim == 1 else None
+    if isinstance(walls, list) and all(type(w) is float for w in walls):
+        return walls
+    return None
+
+
+# episodes.csv's integer columns from the stats' (steps .. reward_advice_different): the same
+# nine, then advice intended, delivered, different (twice: also misheard) and rejected
+_SUMS = np.zeros((len(STATS) - 2, _N_INTS), np.int64)
+_SUMS[np.arange(len(STATS) - 2), np.arange(len(STATS) - 2)] = 1
+for _col, _terms in enumerate(((3, 6), (4, 7), (5, 8), (5, 8), (3, 6)), start=len(STATS) - 2):
+    _SUMS[list(_terms), _col] = 1
+_SUMS[[4, 7], _N_INTS - 1] = -1  # rejected = intended - delivered
+_INT_TEXT = tuple(str(i) for i in range(1 << 12))  # small counts, as str() writes them
+_FLOAT_TEXT: dict[int, str] = {}  # repr of a return by its bits (-0.0 is not 0.0)
+_BOOL_TEXT = ("false", "true")
+
+
+def _ints(ints: np.ndarray) -> list[str] | tuple[str, ...]:
+    """str of each integer of `ints` column after column (small ones looked up)."""
+    values = ints.T.ravel().tolist()
+    if len(values) > 1 and ints.min() >= 0 and ints.max() < len(_INT_TEXT):
+        return operator.itemgetter(*values)(_INT_TEXT)
+    return list(map(str, values))
+
+
+def _returns_text(column: np.ndarray) -> list[str]:
+    """repr of each float of a return column, remembered by bit pattern (returns repeat)."""
+    if len(_FLOAT_TEXT) > 100_000:
+        _FLOAT_TEXT.clear()
+    known = _FLOAT_TEXT
+    out = []
+    for bits, value in zip(column.view(np.int64).tolist(), column.tolist(), strict=True):
+        text = known.get(bits)
+        if text is None:
+            text = known[bits] = repr(value)
+        out.append(text)
+    return out
+
+
+def _packed(array: np.ndarray) -> str:
+    """json.dumps(_pack(array), separators=(",", ":")), by hand (base64 needs no escaping)."""
+    raw = np.ascontiguousarray(array).tobytes()
+    z = base64.b64encode(zlib.compress(raw, 1)).decode()
+    shape = ",".join(map(str, array.shape))
+    return f'{{"dtype":{json.dumps(array.dtype.str)},"shape":[{shape}],"z":"{z}"}}'
+
+
+def agent_text(
+    phase: str, agent: AgentResult, keep_q: bool, rows: bool = True
+) -> tuple[str, str | None]:
+    """One agent's journal line (journal_line's bytes) and, with `rows`, its episodes.csv rows
+    (episode_text's bytes), built by hand from the arrays; the general formatters where a
+    value is unusual."""
+    table = EpisodeTable.of(agent.episodes)
+    stats = table.stats
+    n = len(stats)
+    walls = _plain_walls(agent.wall_seconds)
+    if (
+        not _FAST
+        or n == 0
+        or walls is None
+        or len(walls) != n
+        or type(agent.agent) is not int
+        or type(phase) is not str
+        or type(agent.scenario) is not str
+        or type(agent.condition) is not str
+        or not np.abs(stats).max() < _SAFE  # also for NaN
+        or not math.isfinite(sum(walls))  # also for inf, NaN and a huge sum
+    ):
+        line = journal_line(phase, agent, keep_q)
+        return line, (episode_text([agent])[0] if rows else None)
+    env = _returns_text(stats[:, _RETURN_SLOTS[0]])
+    received = _returns_text(stats[:, _RETURN_SLOTS[1]])
+    wall = list(map(repr, walls))
+    ints = stats[:, 2:].astype(np.int64) @ _SUMS  # exact: small integers
+    cells = _ints(ints)  # column after column, n each
+    columns = [cells[j * n : (j + 1) * n] for j in range(_N_INTS)]
+    cols = [",".join(c) for c in columns[: len(STATS) - 2]]
+    reached = (stats[:, _REACHED] != 0).tolist()
+    cols[_REACHED - 2] = ",".join([_BOOL_TEXT[r] for r in reached])
+    action = (
+        _zero_pack((n, *ACTION_CONFUSION))
+        if table._action is None
+        else _packed(table.action_confusion)
+    )
+    evaluation = (
+        _zero_pack((n, *EVALUATION_CONFUSION))
+        if table._evaluation is None
+        else _packed(table.evaluation_confusion)
+    )
+    members, fields = _head(agent.scenario, agent.condition)
+    episodes = ",".join(
+        [
+            _KEYS[0] + "[" + ",".join(env) + "]",
+            _KEYS[1] + "[" + ",".join(received) + "]",
+            *(key + "[" + col + "]" for key, col in zip(_KEYS[2 : len(STATS)], cols, strict=True)),
+            _KEYS[len(STATS)] + action,
+            _KEYS[len(STATS) + 1] + evaluation,
+        ]
+    )
+    q = _packed(agent.q) if keep_q else "null"
+    text = (
+        f'{{"phase":{json.dumps(phase)},{members},"agent":{agent.agent},'
+        f'"episodes":{{{episodes}}},"wall_seconds":[{",".join(wall)}],"q":{q}}}'
+    )
+    line = f"{hashlib.sha256(text.encode()).hexdigest()} {text}\n"
+    if not rows:
+        return line, None
+    # Row e: scenario,condition,agent,e,return,received,<_N_INTS integers>,wall
+    head = f"{fields}{agent.agent},"
+    out = [
+        f"{head}{e},{env[e]},{received[e]},{','.join(c)},{wall[e]}\r\n"
+        for e, c in enumerate(zip(*columns, strict=True))
+    ]
+    return line, "".join(out)
+
+
 class Batch(list):
     """The agents of one worker chunk with their journal lines and (main run) episode rows,
     formatted on the worker that trained them (`pack_batch`): `record_batch` then only writes
@@ -171,9 +347,10 @@ class Batch(list):
     seconds: float = 0.0  # the worker's time formatting them
 
 
-def batch_lines(phase: str, q_conditions: frozenset[str], agents: Sequence[AgentResult]) -> str:
-    """A batch's journal lines. Of the trainer pool's conditions (`q_conditions`) only the
-    batch's best agent per scenario (pick_trainer's choice) keeps its Q-table: the best of any
+def _kept_q(q_conditions: frozenset[str], agents: Sequence[AgentResult]) -> set[int]:
+    """The ids of a batch's agents whose Q-table the journal keeps. Of the trainer pool's
+    conditions (`q_conditions`) only the batch's best agent per scenario (pick_trainer's
+    choice) keeps its Q-table: the best of any
     set of journalled agents is the best of its own batch, so a resume that picks the trainer
     again always finds its table, and the other pool agents' tables (28.8 KB each on the
     paper's maps) are neither formatted nor written."""
@@ -184,7 +361,14 @@ def batch_lines(phase: str, q_conditions: frozenset[str], agents: Sequence[Agent
         if a.condition in q_conditions and a.q.size:
             pools.setdefault((a.scenario, a.condition), []).append(a)
     keep = {id(pick_trainer(pool)) for pool in pools.values()}
-    return "".join(journal_line(phase, a, id(a) in keep) for a in agents)
+    return keep
+
+
+def batch_lines(phase: str, q_conditions: frozenset[str], agents: Sequence[AgentResult]) -> str:
+    """A batch's journal lines; of the trainer pool only the batch's best agent per scenario
+    keeps its Q-table (`_kept_q`)."""
+    keep = _kept_q(q_conditions, agents)
+    return "".join(agent_text(phase, a, id(a) in keep, rows=False)[0] for a in agents)
 
 
 def pack_batch(phase: str, q_conditions: frozenset[str], agents: list[AgentResult]) -> Batch:
@@ -193,8 +377,10 @@ def pack_batch(phase: str, q_conditions: frozenset[str], agents: list[AgentResul
     t0 = time.perf_counter()
     batch = Batch(agents)
     batch.phase = phase
-    batch.journal = batch_lines(phase, q_conditions, agents)
-    batch.rows = episode_text(agents) if phase == MAIN else None
+    keep = _kept_q(q_conditions, agents)
+    texts = [agent_text(phase, a, id(a) in keep, rows=phase == MAIN) for a in agents]
+    batch.journal = "".join(line for line, _ in texts)
+    batch.rows = [rows for _, rows in texts] if phase == MAIN else None
     batch.seconds = time.perf_counter() - t0
     return batch
 
@@ -308,7 +494,7 @@ class RunFolder:
         # torn by the interruption never survives into the finished folder.
         keep_q = self._keeps_q
         lines = [
-            journal_line(phase, a, keep_q(a.condition) and a.q.size > 0)
+            agent_text(phase, a, keep_q(a.condition) and a.q.size > 0, rows=False)[0]
             for phase, d in self.done.items()
             for a in d.values()
         ]
@@ -382,7 +568,7 @@ class RunFolder:
         """Append agents' episode rows (`texts`: already formatted) and remember where each
         agent's rows lie."""
         if texts is None:
-            texts = episode_text(agents)
+            texts = [agent_text(MAIN, a, False)[1] for a in agents]
         at = self._rows_at
         for agent, t in zip(agents, texts, strict=True):
             size = len(t.encode(self._episodes.encoding))
