@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from dronecoach.channels import ChannelTable, DirectChannel, TableChannel
-from dronecoach.core import draws
+from dronecoach.core import draws, seeding
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import (
@@ -151,29 +151,47 @@ def _env(backend: str, scenario: str, max_steps: int, rewards: EnvRewards, wind:
 
 def run_task(task: AgentTask) -> AgentResult:
     """Train one agent; pure function of the task."""
+    return run_tasks([task])[0]
+
+
+def _grid_setup(task: AgentTask) -> kernel.Setup:
+    cond = task.condition
+    trainer = task.trainer if cond.advised else None
+    return kernel.prepare(
+        transition_table(task.scenario, task.rewards, task.world),
+        task.episodes,
+        task.learning,
+        trainer,
+        task.channel if trainer is not None else None,
+        advice_rate(cond.policy_shaping, task.episodes),
+        advice_rate(cond.reward_shaping, task.episodes),
+        task.shaping,
+    )
+
+
+def _setup_key(task: AgentTask) -> tuple:
+    # What a Setup depends on, by identity (the tasks hold these objects for the whole call;
+    # a chunk's tasks share them, as pickling keeps shared references).
+    return (
+        task.scenario,
+        task.episodes,
+        id(task.condition),
+        id(task.trainer),
+        id(task.channel),
+        id(task.learning),
+        id(task.rewards),
+        id(task.shaping),
+        id(task.world),
+    )
+
+
+def _physics_task(task: AgentTask) -> AgentResult:
     rng = np.random.default_rng(task.seed_sequence)
     cond = task.condition
     trainer = task.trainer if cond.advised else None
     label = scenario_label(task.scenario)
     policy = advice_rate(cond.policy_shaping, task.episodes)
     reward = advice_rate(cond.reward_shaping, task.episodes)
-    if task.backend == "grid":
-        table = transition_table(task.scenario, task.rewards, task.world)
-        world_rng = draws.world_rng(task.seed_sequence) if table.stochastic else None
-        run = kernel.run_agent(
-            table,
-            rng,
-            task.episodes,
-            task.max_steps,
-            task.learning,
-            trainer,
-            task.channel if trainer is not None else None,
-            policy,
-            reward,
-            task.shaping,
-            world_rng,
-        )
-        return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
     env = _env(task.backend, task.scenario, task.max_steps, task.rewards, task.wind)
     # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)
     # from the task's seed so results never depend on which tasks ran before in that worker.
@@ -205,10 +223,45 @@ def run_task(task: AgentTask) -> AgentResult:
 
 
 def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
-    """A chunk of tasks (the unit shipped to a worker)."""
-    if any(t.backend == "grid" for t in tasks):
-        kernel.warm_up()
-    return [run_task(t) for t in tasks]
+    """A chunk of tasks (the unit shipped to a worker). On the grid what the agents of one
+    condition share is built once (`kernel.prepare`) and each agent's generator is seeded in
+    one pass over the chunk (`seeding.agent_states`): the same streams `default_rng(
+    task.seed_sequence)` gives, without a SeedSequence and a Generator per agent."""
+    grid = [t for t in tasks if t.backend == "grid"]
+    if not grid:
+        return [_physics_task(t) for t in tasks]
+    kernel.warm_up()
+    keys = [
+        (zlib.crc32(scenario_label(t.scenario).encode()), zlib.crc32(t.condition.name.encode()))
+        for t in grid
+    ]
+    states = iter(seeding.agent_states([t.seed for t in grid], keys, [t.agent for t in grid]))
+    rng = np.random.Generator(np.random.PCG64())  # re-seeded for each agent
+    setups: dict[tuple, kernel.Setup] = {}
+    results = []
+    for task in tasks:
+        if task.backend != "grid":
+            results.append(_physics_task(task))
+            continue
+        state = next(states)
+        if state is None:  # a seed the fast pass does not cover: numpy's own way
+            agent_rng = np.random.default_rng(task.seed_sequence)
+        else:
+            rng.bit_generator.state = state
+            agent_rng = rng
+        key = _setup_key(task)
+        setup = setups.get(key)
+        if setup is None:
+            setup = setups[key] = _grid_setup(task)
+        world_rng = draws.world_rng(task.seed_sequence) if setup.stochastic else None
+        run = kernel.run_prepared(setup, agent_rng, task.max_steps, world_rng)
+        label = scenario_label(task.scenario)
+        results.append(
+            AgentResult(
+                label, task.condition.name, task.agent, run.episodes, run.wall_seconds, run.q
+            )
+        )
+    return results
 
 
 def agent_task(

@@ -188,22 +188,39 @@ class AgentRun:
     q: np.ndarray
 
 
-def run_agent(
+@dataclass(frozen=True)
+class Setup:
+    """What every agent of one scenario x condition shares (`prepare`): the kernel's world,
+    learner, advice and channel arguments, built once for a chunk of agents, not per agent.
+    An agent that is never advised shares placeholder confusion stacks, which the kernel never
+    writes (advice is counted only when `advised`)."""
+
+    n_states: int
+    n_actions: int
+    q_init: float
+    episodes: int
+    stochastic: bool
+    world: World
+    learner: Learner
+    advice: Advising
+    wires: Channel
+    advised: bool
+    action_confusion: np.ndarray | None  # the shared zeros when not advised
+    evaluation_confusion: np.ndarray | None
+
+
+def prepare(
     table: TransitionTable,
-    rng: np.random.Generator,
     episodes: int,
-    max_steps: int,
     config: QLearningConfig,
     trainer: Trainer | None = None,
     channel: ChannelTable | None = None,
     policy_shaping: float | AdviceRate = 0.0,
     reward_shaping: float | AdviceRate = 0.0,
     shaping: ShapingRewards | None = None,
-    world_rng: np.random.Generator | None = None,
-) -> AgentRun:
-    """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws),
-    and in a stochastic world one uniform from `world_rng`. policy_shaping and reward_shaping are constants or
-    `AdviceRate`s of a schedule."""
+) -> Setup:
+    """The per-condition part of `run_agent` (policy_shaping and reward_shaping are constants
+    or `AdviceRate`s of a schedule)."""
     policy = (
         policy_shaping
         if isinstance(policy_shaping, AdviceRate)
@@ -217,14 +234,12 @@ def run_agent(
     advised = policy.peak > 0 or reward.peak > 0
     if advised and (trainer is None or channel is None):
         raise ValueError("advice needs a trainer and a channel table")
-    if table.stochastic and world_rng is None:
-        raise ValueError("a stochastic world needs its own generator (world_rng)")
-    q = np.full((table.n_states, table.n_actions), config.q_init, dtype=np.float64)
-    world = world_of(table)
     learner = Learner(config.alpha, config.gamma, config.epsilon)
     shaping_values = np.array((shaping or ShapingRewards()).by_class(), dtype=np.float64)
     if trainer is None:
-        advice = no_advice(q, episodes, shaping_values)
+        # The trainer's table is never read without advice: a placeholder of q's type.
+        advice = no_advice(np.zeros((1, table.n_actions)), episodes, shaping_values)
+        advised = False
     else:
         advice = Advising(
             advised,
@@ -241,19 +256,88 @@ def run_agent(
         )
     tab = channel or _direct_table()
     wires = Channel(tab.actions, tab.action_counts, tab.evaluations, tab.evaluation_counts)
-    out = Record(
-        np.zeros((episodes, len(STATS))),
-        np.zeros((episodes, *ACTION_CONFUSION), np.int64),
-        np.zeros((episodes, *EVALUATION_CONFUSION), np.int64),
+    return Setup(
+        table.n_states,
+        table.n_actions,
+        config.q_init,
+        episodes,
+        table.stochastic,
+        world_of(table),
+        learner,
+        advice,
+        wires,
+        advised,
+        None if advised else np.zeros((episodes, *ACTION_CONFUSION), np.int64),
+        None if advised else np.zeros((episodes, *EVALUATION_CONFUSION), np.int64),
     )
+
+
+def run_prepared(
+    setup: Setup,
+    rng: np.random.Generator,
+    max_steps: int,
+    world_rng: np.random.Generator | None = None,
+) -> AgentRun:
+    """Train one agent of a prepared condition; every step draws from `rng` (see core.draws),
+    and in a stochastic world one uniform from `world_rng`."""
+    if setup.stochastic and world_rng is None:
+        raise ValueError("a stochastic world needs its own generator (world_rng)")
+    episodes = setup.episodes
+    q = np.full((setup.n_states, setup.n_actions), setup.q_init, dtype=np.float64)
+    if setup.advised:
+        out = Record(
+            np.zeros((episodes, len(STATS))),
+            np.zeros((episodes, *ACTION_CONFUSION), np.int64),
+            np.zeros((episodes, *EVALUATION_CONFUSION), np.int64),
+        )
+    else:
+        out = Record(
+            np.zeros((episodes, len(STATS))), setup.action_confusion, setup.evaluation_confusion
+        )
     t0 = time.perf_counter()
-    run_episodes(q, world, learner, advice, wires, out, rng, world_rng or _NO_WORLD_RNG, max_steps)
+    run_episodes(
+        q,
+        setup.world,
+        setup.learner,
+        setup.advice,
+        setup.wires,
+        out,
+        rng,
+        world_rng or _NO_WORLD_RNG,
+        max_steps,
+    )
     wall = time.perf_counter() - t0
     # One call runs every episode: split its wall time over episodes by their steps.
     steps = out.stats[:, STEPS]
     walls = wall * steps / max(steps.sum(), 1)  # an array: 20 floats, not 20 objects
-    result = EpisodeTable(out.stats, out.action_confusion, out.evaluation_confusion)
+    if setup.advised:
+        result = EpisodeTable(out.stats, out.action_confusion, out.evaluation_confusion)
+    else:  # nothing was counted: no confusion stacks, as EpisodeTable keeps all-zero ones
+        result = EpisodeTable(out.stats)
     return AgentRun(result, walls, q)
+
+
+def run_agent(
+    table: TransitionTable,
+    rng: np.random.Generator,
+    episodes: int,
+    max_steps: int,
+    config: QLearningConfig,
+    trainer: Trainer | None = None,
+    channel: ChannelTable | None = None,
+    policy_shaping: float | AdviceRate = 0.0,
+    reward_shaping: float | AdviceRate = 0.0,
+    shaping: ShapingRewards | None = None,
+    world_rng: np.random.Generator | None = None,
+) -> AgentRun:
+    """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws),
+    and in a stochastic world one uniform from `world_rng`. policy_shaping and reward_shaping are constants or
+    `AdviceRate`s of a schedule. (`prepare` once, then `run_prepared` per agent, is the same
+    for many agents of one condition.)"""
+    setup = prepare(
+        table, episodes, config, trainer, channel, policy_shaping, reward_shaping, shaping
+    )
+    return run_prepared(setup, rng, max_steps, world_rng)
 
 
 def world_of(table: TransitionTable, start: int | None = None) -> World:
