@@ -67,3 +67,32 @@ def test_worker_text_is_the_run_process_text():
     assert [a.agent for a in batch] == [a.agent for a in agents]
     # Of the pool only each scenario's best agent of the batch keeps its Q-table.
     assert batch.journal.count('"q":null') == len(agents) - 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    agents=st.integers(1, 30),
+    episodes=st.integers(1, 300),
+    scale=st.sampled_from([0.5, 1e-3, 1.0, 1e6, 1e300]),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_return_moments_are_each_agents_own(agents, episodes, scale, seed):
+    """The agents' means and spreads read as one array are the bits each agent's
+    mean_return and std_return give (what pick_trainer and the report rank by)."""
+    from dronecoach.experiment.protocol import pick_trainer
+    from dronecoach.experiment.tasks import AgentResult, return_moments
+
+    rng = np.random.default_rng(seed)
+    group = []
+    for i in range(agents):
+        stats = np.zeros((episodes, len(STATS)))
+        stats[:, 0] = (
+            np.round(rng.normal(0, 1, episodes) * scale * 2) / 2
+            if scale == 0.5
+            else (rng.normal(0, 1, episodes) * scale)
+        )
+        group.append(AgentResult("s", "c", i, EpisodeTable(stats), np.zeros(episodes), np.ones(1)))
+    means, stds = return_moments(group)
+    assert means == [a.mean_return for a in group]
+    assert stds == [a.std_return for a in group]
+    assert pick_trainer(group) is min(group, key=lambda r: (-r.mean_return, r.std_return, r.agent))

@@ -11,7 +11,7 @@ its pools in a store.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache, partial
 from pathlib import Path
@@ -26,6 +26,7 @@ from dronecoach.experiment.tasks import (
     AgentResult,
     AgentTask,
     make_tasks,
+    return_moments,
     run_tasks,
     scenario_label,
     transition_table,
@@ -68,7 +69,14 @@ def build_channel(
 
 def pick_trainer(results: list[AgentResult]) -> AgentResult:
     """Best autonomous agent: highest mean episode return, ties to the lowest spread."""
-    return min(results, key=lambda r: (-r.mean_return, r.std_return, r.agent))
+    keys = trainer_keys(results)
+    return results[min(range(len(results)), key=keys.__getitem__)]
+
+
+def trainer_keys(agents: Sequence[AgentResult]) -> list[tuple]:
+    """pick_trainer's order of each agent: (-mean_return, std_return, agent)."""
+    means, stds = return_moments(agents)
+    return [(-m, s, a.agent) for m, s, a in zip(means, stds, agents, strict=True)]
 
 
 @lru_cache(maxsize=64)
@@ -113,19 +121,16 @@ _NO_Q = np.zeros((0, 0))
 
 
 def _trainer_key(r: AgentResult) -> tuple:
-    return (-r.mean_return, r.std_return, r.agent)  # pick_trainer's order
+    return trainer_keys([r])[0]  # pick_trainer's order
 
 
 def _best_per_scenario(agents: list[AgentResult], pool: str) -> dict[str, AgentResult]:
-    best: dict[str, AgentResult] = {}
+    """Per scenario the pool agent (with a Q-table) that pick_trainer would choose."""
+    by: dict[str, list[AgentResult]] = {}
     for r in agents:
-        if (
-            r.condition == pool
-            and r.q.size
-            and (r.scenario not in best or _trainer_key(r) < _trainer_key(best[r.scenario]))
-        ):
-            best[r.scenario] = r
-    return best
+        if r.condition == pool and r.q.size:
+            by.setdefault(r.scenario, []).append(r)
+    return {label: pick_trainer(group) for label, group in by.items()}
 
 
 def _run_chunk(

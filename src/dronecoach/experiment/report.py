@@ -417,10 +417,12 @@ def per_agent_cost(result: ExperimentResult) -> dict[tuple[str, str], tuple[list
 
 def agent_scores(result: ExperimentResult) -> dict[tuple[str, str], np.ndarray]:
     """Each agent's mean environment return per scenario x condition (rliable's run score)."""
-    out: dict[tuple[str, str], list[float]] = {}
+    from dronecoach.experiment.tasks import return_moments
+
+    groups: dict[tuple[str, str], list] = {}
     for a in result.agents:
-        out.setdefault((a.scenario, a.condition), []).append(a.mean_return)
-    return {k: np.array(v) for k, v in out.items()}
+        groups.setdefault((a.scenario, a.condition), []).append(a)
+    return {k: np.array(return_moments(group)[0]) for k, group in groups.items()}
 
 
 def trainer_curves(result: ExperimentResult) -> dict[str, np.ndarray]:

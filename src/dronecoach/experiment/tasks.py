@@ -29,6 +29,7 @@ from dronecoach.core.transitions import (
 from dronecoach.experiment.config import ConditionConfig, ExperimentConfig, WorldConfig
 from dronecoach.learning import kernel
 from dronecoach.learning.qlearning import (
+    RETURN,
     EpisodeStats,
     EpisodeTable,
     QLearningConfig,
@@ -92,6 +93,22 @@ class AgentResult:
     @property
     def std_return(self) -> float:
         return float(np.std(self.column()))
+
+
+def return_moments(agents: Sequence[AgentResult]) -> tuple[list[float], list[float]]:
+    """Each agent's mean_return and std_return. Agents of the learners (EpisodeTables of one
+    length) are read as one (agents, episodes) array: NumPy reduces each row as it reduces
+    that agent's own column, so these are the same bits as the properties give."""
+    tables = [getattr(a, "episodes", None) for a in agents]
+    if (
+        agents
+        and all(isinstance(t, EpisodeTable) for t in tables)
+        and len({len(t) for t in tables}) == 1
+        and len(tables[0])
+    ):
+        returns = np.stack([t.stats[:, RETURN] for t in tables])  # C-contiguous rows
+        return returns.mean(axis=-1).tolist(), returns.std(axis=-1).tolist()
+    return [a.mean_return for a in agents], [a.std_return for a in agents]
 
 
 def agent_seed(root: int, scenario: str, condition: str, agent: int) -> np.random.SeedSequence:
