@@ -11,8 +11,10 @@ statistics (the readings' bootstrap of every cell), report (report.md, figures, 
 trainers, less the statistics inside it), other (start-up, imports, the folder's checks,
 the figure process's wait). Memory: the peak resident set of the run's own process (max RSS,
 `getrusage`) and of its largest child (a worker or the figure process). CPU: user + sys of the
-process and of its children, and the run's own process's CPU seconds per phase (what the
-per-agent columns divide), which a loaded machine disturbs less than wall time.
+process and of its children ("CPU s", split "run/kids": the run process / the workers and the
+figure process), and the run's own process's CPU seconds per phase (what the per-agent
+columns divide), which a loaded machine disturbs less than wall time. On 2 cores a 15 s run
+has at most 30 CPU-seconds: the goals table shows that budget beside the wall time.
 `--quick` leaves out 160,000 agents. "per agent" columns show how each phase grows: flat
 means linear in the agents.
 """
@@ -152,6 +154,13 @@ def print_goals(rows: list[dict]) -> None:
             ("16,000 agents, wall", "<= 15 s", f"{m['wall']:.1f} s", m["wall"] <= 15),
             ("16,000 agents, learning share", ">= 60 %", f"{share:.0f} %", share >= 60),
             (
+                "16,000 agents, CPU-seconds (all processes; 2 cores give 30 in 15 s)",
+                "<= 30 s",
+                f"{m['cpu'] + m['child_cpu']:.1f} s (run process {m['cpu']:.1f}, workers and "
+                f"figure process {m['child_cpu']:.1f})",
+                m["cpu"] + m["child_cpu"] <= 30,
+            ),
+            (
                 "16,000 agents, peak memory",
                 "<= 600 MB",
                 f"{m['rss_mb']:.0f} MB",
@@ -187,7 +196,8 @@ def main() -> None:
     )
     head = (
         f"{'agents':>8} {'wall s':>7} {'learn':>6} {'journal':>7} {'stats':>6} {'report':>6} "
-        f"{'other':>6} {'learn %':>7} {'peak MB':>8} {'child MB':>8} {'CPU s':>7} | "
+        f"{'other':>6} {'learn %':>7} {'peak MB':>8} {'child MB':>8} {'CPU s':>7} "
+        f"{'run/kids':>11} | "
         f"{'main CPU s: journal':>19} {'stats':>6} {'report':>6} | "
         f"{'us/agent: journal':>17} {'stats':>6} {'report':>6}"
     )
@@ -204,7 +214,8 @@ def main() -> None:
                 f"{total:>8,} {m['wall']:>7.2f} {p['learning']:>6.2f} {p['journaling']:>7.2f} "
                 f"{p['statistics']:>6.2f} {p['report']:>6.2f} {other:>6.2f} "
                 f"{100 * p['learning'] / m['wall']:>6.0f}% {m['rss_mb']:>8.0f} "
-                f"{m['child_rss_mb']:>8.0f} {m['cpu'] + m['child_cpu']:>7.1f} | "
+                f"{m['child_rss_mb']:>8.0f} {m['cpu'] + m['child_cpu']:>7.1f} "
+                f"{m['cpu']:>5.1f}/{m['child_cpu']:<5.1f} | "
                 f"{c['journaling']:>19.2f} {c['statistics']:>6.2f} {c['report']:>6.2f} | "
                 f"{per['journaling']:>17.0f} {per['statistics']:>6.0f} {per['report']:>6.0f}",
                 flush=True,

@@ -183,8 +183,8 @@ def run_experiment(
     """
     done = done or {}
     executor = executor or SerialExecutor()
-    if config.backend == "grid" and executor.workers == 1:  # workers warm up their own
-        kernel.warm_up()
+    if config.backend == "grid" and (executor.workers == 1 or executor.forks):
+        kernel.warm_up()  # forked workers inherit it (loading it costs each about a second)
     built = channel or build_channel(config, base_dir, channel_progress)
     t0 = time.perf_counter()
     channel_table = built.channel.table()

@@ -19,6 +19,9 @@ class Executor(ABC):
     """Maps `fn` over `items`; results come back in the order of `items`."""
 
     workers: int = 1
+    # Whether the workers are forked from this process when they start (they then inherit
+    # what it has loaded, e.g. the compiled kernel, instead of loading it each).
+    forks: bool = False
 
     @abstractmethod
     def run(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -28,6 +29,9 @@ class ProcessExecutor(Executor):
     def __init__(self, workers: int | None = None):
         self.workers = workers or os.cpu_count() or 1
         self._pool: ProcessPoolExecutor | None = None
+        # The pool's default context: fork where it is the platform's first start method.
+        method = multiprocessing.get_start_method(allow_none=True)
+        self.forks = (method or multiprocessing.get_all_start_methods()[0]) == "fork"
 
     def run(self, fn, items, on_done=None):
         if self._pool is None:
