@@ -2,10 +2,12 @@
 stream as `default_rng(SeedSequence(root, spawn_key=key))`, and a run's agents learn the same."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dronecoach.core.seeding import agent_states
+from dronecoach.experiment import tasks as tasks_module
 from dronecoach.experiment.config import load_config
 from dronecoach.experiment.tasks import make_tasks, run_task, run_tasks
 
@@ -37,9 +39,11 @@ def test_states_are_numpys(roots, data):
         assert gen.random(40).tolist() == ref.random(40).tolist()
 
 
-def test_a_chunk_learns_what_each_agent_learns_alone():
-    """run_tasks (one pass of seeds, one set-up per condition, a reused generator) gives every
-    agent exactly what run_task gives it on its own, advised conditions included."""
+@pytest.mark.parametrize("one_pass_from", [1, 10_000])
+def test_a_chunk_learns_what_each_agent_learns_alone(monkeypatch, one_pass_from):
+    """run_tasks (one set-up per condition; seeds in one pass into a reused generator, or
+    numpy's way) gives every agent exactly what run_task gives it on its own, advised
+    conditions included."""
     cfg = load_config("paper")
     from dronecoach.experiment.protocol import build_channel, make_trainer, pick_trainer
 
@@ -48,9 +52,10 @@ def test_a_chunk_learns_what_each_agent_learns_alone():
     trainers = {s: make_trainer(cfg, pick_trainer(pool).q) for s in cfg.scenarios}
     table = build_channel(cfg).channel.table()
     tasks = [t for t in make_tasks(cfg, cfg.conditions, trainers, table) if t.agent < 3]
+    alone = [run_task(t) for t in tasks]  # one task: numpy's SeedSequence and Generator
+    monkeypatch.setattr(tasks_module, "VECTOR_SEEDS", one_pass_from)
     together = run_tasks(tasks)
-    for task, a in zip(tasks, together, strict=True):
-        b = run_task(task)
+    for a, b in zip(together, alone, strict=True):
         assert (a.scenario, a.condition, a.agent) == (b.scenario, b.condition, b.agent)
         assert a.episodes.stats.tobytes() == b.episodes.stats.tobytes()
         assert a.episodes.action_confusion.tobytes() == b.episodes.action_confusion.tobytes()

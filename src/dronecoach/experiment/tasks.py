@@ -239,6 +239,9 @@ def _physics_task(task: AgentTask) -> AgentResult:
     return AgentResult(label, cond.name, task.agent, EpisodeTable.of(episodes), walls, q)
 
 
+VECTOR_SEEDS = 32  # grid tasks in a chunk from which their seeds are done in one pass
+
+
 def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
     """A chunk of tasks (the unit shipped to a worker). On the grid what the agents of one
     condition share is built once (`kernel.prepare`) and each agent's generator is seeded in
@@ -252,8 +255,13 @@ def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
         (zlib.crc32(scenario_label(t.scenario).encode()), zlib.crc32(t.condition.name.encode()))
         for t in grid
     ]
-    states = iter(seeding.agent_states([t.seed for t in grid], keys, [t.agent for t in grid]))
-    rng = np.random.Generator(np.random.PCG64())  # re-seeded for each agent
+    # One pass pays off from a few dozen agents (a sweep's single runs go numpy's way).
+    states = iter(
+        seeding.agent_states([t.seed for t in grid], keys, [t.agent for t in grid])
+        if len(grid) >= VECTOR_SEEDS
+        else [None] * len(grid)
+    )
+    rng = None  # one Generator, re-seeded for each agent
     setups: dict[tuple, kernel.Setup] = {}
     results = []
     for task in tasks:
@@ -264,6 +272,8 @@ def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
         if state is None:  # a seed the fast pass does not cover: numpy's own way
             agent_rng = np.random.default_rng(task.seed_sequence)
         else:
+            if rng is None:
+                rng = np.random.Generator(np.random.PCG64(0))
             rng.bit_generator.state = state
             agent_rng = rng
         key = _setup_key(task)
