@@ -174,7 +174,7 @@ def run_task(task: AgentTask) -> AgentResult:
 def _grid_setup(task: AgentTask) -> kernel.Setup:
     cond = task.condition
     trainer = task.trainer if cond.advised else None
-    return kernel.prepare(
+    return kernel.condition_setup(
         transition_table(task.scenario, task.rewards, task.world),
         task.episodes,
         task.learning,
@@ -244,8 +244,8 @@ VECTOR_SEEDS = 32  # grid tasks in a chunk from which their seeds are done in on
 
 def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
     """A chunk of tasks (the unit shipped to a worker). On the grid what the agents of one
-    condition share is built once (`kernel.prepare`) and each agent's generator is seeded in
-    one pass over the chunk (`seeding.agent_states`): the same streams `default_rng(
+    condition share is built once (`kernel.condition_setup`) and each agent's generator is
+    seeded in one pass over the chunk (`seeding.agent_states`): the same streams `default_rng(
     task.seed_sequence)` gives, without a SeedSequence and a Generator per agent."""
     grid = [t for t in tasks if t.backend == "grid"]
     if not grid:

@@ -190,8 +190,8 @@ class AgentRun:
 
 @dataclass(frozen=True)
 class Setup:
-    """What every agent of one scenario x condition shares (`prepare`): the kernel's world,
-    learner, advice and channel arguments, built once for a chunk of agents, not per agent.
+    """What every agent of one scenario x condition shares (`condition_setup`): the kernel's
+    world, learner, advice and channel arguments, built once for a chunk of agents.
     An agent that is never advised shares placeholder confusion stacks, which the kernel never
     writes (advice is counted only when `advised`)."""
 
@@ -209,7 +209,7 @@ class Setup:
     evaluation_confusion: np.ndarray | None
 
 
-def prepare(
+def condition_setup(
     table: TransitionTable,
     episodes: int,
     config: QLearningConfig,
@@ -332,9 +332,9 @@ def run_agent(
 ) -> AgentRun:
     """Train one agent for `episodes` episodes; every step draws from `rng` (see core.draws),
     and in a stochastic world one uniform from `world_rng`. policy_shaping and reward_shaping are constants or
-    `AdviceRate`s of a schedule. (`prepare` once, then `run_prepared` per agent, is the same
-    for many agents of one condition.)"""
-    setup = prepare(
+    `AdviceRate`s of a schedule. (`condition_setup` once, then `run_prepared` per agent, is
+    the same for many agents of one condition.)"""
+    setup = condition_setup(
         table, episodes, config, trainer, channel, policy_shaping, reward_shaping, shaping
     )
     return run_prepared(setup, rng, max_steps, world_rng)
