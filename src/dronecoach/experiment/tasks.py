@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from dronecoach.channels import ChannelTable, DirectChannel, TableChannel
-from dronecoach.core import draws
+from dronecoach.core import draws, seeding
 from dronecoach.core.grid import load_scenario
 from dronecoach.core.rewards import EnvRewards, ShapingRewards
 from dronecoach.core.transitions import (
@@ -29,6 +29,7 @@ from dronecoach.core.transitions import (
 from dronecoach.experiment.config import ConditionConfig, ExperimentConfig, WorldConfig
 from dronecoach.learning import kernel
 from dronecoach.learning.qlearning import (
+    RETURN,
     EpisodeStats,
     EpisodeTable,
     QLearningConfig,
@@ -94,6 +95,22 @@ class AgentResult:
         return float(np.std(self.column()))
 
 
+def return_moments(agents: Sequence[AgentResult]) -> tuple[list[float], list[float]]:
+    """Each agent's mean_return and std_return. Agents of the learners (EpisodeTables of one
+    length) are read as one (agents, episodes) array: NumPy reduces each row as it reduces
+    that agent's own column, so these are the same bits as the properties give."""
+    tables = [getattr(a, "episodes", None) for a in agents]
+    if (
+        agents
+        and all(isinstance(t, EpisodeTable) for t in tables)
+        and len({len(t) for t in tables}) == 1
+        and len(tables[0])
+    ):
+        returns = np.stack([t.stats[:, RETURN] for t in tables])  # C-contiguous rows
+        return returns.mean(axis=-1).tolist(), returns.std(axis=-1).tolist()
+    return [a.mean_return for a in agents], [a.std_return for a in agents]
+
+
 def agent_seed(root: int, scenario: str, condition: str, agent: int) -> np.random.SeedSequence:
     """The agent's own seed, keyed by names so it never depends on run order."""
     key = (zlib.crc32(scenario.encode()), zlib.crc32(condition.encode()), agent)
@@ -151,29 +168,47 @@ def _env(backend: str, scenario: str, max_steps: int, rewards: EnvRewards, wind:
 
 def run_task(task: AgentTask) -> AgentResult:
     """Train one agent; pure function of the task."""
+    return run_tasks([task])[0]
+
+
+def _grid_setup(task: AgentTask) -> kernel.Setup:
+    cond = task.condition
+    trainer = task.trainer if cond.advised else None
+    return kernel.condition_setup(
+        transition_table(task.scenario, task.rewards, task.world),
+        task.episodes,
+        task.learning,
+        trainer,
+        task.channel if trainer is not None else None,
+        advice_rate(cond.policy_shaping, task.episodes),
+        advice_rate(cond.reward_shaping, task.episodes),
+        task.shaping,
+    )
+
+
+def _setup_key(task: AgentTask) -> tuple:
+    # What a Setup depends on, by identity (the tasks hold these objects for the whole call;
+    # a chunk's tasks share them, as pickling keeps shared references).
+    return (
+        task.scenario,
+        task.episodes,
+        id(task.condition),
+        id(task.trainer),
+        id(task.channel),
+        id(task.learning),
+        id(task.rewards),
+        id(task.shaping),
+        id(task.world),
+    )
+
+
+def _physics_task(task: AgentTask) -> AgentResult:
     rng = np.random.default_rng(task.seed_sequence)
     cond = task.condition
     trainer = task.trainer if cond.advised else None
     label = scenario_label(task.scenario)
     policy = advice_rate(cond.policy_shaping, task.episodes)
     reward = advice_rate(cond.reward_shaping, task.episodes)
-    if task.backend == "grid":
-        table = transition_table(task.scenario, task.rewards, task.world)
-        world_rng = draws.world_rng(task.seed_sequence) if table.stochastic else None
-        run = kernel.run_agent(
-            table,
-            rng,
-            task.episodes,
-            task.max_steps,
-            task.learning,
-            trainer,
-            task.channel if trainer is not None else None,
-            policy,
-            reward,
-            task.shaping,
-            world_rng,
-        )
-        return AgentResult(label, cond.name, task.agent, run.episodes, run.wall_seconds, run.q)
     env = _env(task.backend, task.scenario, task.max_steps, task.rewards, task.wind)
     # The env is reused across tasks in a process; reseed its own noise (wind, start jitter)
     # from the task's seed so results never depend on which tasks ran before in that worker.
@@ -204,11 +239,56 @@ def run_task(task: AgentTask) -> AgentResult:
     return AgentResult(label, cond.name, task.agent, EpisodeTable.of(episodes), walls, q)
 
 
+VECTOR_SEEDS = 32  # grid tasks in a chunk from which their seeds are done in one pass
+
+
 def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
-    """A chunk of tasks (the unit shipped to a worker)."""
-    if any(t.backend == "grid" for t in tasks):
-        kernel.warm_up()
-    return [run_task(t) for t in tasks]
+    """A chunk of tasks (the unit shipped to a worker). On the grid what the agents of one
+    condition share is built once (`kernel.condition_setup`) and each agent's generator is
+    seeded in one pass over the chunk (`seeding.agent_states`): the same streams `default_rng(
+    task.seed_sequence)` gives, without a SeedSequence and a Generator per agent."""
+    grid = [t for t in tasks if t.backend == "grid"]
+    if not grid:
+        return [_physics_task(t) for t in tasks]
+    kernel.warm_up()
+    keys = [
+        (zlib.crc32(scenario_label(t.scenario).encode()), zlib.crc32(t.condition.name.encode()))
+        for t in grid
+    ]
+    # One pass pays off from a few dozen agents (a sweep's single runs go numpy's way).
+    states = iter(
+        seeding.agent_states([t.seed for t in grid], keys, [t.agent for t in grid])
+        if len(grid) >= VECTOR_SEEDS
+        else [None] * len(grid)
+    )
+    rng = None  # one Generator, re-seeded for each agent
+    setups: dict[tuple, kernel.Setup] = {}
+    results = []
+    for task in tasks:
+        if task.backend != "grid":
+            results.append(_physics_task(task))
+            continue
+        state = next(states)
+        if state is None:  # a seed the fast pass does not cover: numpy's own way
+            agent_rng = np.random.default_rng(task.seed_sequence)
+        else:
+            if rng is None:
+                rng = np.random.Generator(np.random.PCG64(0))
+            rng.bit_generator.state = state
+            agent_rng = rng
+        key = _setup_key(task)
+        setup = setups.get(key)
+        if setup is None:
+            setup = setups[key] = _grid_setup(task)
+        world_rng = draws.world_rng(task.seed_sequence) if setup.stochastic else None
+        run = kernel.run_prepared(setup, agent_rng, task.max_steps, world_rng)
+        label = scenario_label(task.scenario)
+        results.append(
+            AgentResult(
+                label, task.condition.name, task.agent, run.episodes, run.wall_seconds, run.q
+            )
+        )
+    return results
 
 
 def agent_task(
