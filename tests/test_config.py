@@ -106,6 +106,20 @@ def test_voice_channel_paths_resolve_against_the_file(tmp_path):
     assert cfg.channel.cache_dir is None
 
 
+def test_a_map_file_edited_between_two_configs_is_read_again(tmp_path):
+    """Validation parses a map file once per version (a sweep validates thousands of configs
+    naming it), so an edit that breaks the file must still be caught."""
+    path = tmp_path / "arena.txt"
+    path.write_text("S.T\n")
+    assert parse_config({"scenarios": [str(path)]}).scenarios == [str(path)]
+    path.write_text("S.T.\nXYZ!\n")  # another size: a new version
+    with pytest.raises(ConfigError, match=r"arena\.txt"):
+        parse_config({"scenarios": [str(path)]})
+    path.unlink()
+    with pytest.raises(ConfigError, match="does not exist"):
+        parse_config({"scenarios": [str(path)]})
+
+
 def test_two_maps_with_one_name_are_refused(tmp_path):
     for d in ("a", "b"):
         (tmp_path / d).mkdir()

@@ -200,6 +200,26 @@ class PhysicsConfig(_Strict):
 ChannelConfig = Annotated[DirectChannelConfig | VoiceChannelConfig, Field(discriminator="kind")]
 
 
+_MAP_NAMES: dict[tuple[str, int, int], str] = {}
+
+
+def _scenario_label(scenario: str) -> str:
+    """The name a scenario is reported and seeded by. A built-in's is its own; a map file is
+    parsed once per (path, mtime, size): a sweep validates thousands of configs naming the same
+    few files, and parsing each again was most of its spec expansion."""
+    if scenario in SCENARIOS:
+        return scenario
+    try:
+        path = Path(scenario).resolve()
+        st = path.stat()
+    except OSError:
+        return load_scenario(scenario).name  # its own clear error
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    if key not in _MAP_NAMES:
+        _MAP_NAMES[key] = load_scenario(scenario).name
+    return _MAP_NAMES[key]
+
+
 class ExperimentConfig(_Strict):
     """A whole experiment: scenarios x conditions x agents x episodes, from one root seed."""
 
@@ -237,7 +257,7 @@ class ExperimentConfig(_Strict):
         labels = []
         for scenario in value:
             try:
-                labels.append(load_scenario(scenario).name)
+                labels.append(_scenario_label(scenario))
             except UserError as exc:
                 near = "" if "/" in scenario else did_you_mean(scenario, SCENARIOS)
                 raise ValueError(f"{exc}{near}") from None
