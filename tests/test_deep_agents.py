@@ -46,6 +46,25 @@ def test_seeded_dqn_runs_repeat_exactly():
     assert all(np.array_equal(a, b) for a, b in zip(w1, w2, strict=True))
 
 
+def test_keep_best_returns_the_best_evaluations_network_and_tests_it_on_other_seeds():
+    cfg = dqn.Config(total_steps=1200, learning_starts=200, batch_size=32, seed=1, tau=0.05,
+                     target_network_frequency=4, end_learning_rate=1e-4, max_grad_norm=10.0)  # fmt: skip
+    res = dqn.train(tiny_env(), cfg, eval_env=tiny_env(), eval_every=300, eval_episodes=3,
+                    keep_best=True, test_episodes=3)  # fmt: skip
+    curve = [ev["success"] for ev in res.evaluations]
+    best = max(curve)
+    assert res.best_at == 300 * (len(curve) - curve[::-1].index(best))  # the latest best
+    again = dqn.evaluate(tiny_env(), dqn.greedy_policy(res.q), 3)  # seeds 10000-10002
+    assert again["success"] == best
+    tested = dqn.evaluate(tiny_env(), dqn.greedy_policy(res.q), 3, seed=dqn.TEST_SEED)
+    assert res.test == tested
+
+
+def test_config_refuses_a_target_step_outside_0_1():
+    with pytest.raises(ValueError, match="tau"):
+        dqn.Config(tau=0.0)
+
+
 def test_sac_trains_on_continuous_commands_and_repeats():
     from dronecoach.deep import sac
 

@@ -20,6 +20,7 @@ count.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -36,10 +37,13 @@ class Config:
 
     total_steps: int = 100_000  # env steps of training
     learning_rate: float = 5e-4
+    end_learning_rate: float | None = None  # linear decay to this over total_steps (None: none)
+    max_grad_norm: float | None = None  # gradient norm clipped to this (None: not clipped)
     buffer_size: int = 100_000
     gamma: float = 0.99
     n_step: int = 3  # rewards summed over so many steps before bootstrapping
-    target_network_frequency: int = 500  # env steps between target copies
+    target_network_frequency: int = 500  # env steps between target updates ...
+    tau: float = 1.0  # ... which move the target this far to the online net (1: a hard copy)
     batch_size: int = 128
     start_e: float = 1.0
     end_e: float = 0.05
@@ -58,6 +62,8 @@ class Config:
             raise ValueError("total_steps, batch_size, train_frequency and n_step must be >= 1")
         if not 0.0 <= self.end_e <= self.start_e <= 1.0:
             raise ValueError("need 0 <= end_e <= start_e <= 1")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError("need 0 < tau <= 1")
 
 
 class QNetwork(nn.Module):
@@ -139,6 +145,11 @@ class Result:
     evaluations: list[dict]  # per evaluation: env_steps, success rate, mean steps
     env_steps: int
     wall_s: float
+    best_at: int | None = None  # env steps of the evaluation whose network `q` is (keep_best)
+    test: dict | None = None  # `q` evaluated on the held-out test seeds (test_episodes > 0)
+
+
+TEST_SEED = 50_000  # final test episodes' first seed: never trained on, never used to select
 
 
 def greedy_policy(q: QNetwork) -> Callable[[np.ndarray], int]:
@@ -185,7 +196,12 @@ class Agent:
         if step >= cfg.learning_starts and step % cfg.train_frequency == 0:
             self.update()
         if step % cfg.target_network_frequency == 0:
-            self.target.load_state_dict(self.q.state_dict())
+            if cfg.tau >= 1.0:
+                self.target.load_state_dict(self.q.state_dict())
+            else:  # Polyak averaging
+                with torch.no_grad():
+                    for t, q in zip(self.target.parameters(), self.q.parameters(), strict=True):
+                        t.lerp_(q, cfg.tau)
         self.steps += 1
 
     def update(self) -> None:
@@ -198,6 +214,14 @@ class Agent:
         loss = nn.functional.smooth_l1_loss(pred, y)
         self.opt.zero_grad()
         loss.backward()
+        cfg = self.cfg
+        if cfg.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.q.parameters(), cfg.max_grad_norm, foreach=True)
+        if cfg.end_learning_rate is not None:
+            frac = min(1.0, self.steps / cfg.total_steps)
+            lr = cfg.learning_rate + frac * (cfg.end_learning_rate - cfg.learning_rate)
+            for group in self.opt.param_groups:
+                group["lr"] = lr
         self.opt.step()
 
     def q_values(self, obs) -> np.ndarray:
@@ -213,10 +237,20 @@ def train(
     eval_episodes: int = 10,
     progress: Callable[[int, dict], None] | None = None,
     deadline_s: float | None = None,
+    keep_best: bool = False,
+    test_episodes: int = 0,
 ) -> Result:
-    """Train on `env` for cfg.total_steps env steps (or until `deadline_s` of wall time)."""
+    """Train on `env` for cfg.total_steps env steps (or until `deadline_s` of wall time).
+
+    Every `eval_every` steps the greedy policy flies `eval_episodes` episodes of `eval_env`
+    from seeds 10000, 10001, ... (the learning curve). With `keep_best` the returned network
+    is the one of the best such evaluation (the latest among equals), not the last: the
+    greedy policy of a DQN swings from one evaluation to the next. With `test_episodes` the
+    returned network then flies that many episodes from TEST_SEED on (seeds neither trained
+    on nor used to choose it): `Result.test`, the honest final figure."""
     agent = Agent(env.observation_space.shape[0], env.action_space.n, cfg)
     episodes, evaluations = [], []
+    best, best_at = None, None
     start = time.perf_counter()
     obs, info = env.reset(seed=cfg.seed)
     ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
@@ -245,11 +279,20 @@ def train(
             ev["env_steps"] = step + 1
             ev["wall_s"] = time.perf_counter() - start
             evaluations.append(ev)
+            if keep_best and (best is None or ev["success"] >= best[0]):
+                best = (ev["success"], copy.deepcopy(agent.q.state_dict()))
+                best_at = step + 1
             if progress is not None:
                 progress(step + 1, ev)
         if deadline_s is not None and time.perf_counter() - start > deadline_s:
             break
-    return Result(agent.q, cfg, episodes, evaluations, step + 1, time.perf_counter() - start)
+    if best is not None:
+        agent.q.load_state_dict(best[1])
+    wall = time.perf_counter() - start
+    test = None
+    if test_episodes and eval_env is not None:
+        test = evaluate(eval_env, agent.greedy, test_episodes, seed=TEST_SEED)
+    return Result(agent.q, cfg, episodes, evaluations, step + 1, wall, best_at, test)
 
 
 def evaluate(env: gym.Env, policy: Callable, episodes: int, seed: int = 10_000) -> dict:
