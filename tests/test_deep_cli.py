@@ -3,11 +3,15 @@
 is touched (unknown keys, no PyTorch)."""
 
 import json
+import math
 import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from dronecoach.cli import main
 from dronecoach.deep.config import load_deep_config, parse_deep_config
@@ -188,3 +192,14 @@ def test_deep_trainer_without_autonomous_agents_is_refused():
     data["conditions"] = ["policy_shaping"]
     with pytest.raises(ConfigError, match='add "autonomous" to conditions'):
         parse_deep_config(data, "test")
+
+
+@given(st.lists(st.one_of(st.integers(0, 10**6).map(float), st.just(math.inf)), min_size=2,
+                max_size=12))  # fmt: skip
+def test_the_bootstrap_interval_of_the_median_brackets_it(values):
+    from dronecoach.deep.experiment import bootstrap_median
+
+    lo, hi = bootstrap_median(values)
+    median = float(np.median(values))
+    assert min(values) <= lo <= median <= hi <= max(values)
+    assert bootstrap_median(values) == (lo, hi)  # seeded

@@ -57,6 +57,12 @@ class DeepSettings(_Strict):
     steps: int = Field(100_000, ge=1)  # env steps of training per agent
     eval_every: int = Field(5_000, ge=1)
     eval_episodes: int = Field(10, ge=1)
+    # The network an agent ends with: the one of its best evaluation (latest among equals)
+    # rather than the last; then tested on `test_episodes` held-out seeds (50000+: neither
+    # trained on nor used to choose it). 0: no test.
+    keep_best: bool = True
+    test_episodes: int = Field(20, ge=0)
+    level: float = Field(0.9, gt=0, le=1)  # the success rate "env steps to reach" is of
     time_limit: float = Field(60.0, gt=0)  # s of flight per episode
     trainer_agents: int = Field(20, ge=1)
     trainer_episodes: int = Field(50, ge=1)

@@ -129,6 +129,8 @@ def run_one(
         eval_every=deep.eval_every,
         eval_episodes=deep.eval_episodes,
         deadline_s=deadline,
+        keep_best=deep.keep_best,
+        test_episodes=deep.test_episodes,
     )
     final = res.evaluations[-1]["success"] if res.evaluations else float("nan")
     if network is not None:
@@ -145,6 +147,8 @@ def run_one(
         "env_steps": res.env_steps,
         "wall_s": res.wall_s,
         "final_success": final,
+        "kept_at": res.best_at,
+        "test_success": res.test["success"] if res.test else None,
         "episodes": res.episodes,
         "evaluations": res.evaluations,
     }
@@ -156,6 +160,31 @@ def steps_to(evaluations: list[dict], level: float) -> float:
         if ev["success"] >= level:
             return ev["env_steps"]
     return math.inf
+
+
+def t_half(values: np.ndarray) -> float:
+    """Student-t 95 % half-width of the mean (nan for fewer than 2 values or any nan)."""
+    from scipy import stats
+
+    n = len(values)
+    if n < 2 or np.isnan(values).any():
+        return math.nan
+    return float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / math.sqrt(n))
+
+
+BOOTSTRAP = 10_000  # resamples of the agents for the median's interval (seeded: repeatable)
+
+
+def bootstrap_median(values: list[float], seed: int = 0) -> tuple[float, float]:
+    """Percentile-bootstrap 95 % interval of the median over agents; an agent that never
+    reached the level counts as infinitely many steps (an end at inf: not bounded)."""
+    if len(values) < 2:
+        return math.nan, math.nan
+    x = np.asarray(values, float)
+    rng = np.random.default_rng(seed)
+    medians = np.median(x[rng.integers(0, len(x), (BOOTSTRAP, len(x)))], axis=1)
+    lo = np.percentile(medians, 2.5, method="lower")  # no interpolation: inf stays inf
+    return float(lo), float(np.percentile(medians, 97.5, method="higher"))
 
 
 def check_framework() -> None:
@@ -274,7 +303,8 @@ def run_experiment(
                     results.append(r)
                     echo(
                         f"{label} {condition} agent {agent}: {r['env_steps']} steps, final greedy "
-                        f"success {r['final_success']:.2f}, {time.perf_counter() - t:.0f} s"
+                        f"success {r['final_success']:.2f}{_tested(r)}, "
+                        f"{time.perf_counter() - t:.0f} s"
                     )
         written = write_outputs(out, results, config)
     return {
@@ -320,8 +350,6 @@ def main(argv: list[str] | None = None) -> int:
 def write_outputs(out: Path, results: list[dict], config: DeepExperimentConfig) -> list[str]:
     """summary.csv (one row per scenario and condition), curves.csv, learning_curves.png,
     report.md; returns their names."""
-    from scipy import stats
-
     with open(out / "curves.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["scenario", "condition", "agent", "kind", "episode", "env_steps", "value"])
@@ -335,25 +363,27 @@ def write_outputs(out: Path, results: list[dict], config: DeepExperimentConfig) 
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in results:
         groups.setdefault((r["scenario"], r["condition"]), []).append(r)
+    level = config.deep.level
     rows = []
     for (scenario, condition), rs in groups.items():
         final = np.array([r["final_success"] for r in rs], float)
-        reach = [steps_to(r["evaluations"], 0.9) for r in rs]
-        finite = np.array([x for x in reach if math.isfinite(x)])
+        tested = np.array([r.get("test_success") for r in rs], float)  # None -> nan
+        reach = [steps_to(r["evaluations"], level) for r in rs]
         n = len(final)
-        half = (
-            float(stats.t.ppf(0.975, n - 1) * final.std(ddof=1) / math.sqrt(n))
-            if n > 1
-            else math.nan
-        )
+        lo, hi = bootstrap_median(reach)
         rows.append({
             "scenario": scenario,
             "condition": condition,
             "agents": n,
             "final_success_mean": round(float(final.mean()), 3),
-            "final_success_ci95": round(half, 3),
-            "reached_90pct": f"{len(finite)}/{n}",
-            "steps_to_90pct_median": float(np.median(reach)) if reach else math.nan,
+            "final_success_ci95": round(t_half(final), 3),
+            "test_success_mean": round(float(tested.mean()), 3),
+            "test_success_ci95": round(t_half(tested), 3),
+            "level": level,
+            "reached_level": f"{sum(math.isfinite(x) for x in reach)}/{n}",
+            "steps_to_level_median": float(np.median(reach)) if reach else math.nan,
+            "steps_to_level_ci95_lo": lo,
+            "steps_to_level_ci95_hi": hi,
             "env_steps_mean": round(float(np.mean([r["env_steps"] for r in rs])), 1),
             "wall_s_mean": round(float(np.mean([r["wall_s"] for r in rs])), 1),
         })  # fmt: skip
@@ -378,6 +408,16 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
         else f"the lifted tabular trainer (the best of {deep.trainer_agents} tabular agents x "
         f"{deep.trainer_episodes} episodes on the map's grid, judge {deep.judge})"
     )
+    pct = f"{deep.level:.0%}"
+    kept = (
+        "the one of its best evaluation (the latest among equals)" if deep.keep_best else "the last"
+    )
+    test = (
+        f"{deep.test_episodes} greedy episodes from seeds 50000, 50001, ... (neither trained "
+        "on nor used to choose the network)"
+        if deep.test_episodes
+        else "none"
+    )
     lines = [
         f"# {config.name}: Double DQN on UAVFlight-v0 with the paper's advice",
         "",
@@ -388,21 +428,29 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
         f"(agent i: seed {config.seed}000 + i, the same in every condition). Advice 15 % from "
         f"{who}, availability {deep.availability:g}, accuracy {deep.accuracy:g}, "
         f"{deep.channel} channel. Greedy "
-        f"evaluation: {deep.eval_episodes} episodes every {deep.eval_every:,} steps.",
+        f"evaluation: {deep.eval_episodes} episodes every {deep.eval_every:,} steps "
+        "(seeds 10000, 10001, ...).",
         "",
-        "## Final greedy success",
+        f"The network an agent ends with: {kept}; test: {test}. Steps to {pct}: env steps at "
+        f"the first evaluation at or above {pct} greedy success (median over agents, "
+        f"percentile-bootstrap 95 % interval, {BOOTSTRAP:,} resamples; never = not within "
+        "the budget).",
         "",
-        "| scenario | condition | agents | final greedy success (mean ± t 95 %) | reached 90 % "
-        "| median env steps to 90 % | env steps (mean) | wall s per agent (mean) |",
-        "|---|---|---|---|---|---|---|---|",
+        "## Greedy success",
+        "",
+        "| scenario | condition | agents | last evaluation (mean ± t 95 %) | test of the kept "
+        f"network (mean ± t 95 %) | reached {pct} | median env steps to {pct} [95 % CI] "
+        "| env steps (mean) | wall s per agent (mean) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        ci = "" if math.isnan(r["final_success_ci95"]) else f" ± {r['final_success_ci95']:.2f}"
-        median = r["steps_to_90pct_median"]
-        reach = f"{median:,.0f}" if math.isfinite(median) else "never (median)"
+        lo, hi = r["steps_to_level_ci95_lo"], r["steps_to_level_ci95_hi"]
+        interval = "" if math.isnan(lo) else f" [{_steps(lo)}, {_steps(hi)}]"
         lines.append(
             f"| {r['scenario']} | {r['condition'].replace('_', ' ')} | {r['agents']} "
-            f"| {r['final_success_mean']:.2f}{ci} | {r['reached_90pct']} | {reach} "
+            f"| {_mean_ci(r['final_success_mean'], r['final_success_ci95'])} "
+            f"| {_mean_ci(r['test_success_mean'], r['test_success_ci95'])} "
+            f"| {r['reached_level']} | {_steps(r['steps_to_level_median'])}{interval} "
             f"| {r['env_steps_mean']:,.0f} | {r['wall_s_mean']:.1f} |"
         )
     total = sum(r["wall_s"] for r in results)
@@ -422,6 +470,21 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
         "",
     ]
     return "\n".join(lines)
+
+
+def _tested(r: dict) -> str:
+    test = r.get("test_success")
+    return "" if test is None else f" (kept network at {r['kept_at']:,} steps: test {test:.2f})"
+
+
+def _steps(x: float) -> str:
+    return f"{x:,.0f}" if math.isfinite(x) else "never"
+
+
+def _mean_ci(mean: float, half: float) -> str:
+    if math.isnan(mean):
+        return "-"
+    return f"{mean:.2f}" if math.isnan(half) else f"{mean:.2f} ± {half:.2f}"
 
 
 def figure(path: Path, groups: dict) -> None:
