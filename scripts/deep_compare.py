@@ -8,7 +8,7 @@ within the budget), the ratio of each condition's median to the autonomous one, 
 each agent's kept network, and writes a figure of greedy success against env steps (mean
 over agents with a t 95 % band).
 
-    .venv/bin/python scripts/deep_compare.py runs/shaping-open runs/shaping-open-q \
+    .venv/bin/python scripts/deep_compare.py runs/shaping-open-* \
         --out docs/deep-shaping-open.png
 """
 
