@@ -43,6 +43,10 @@ def main() -> int:
     p.add_argument("--test-episodes", type=int, default=20)
     p.add_argument("--keep-best", action="store_true")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--train-env", nargs="*", default=[], metavar="KEY=VALUE",
+        help="UAVFlightEnv options of the training env only (terminate_on_collision=False)",
+    )  # fmt: skip
     p.add_argument("--out", help="append the JSON lines to this file")
     a = p.parse_args()
 
@@ -51,16 +55,16 @@ def main() -> int:
     from dronecoach.deep.config import grid_of
     from dronecoach.envs.uav_flight import UAVFlightEnv
 
-    overrides = parse_set(a.set)
+    overrides, train_env = parse_set(a.set), parse_set(a.train_env)
     for seed in a.seeds:
 
-        def env():
-            return UAVFlightEnv(table=build_table(grid_of(a.scenario)))
+        def env(**options):
+            return UAVFlightEnv(table=build_table(grid_of(a.scenario)), **options)
 
         cfg = dqn.Config(total_steps=a.steps, seed=seed, **overrides)
         t = time.perf_counter()
         res = dqn.train(
-            env(),
+            env(**train_env),
             cfg,
             eval_env=env(),
             eval_every=a.eval_every,
@@ -72,6 +76,7 @@ def main() -> int:
             "scenario": a.scenario,
             "seed": seed,
             "set": overrides,
+            "train_env": train_env,
             "keep_best": a.keep_best,
             "steps": res.env_steps,
             "wall_s": round(time.perf_counter() - t, 1),
