@@ -61,16 +61,19 @@ def table(groups: dict, level: float) -> list[str]:
         ratio = median / base if math.isfinite(median) and math.isfinite(base) else math.nan
         tested = np.array([r.get("test_success") for r in rs], float)
         half = t_half(tested)
+        spread = "" if math.isnan(half) else f" ± {half:.2f}"
         lines.append(
             f"| {scenario} | {condition} | {len(rs)} | {', '.join(_s(x) for x in reach)} "
             f"| {_s(median)} [{_s(lo)}, {_s(hi)}] "
             f"| {'-' if math.isnan(ratio) else f'{ratio:.2f}'} "
-            f"| {tested.mean():.2f} ± {half:.2f} |"
+            f"| {tested.mean():.2f}{spread} |"
         )
     return lines
 
 
 def _s(x: float) -> str:
+    if math.isnan(x):
+        return "-"
     return f"{x:,.0f}" if math.isfinite(x) else "never"
 
 
@@ -92,8 +95,8 @@ def figure(groups: dict, path: Path, level: float) -> None:
             ys = np.array([[a.get(x, math.nan) for x in xs] for a in at], float)
             n = np.sum(~np.isnan(ys), axis=0)
             mean = np.nanmean(ys, axis=0)
-            half = stats.t.ppf(0.975, np.maximum(n - 1, 1)) * np.nanstd(ys, axis=0, ddof=1)
-            half = half / np.sqrt(np.maximum(n, 1))
+            spread = np.nanstd(ys, axis=0, ddof=1) if len(rs) > 1 else np.zeros(len(xs))
+            half = stats.t.ppf(0.975, np.maximum(n - 1, 1)) * spread / np.sqrt(np.maximum(n, 1))
             (line,) = ax.plot(xs, mean, label=f"{condition} (n={len(rs)})")
             ax.fill_between(
                 xs, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), alpha=0.15,
