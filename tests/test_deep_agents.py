@@ -1,6 +1,6 @@
-"""The deep agents: Double DQN learns to fly out of a tiny map (not timed); seeded runs repeat;
-the default start-up and `--help` do not import the framework (the deep experiment through
-`dronecoach run`: test_deep_cli.py)."""
+"""The deep agents: Double DQN and SAC learn to fly out of a tiny map (not timed); seeded runs
+repeat; the default start-up and `--help` do not import the framework (the deep experiment
+through `dronecoach run`: test_deep_cli.py)."""
 
 import subprocess
 import sys
@@ -77,6 +77,21 @@ def test_sac_trains_on_continuous_commands_and_repeats():
     (w1, r1), (w2, _r2) = run(), run()
     assert r1.env_steps == 300 and len(r1.evaluations) == 1
     assert all(np.array_equal(a, b) for a, b in zip(w1, w2, strict=True))
+
+
+def test_sac_learns_to_reach_the_exit_of_a_tiny_map():
+    from dronecoach.deep import sac
+
+    def env():
+        return UAVFlightEnv(table=build_table(TINY), time_limit=10.0, action_mode="continuous")
+
+    cfg = sac.Config(total_steps=6000, learning_starts=500, seed=0)
+    res = sac.train(env(), cfg, eval_env=env(), eval_every=1000, eval_episodes=5)
+    assert res.evaluations[0]["success"] == 0.0  # 1,000 steps: not yet (probe: 0 until 4,000)
+    assert max(ev["success"] for ev in res.evaluations) >= 0.8, res.evaluations
+    late = [e["reached"] for e in res.episodes[-20:]]
+    early = [e["reached"] for e in res.episodes[:20]]
+    assert np.mean(late) > np.mean(early)
 
 
 def test_import_and_help_do_not_import_the_framework():
