@@ -18,17 +18,42 @@ from dronecoach.speech.dictionary import load_dictionary
 from dronecoach.speech.recognizer import Recognizer
 
 
-def _cfg(tmp_path, **kw):
-    kw.setdefault("recognizer", "pocketsphinx")  # issue 10's pipeline: these test the channel
-    return VoiceChannelConfig(corpus=small_corpus(), cache_dir=tmp_path / "cache", **kw)
+@pytest.fixture(scope="module")
+def warm_cache(tmp_path_factory):
+    """One small corpus for the module and a recognition cache that has decoded all of it
+    (cold builds of en, es and mix, their tables kept): each test starts from a copy, so
+    the clips are synthesised and decoded once instead of once per channel built."""
+    root = tmp_path_factory.mktemp("warm")
+    corpus = small_corpus()
+    cfg = {"corpus": corpus, "cache_dir": root / "cache", "recognizer": "pocketsphinx"}
+    cold = {
+        lang: voice.build_voice_channel(VoiceChannelConfig(language=lang, **cfg), root).table()
+        for lang in ("en", "es", "mix")
+    }
+    return corpus, root / "cache", cold
 
 
-def test_table_has_one_entry_per_clip_of_each_command(tmp_path):
-    ch = voice.build_voice_channel(_cfg(tmp_path, language="es"), tmp_path)
+@pytest.fixture
+def channel_cfg(tmp_path, warm_cache):
+    """Config of a channel on the module's corpus, its cache a fresh copy of the warm one."""
+    import shutil
+
+    corpus, cache, _ = warm_cache
+    shutil.copytree(cache, tmp_path / "cache")
+
+    def make(tmp_path, **kw):
+        kw.setdefault("recognizer", "pocketsphinx")  # issue 10's pipeline: tests the channel
+        return VoiceChannelConfig(corpus=corpus, cache_dir=tmp_path / "cache", **kw)
+
+    return make
+
+
+def test_table_has_one_entry_per_clip_of_each_command(tmp_path, channel_cfg):
+    ch = voice.build_voice_channel(channel_cfg(tmp_path, language="es"), tmp_path)
     t = ch.table()
     assert ch.name == "voice-es-grammar-phoneme"
     assert list(t.action_counts) == [6] * 9 and list(t.evaluation_counts) == [6] * 4
-    mix = voice.build_voice_channel(_cfg(tmp_path, language="mix"), tmp_path).table()
+    mix = voice.build_voice_channel(channel_cfg(tmp_path, language="mix"), tmp_path).table()
     assert list(mix.action_counts) == [12] * 9
     a, e = t.confusion()
     assert np.allclose(a.sum(axis=1), 1) and np.allclose(e.sum(axis=1), 1)
@@ -36,23 +61,25 @@ def test_table_has_one_entry_per_clip_of_each_command(tmp_path):
     assert (t.actions[t.actions != NOTHING] >= 0).all()
 
 
-def test_warm_build_decodes_nothing_and_gives_the_same_table(tmp_path, monkeypatch):
-    cold = voice.build_voice_channel(_cfg(tmp_path), tmp_path).table()
+def test_warm_build_decodes_nothing_and_gives_the_same_table(
+    tmp_path, monkeypatch, channel_cfg, warm_cache
+):
+    cold = warm_cache[2]["en"]  # built on an empty cache by the fixture
 
     def refuse(*a, **k):
         raise AssertionError("decoded although every clip was cached")
 
     monkeypatch.setattr(Recognizer, "decode", refuse)
-    warm = voice.build_voice_channel(_cfg(tmp_path), tmp_path).table()
+    warm = voice.build_voice_channel(channel_cfg(tmp_path), tmp_path).table()
     assert np.array_equal(cold.actions, warm.actions)
     assert np.array_equal(cold.evaluations, warm.evaluations)
     # a stricter threshold needs no decoding either (matching is re-run), and rejects more
-    strict = voice.build_voice_channel(_cfg(tmp_path, threshold=1.0), tmp_path).table()
+    strict = voice.build_voice_channel(channel_cfg(tmp_path, threshold=1.0), tmp_path).table()
     assert (strict.actions == NOTHING).sum() >= (warm.actions == NOTHING).sum()
 
 
-def test_cache_is_invalidated_when_the_dictionary_changes(tmp_path):
-    voice.build_voice_channel(_cfg(tmp_path), tmp_path)
+def test_cache_is_invalidated_when_the_dictionary_changes(tmp_path, channel_cfg):
+    voice.build_voice_channel(channel_cfg(tmp_path), tmp_path)
     extra = tmp_path / "extra.toml"
     extra.write_text('[commands.stop]\nen = ["hold it"]\n', "utf-8")
     calls = []
@@ -64,7 +91,7 @@ def test_cache_is_invalidated_when_the_dictionary_changes(tmp_path):
 
     Recognizer.decode = counting
     try:
-        voice.build_voice_channel(_cfg(tmp_path, dictionary=extra), tmp_path)
+        voice.build_voice_channel(channel_cfg(tmp_path, dictionary=extra), tmp_path)
     finally:
         Recognizer.decode = orig
     assert len(calls) == 78  # every English clip decoded again with the new grammar
@@ -88,9 +115,9 @@ def test_config_rejects_bad_values_clearly():
     assert VoiceChannelConfig.model_validate({"kind": "voice", "snr_db": 20}).snr_db == 20
 
 
-def test_misheard_and_rejected_advice_arrive_at_the_predicted_rates(tmp_path):
+def test_misheard_and_rejected_advice_arrive_at_the_predicted_rates(tmp_path, channel_cfg):
     """Driven through the engine, the channel mishears as often as its table says."""
-    table = voice.build_voice_channel(_cfg(tmp_path, language="mix"), tmp_path).table()
+    table = voice.build_voice_channel(channel_cfg(tmp_path, language="mix"), tmp_path).table()
     probs, _ = table.confusion()
     transitions = build_table(load_scenario("open"))
     rng = np.random.default_rng(11)
@@ -135,7 +162,7 @@ def test_loading_the_config_imports_nothing_heavy():
     assert out.stdout.strip() == "[]"
 
 
-def test_voice_experiment_end_to_end(tmp_path):
+def test_voice_experiment_end_to_end(tmp_path, channel_cfg):
     """`dronecoach run` with the voice channel: real recordings, recogniser and matcher; the
     per-episode misheard/rejected counts add up to the run's confusion, and the report sets the
     run beside a direct-channel baseline with the same seeds."""
@@ -146,7 +173,7 @@ def test_voice_experiment_end_to_end(tmp_path):
     exp = tmp_path / "voice.toml"
     exp.write_text(
         'name = "v"\nseed = 4\nscenarios = ["open"]\nagents = 3\nepisodes = 4\n'
-        f'[channel]\nkind = "voice"\nlanguage = "mix"\ncorpus = "{small_corpus()}"\n'
+        f'[channel]\nkind = "voice"\nlanguage = "mix"\ncorpus = "{channel_cfg(tmp_path).corpus}"\n'
         'recognizer = "pocketsphinx"\n'
         f'cache_dir = "{tmp_path / "cache"}"\n'
     )
