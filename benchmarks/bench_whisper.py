@@ -37,7 +37,9 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--lang", nargs="+", default=["en", "es"])
     ap.add_argument("--window", type=float, nargs="+", default=[whisper.WINDOW_SECONDS])
-    ap.add_argument("--prompt", nargs="+", default=["none"], choices=["none", "phrases"])
+    ap.add_argument(
+        "--prompt", nargs="+", default=["none"], choices=["none", "phrases", "names", "context"]
+    )
     ap.add_argument("--fit", action="store_true")
     ap.add_argument(
         "--no-cache",
@@ -53,11 +55,19 @@ def main() -> None:
     ap.add_argument("--recognizer", nargs="+", default=["whisper"])
     ap.add_argument(
         "--protocol-prompt",
-        choices=["tuned", "none", "phrases"],
+        choices=["tuned", "none", "phrases", "names", "context"],
         default="tuned",
         help="Whisper's initial prompt in the --protocol run (every set decoded with it; "
         "tuned: whisper.TUNED_PROMPT of the language)",
     )
+    ap.add_argument(
+        "--human",
+        metavar="ROOT",
+        default=None,
+        help="also the real human sets below ROOT (/usr/share/asterisk/sounds after apt-get "
+        "install asterisk-core-sounds-en-wav asterisk-core-sounds-es-wav asterisk-prompt-es-co)",
+    )
+    ap.add_argument("--human-every", type=int, default=1)
     ap.add_argument("--held-out-every", type=int, default=2)
     ap.add_argument("--conditions-every", type=int, default=4)
     ap.add_argument(
@@ -155,7 +165,8 @@ def protocol(args) -> None:
         t0 = time.time()
         got, skip = pr.build_sets(
             d, args.lang, cache, (40.0,), args.conditions_every, None, rec,
-            args.held_out_every, args.every,
+            args.held_out_every, args.every, Path(args.human) if args.human else None,
+            args.human_every,
         )  # fmt: skip
         print(f"{rec}: decoded in {time.time() - t0:.0f} s", flush=True)
         sets += got

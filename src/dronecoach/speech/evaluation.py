@@ -301,3 +301,76 @@ def new_voice_rejection_clips(lang: str) -> tuple[list[Clip], list[str]]:
         for v in STOCK_VOICES[lang]
     ]
     return clips, []
+
+
+# Real human speakers (issue 15): the telephony prompts Debian ships, recorded by people, none
+# of them a command. Not installed by the project and not used by any test or tuning step:
+# `apt-get install asterisk-core-sounds-en-wav asterisk-core-sounds-es-wav
+# asterisk-prompt-es-co`, then `speech-report`/`bench_whisper.py --human
+# /usr/share/asterisk/sounds`. (folder below the root, file pattern, language, set name,
+# licence of the recordings, from /usr/share/doc/PACKAGE/copyright).
+HUMAN_SETS: tuple[tuple[str, str, str, str, str], ...] = (
+    ("en_US_f_Allison", "*.wav", "en", "real human en-US (Allison Smith)", "CC-BY-SA-3.0"),
+    ("es_MX_f_Allison", "*.wav", "es", "real human es-MX (Allison Smith)", "CC-BY-SA-3.0"),
+    ("es", "*.gsm", "es", "real human es-CO (July E. Jiménez)", "GPL-2"),
+)
+# Files of those sets that are exactly one dictionary phrase: a small real-human in-domain
+# check instead of rejection clips (file -> command). Asterisk's vm-no is the word "no".
+HUMAN_COMMANDS: dict[str, str] = {"es_MX_f_Allison/vm-no.wav": "bad", "es/vm-no.gsm": "bad"}
+HUMAN_SKIP = ("silence",)  # folders of digital silence, not speech
+
+
+def _read_any(path: Path) -> np.ndarray:
+    """A wav, or a raw GSM 06.10 file (Asterisk's .gsm, no header: through the sox CLI)."""
+    from dronecoach.speech.audio import decode_audio
+
+    if path.suffix != ".gsm":
+        return decode_audio(path)
+    if shutil.which("sox") is None:
+        raise FileNotFoundError("sox is needed to read .gsm prompts")
+    raw = subprocess.run(
+        ["sox", "-t", "gsm", str(path), "-t", "raw", "-e", "signed", "-b", "16", "-"],
+        capture_output=True,
+        check=True,
+    ).stdout
+    return resample(np.frombuffer(raw, "<i2") / 32768.0, 8000)  # GSM 06.10 is 8 kHz
+
+
+def human_clips(
+    root: Path, lang: str, every: int = 1
+) -> tuple[dict[str, tuple[list[Clip], list[Clip]]], list[str]]:
+    """{set name: (rejection clips, in-domain clips)} of the real human sets of `lang`
+    found below `root` (every N-th file, sorted by path), and what was skipped (a missing
+    package, files over 10 s: one utterance may last at most that)."""
+    from dronecoach.errors import UserError
+
+    sets: dict[str, tuple[list[Clip], list[Clip]]] = {}
+    skipped: list[str] = []
+    for folder, pattern, lg, name, _licence in HUMAN_SETS:
+        base = Path(root) / folder
+        if lg != lang:
+            continue
+        if not base.is_dir():
+            skipped.append(f"{name} (not installed: {base})")
+            continue
+        files = sorted(
+            p for p in base.rglob(pattern) if not set(p.relative_to(base).parts) & set(HUMAN_SKIP)
+        )
+        ood: list[Clip] = []
+        ind: list[Clip] = []
+        long = 0
+        for i, p in enumerate(files):
+            rel = f"{folder}/{p.relative_to(base).as_posix()}"
+            command = HUMAN_COMMANDS.get(rel, "")
+            if not command and i % every:
+                continue
+            try:
+                x = to_int16(_read_any(p))
+            except UserError:
+                long += 1
+                continue
+            (ind if command else ood).append(Clip(Path("human") / rel, lang, command, x))
+        if long:
+            skipped.append(f"{name}: {long} files unreadable or over 10 s")
+        sets[name] = (ood, ind)
+    return sets, skipped

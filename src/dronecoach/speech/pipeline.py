@@ -59,7 +59,8 @@ class PipelineOptions:
     decoder: pocketsphinx options (None: the tuned defaults of `recognizer.DECODER_OPTIONS`);
     recognizer: "pocketsphinx", "whisper" or "auto" (resolved to `AUTO`; see `resolved`);
     prompt: Whisper's initial prompt: None, "phrases" (the dictionary's phrases of the
-    language) or "tuned" (the one chosen per language on the tuning sets,
+    language), "names" (each command's first phrase), "context" (a sentence, no phrases)
+    or "tuned" (the one chosen per language on the tuning sets,
     `whisper.TUNED_PROMPT`).
     """
 
@@ -72,8 +73,10 @@ class PipelineOptions:
     prompt: str | None = "tuned"
 
     def __post_init__(self) -> None:
-        if self.prompt not in (None, "phrases", "tuned"):
-            raise UserError(f"prompt {self.prompt!r} must be None, 'phrases' or 'tuned'")
+        if self.prompt not in (None, "phrases", "names", "context", "tuned"):
+            raise UserError(
+                f"prompt {self.prompt!r} must be None, 'phrases', 'names', 'context' or 'tuned'"
+            )
         if self.recognizer not in RECOGNIZERS:
             raise UserError(
                 f"recognizer {self.recognizer!r} must be one of {', '.join(RECOGNIZERS)}"

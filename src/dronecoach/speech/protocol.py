@@ -53,10 +53,13 @@ def build_sets(
     recognizer: str = "pocketsphinx",
     held_out_every: int = 1,
     tuning_every: int = 1,
+    human_root: Path | None = None,
+    human_every: int = 1,
 ) -> tuple[list[Decoded], list[str]]:
     """All sets of the protocol, decoded by `recognizer` (pocketsphinx: grammar mode);
     (sets, skipped voices). `held_out_every` N > 1 keeps every N-th held-out clip (a
-    cheaper run; the report names the clip counts)."""
+    cheaper run; the report names the clip counts). `human_root`: also the real human sets
+    found there (`evaluation.human_clips`, every `human_every`-th file)."""
     from dronecoach.speech import evaluation as ev
     from dronecoach.speech.harness import recognize_clips
 
@@ -89,6 +92,15 @@ def build_sets(
             both = [c for c in clips for _ in (0, 1)]
             kinds = ["action", "evaluation"] * len(clips)
             sets.append(Decoded(f"rejection ({which})", lang, False, both, kinds))
+        if human_root is not None:
+            human, skip = ev.human_clips(human_root, lang, human_every)
+            skipped += skip
+            for name, (ood, commands) in human.items():
+                if commands:
+                    sets.append(Decoded(f"{name}: command words", lang, True, commands, []))
+                both = [c for c in ood for _ in (0, 1)]
+                kinds = ["action", "evaluation"] * len(ood)
+                sets.append(Decoded(f"rejection ({name})", lang, False, both, kinds))
     options = PipelineOptions(recognizer=recognizer)
     for s in sets:
         s.recognizer = recognizer

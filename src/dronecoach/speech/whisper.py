@@ -38,9 +38,13 @@ WINDOW_SECONDS = 10.0  # 30 s (Whisper's training window) cost ~4x the CPU per c
 TUNED_WINDOW: dict[str, float] = {"en": 10.0, "es": 6.0}
 THREADS = 2
 DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates caches)
-# Initial prompt: None (plain transcription) or "phrases" (the dictionary's phrases of the
-# language listed before the clip, which primes the model towards them).
-PROMPTS = (None, "phrases")
+# Initial prompt: None (plain transcription), "phrases" (the dictionary's phrases of the
+# language listed before the clip, which primes the model towards them), "names" (only each
+# command's first phrase, the paper's names: a quarter of the tokens, so a cheaper decoder
+# pass) or "context" (a sentence in the language saying what is spoken, no command list:
+# no phrase to copy).
+PROMPTS = (None, "phrases", "names", "context")
+CONTEXT = {"en": "Short spoken commands to a drone.", "es": "Órdenes cortas habladas a un dron."}
 # Chosen on the tuning sets only (false rejection + false acceptance, docs/voice.md): the
 # phrases prompt helps both languages (tuning 40 dB every 4th + tuning rejection, false
 # rejection + false acceptance: en 3.4 + 2.2 % against 11.9 + 1.1 % without, es 3.4 + 2.2 %
@@ -91,8 +95,15 @@ class WhisperRecognizer:
 
     @cached_property
     def _prompt_text(self) -> str:
-        phrases = [p for _, p in self.dictionary.entries(self.lang)]
-        return ", ".join(dict.fromkeys(phrases)) + "."
+        entries = self.dictionary.entries(self.lang)
+        if self.prompt == "context":
+            return CONTEXT.get(self.lang, "")
+        if self.prompt == "names":
+            first: dict[str, str] = {}
+            for command, phrase in entries:
+                first.setdefault(command, phrase)
+            entries = list(first.items())
+        return ", ".join(dict.fromkeys(p for _, p in entries)) + "."
 
     @cached_property
     def _model(self):
