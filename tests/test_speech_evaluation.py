@@ -58,3 +58,52 @@ def test_non_speech_covers_colours_hum_clicks_and_near_silence():
     assert all(c.command == "" and c.samples.dtype == np.int16 for c in clips)
     quiet = next(c for c in clips if c.path.stem == "near-silence-3")
     assert np.abs(quiet.samples).max() < 100
+
+
+def _human_root(tmp_path, sr=8000):
+    """A stand-in for /usr/share/asterisk/sounds: generated prompts in the packages' layout."""
+    import soundfile as sf
+
+    rng = np.random.default_rng(3)
+    voiced = lambda s: 0.2 * np.sin(2 * np.pi * 180 * np.arange(int(s * sr)) / sr)  # noqa: E731
+    en = tmp_path / "en_US_f_Allison"
+    for rel, secs in [("a.wav", 1.0), ("b.wav", 0.5), ("c.wav", 0.7), ("digits/1.wav", 0.4),
+                      ("e.wav", 12.0), ("silence/1.wav", 1.0)]:  # fmt: skip
+        (en / rel).parent.mkdir(parents=True, exist_ok=True)
+        x = voiced(secs) + 0.01 * rng.standard_normal(int(secs * sr))
+        sf.write(en / rel, x if "silence" not in rel else np.zeros_like(x), sr)
+    es = tmp_path / "es_MX_f_Allison"
+    es.mkdir()
+    for name in ("vm-no.wav", "x.wav", "y.wav"):
+        sf.write(es / name, voiced(0.6), sr)
+    return tmp_path
+
+
+def test_human_sets_keep_every_nth_prompt_and_every_command_word(tmp_path):
+    root = _human_root(tmp_path)
+    sets, skipped = ev.human_clips(root, "en", every=2)
+    ((ood, words),) = sets.values()
+    # sorted a, b, c, digits/1, e (12 s: over the limit); silence/ is not speech
+    assert [c.path.name for c in ood] == ["a.wav", "c.wav"] and not words
+    assert all(c.command == "" and c.samples.dtype == np.int16 for c in ood)
+    assert any("1 files unreadable or over 10 s" in s for s in skipped)
+    sets, skipped = ev.human_clips(root, "es", every=5)
+    mx = sets["real human es-MX (Allison Smith)"]
+    assert [c.command for c in mx[1]] == ["bad"] and [c.path.name for c in mx[0]] == []
+    assert any("es-CO" in s and "not installed" in s for s in skipped)
+
+
+@pytest.mark.skipif(shutil.which("sox") is None, reason="Debian package sox not installed")
+def test_a_raw_gsm_prompt_is_read_through_sox(tmp_path):
+    import subprocess
+
+    import soundfile as sf
+
+    wav, gsm = tmp_path / "t.wav", tmp_path / "es" / "vm-no.gsm"
+    gsm.parent.mkdir()
+    sf.write(wav, 0.3 * np.sin(2 * np.pi * 200 * np.arange(8000) / 8000), 8000)
+    subprocess.run(["sox", str(wav), "-t", "gsm", str(gsm)], check=True)
+    sets, _ = ev.human_clips(tmp_path, "es")
+    (clip,) = sets["real human es-CO (July E. Jiménez)"][1]
+    assert clip.command == "bad" and abs(len(clip.samples) - 16000) < 400
+    assert np.abs(clip.samples).max() > 3000  # the tone, not silence

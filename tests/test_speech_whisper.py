@@ -151,3 +151,20 @@ def test_the_constrained_fit_keeps_the_signs_whatever_the_data(seed):
     w = conf.fit(list(x), list(y), conf.FREE_L2, conf.FREE_SIGNS)
     assert len(w) == len(conf.FREE_SIGNS) + 1 and np.isfinite(w).all()
     assert all(s * v >= 0 for s, v in zip(conf.FREE_SIGNS, w[:-1], strict=True))
+
+
+def test_the_prompt_options_list_what_they_say(d):
+    from dronecoach.speech.whisper import CONTEXT, WhisperRecognizer
+
+    names = WhisperRecognizer(d, "es", "names")._prompt_text
+    assert names.split(", ")[:3] == ["sube", "baja", "derecha"]
+    assert len(names.split(", ")) == len(d.phrases["es"])  # one phrase per command
+    assert WhisperRecognizer(d, "en", "context")._prompt_text == CONTEXT["en"]
+    full = WhisperRecognizer(d, "en", "phrases")._prompt_text
+    assert len(full.split(", ")) == len({p for ps in d.phrases["en"].values() for p in ps})
+    for prompt in ("names", "context"):
+        assert PipelineOptions(recognizer="whisper", prompt=prompt).prompt == prompt
+    from dronecoach.errors import UserError
+
+    with pytest.raises(UserError, match="prompt"):
+        PipelineOptions(prompt="everything")

@@ -365,7 +365,7 @@ def human_clips(
             if not command and i % every:
                 continue
             try:
-                x = to_int16(_read_any(p))
+                x = to_int16(_read_any(p) * 32768.0)  # corpus's to_int16 takes int16 scale
             except UserError:
                 long += 1
                 continue
