@@ -3,16 +3,22 @@
     L=en python benchmarks/bench_cascade.py        # after bench_whisper.py --protocol runs of
                                                    # both recognisers filled the cache
 
-pocketsphinx (grammar) first: its command is delivered when its confidence reaches t;
-otherwise Whisper's judgement at the default threshold decides. t is chosen on the tuning
-sets only (false rejection + false acceptance, as `protocol.choose_threshold`); the other
-sets are then read at that t. Nothing is decoded: clips missing from the cache are dropped
-(the subsampling flags are those of the reported runs: --every 4 --held-out-every 4
---conditions-every 8).
+    L=es python benchmarks/bench_cascade.py --rule agree --held-out-every 1
+
+Rule "first": pocketsphinx (grammar) first: its command is delivered when its confidence
+reaches t; otherwise Whisper's judgement at the default threshold decides. Rule "agree":
+Whisper first (its judgement at the default threshold); a clip Whisper rejects is
+delivered only when pocketsphinx names the same command as Whisper's closest phrase with a
+confidence of at least t (two recognisers agreeing rescue a rejection; neither alone can
+deliver what Whisper does not hear). t is chosen on the tuning sets only (false rejection +
+false acceptance, as `protocol.choose_threshold`); the other sets are then read at that t.
+Nothing is decoded: clips missing from the cache are dropped (give the subsampling flags of
+the runs that filled it).
 """
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import os
 from pathlib import Path
@@ -33,12 +39,21 @@ def _cached_only() -> None:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rule", choices=["first", "agree"], default="first")
+    ap.add_argument("--every", type=int, default=4)
+    ap.add_argument("--held-out-every", type=int, default=4)
+    ap.add_argument("--conditions-every", type=int, default=8)
+    args = ap.parse_args()
     _cached_only()
     d = load_dictionary()
     lang = os.environ.get("L", "en")
     sets = {}
     for rec in ("pocketsphinx", "whisper"):
-        got, _ = pr.build_sets(d, [lang], default_cache_dir(), (40.0,), 8, None, rec, 4, 4)
+        got, _ = pr.build_sets(
+            d, [lang], default_cache_dir(), (40.0,), args.conditions_every, None, rec,
+            args.held_out_every, args.every,
+        )  # fmt: skip
         sets[rec] = {s.name: s for s in got}
     names = [n for n in sets["whisper"] if n in sets["pocketsphinx"]]
     judged = {rec: {n: pr.judge(sets[rec][n], d) for n in names} for rec in sets}
@@ -48,7 +63,14 @@ def main() -> None:
         assert [c.path for c in w.clips] == [c.path for c in p.clips], n
         out = []
         for up, uw in zip(judged["pocketsphinx"][n], judged["whisper"][n], strict=True):
-            if up.command is not None and up.confidence >= t:
+            if args.rule == "agree":
+                if uw.command is not None and uw.confidence >= 0.5:
+                    out.append(uw.command)
+                elif up.command is not None and up.command == uw.command and up.confidence >= t:
+                    out.append(up.command)
+                else:
+                    out.append(None)
+            elif up.command is not None and up.confidence >= t:
                 out.append(up.command)
             elif uw.command is not None and uw.confidence >= 0.5:
                 out.append(uw.command)
@@ -73,7 +95,7 @@ def main() -> None:
 
     grid = np.round(np.linspace(0.3, 1.01, 72), 2)
     t = float(min(grid, key=lambda v: (round(cost(v), 9), v)))
-    print(f"{lang}: cascade threshold {t:g} (tuning FR+FA {cost(t):.1f}; "
+    print(f"{lang}: cascade ({args.rule}) threshold {t:g} (tuning FR+FA {cost(t):.1f}; "
           f"Whisper alone {cost(1.01):.1f})")  # fmt: skip
     print("| set | clips | cascade | whisper alone |\n|---|---|---|---|")
     for n in names:
