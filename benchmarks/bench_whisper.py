@@ -5,6 +5,7 @@
     python benchmarks/bench_whisper.py --every 4 --window 4 6 10 --prompt phrases --fit
     python benchmarks/bench_whisper.py --every 16 --window 4 6 10 --prompt phrases --no-cache
                                                     # the accuracy/CPU curve (docs/voice.md)
+    python benchmarks/bench_whisper.py --breakdown --lang en   # encoder vs beam search CPU
 
 Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
 rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
@@ -76,7 +77,15 @@ def main() -> None:
         help="report only the clips already in the recognition cache (a partial "
         "run's figures; each set names its clip count)",
     )
+    ap.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="CPU of the encoder and of the beam search per clip, by window, beams and "
+        "prompt (24 tuning clips, batched as decoding is; nothing cached)",
+    )
     args = ap.parse_args()
+    if args.breakdown:
+        return breakdown(args.lang)
     if args.cached_only:
         _cached_only()
     if args.protocol:
@@ -187,6 +196,45 @@ def protocol(args) -> None:
     lines = write_protocol_report(sets, d, out, 0.5, sorted(set(skipped)))
     (out / "protocol.md").write_text("\n".join(lines), "utf-8")
     print("\n".join(lines))
+
+
+def breakdown(langs: list[str]) -> None:
+    """Where a clip's CPU goes: one encoder call and one beam search per batch, timed apart
+    (CPU seconds of the process, per clip), for the settings that could be made cheaper."""
+    import ctranslate2
+
+    d = load_dictionary()
+    root = default_cache_dir() / f"corpus-{d.digest()}-seed0"
+    if not all((root / snr_dir(40.0) / lg).is_dir() for lg in langs):
+        build_corpus(root, d, langs, (40.0,), 0)
+    for lang in langs:
+        clips = load_clip_set(root / snr_dir(40.0), d, [lang]).clips[::8][:24]
+        r = whisper.WhisperRecognizer(d, lang, "phrases")
+        full = r._prompt_tokens
+        names = whisper.WhisperRecognizer(d, lang, "names")._prompt_tokens
+        model = r._model.model
+        settings = [(10, 3, "phrases", full), (10, 3, "phrases", full), (10, 2, "phrases", full),
+                    (10, 1, "phrases", full), (10, 3, "names", names), (10, 3, "none", full[-4:]),
+                    (8, 3, "phrases", full), (6, 3, "phrases", full)]  # fmt: skip
+        for window, beam, name, prompt in settings:
+            r.window = window
+            enc_s = gen_s = 0.0
+            for i in range(0, len(clips), whisper.BATCH):
+                feats = np.stack([r._features(c.samples) for c in clips[i : i + whisper.BATCH]])
+                t = time.process_time()
+                enc = model.encode(ctranslate2.StorageView.from_array(feats), to_cpu=True)
+                enc_s += time.process_time() - t
+                t = time.process_time()
+                model.generate(
+                    enc, [prompt] * len(feats), beam_size=beam, num_hypotheses=beam,
+                    max_length=len(prompt) + whisper.MAX_NEW_TOKENS, return_scores=True,
+                    return_no_speech_prob=True, suppress_blank=True,
+                )  # fmt: skip
+                gen_s += time.process_time() - t
+            n = len(clips)
+            print(f"{lang} window {window} s, beam {beam}, prompt {name} ({len(prompt)} tokens): "
+                  f"encoder {1000 * enc_s / n:.0f} ms, beam search {1000 * gen_s / n:.0f} ms "
+                  f"per clip", flush=True)  # fmt: skip
 
 
 def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:

@@ -103,7 +103,11 @@ def test_a_raw_gsm_prompt_is_read_through_sox(tmp_path):
     gsm.parent.mkdir()
     sf.write(wav, 0.3 * np.sin(2 * np.pi * 200 * np.arange(8000) / 8000), 8000)
     subprocess.run(["sox", str(wav), "-t", "gsm", str(gsm)], check=True)
-    sets, _ = ev.human_clips(tmp_path, "es")
+    sf.write(wav, np.full(12 * 8000, 0.1), 8000)  # a prompt over the 10 s limit: skipped
+    subprocess.run(["sox", str(wav), "-t", "gsm", str(gsm.with_name("long.gsm"))], check=True)
+    sets, skipped = ev.human_clips(tmp_path, "es")
+    assert sets["real human es-CO (July E. Jiménez)"][0] == []
+    assert any("es-CO (July E. Jiménez): 1 files unreadable or over 10 s" in s for s in skipped)
     (clip,) = sets["real human es-CO (July E. Jiménez)"][1]
     assert clip.command == "bad" and abs(len(clip.samples) - 16000) < 400
     assert np.abs(clip.samples).max() > 3000  # the tone, not silence

@@ -322,7 +322,8 @@ HUMAN_SKIP = ("silence",)  # folders of digital silence, not speech
 
 def _read_any(path: Path) -> np.ndarray:
     """A wav, or a raw GSM 06.10 file (Asterisk's .gsm, no header: through the sox CLI)."""
-    from dronecoach.speech.audio import decode_audio
+    from dronecoach.errors import UserError
+    from dronecoach.speech.audio import DEFAULT_MAX_SECONDS, decode_audio
 
     if path.suffix != ".gsm":
         return decode_audio(path)
@@ -333,7 +334,9 @@ def _read_any(path: Path) -> np.ndarray:
         capture_output=True,
         check=True,
     ).stdout
-    return resample(np.frombuffer(raw, "<i2") / 32768.0, 8000)  # GSM 06.10 is 8 kHz
+    if len(raw) > 2 * 8000 * DEFAULT_MAX_SECONDS:  # GSM 06.10 is 8 kHz
+        raise UserError(f"{path} is {len(raw) / 16000:.1f} s long (over {DEFAULT_MAX_SECONDS:g} s)")
+    return resample(np.frombuffer(raw, "<i2") / 32768.0, 8000)
 
 
 def human_clips(
