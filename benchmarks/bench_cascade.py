@@ -44,6 +44,8 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=4)
     ap.add_argument("--held-out-every", type=int, default=4)
     ap.add_argument("--conditions-every", type=int, default=8)
+    ap.add_argument("--human", default=None, help="the real human sets' root (bench_whisper)")
+    ap.add_argument("--human-every", type=int, default=3)
     args = ap.parse_args()
     _cached_only()
     d = load_dictionary()
@@ -52,7 +54,8 @@ def main() -> None:
     for rec in ("pocketsphinx", "whisper"):
         got, _ = pr.build_sets(
             d, [lang], default_cache_dir(), (40.0,), args.conditions_every, None, rec,
-            args.held_out_every, args.every,
+            args.held_out_every, args.every, Path(args.human) if args.human else None,
+            args.human_every,
         )  # fmt: skip
         sets[rec] = {s.name: s for s in got}
     names = [n for n in sets["whisper"] if n in sets["pocketsphinx"]]
