@@ -315,8 +315,14 @@ HUMAN_SETS: tuple[tuple[str, str, str, str, str], ...] = (
     ("es", "*.gsm", "es", "real human es-CO (July E. Jiménez)", "GPL-2"),
 )
 # Files of those sets that are exactly one dictionary phrase: a small real-human in-domain
-# check instead of rejection clips (file -> command). Asterisk's vm-no is the word "no".
-HUMAN_COMMANDS: dict[str, str] = {"es_MX_f_Allison/vm-no.wav": "bad", "es/vm-no.gsm": "bad"}
+# check instead of rejection clips (file -> command). Asterisk's vm-no is the word "no";
+# vm-for is "for", in Spanish "para" (es-CO's was heard as "para,": it is `stop`'s phrase).
+HUMAN_COMMANDS: dict[str, str] = {
+    "es_MX_f_Allison/vm-no.wav": "bad",
+    "es/vm-no.gsm": "bad",
+    "es_MX_f_Allison/vm-for.wav": "stop",
+    "es/vm-for.gsm": "stop",
+}
 HUMAN_SKIP = ("silence",)  # folders of digital silence, not speech
 
 
