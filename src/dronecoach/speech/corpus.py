@@ -154,7 +154,7 @@ def write_wav(path: Path, samples: np.ndarray) -> None:
     import soundfile as sf
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")  # two processes may write one cached clip
     sf.write(tmp, samples, SAMPLE_RATE, subtype="PCM_16", format="WAV")
     os.replace(tmp, path)
 
