@@ -111,10 +111,14 @@ def return_moments(agents: Sequence[AgentResult]) -> tuple[list[float], list[flo
     return [a.mean_return for a in agents], [a.std_return for a in agents]
 
 
+def seed_key(scenario: str, condition: str) -> tuple[int, int]:
+    """The names' part of an agent's spawn key (`agent_seed`; run_tasks' one-pass seeds)."""
+    return zlib.crc32(scenario.encode()), zlib.crc32(condition.encode())
+
+
 def agent_seed(root: int, scenario: str, condition: str, agent: int) -> np.random.SeedSequence:
     """The agent's own seed, keyed by names so it never depends on run order."""
-    key = (zlib.crc32(scenario.encode()), zlib.crc32(condition.encode()), agent)
-    return np.random.SeedSequence(root, spawn_key=key)
+    return np.random.SeedSequence(root, spawn_key=(*seed_key(scenario, condition), agent))
 
 
 @lru_cache(maxsize=256)
@@ -251,10 +255,7 @@ def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
     if not grid:
         return [_physics_task(t) for t in tasks]
     kernel.warm_up()
-    keys = [
-        (zlib.crc32(scenario_label(t.scenario).encode()), zlib.crc32(t.condition.name.encode()))
-        for t in grid
-    ]
+    keys = [seed_key(scenario_label(t.scenario), t.condition.name) for t in grid]
     # One pass pays off from a few dozen agents (a sweep's single runs go numpy's way).
     states = iter(
         seeding.agent_states([t.seed for t in grid], keys, [t.agent for t in grid])
