@@ -86,9 +86,22 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def loopback(monkeypatch) -> None:
+    """Ray's loopback switch, set before anything imports ray: Ray reads
+    RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER once, at import; without it the driver resolves 127.0.0.1 to
+    the machine's address and waits for the cluster's GCS there for ever. Where an earlier test
+    of this process already imported ray, the constant the variable sets is set instead."""
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    if "ray" in sys.modules:
+        from ray._private import ray_constants
+
+        monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", False)
+
+
 @pytest.fixture
 def ray_cluster(tmp_path, monkeypatch):
     """Our own one-node Ray cluster on 127.0.0.1, stopped by its process group (never `ray stop`)."""
+    loopback(monkeypatch)
     pytest.importorskip("ray")
     port = _free_port()
     temp = tempfile.mkdtemp(prefix="dcray-", dir="/tmp")  # Unix socket paths must stay short
@@ -157,9 +170,9 @@ def test_ray_cluster_matches_serial(ray_cluster, tmp_path, serial_outputs):
 @pytest.mark.ray
 @needs_ray
 def test_ray_local_instance_matches_serial(tmp_path, serial_outputs, monkeypatch):
+    loopback(monkeypatch)
     import ray
 
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     monkeypatch.setenv("RAY_AUTH_TOKEN", RAY_TOKEN)
     with make_executor(2, "ray") as ex:
         node_ip = ray.util.get_node_ip_address()
