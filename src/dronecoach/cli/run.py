@@ -200,28 +200,56 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
 
 def _run_deep(args: argparse.Namespace) -> int:
     """The deep protocol (dronecoach.deep.experiment) into a folder checked and locked as a
-    tabular run's; everything that can be checked is checked before the folder is touched."""
+    tabular run's, one agent per task of --executor (serial, process, ray) as a tabular run's;
+    everything that can be checked is checked before the folder is touched."""
     from dronecoach.deep.config import load_deep_config
-    from dronecoach.deep.experiment import check_framework, run_experiment
+    from dronecoach.deep.experiment import (
+        build_channel,
+        check_executor,
+        check_folder,
+        check_framework,
+        run_experiment,
+    )
 
     config = load_deep_config(args.experiment)
     config = _with_seed(config, args.seed)
     if args.backend is not None:
         raise UserError("--backend does not apply to a deep experiment: it flies UAVFlight-v0")
-    executor_settings(args)
-    if args.executor not in (None, "serial") or args.workers != 1:
-        raise UserError(
-            "a deep experiment trains its agents one after another in this process; "
-            "drop --executor and --workers"
-        )
+    workers, kind, address = executor_settings(args)
     check_framework()
-    console = _console()
+    check_executor(kind, workers)
     out = args.out or Path("runs") / config.name
+    check_folder(out, config, args.force, args.resume)
+    console = _console()
     echo = (
         (lambda line: None) if args.quiet else (lambda line: console.print(line, highlight=False))
     )
+    base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
+    channel = None
+    if config.channel.kind != "direct" and set(config.conditions) - {"autonomous"}:
+        if args.quiet:
+            channel = build_channel(config, base_dir)
+        else:
+            from dronecoach.cli.progress import rich_progress
+
+            console.print(
+                f"building the {config.channel.kind} channel (cached after the first run)"
+            )
+            with rich_progress() as channel_progress:
+                channel = build_channel(config, base_dir, channel_progress)
     try:
-        done = run_experiment(config, out, force=args.force, resume=args.resume, echo=echo)
+        done = run_experiment(
+            config,
+            out,
+            force=args.force,
+            resume=args.resume,
+            echo=echo,
+            workers=workers,
+            executor=kind,
+            address=address,
+            channel=channel,
+            base_dir=base_dir,
+        )
     except KeyboardInterrupt:  # each finished run's file is already in place
         console.print(f"[yellow]interrupted:[/] finished runs kept in {out}/runs/; --resume")
         return 130

@@ -27,7 +27,12 @@ from pydantic import (
 
 from dronecoach.core.grid import SCENARIOS, GridMap, load_scenario
 from dronecoach.errors import UserError
-from dronecoach.experiment.config import ConfigError, read_toml
+from dronecoach.experiment.config import (
+    ChannelConfig,
+    ConfigError,
+    DirectChannelConfig,
+    read_toml,
+)
 from dronecoach.presets import PRESETS
 
 DEEP_EXTRA = "pip install 'dronecoach[deep]'"
@@ -53,7 +58,9 @@ class DeepSettings(_Strict):
     """What only the deep protocol has: the agent, its training budget and evaluation, the
     episode's flight time, and the tabular agents the lifted trainer is chosen from."""
 
-    agent: Literal["dqn"] = "dqn"
+    # "dqn": Double DQN on the 9 discrete commands; "sac": SAC on the continuous Box (a
+    # policy-shaping trainer's command is executed as its unit set-point, docs/deep.md).
+    agent: Literal["dqn", "sac"] = "dqn"
     steps: int = Field(100_000, ge=1)  # env steps of training per agent
     eval_every: int = Field(5_000, ge=1)
     eval_episodes: int = Field(10, ge=1)
@@ -74,7 +81,6 @@ class DeepSettings(_Strict):
     judge: Literal["outcome", "q_values"] = "outcome"  # the lifted trainer's evaluations
     availability: float = Field(1.0, ge=0, le=1)  # the trainer's, as in [trainer] of a run
     accuracy: float = Field(1.0, ge=0, le=1)
-    channel: Literal["direct"] = "direct"  # the voice channel is not wired to deep runs yet
 
 
 class DeepExperimentConfig(_Strict):
@@ -87,6 +93,9 @@ class DeepExperimentConfig(_Strict):
     conditions: list[ConditionName] = Field(
         default_factory=lambda: list(ConditionName.__args__), min_length=1
     )
+    # How advice reaches the agent: the tabular experiment's `[channel]` table (direct or
+    # voice, the same keys); the voice channel is built once and shipped to every task.
+    channel: ChannelConfig = DirectChannelConfig()
     deep: DeepSettings
 
     @model_validator(mode="after")
@@ -142,7 +151,7 @@ def _read(name_or_path: str | Path) -> tuple[dict[str, Any], str, Path | None]:
 
 def load_deep_config(name_or_path: str | Path) -> DeepExperimentConfig:
     """A deep preset by name, or a TOML file with a `[deep]` table; map paths resolve against
-    the file's folder."""
+    the file's folder (a voice channel's paths do when it is built, as a tabular run's)."""
     data, source, base_dir = _read(name_or_path)
     if base_dir is not None and isinstance(data.get("scenarios"), list):
         data = dict(data)
@@ -167,9 +176,14 @@ def _format(exc: ValidationError, source: str) -> str:
     for err in exc.errors():
         loc = err["loc"]
         where = ".".join(str(p) for p in loc) or "(top level)"
+        if err["type"] == "extra_forbidden" and loc == ("deep", "channel"):
+            lines.append(
+                "  - unknown key 'deep.channel': the channel is the top-level [channel] table, "
+                'as in a tabular experiment file (kind = "direct" or "voice")'
+            )
+            continue
         if err["type"] == "extra_forbidden":
-            schema = DeepSettings if loc[:1] == ("deep",) else DeepExperimentConfig
-            allowed = ", ".join(sorted(schema.model_fields))
+            allowed = ", ".join(sorted(_schema_at(loc).model_fields))
             lines.append(f"  - unknown key '{where}'; allowed here: {allowed}")
             continue
         msg = err["msg"].removeprefix("Value error, ")
@@ -177,3 +191,14 @@ def _format(exc: ValidationError, source: str) -> str:
         shown = "" if isinstance(got, dict | list) or got is None else f" (got {got!r})"
         lines.append(f"  - {where}: {msg}{shown}")
     return "\n".join(lines)
+
+
+def _schema_at(loc: tuple) -> type[BaseModel]:
+    """The model whose keys are allowed at an unknown key's location."""
+    if loc[:1] == ("deep",):
+        return DeepSettings
+    if loc[:1] == ("channel",) and len(loc) > 2:  # ("channel", kind, key): the union's member
+        from dronecoach.speech.config import VoiceChannelConfig
+
+        return VoiceChannelConfig if loc[1] == "voice" else DirectChannelConfig
+    return DeepExperimentConfig

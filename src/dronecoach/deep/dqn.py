@@ -149,6 +149,22 @@ class Result:
     test: dict | None = None  # `q` evaluated on the held-out test seeds (test_episodes > 0)
 
 
+def new_episode() -> dict:
+    """An episode's running totals (advice: pieces intended; misheard: delivered as another;
+    rejected: nothing arrived, as the tabular episodes.csv counts them)."""
+    return {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0,
+            "misheard": 0, "rejected": 0}  # fmt: skip
+
+
+def count_advice(ep: dict, info: dict) -> None:
+    """Add a step's advice (`info["advice"]` of deep.advice.Shaping) to the episode's totals."""
+    for pair in info.get("advice", {}).values():
+        if pair is not None:
+            ep["advice"] += 1
+            ep["rejected"] += pair[1] is None
+            ep["misheard"] += pair[1] is not None and pair[1] != pair[0]
+
+
 TEST_SEED = 50_000  # final test episodes' first seed: never trained on, never used to select
 
 
@@ -253,7 +269,7 @@ def train(
     best, best_at = None, None
     start = time.perf_counter()
     obs, info = env.reset(seed=cfg.seed)
-    ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
+    ep = new_episode()
     for step in range(cfg.total_steps):
         a = agent.act(obs)
         obs2, r, term, trunc, info = env.step(a)
@@ -263,7 +279,7 @@ def train(
         ep["received"] += r
         ep["steps"] += 1
         ep["collisions"] += info.get("outcome") == "collision"
-        ep["advice"] += sum(v is not None for v in info.get("advice", {}).values())
+        count_advice(ep, info)
         obs = obs2
         if term or trunc:
             ep.update(
@@ -272,7 +288,7 @@ def train(
             episodes.append(ep)
             if progress is not None:
                 progress(step + 1, ep)
-            ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
+            ep = new_episode()
             obs, info = env.reset()
         if eval_env is not None and eval_every and (step + 1) % eval_every == 0:
             ev = evaluate(eval_env, agent.greedy, eval_episodes)

@@ -25,11 +25,12 @@ import math
 import shutil
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from dronecoach.channels import DirectChannel
+from dronecoach.channels import AdviceChannel, DirectChannel
 from dronecoach.core.actions import Action
 from dronecoach.core.transitions import build_table
 from dronecoach.deep.config import DeepExperimentConfig, grid_of, load_deep_config
@@ -48,9 +49,13 @@ OUTPUTS = ("config.toml", "runs", "summary.csv", "curves.csv", "learning_curves.
 
 
 def make_env(scenario: str, config: DeepExperimentConfig):
+    """The scenario's UAVFlight-v0, with continuous commands for SAC."""
     from dronecoach.envs.uav_flight import UAVFlightEnv
 
-    return UAVFlightEnv(table=build_table(grid_of(scenario)), time_limit=config.deep.time_limit)
+    mode = "continuous" if config.deep.agent == "sac" else "discrete"
+    return UAVFlightEnv(
+        table=build_table(grid_of(scenario)), time_limit=config.deep.time_limit, action_mode=mode
+    )
 
 
 def tabular_trainer(scenario: str, config: DeepExperimentConfig):
@@ -74,6 +79,7 @@ def tabular_trainer(scenario: str, config: DeepExperimentConfig):
     return Trainer(best, deep.judge, deep.availability, deep.accuracy)
 
 
+AGENT_NAMES = {"dqn": "Double DQN", "sac": "SAC"}
 BEST_OF_LAST = 20  # training episodes the best autonomous deep agent is judged on
 
 
@@ -88,18 +94,48 @@ def best_deep_agent(results: list[dict]) -> dict:
     return min(results, key=key)
 
 
+@dataclass(frozen=True)
+class NetworkTrainer:
+    """The chosen autonomous agent as a trainer, in a form a task can carry to any worker (a
+    Ray node need not see the run folder): its saved network's bytes. `build` gives the
+    `PolicyTrainer` (a DQN's greedy command; a SAC actor's mean action as the nearest command)."""
+
+    network: bytes
+    agent: str
+    availability: float
+    accuracy: float
+
+    def build(self):
+        import io
+
+        import torch
+
+        from dronecoach.deep.trainers import PolicyTrainer
+
+        state = torch.load(io.BytesIO(self.network))
+        if self.agent == "sac":
+            from dronecoach.deep import sac
+            from dronecoach.envs.uav_flight import OBS_SIZE, nearest_command
+
+            actor = sac.Actor(OBS_SIZE, 4, sac.Config().hidden)
+            actor.load_state_dict(state)
+            mean = sac.mean_action(actor)
+            greedy = lambda obs: nearest_command(mean(obs))  # noqa: E731
+        else:
+            from dronecoach.deep import dqn
+            from dronecoach.envs.uav_flight import OBS_SIZE
+
+            q = dqn.QNetwork(OBS_SIZE, len(Action), dqn.Config().hidden)
+            q.load_state_dict(state)
+            greedy = dqn.greedy_policy(q)
+        return PolicyTrainer(greedy, self.availability, self.accuracy)
+
+
 def deep_trainer(runs: Path, label: str, chosen: dict, config: DeepExperimentConfig):
-    """The chosen autonomous agent's saved network as a trainer (`PolicyTrainer`)."""
-    import torch
-
-    from dronecoach.deep import dqn
-    from dronecoach.deep.trainers import PolicyTrainer
-    from dronecoach.envs.uav_flight import OBS_SIZE
-
-    q = dqn.QNetwork(OBS_SIZE, len(Action), dqn.Config().hidden)
-    q.load_state_dict(torch.load(runs / f"{label}_autonomous_{chosen['agent']}.pt"))
+    """The chosen autonomous agent's saved network as a trainer (`NetworkTrainer`)."""
     deep = config.deep
-    return PolicyTrainer(dqn.greedy_policy(q), deep.availability, deep.accuracy)
+    network = (runs / f"{label}_autonomous_{chosen['agent']}.pt").read_bytes()
+    return NetworkTrainer(network, deep.agent, deep.availability, deep.accuracy)
 
 
 def run_one(
@@ -109,22 +145,48 @@ def run_one(
     config: DeepExperimentConfig,
     trainer,
     network: Path | None = None,
+    channel: AdviceChannel | None = None,
 ) -> dict:
     """One agent trained under one condition; its network saved to `network` if given."""
-    from dronecoach.deep import dqn
+    task = AgentTask(scenario, condition, agent, config, trainer, channel, network is not None)
+    result = train_task(task)
+    saved = result.pop("network", None)
+    if network is not None and saved is not None:
+        _write_bytes(network, saved)
+    return result
+
+
+@dataclass(frozen=True)
+class AgentTask:
+    """One agent of the protocol (scenario x condition x seed) as a picklable work item: its
+    trainer (a tabular `Trainer` or a `NetworkTrainer`, built before the task) and channel go
+    with it, so a task runs the same in this process, a local worker or a Ray node."""
+
+    scenario: str
+    condition: str
+    agent: int
+    config: DeepExperimentConfig
+    trainer: object = None
+    channel: AdviceChannel | None = None
+    keep_network: bool = False  # return the trained network's bytes (a trainer-to-be)
+
+
+def train_task(task: AgentTask) -> dict:
+    """Train one agent (the body of every executor's task): its result row, with the trained
+    network's bytes under "network" when the task keeps it. One torch thread always, so that
+    serial, local-parallel and Ray runs of a seed are the same numbers."""
     from dronecoach.deep.advice import Shaping
 
+    scenario, condition, config = task.scenario, task.condition, task.config
     ps, rs = CONDITIONS[condition]
-    seed = config.seed * 1000 + agent
+    seed = config.seed * 1000 + task.agent
+    deep = config.deep
     env = make_env(scenario, config)
     if ps or rs:
-        env = Shaping(env, trainer, DirectChannel(), ps, rs, seed=seed)
-    deep = config.deep
-    cfg = dqn.Config(total_steps=deep.steps, learning_starts=min(1_000, deep.steps // 5), seed=seed)
+        trainer = task.trainer.build() if isinstance(task.trainer, NetworkTrainer) else task.trainer
+        env = Shaping(env, trainer, task.channel or DirectChannel(), ps, rs, seed=seed)
     deadline = None if deep.minutes is None else deep.minutes * 60.0
-    res = dqn.train(
-        env,
-        cfg,
+    common = dict(
         eval_env=make_env(scenario, config),
         eval_every=deep.eval_every,
         eval_episodes=deep.eval_episodes,
@@ -132,17 +194,26 @@ def run_one(
         keep_best=deep.keep_best,
         test_episodes=deep.test_episodes,
     )
-    final = res.evaluations[-1]["success"] if res.evaluations else float("nan")
-    if network is not None:
-        import torch
+    learning_starts = min(1_000, deep.steps // 5)
+    if deep.agent == "sac":
+        from dronecoach.deep import sac
 
-        tmp = network.with_name(f".{network.name}.tmp")
-        torch.save(res.q.state_dict(), tmp)
-        tmp.replace(network)
-    return {
+        cfg = sac.Config(
+            total_steps=deep.steps, learning_starts=learning_starts, seed=seed, threads=1
+        )
+        res = sac.train(env, cfg, **common)
+    else:
+        from dronecoach.deep import dqn
+
+        cfg = dqn.Config(
+            total_steps=deep.steps, learning_starts=learning_starts, seed=seed, threads=1
+        )
+        res = dqn.train(env, cfg, **common)
+    final = res.evaluations[-1]["success"] if res.evaluations else float("nan")
+    row = {
         "scenario": grid_of(scenario).name,
         "condition": condition,
-        "agent": agent,
+        "agent": task.agent,
         "seed": seed,
         "env_steps": res.env_steps,
         "wall_s": res.wall_s,
@@ -152,6 +223,15 @@ def run_one(
         "episodes": res.episodes,
         "evaluations": res.evaluations,
     }
+    if task.keep_network:
+        import io
+
+        import torch
+
+        buf = io.BytesIO()
+        torch.save(res.q.state_dict(), buf)
+        row["network"] = buf.getvalue()
+    return row
 
 
 def steps_to(evaluations: list[dict], level: float) -> float:
@@ -204,47 +284,56 @@ def expected_bytes(config: DeepExperimentConfig) -> int:
     return runs * config.deep.steps * 30 + 2_000_000  # <= 30 bytes per step of JSON and CSV
 
 
-@contextlib.contextmanager
-def open_folder(out: Path, config: DeepExperimentConfig, force: bool, resume: bool):
-    """Check, lock and prepare `out` as `dronecoach run` does, before any training: a folder
-    holding a run is refused unless `resume` (same config: finish it) or `force` (its outputs
-    are removed first, nothing else). Yields while the lock is held."""
+def check_folder(out: Path, config: DeepExperimentConfig, force: bool, resume: bool) -> None:
+    """Whether `out` may take this run, without writing anything: a UserError if not. A folder
+    holding a run is refused unless `resume` (same config: finish it) or `force`; a folder of
+    another kind of dronecoach output is refused always."""
     if force and resume:
         raise UserError("--force starts over and --resume continues: give one of them")
+    if not out.is_dir():
+        return
+    for kind, names in FOLDER_KINDS.items():
+        hit = [n for n in names if n != "config.toml" and (out / n).exists()]  # ours too
+        if hit:
+            raise UserError(
+                f"{out} holds a dronecoach {kind} ({hit[0]}), not a deep run; choose another --out"
+            )
+    existing = [n for n in OUTPUTS if (out / n).exists()]
+    saved = out / "config.toml"
+    if existing and not (force or resume):
+        raise UserError(
+            f"{out} already holds a run ({', '.join(existing)}); pass --resume to finish "
+            "it, --force to replace it, or choose another --out"
+        )
+    if resume and saved.exists():
+        if saved.read_text() != config.to_toml():
+            raise UserError(
+                f"{out} holds a run of a different config (config.toml differs); resume "
+                "with the same experiment and options, or pass --force to replace it"
+            )
+    elif resume and existing:
+        raise UserError(
+            f"{out} has outputs but no config.toml, so there is nothing to resume safely; "
+            "pass --force to replace them"
+        )
+
+
+@contextlib.contextmanager
+def open_folder(out: Path, config: DeepExperimentConfig, force: bool, resume: bool):
+    """Check, lock and prepare `out` as `dronecoach run` does, before any training: the checks
+    of `check_folder` again under the lock; with `force` the run's outputs are removed first
+    (nothing else). Yields while the lock is held."""
+    check_folder(out, config, force, resume)
     check_writable(out, expected_bytes(config))
     with FolderLock(out, "run"):
-        for kind, names in FOLDER_KINDS.items():
-            hit = [n for n in names if n != "config.toml" and (out / n).exists()]  # ours too
-            if hit:
-                raise UserError(
-                    f"{out} holds a dronecoach {kind} ({hit[0]}), not a deep run; "
-                    "choose another --out"
-                )
-        existing = [n for n in OUTPUTS if (out / n).exists()]
-        saved = out / "config.toml"
-        if existing and not (force or resume):
-            raise UserError(
-                f"{out} already holds a run ({', '.join(existing)}); pass --resume to finish "
-                "it, --force to replace it, or choose another --out"
-            )
-        if resume and saved.exists():
-            text = saved.read_text()
-            if text != config.to_toml():
-                raise UserError(
-                    f"{out} holds a run of a different config (config.toml differs); resume "
-                    "with the same experiment and options, or pass --force to replace it"
-                )
-        elif resume and existing:
-            raise UserError(
-                f"{out} has outputs but no config.toml, so there is nothing to resume safely; "
-                "pass --force to replace them"
-            )
+        check_folder(out, config, force, resume)  # another process may have come first
         if force:
-            for name in existing:
+            for name in OUTPUTS:
                 path = out / name
-                shutil.rmtree(path) if path.is_dir() else path.unlink()
+                if path.exists():
+                    shutil.rmtree(path) if path.is_dir() else path.unlink()
         (out / "runs").mkdir(exist_ok=True)
-        _write(saved, config.to_toml())
+        _write(out / "config.toml", config.to_toml())
         yield
 
 
@@ -254,6 +343,32 @@ def _write(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
+def _write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
+def check_executor(executor: str | None, workers: int | None) -> None:
+    """The executor settings, checked before any folder is touched: a known kind, workers >= 1,
+    and Ray installed for "ray" (found without importing it)."""
+    from dronecoach.parallel import EXECUTORS
+
+    if executor is not None and executor not in EXECUTORS:
+        raise UserError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    if executor == "ray":
+        import importlib.util
+
+        from dronecoach.parallel.ray import INSTALL_HINT
+
+        if importlib.util.find_spec("ray") is None:
+            raise UserError(
+                f"--executor ray needs Ray, which is not installed; install it with: {INSTALL_HINT}"
+            )
+
+
 def run_experiment(
     config: DeepExperimentConfig,
     out: Path,
@@ -261,58 +376,122 @@ def run_experiment(
     force: bool = False,
     resume: bool = False,
     echo: Callable[[str], None] = print,
+    workers: int | None = 1,
+    executor: str | None = None,
+    address: str | None = None,
+    channel: AdviceChannel | None = None,
+    base_dir: Path | None = None,
 ) -> dict:
     """Every run of `config` into `out` (checked and locked first), then the table, curves,
-    figure and report. Returns what happened: runs done now / before, wall time, files."""
+    figure and report. Returns what happened: runs done now / before, wall time, files.
+
+    Each agent (scenario x condition x seed) is one task of the executor (`parallel`:
+    "serial", "process" with `workers`, or "ray" at `address` or on a private local
+    instance), the same kinds and defaults as the tabular protocol's. Trainers are built
+    before the tasks that need them: the lifted tabular trainer here, first; the deep trainer
+    once its scenario's autonomous agents are done (a second round). Each agent's file is
+    written as it arrives, so an interrupted run keeps every finished agent and `--resume`
+    runs only the others. A seed's result does not depend on the executor.
+
+    `channel`: the advice channel built already (the CLI builds a voice channel with
+    progress); otherwise built here from `config.channel` (paths against `base_dir`)."""
     check_framework()
+    check_executor(executor, workers)
+    check_folder(out, config, force, resume)  # before any channel, trainer or Ray is started
     start = time.perf_counter()
     with open_folder(out, config, force, resume):
-        results, before = [], 0
         runs = out / "runs"
-        deep_trainer_wanted = config.deep.trainer == "deep"
-        # The autonomous agents first: the deep trainer is chosen among them.
-        order = sorted(config.conditions, key=lambda c: c != "autonomous")
-        for scenario in config.scenarios:
-            label = grid_of(scenario).name
-            trainer = None
-            for condition in order:
-                for agent in range(config.agents):
-                    path = runs / f"{label}_{condition}_{agent}.json"
-                    if path.exists():
-                        results.append(json.loads(path.read_text()))
-                        before += 1
+        keys = [
+            (scenario, condition, agent)
+            for scenario in config.scenarios
+            # The autonomous agents first: the deep trainer is chosen among them.
+            for condition in sorted(config.conditions, key=lambda c: c != "autonomous")
+            for agent in range(config.agents)
+        ]
+        found: dict[tuple, dict] = {}
+        for key in keys:
+            path = _run_path(runs, key)
+            if path.exists():
+                found[key] = json.loads(path.read_text())
+        before = len(found)
+        missing = [k for k in keys if k not in found]
+        advised = [k for k in missing if k[1] != "autonomous"]
+        if advised and channel is None:
+            channel = build_channel(config, base_dir)
+        from dronecoach.parallel import make_executor
+
+        deep_wanted = config.deep.trainer == "deep"
+
+        def record(tasks: list[AgentTask]):
+            def on_done(i: int, r: dict) -> None:
+                task = tasks[i]
+                key = (task.scenario, task.condition, task.agent)
+                network = r.pop("network", None)
+                if network is not None:  # first: a run file means its network is there too
+                    _write_bytes(_run_path(runs, key).with_suffix(".pt"), network)
+                _write(_run_path(runs, key), json.dumps(r))
+                found[key] = r
+                echo(
+                    f"{r['scenario']} {r['condition']} agent {r['agent']}: {r['env_steps']} "
+                    f"steps, final greedy success {r['final_success']:.2f}{_tested(r)}, "
+                    f"{r['wall_s']:.0f} s"
+                )
+
+            return on_done
+
+        if missing:
+            with make_executor(workers, executor, address) as ex:
+                trainers: dict[str, object] = {}
+                if not deep_wanted:  # the lifted trainer: built here, before any task
+                    for scenario in dict.fromkeys(k[0] for k in advised):
+                        trainers[scenario] = tabular_trainer(scenario, config)
+                first = [k for k in missing if not deep_wanted or k[1] == "autonomous"]
+                rounds = [first, [k for k in missing if k not in first]]
+                for n, round_keys in enumerate(rounds):
+                    if not round_keys:
                         continue
-                    if trainer is None and condition != "autonomous":
-                        if deep_trainer_wanted:
+                    if n == 1:  # the deep trainers, from the autonomous agents now all done
+                        for scenario in dict.fromkeys(k[0] for k in round_keys):
+                            label = grid_of(scenario).name
                             mine = [
-                                r
-                                for r in results
-                                if r["scenario"] == label and r["condition"] == "autonomous"
+                                found[k] for k in keys if k[0] == scenario and k[1] == "autonomous"
                             ]
                             chosen = best_deep_agent(mine)
-                            trainer = deep_trainer(runs, label, chosen, config)
+                            trainers[scenario] = deep_trainer(runs, label, chosen, config)
                             echo(f"{label}: trainer = autonomous agent {chosen['agent']}")
-                        else:
-                            trainer = tabular_trainer(scenario, config)
-                    network = None
-                    if deep_trainer_wanted and condition == "autonomous":
-                        network = runs / f"{label}_autonomous_{agent}.pt"
-                    t = time.perf_counter()
-                    r = run_one(scenario, condition, agent, config, trainer, network)
-                    _write(path, json.dumps(r))
-                    results.append(r)
-                    echo(
-                        f"{label} {condition} agent {agent}: {r['env_steps']} steps, final greedy "
-                        f"success {r['final_success']:.2f}{_tested(r)}, "
-                        f"{time.perf_counter() - t:.0f} s"
-                    )
-        written = write_outputs(out, results, config)
+                    tasks = []
+                    for s, c, a in round_keys:
+                        advised_here = c != "autonomous"
+                        tasks.append(AgentTask(
+                            s, c, a, config,
+                            trainer=trainers[s] if advised_here else None,
+                            channel=channel if advised_here else None,
+                            keep_network=deep_wanted and not advised_here,
+                        ))  # fmt: skip
+                    ex.run(train_task, tasks, on_done=record(tasks))
+        results = [found[k] for k in keys]
+        written = write_outputs(out, results, config, getattr(channel, "name", None))
     return {
         "ran": len(results) - before,
         "before": before,
         "wall_s": time.perf_counter() - start,
         "written": ["config.toml", *written, f"runs/ ({len(results)} files)"],
     }
+
+
+def _run_path(runs: Path, key: tuple) -> Path:
+    scenario, condition, agent = key
+    return runs / f"{grid_of(scenario).name}_{condition}_{agent}.json"
+
+
+def build_channel(config: DeepExperimentConfig, base_dir: Path | None = None, progress=None):
+    """The advice channel of `config.channel`: direct, or the voice channel's table (its clips
+    decoded once, cached on disk; paths against the experiment file's folder)."""
+    if config.channel.kind == "direct":
+        return DirectChannel()
+    from dronecoach.channels.voice import build_voice_channel
+
+    return build_voice_channel(config.channel, base_dir or Path.cwd(), progress)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -327,6 +506,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int)
     p.add_argument("--eval-every", type=int)
     p.add_argument("--minutes", type=float, help="wall-clock cap per agent")
+    from dronecoach.cli.options import add_executor_options, executor_settings
+
+    add_executor_options(p)  # --executor serial|process|ray, --workers, --address: as `run`'s
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="finish the run --out holds")
     again.add_argument("--force", action="store_true", help="replace the run --out holds")
@@ -339,15 +521,26 @@ def main(argv: list[str] | None = None) -> int:
     data.update({k: v for k, v in top.items() if v is not None})
     data["deep"].update({k: v for k, v in deep.items() if v is not None})
     try:
+        workers, kind, address = executor_settings(a)
         config = parse_deep_config(data, f"preset {a.preset} with options")
-        done = run_experiment(config, a.out, force=a.force, resume=a.resume)
+        done = run_experiment(
+            config,
+            a.out,
+            force=a.force,
+            resume=a.resume,
+            workers=workers,
+            executor=kind,
+            address=address,
+        )
     except UserError as exc:
         p.error(str(exc))
     print(f"Wrote {a.out}/: {', '.join(done['written'])}")
     return 0
 
 
-def write_outputs(out: Path, results: list[dict], config: DeepExperimentConfig) -> list[str]:
+def write_outputs(
+    out: Path, results: list[dict], config: DeepExperimentConfig, channel_name: str | None = None
+) -> list[str]:
     """summary.csv (one row per scenario and condition), curves.csv, learning_curves.png,
     report.md; returns their names."""
     with open(out / "curves.csv", "w", newline="") as f:
@@ -384,6 +577,10 @@ def write_outputs(out: Path, results: list[dict], config: DeepExperimentConfig) 
             "steps_to_level_median": float(np.median(reach)) if reach else math.nan,
             "steps_to_level_ci95_lo": lo,
             "steps_to_level_ci95_hi": hi,
+            # Advice over all its agents' training episodes: pieces intended, delivered as
+            # another (misheard), not delivered (rejected): the channel's effect.
+            **{k: sum(e.get(k, 0) for r in rs for e in r["episodes"])
+               for k in ("advice", "misheard", "rejected")},
             "env_steps_mean": round(float(np.mean([r["env_steps"] for r in rs])), 1),
             "wall_s_mean": round(float(np.mean([r["wall_s"] for r in rs])), 1),
         })  # fmt: skip
@@ -391,12 +588,17 @@ def write_outputs(out: Path, results: list[dict], config: DeepExperimentConfig) 
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    figure(out / "learning_curves.png", groups)
-    _write(out / "report.md", report(config, rows, results))
+    figure(out / "learning_curves.png", groups, AGENT_NAMES[config.deep.agent])
+    _write(out / "report.md", report(config, rows, results, channel_name))
     return ["summary.csv", "curves.csv", "learning_curves.png", "report.md"]
 
 
-def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) -> str:
+def report(
+    config: DeepExperimentConfig,
+    rows: list[dict],
+    results: list[dict],
+    channel_name: str | None = None,
+) -> str:
     """The run's report: what was run, the table per scenario x condition with intervals,
     the learning-curve figure, and the times."""
     deep = config.deep
@@ -419,7 +621,7 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
         else "none"
     )
     lines = [
-        f"# {config.name}: Double DQN on UAVFlight-v0 with the paper's advice",
+        f"# {config.name}: {AGENT_NAMES[deep.agent]} on UAVFlight-v0 with the paper's advice",
         "",
         f"Scenarios {', '.join(r for r in dict.fromkeys(r['scenario'] for r in rows))}; "
         f"conditions {', '.join(config.conditions)}; {config.agents} agent"
@@ -427,7 +629,7 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
         f"{deep.steps:,} environment steps of 0.2 s per agent{cap}; root seed {config.seed} "
         f"(agent i: seed {config.seed}000 + i, the same in every condition). Advice 15 % from "
         f"{who}, availability {deep.availability:g}, accuracy {deep.accuracy:g}, "
-        f"{deep.channel} channel. Greedy "
+        f"{channel_name or config.channel.kind} channel. Greedy "
         f"evaluation: {deep.eval_episodes} episodes every {deep.eval_every:,} steps "
         "(seeds 10000, 10001, ...).",
         "",
@@ -453,6 +655,16 @@ def report(config: DeepExperimentConfig, rows: list[dict], results: list[dict]) 
             f"| {r['reached_level']} | {_steps(r['steps_to_level_median'])}{interval} "
             f"| {r['env_steps_mean']:,.0f} | {r['wall_s_mean']:.1f} |"
         )
+    advised = [r for r in rows if r["advice"]]
+    if advised:
+        lines += ["", f"Advice in training, through the {channel_name or config.channel.kind} "
+                  "channel (all agents of a row): pieces intended, misheard (delivered as "
+                  "another), rejected (nothing delivered):", ""]  # fmt: skip
+        lines += [
+            f"- {r['scenario']}, {r['condition'].replace('_', ' ')}: {r['advice']:,} intended, "
+            f"{r['misheard']:,} misheard, {r['rejected']:,} rejected"
+            for r in advised
+        ]
     total = sum(r["wall_s"] for r in results)
     steps = sum(r["env_steps"] for r in results)
     lines += [
@@ -487,7 +699,7 @@ def _mean_ci(mean: float, half: float) -> str:
     return f"{mean:.2f}" if math.isnan(half) else f"{mean:.2f} ± {half:.2f}"
 
 
-def figure(path: Path, groups: dict) -> None:
+def figure(path: Path, groups: dict, agent: str = "Double DQN") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -507,7 +719,7 @@ def figure(path: Path, groups: dict) -> None:
             ax.plot(xs, mean, label=f"{condition.replace('_', ' ')} (n={len(rs)})")
             lo, hi = np.clip(mean - 1.96 * se, 0, 1), np.clip(mean + 1.96 * se, 0, 1)
             ax.fill_between(xs, lo, hi, alpha=0.2)
-        ax.set_title(f"Double DQN on UAVFlight-v0, {scenario}")
+        ax.set_title(f"{agent} on UAVFlight-v0, {scenario}")
         ax.set_xlabel("environment steps (0.2 s each)")
         ax.set_ylabel("greedy success rate")
         ax.set_ylim(-0.05, 1.05)

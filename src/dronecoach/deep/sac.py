@@ -9,6 +9,7 @@ seeded throughout.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -18,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from dronecoach.deep.dqn import Result, evaluate
+from dronecoach.deep.dqn import TEST_SEED, Result, count_advice, evaluate, new_episode
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,16 @@ class Actor(nn.Module):
         return a, log_prob, torch.tanh(mean)
 
 
+def mean_action(actor: Actor) -> Callable[[np.ndarray], np.ndarray]:
+    """The actor's greedy (mean, squashed) action of an observation."""
+
+    def act(obs) -> np.ndarray:
+        with torch.inference_mode():
+            return actor.sample(torch.as_tensor(obs, dtype=torch.float32)[None])[2][0].numpy()
+
+    return act
+
+
 def train(
     env: gym.Env,
     cfg: Config,
@@ -80,7 +91,11 @@ def train(
     eval_episodes: int = 10,
     progress: Callable[[int, dict], None] | None = None,
     deadline_s: float | None = None,
+    keep_best: bool = False,
+    test_episodes: int = 0,
 ) -> Result:
+    """Train on `env`; `keep_best` and `test_episodes` as in `dqn.train` (the actor of the best
+    greedy evaluation, then tested on the held-out seeds from TEST_SEED)."""
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -103,14 +118,13 @@ def train(
     done_b = np.zeros(size, np.float32)
     n_stored = 0
 
-    def greedy(obs):
-        with torch.no_grad():
-            return actor.sample(torch.as_tensor(obs)[None])[2][0].numpy()
+    greedy = mean_action(actor)
+    best, best_at = None, None
 
     episodes, evaluations = [], []
     start = time.perf_counter()
     obs, _info = env.reset(seed=cfg.seed)
-    ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
+    ep = new_episode()
     step = 0
     for step in range(cfg.total_steps):
         if step < cfg.learning_starts:
@@ -127,7 +141,7 @@ def train(
         ep["received"] += r
         ep["steps"] += 1
         ep["collisions"] += info.get("outcome") == "collision"
-        ep["advice"] += sum(v is not None for v in info.get("advice", {}).values())
+        count_advice(ep, info)
         obs = obs2
         if term or trunc:
             ep.update(
@@ -136,7 +150,7 @@ def train(
             episodes.append(ep)
             if progress is not None:
                 progress(step + 1, ep)
-            ep = {"return": 0.0, "received": 0.0, "steps": 0, "collisions": 0, "advice": 0}
+            ep = new_episode()
             obs, _info = env.reset()
         if step >= cfg.learning_starts and step % cfg.train_frequency == 0:
             j = rng.integers(0, n_stored, size=cfg.batch_size)
@@ -177,11 +191,20 @@ def train(
             ev["env_steps"] = step + 1
             ev["wall_s"] = time.perf_counter() - start
             evaluations.append(ev)
+            if keep_best and (best is None or ev["success"] >= best[0]):
+                best = (ev["success"], copy.deepcopy(actor.state_dict()))
+                best_at = step + 1
             if progress is not None:
                 progress(step + 1, ev)
         if deadline_s is not None and time.perf_counter() - start > deadline_s:
             break
-    return Result(actor, cfg, episodes, evaluations, step + 1, time.perf_counter() - start)
+    if best is not None:
+        actor.load_state_dict(best[1])
+    wall = time.perf_counter() - start
+    test = None
+    if test_episodes and eval_env is not None:
+        test = evaluate(eval_env, greedy, test_episodes, seed=TEST_SEED)
+    return Result(actor, cfg, episodes, evaluations, step + 1, wall, best_at, test)
 
 
 def throughput(env: gym.Env, cfg: Config, seconds: float) -> tuple[int, float]:
