@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from test_sweep_executors import needs_ray, ray_cluster  # noqa: F401  (a fixture)
 
 from dronecoach.cli import main
@@ -238,3 +240,21 @@ def test_a_trainers_command_becomes_its_unit_set_point_in_continuous_mode():
         assert info["action"].dtype == np.float32
         if term or trunc:
             break
+
+
+@given(
+    kind=st.one_of(st.none(), st.text(max_size=12)),
+    workers=st.one_of(st.none(), st.integers(-5, 64)),
+)
+def test_executor_settings_are_accepted_or_refused_by_name(kind, workers):
+    """Any kind and worker count: a known kind with workers >= 1 passes; anything else is a
+    UserError naming what is wrong (never another exception)."""
+    from dronecoach.deep.experiment import check_executor
+    from dronecoach.parallel import EXECUTORS
+
+    ok = (kind is None or kind in EXECUTORS) and (workers is None or workers >= 1)
+    if ok:
+        check_executor(kind, workers)  # ray is installed with the test extra
+    else:
+        with pytest.raises(UserError, match=r"unknown executor|--workers must be"):
+            check_executor(kind, workers)
