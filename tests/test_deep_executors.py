@@ -163,17 +163,16 @@ def test_a_used_folder_is_refused_before_the_executor_starts(tmp_path, monkeypat
 
 @pytest.fixture
 def loopback_cluster(monkeypatch, request):
-    """test_sweep_executors' one-node cluster on 127.0.0.1, with the loopback switch set before
-    `ray` is first imported (Ray reads it at import; set later, the driver looks for the
-    cluster at the machine's address and waits for ever)."""
+    """test_sweep_executors' one-node cluster on 127.0.0.1, with Ray's loopback switch set
+    first. Ray reads RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER when first imported; without it the
+    driver resolves 127.0.0.1 to the machine's address and waits for the cluster for ever. If
+    an earlier test of this process imported ray without it (that fixture imports ray before
+    setting it), the constant the variable sets is set instead, for this test only."""
     monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     if "ray" in sys.modules:
         from ray._private import ray_constants
 
-        if ray_constants.ENABLE_RAY_CLUSTER:
-            pytest.fail(
-                "ray was imported in this process before RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0"
-            )
+        monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", False)
     return request.getfixturevalue("ray_cluster")
 
 
