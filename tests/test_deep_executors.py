@@ -257,3 +257,41 @@ def test_executor_settings_are_accepted_or_refused_by_name(kind, workers):
     else:
         with pytest.raises(UserError, match=r"unknown executor|--workers must be"):
             check_executor(kind, workers)
+
+
+def test_a_killed_run_resumes_to_the_serial_results(tmp_path, serial):
+    """`dronecoach run` on a pool, killed (SIGKILL, its workers too) once an agent's file is
+    there: the files left are whole, and `--resume` trains only the missing agents, to the
+    serial numbers."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    exp = tmp_path / "tasks.toml"
+    exp.write_text(config().to_toml())
+    out = tmp_path / "killed"
+    argv = [sys.executable, "-m", "dronecoach", "run", str(exp), "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(
+        [*argv, "--executor", "process", "--workers", "2"],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while not list(out.glob("runs/*.json")) and proc.poll() is None:
+            assert time.monotonic() < deadline, "no agent finished"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    kept = {p.name for p in (out / "runs").glob("*.json")}
+    assert 1 <= len(kept) < 6 and not (out / "summary.csv").exists()
+    for name in kept:  # whole files only (atomic writes)
+        json.loads((out / "runs" / name).read_text())
+    (out / "runs" / ".tiny_reward_shaping_1.json.tmp").write_text('{"torn')  # as if mid-write
+    done = run(out, resume=True, workers=2, executor="process")
+    assert done["before"] == len(kept) and done["ran"] == 6 - len(kept)
+    assert not list((out / "runs").glob("*.tmp"))
+    assert outputs(out) == serial["lifted"]

@@ -333,6 +333,8 @@ def open_folder(out: Path, config: DeepExperimentConfig, force: bool, resume: bo
                 if path.exists():
                     shutil.rmtree(path) if path.is_dir() else path.unlink()
         (out / "runs").mkdir(exist_ok=True)
+        for torn in (out / "runs").glob("*.tmp"):  # half-written by a killed run (glob: dot too)
+            torn.unlink()
         _write(out / "config.toml", config.to_toml())
         yield
 
