@@ -1,6 +1,6 @@
 """The advice channel of a deep experiment file (`[channel]`, as a tabular file takes it): a
 channel that delivers nothing leaves a shaped agent the autonomous one; the voice channel
-end to end on a small synthesised corpus with a real recogniser, one agent per task."""
+end to end on a small synthesised corpus with the default recogniser, one agent per task."""
 
 from __future__ import annotations
 
@@ -87,24 +87,37 @@ def test_the_channel_table_is_the_tabular_files_and_is_checked():
         parse_deep_config({**TINY, "deep": {**TINY["deep"], "channel": "direct"}})
 
 
-def test_a_deep_run_through_the_voice_channel_end_to_end(tmp_path, capsys):
-    """`dronecoach run` of a [deep] file with `[channel] kind = "voice"`: real synthesised
-    recordings, the pocketsphinx recogniser (issue 10's pipeline; Whisper, the default, would
-    cost minutes of decoding here) and the matcher; the channel built once, shipped to two
-    local workers, one agent per task; the misheard and rejected advice counted."""
-    pytest.importorskip("torch", reason="the deep extra (PyTorch) is not installed")
-    pytest.importorskip("pocketsphinx")
-    import tomli_w
-    from speech_helpers import small_corpus
+@pytest.fixture(scope="module")
+def one_voice_corpus(tmp_path_factory):
+    """One synthesised speaker x 3 takes of each English command (39 clips): small enough for
+    the default recogniser (Whisper, about half a second of CPU a clip) in CI."""
+    from dronecoach.speech.corpus import build_corpus
+    from dronecoach.speech.dictionary import load_dictionary
 
+    root = tmp_path_factory.mktemp("voice")
+    build_corpus(root, load_dictionary(), ["en"], (40.0,), seed=7, speakers=1)
+    return root / "snr40"
+
+
+def test_a_deep_run_through_the_voice_channel_end_to_end(tmp_path, one_voice_corpus):
+    """`dronecoach run` of a [deep] file with `[channel] kind = "voice"`: real synthesised
+    recordings, the default recogniser (`recognizer = "auto"`: Whisper today) and matcher;
+    the channel built once, shipped to two local workers, one agent per task; the advice
+    heard, misheard and rejected counted."""
+    pytest.importorskip("torch", reason="the deep extra (PyTorch) is not installed")
+    import shutil
+
+    import tomli_w
+
+    if shutil.which("espeak-ng") is None:
+        pytest.skip("the espeak-ng command line makes the clips")
     data = {
         **TINY,
         "agents": 2,
         "channel": {
             "kind": "voice",
             "language": "en",
-            "corpus": str(small_corpus()),
-            "recognizer": "pocketsphinx",
+            "corpus": str(one_voice_corpus),
             "cache_dir": str(tmp_path / "cache"),
         },
     }
@@ -113,11 +126,17 @@ def test_a_deep_run_through_the_voice_channel_end_to_end(tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["run", str(exp), "--out", str(out), "--quiet", "--executor", "process"]
     assert main([*argv, "--workers", "2"]) == 0
+    from dronecoach.speech.pipeline import PipelineOptions
+
+    recognizer = PipelineOptions(recognizer="auto").resolved
     runs = _runs(out)
     shaped = [r for k, r in runs.items() if "shaping" in k]
     advice = sum(e["advice"] for r in shaped for e in r["episodes"])
     lost = sum(e["misheard"] + e["rejected"] for r in shaped for e in r["episodes"])
-    assert advice > 20 and 0 < lost < advice / 2  # heard mostly right, not always
+    assert advice > 20 and lost < advice / 2  # heard mostly right
     report = (out / "report.md").read_text()
-    assert "voice-en-grammar-phoneme channel" in report and "misheard" in report
+    name = "voice-en-grammar-phoneme" if recognizer == "pocketsphinx" else f"voice-en-{recognizer}"
+    assert f"{name} channel" in report and "misheard" in report
     assert 'kind = "voice"' in (out / "config.toml").read_text()
+    summary = (out / "summary.csv").read_text().splitlines()
+    assert summary[0].count("misheard") == 1 and len(summary) == 4

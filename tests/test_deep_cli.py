@@ -203,3 +203,14 @@ def test_the_bootstrap_interval_of_the_median_brackets_it(values):
     median = float(np.median(values))
     assert min(values) <= lo <= median <= hi <= max(values)
     assert bootstrap_median(values) == (lo, hi)  # seeded
+
+
+@pytest.mark.parametrize(
+    "path", sorted((Path(__file__).parents[1] / "examples").glob("deep_*.toml")), ids=str
+)
+def test_every_deep_example_file_is_valid(path):
+    from dronecoach.deep.config import is_deep
+
+    assert is_deep(path)
+    config = load_deep_config(path)
+    assert config.name.startswith("deep-")
