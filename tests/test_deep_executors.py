@@ -161,24 +161,9 @@ def test_a_used_folder_is_refused_before_the_executor_starts(tmp_path, monkeypat
     assert sorted(p.name for p in out.iterdir()) == ["summary.csv"]
 
 
-@pytest.fixture
-def loopback_cluster(monkeypatch, request):
-    """test_sweep_executors' one-node cluster on 127.0.0.1, with Ray's loopback switch set
-    first. Ray reads RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER when first imported; without it the
-    driver resolves 127.0.0.1 to the machine's address and waits for the cluster for ever. If
-    an earlier test of this process imported ray without it (that fixture imports ray before
-    setting it), the constant the variable sets is set instead, for this test only."""
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
-    if "ray" in sys.modules:
-        from ray._private import ray_constants
-
-        monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", False)
-    return request.getfixturevalue("ray_cluster")
-
-
 @pytest.mark.ray
 @needs_ray
-def test_a_ray_cluster_gives_the_serial_results(loopback_cluster, tmp_path, serial):
+def test_a_ray_cluster_gives_the_serial_results(ray_cluster, tmp_path, serial):  # noqa: F811
     """A real one-node Ray cluster on 127.0.0.1 (its own processes, stopped by the fixture):
     each agent one Ray task, through `dronecoach run --executor ray --address`."""
     import ray
@@ -188,7 +173,7 @@ def test_a_ray_cluster_gives_the_serial_results(loopback_cluster, tmp_path, seri
         exp.write_text(config(trainer).to_toml())
         out = tmp_path / f"ray-{trainer}"
         argv = ["run", str(exp), "--out", str(out), "--quiet"]
-        assert main([*argv, "--executor", "ray", "--address", loopback_cluster]) == 0
+        assert main([*argv, "--executor", "ray", "--address", ray_cluster]) == 0
         assert not ray.is_initialized()  # disconnected; the cluster is the fixture's
         assert outputs(out) == serial[trainer]
 
