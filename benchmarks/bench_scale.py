@@ -7,7 +7,8 @@ preset with `agents` = size / 8) as `dronecoach run ... --quiet` in a fresh subp
 fresh folder, so every size pays its own imports and its own peak memory. The subprocess times
 its phases: learning (the protocol's training, less the journal's writes), journaling
 (agents.jsonl + episodes.csv as agents finish, and putting episodes.csv in order at the end),
-statistics (the readings' bootstrap of every cell), report (report.md, figures, summary.csv,
+statistics (the readings' bootstrap of every cell; with workers, the report's wait for
+them, as they run beside it), report (report.md, figures, summary.csv,
 trainers, less the statistics inside it), other (start-up, imports, the folder's checks,
 the figure process's wait). Memory: the peak resident set of the run's own process (max RSS,
 `getrusage`) and of its largest child (a worker or the figure process). CPU: user + sys of the
@@ -71,6 +72,10 @@ def record_batch(self, agents, phase="main"):
 RunFolder.record_batch = timed("journaling", record_batch)
 RunFolder.finish_episodes = timed("journaling", RunFolder.finish_episodes)
 results.statistics_by_cell = timed("statistics", results.statistics_by_cell)
+# With workers the cells are bootstrapped there while the report draws and tabulates: what
+# counts is the wait for them (`_collect`), the part of the bootstrap the report cannot hide.
+if hasattr(results.ExperimentResult, "_collect"):
+    results.ExperimentResult._collect = timed("statistics", results.ExperimentResult._collect)
 protocol.run_experiment = timed("learning", protocol.run_experiment, "journaling")
 report.write_report = timed("report", report.write_report, "statistics")
 results.write_results = timed("report", results.write_results, "statistics")

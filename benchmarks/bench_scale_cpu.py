@@ -67,6 +67,8 @@ protocol.run_tasks = timed("run_tasks", protocol.run_tasks)
 run_folder.pack_batch = timed("formatting", run_folder.pack_batch)
 protocol._run_chunk = timed("chunk", protocol._run_chunk, save=True)
 readings.cell_statistics_of = timed("statistics", readings.cell_statistics_of, save=True)
+if hasattr(results, "cell_work"):  # a cell's readings and IQM interval, on a worker
+    results.cell_work = timed("statistics", results.cell_work, save=True)
 report.write_report = timed("report", report.write_report)
 results.write_results = timed("write_results", results.write_results)
 RunFolder.record_batch = timed("record_batch", RunFolder.record_batch)
@@ -128,7 +130,7 @@ def main() -> None:
         ("workers: set-up (run_tasks less the kernel)", run_tasks - kernel),
         ("workers: journal lines and rows (pack_batch)", fmt),
         ("workers: chunk other (best pool agent, Q-tables)", chunk - run_tasks - fmt),
-        ("workers: statistics (bootstrap of the cells)", stats),
+        ("workers: statistics (bootstrap of the cells, IQM)", stats),
         ("workers: rest (start, pickling, waiting)", worker_total - chunk - stats),
         ("figure process (matplotlib, the figures)", figure),
         ("run process: imports", m["imports"]),

@@ -144,42 +144,43 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
 
         return on_batch
 
-    with progress, make_executor(*executor_settings(args)) as executor:
-        done = folder.done[MAIN]
-        bar = progress.add_task(f"{config.name}", total=total, completed=len(done))
-        result = run_experiment(
-            config,
-            executor,
-            on_batch=recorder(MAIN, bar),
-            base_dir=base_dir,
-            channel=channel,
-            done=done,
-            on_trainer=folder.save_trainer,
-            keep_q=False,  # the journal keeps the tables a resume needs
-            pack=folder.packer(MAIN),  # journal lines and rows formatted on the workers
-        )
-        baseline = None
-        if baseline_config is not None:
-            done = folder.done[BASELINE]
-            bar = progress.add_task("direct-channel baseline", total=total, completed=len(done))
-            baseline = run_experiment(
-                baseline_config,
+    with make_executor(*executor_settings(args)) as executor:
+        with progress:
+            done = folder.done[MAIN]
+            bar = progress.add_task(f"{config.name}", total=total, completed=len(done))
+            result = run_experiment(
+                config,
                 executor,
-                on_batch=recorder(BASELINE, bar),
+                on_batch=recorder(MAIN, bar),
+                base_dir=base_dir,
+                channel=channel,
                 done=done,
-                keep_q=False,
-                pack=folder.packer(BASELINE),
+                on_trainer=folder.save_trainer,
+                keep_q=False,  # the journal keeps the tables a resume needs
+                pack=folder.packer(MAIN),  # journal lines and rows formatted on the workers
             )
-        result.compute_cells(executor)  # the bootstrap on the workers, while they are there
-    try:
-        # The report first: its figures are drawn in the figure process while the tables are
-        # written here.
-        report = write_report(result, out, baseline, painter)
-        paths = write_results(result, out, episodes=False)
-        paths["episodes"] = folder.finish_episodes(result.agents)
-        painter.close()
-    except OSError as exc:
-        raise folder.failure(exc) from None
+            baseline = None
+            if baseline_config is not None:
+                done = folder.done[BASELINE]
+                bar = progress.add_task("direct-channel baseline", total=total, completed=len(done))
+                baseline = run_experiment(
+                    baseline_config,
+                    executor,
+                    on_batch=recorder(BASELINE, bar),
+                    done=done,
+                    keep_q=False,
+                    pack=folder.packer(BASELINE),
+                )
+        # The bootstrap starts on the workers; meanwhile the report sends its figures to the
+        # figure process and writes what needs no statistics, then waits for them.
+        result.compute_cells(executor)
+        try:
+            report = write_report(result, out, baseline, painter)
+            paths = write_results(result, out, episodes=False)
+            paths["episodes"] = folder.finish_episodes(result.agents)
+            painter.close()
+        except OSError as exc:
+            raise folder.failure(exc) from None
     _print_summary(console, result)
     warning = step_limit_warning(result.agents, config.max_steps, result.tables)
     if warning:

@@ -239,10 +239,21 @@ def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str],
     """CellStatistics per (scenario, condition) of AgentResults, in the order they come; with
     an `executor` (parallel.Executor) the cells are computed on its workers, one per item
     (the same numbers: each cell's draws are seeded by its names)."""
+    items = cell_items(agents)
+    if executor is not None and executor.workers > 1 and len(items) > 1:
+        cells = executor.run(cell_statistics_of, items)
+    else:
+        cells = [cell_statistics_of(item) for item in items]
+    return {(c.scenario, c.condition): c for c in cells}
+
+
+def cell_items(agents: Sequence) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """One (scenario, condition, env, received) work item per cell of AgentResults, in the
+    order the cells come; env and received are (agents, episodes) returns."""
     groups: dict[tuple[str, str], list] = {}
     for a in agents:
         groups.setdefault((a.scenario, a.condition), []).append(a)
-    items = [
+    return [
         (
             scenario,
             condition,
@@ -251,11 +262,6 @@ def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str],
         )
         for (scenario, condition), group in groups.items()
     ]
-    if executor is not None and executor.workers > 1 and len(items) > 1:
-        cells = executor.run(cell_statistics_of, items)
-    else:
-        cells = [cell_statistics_of(item) for item in items]
-    return {(c.scenario, c.condition): c for c in cells}
 
 
 def _returns(group: Sequence, name: str) -> np.ndarray:

@@ -17,7 +17,7 @@ from dronecoach.experiment.readings import (
     reading_fits,
     verdicts,
 )
-from dronecoach.experiment.results import ExperimentResult
+from dronecoach.experiment.results import ExperimentResult, step_totals, wall_sums
 from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.experiment.tasks import scenario_label
 from dronecoach.learning.qlearning import EpisodeStats, EpisodeTable
@@ -407,11 +407,12 @@ def _interval(lo: float, hi: float) -> str:
 
 def per_agent_cost(result: ExperimentResult) -> dict[tuple[str, str], tuple[list, list]]:
     """(scenario, condition) -> (wall seconds per agent, total steps per agent)."""
-    out: dict[tuple[str, str], tuple[list, list]] = {}
+    groups: dict[tuple[str, str], list] = {}
     for a in result.agents:
-        wall, steps = out.setdefault((a.scenario, a.condition), ([], []))
-        wall.append(float(sum(a.wall_seconds)))
-        steps.append(int(a.column("steps").sum()))
+        groups.setdefault((a.scenario, a.condition), []).append(a)
+    out: dict[tuple[str, str], tuple[list, list]] = {}
+    for key, group in groups.items():
+        out[key] = (wall_sums(group), step_totals(group))
     return out
 
 
@@ -500,7 +501,6 @@ def write_report(
 ) -> Path:
     """report.md in the run folder, its figures through `painter` (default: drawn here, now;
     the caller closes a painter it passes); returns the report's path."""
-    from dronecoach.experiment.reliability import aggregate
 
     out.mkdir(parents=True, exist_ok=True)
     own = painter is None
@@ -514,17 +514,18 @@ def write_report(
         f"{cfg.name}: mean over {cfg.agents} agents x {cfg.episodes} episodes",
         trainer_curves(result),
     )
-    summary = result.summary
     painter.draw(
         "dronecoach.experiment.figures:execution_time",
         per_agent_cost(result),
         out / "execution_time.png",
     )
-    scores = agent_scores(result)
+    warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
+    summary = result.summary  # waits for the cells where they are computed elsewhere
+    aggregates = result.aggregates
     rows = []
     for r in summary:
         key = (r["scenario"], r["condition"])
-        agg = aggregate(scores[key], key)
+        agg = aggregates[key]
         row = [r["scenario"], r["condition"].replace("_", " ") if paper else r["condition"]]
         if paper:
             ref = PAPER_TABLE.get(key)
@@ -552,7 +553,6 @@ def write_report(
         "wall s",
     ]
     trainers = ", ".join(result.trainers) or "none (no advised condition)"
-    warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
     few = cfg.agents < 2
     table_text = (
         "Mean and standard deviation over agents of each agent's mean episode return"

@@ -12,7 +12,7 @@ bootstrap 95 % interval (`<column>_low`, `<column>_high`).
 from __future__ import annotations
 
 import csv
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -22,7 +22,14 @@ import numpy as np
 from dronecoach.channels import ChannelTable
 from dronecoach.core.transitions import TransitionTable
 from dronecoach.experiment.config import ExperimentConfig
-from dronecoach.experiment.readings import READINGS, CellStatistics, statistics_by_cell
+from dronecoach.experiment.readings import (
+    READINGS,
+    CellStatistics,
+    cell_items,
+    cell_statistics,
+    statistics_by_cell,
+)
+from dronecoach.experiment.reliability import aggregate
 from dronecoach.experiment.tasks import AgentResult
 from dronecoach.learning.qlearning import STATS, EpisodeTable
 from dronecoach.learning.trainer import save_q
@@ -98,17 +105,39 @@ class ExperimentResult:
     wall_seconds: float = 0.0
     channel_name: str = "direct"
     channel_seconds: float = 0.0
+    # The cells' bootstrap started on an executor's workers (`compute_cells`): waits for it.
+    _pending: Callable[[], list] | None = field(default=None, repr=False, compare=False)
 
     @cached_property
     def cells(self) -> dict[tuple[str, str], CellStatistics]:
         """Every reading's statistics per scenario x condition (bootstrapped once)."""
+        if self._pending is not None:
+            return self._collect()[0]
         return statistics_by_cell(self.agents)
 
+    @cached_property
+    def aggregates(self) -> dict[tuple[str, str], dict]:
+        """Per scenario x condition, `reliability.aggregate` of the agents' mean returns (the
+        report's IQM and its stratified-bootstrap interval)."""
+        if self._pending is not None:
+            return self._collect()[1]
+        return {(s, c): cell_aggregate(s, c, env) for s, c, env, _ in cell_items(self.agents)}
+
     def compute_cells(self, executor) -> None:
-        """Bootstrap the cells now on the executor's workers, one cell per item (`cells` then
-        holds them); with one worker they stay lazy (the report starts its figures first)."""
-        if executor.workers > 1 and "cells" not in self.__dict__:
-            self.__dict__["cells"] = statistics_by_cell(self.agents, executor)
+        """Start bootstrapping the cells on the executor's workers, one cell per item (its
+        readings and its IQM interval, `cell_work`), and return: `cells` and `aggregates`
+        wait for them, so this process can draw and tabulate meanwhile. With one worker
+        they stay lazy (the report starts its figures first)."""
+        if executor.workers > 1 and "cells" not in self.__dict__ and self._pending is None:
+            items = cell_items(self.agents)
+            if len(items) > 1:
+                self._pending = executor.start(cell_work, items)
+
+    def _collect(self) -> tuple[dict, dict]:
+        done, self._pending = self._pending(), None
+        self.__dict__["cells"] = {(c.scenario, c.condition): c for c, _ in done}
+        self.__dict__["aggregates"] = {(c.scenario, c.condition): agg for c, agg in done}
+        return self.__dict__["cells"], self.__dict__["aggregates"]
 
     @cached_property
     def curves(self) -> Curves:
@@ -119,6 +148,68 @@ class ExperimentResult:
     def summary(self) -> list[dict]:
         """The summary table's rows (summary.csv)."""
         return summary_rows(self.agents, self.cells)
+
+
+def cell_aggregate(scenario: str, condition: str, env: np.ndarray) -> dict:
+    """`reliability.aggregate` of one cell's (agents, episodes) environment returns: each
+    agent's mean return (a row's mean: the bits `tasks.return_moments` gives), seeded by the
+    cell's names."""
+    return aggregate(np.ascontiguousarray(env, float).mean(axis=-1), (scenario, condition))
+
+
+def cell_work(item: tuple[str, str, np.ndarray, np.ndarray]) -> tuple[CellStatistics, dict]:
+    """One cell's work item (`readings.cell_items`) on a worker: its readings' statistics and
+    its IQM aggregate, both seeded by the cell's names (the same numbers anywhere)."""
+    scenario, condition, env, received = item
+    return cell_statistics(scenario, condition, env, received), cell_aggregate(
+        scenario, condition, env
+    )
+
+
+def wall_sums(agents: Sequence[AgentResult]) -> list[float]:
+    """`float(sum(a.wall_seconds))` of each agent, the same bits: where every agent holds one
+    float64 array of one length, added column by column from 0, as Python's sum adds each
+    agent's values left to right."""
+    walls = [a.wall_seconds for a in agents]
+    if (
+        walls
+        and all(isinstance(w, np.ndarray) and w.dtype == np.float64 and w.ndim == 1 for w in walls)
+        and len({len(w) for w in walls}) == 1
+    ):
+        table = np.stack(walls)
+        acc = np.zeros(len(walls))
+        for column in table.T:
+            acc += column
+        return acc.tolist()
+    return [float(sum(w)) for w in walls]
+
+
+def sequential_sum(values: Sequence[float]) -> float:
+    """`float(sum(values))` as Python adds NumPy floats: left to right from 0 (np.add's
+    accumulate is sequential; Python 3.12's sum of plain floats would compensate)."""
+    return float(np.add.accumulate(np.concatenate(([0.0], np.asarray(values, float))))[-1])
+
+
+def stacked_stats(group: Sequence[AgentResult]) -> np.ndarray | None:
+    """The learners' stats of a group of agents as one (agents, episodes, len(STATS)) array,
+    or None where their episode counts differ (or there are no agents)."""
+    tables = [EpisodeTable.of(a.episodes).stats for a in group]
+    if not tables or len({len(t) for t in tables}) != 1:
+        return None
+    return np.stack(tables)
+
+
+def step_totals(group: Sequence[AgentResult]) -> list[int]:
+    """`int(a.column("steps").sum())` of each agent: counts, so where every sum is exact
+    (whole numbers, no total near 2**53) one array sum over the group gives the same."""
+    table = stacked_stats(group)
+    if table is not None:
+        steps = table[:, :, STEPS_SLOT]
+        if steps.size == 0:
+            return [0] * len(group)
+        if np.all(np.rint(steps) == steps) and steps.size * np.abs(steps).max() < 2.0**53:
+            return steps.sum(axis=1).astype(np.int64).tolist()
+    return [int(a.column("steps").sum()) for a in group]
 
 
 def curves_of(agents: Iterable[AgentResult]) -> Curves:
@@ -152,6 +243,7 @@ _INT_STATS = [
     ]
 ]
 _RETURNS = [STATS.index("env_return"), STATS.index("received_return")]
+STEPS_SLOT = STATS.index("steps")
 
 
 def episode_tuples(agents: Iterable[AgentResult]) -> list[tuple]:
@@ -228,7 +320,7 @@ def summary_rows(
             "advice_intended": int(counts[:, 3].sum() + counts[:, 6].sum()),
             "advice_delivered": int(counts[:, 4].sum() + counts[:, 7].sum()),
             "advice_different": int(counts[:, 5].sum() + counts[:, 8].sum()),
-            "wall_seconds": float(sum(sum(a.wall_seconds) for a in group)),
+            "wall_seconds": sequential_sum(wall_sums(group)),
             "mean_received": float(np.mean(received)),
             "ci95_received_low": rlo,
             "ci95_received_high": rhi,

@@ -21,12 +21,14 @@ WARN_FRACTION = 0.03  # "more than a few percent"
 
 def cut_off(agents: Sequence[AgentResult], max_steps: int) -> dict[str, tuple[int, int]]:
     """Per scenario: (episodes stopped by the step limit, episodes)."""
-    out: dict[str, tuple[int, int]] = {}
+    by: dict[str, list[np.ndarray]] = {}
     for a in agents:
-        hit, n = out.get(a.scenario, (0, 0))
-        stats = EpisodeTable.of(a.episodes).stats
-        hit += int(np.count_nonzero((stats[:, REACHED] == 0) & (stats[:, STEPS] >= max_steps)))
-        out[a.scenario] = (hit, n + len(stats))
+        by.setdefault(a.scenario, []).append(EpisodeTable.of(a.episodes).stats)
+    out: dict[str, tuple[int, int]] = {}
+    for scenario, tables in by.items():
+        stats = np.concatenate(tables)  # every episode of the scenario: counts need no order
+        hit = np.count_nonzero((stats[:, REACHED] == 0) & (stats[:, STEPS] >= max_steps))
+        out[scenario] = (int(hit), len(stats))
     return out
 
 

@@ -29,6 +29,13 @@ class Executor(ABC):
     ) -> list[Any]:
         """Apply fn to every item; on_done(index, result) is called as each one finishes."""
 
+    def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Callable[[], list[Any]]:
+        """Begin fn over items; returns a function that waits for the results (in the order
+        of items). An executor whose workers run beside this process returns at once, so the
+        caller can work meanwhile; this default runs them now."""
+        results = self.run(fn, items)
+        return lambda: results
+
     def close(self) -> None:  # noqa: B027  (most executors hold nothing to release)
         """Release workers; the executor may not be used afterwards."""
 

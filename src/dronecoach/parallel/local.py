@@ -33,10 +33,14 @@ class ProcessExecutor(Executor):
         method = multiprocessing.get_start_method(allow_none=True)
         self.forks = (method or multiprocessing.get_all_start_methods()[0]) == "fork"
 
-    def run(self, fn, items, on_done=None):
+    def _started(self) -> ProcessPoolExecutor:
         if self._pool is None:
             self._pool = ProcessPoolExecutor(max_workers=self.workers)
-        futures = {self._pool.submit(fn, item): i for i, item in enumerate(items)}
+        return self._pool
+
+    def run(self, fn, items, on_done=None):
+        pool = self._started()
+        futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
         results: list[Any] = [None] * len(items)
         pending = set(futures)
         while pending:
@@ -47,6 +51,11 @@ class ProcessExecutor(Executor):
                 if on_done:
                     on_done(i, results[i])
         return results
+
+    def start(self, fn, items):
+        pool = self._started()
+        futures = [pool.submit(fn, item) for item in items]
+        return lambda: [f.result() for f in futures]
 
     def close(self) -> None:
         if self._pool is not None:
