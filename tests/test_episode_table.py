@@ -96,3 +96,47 @@ def test_return_moments_are_each_agents_own(agents, episodes, scale, seed):
     assert means == [a.mean_return for a in group]
     assert stds == [a.std_return for a in group]
     assert pick_trainer(group) is min(group, key=lambda r: (-r.mean_return, r.std_return, r.agent))
+
+
+def test_a_batch_travels_as_stacked_arrays_and_comes_back_the_same():
+    """A worker's batch is pickled as a few stacked arrays (Batch.__reduce__): every agent
+    comes back with the same names, episodes (stats and confusion stacks), wall times and
+    Q-table; a batch with anything else in it travels as it is."""
+    from dronecoach.channels import DirectChannel
+    from dronecoach.experiment.protocol import _drop_q, make_trainer, pick_trainer
+    from dronecoach.experiment.run_folder import _stack_agents
+    from dronecoach.experiment.tasks import AgentResult
+
+    cfg = load_config("paper")
+    plain = [c for c in cfg.conditions if not c.advised]
+    pool = run_tasks(make_tasks(cfg, plain)[:8])
+    trainer = make_trainer(cfg, pick_trainer(pool).q)
+    advised = [c for c in cfg.conditions if c.advised]
+    trainers = {s: trainer for s in cfg.scenarios}
+    agents = pool[:4] + run_tasks(make_tasks(cfg, advised, trainers, DirectChannel().table())[:4])
+    _drop_q(agents[1:])  # one kept Q-table, the rest dropped, as a chunk sends them
+    batch = pack_batch(MAIN, frozenset({plain[0].name}), agents)
+    back = pickle.loads(pickle.dumps(batch))
+    assert _stack_agents(batch) is not None
+    assert (back.phase, back.journal, back.rows) == (batch.phase, batch.journal, batch.rows)
+    assert len(back) == len(batch)
+    for a, b in zip(batch, back, strict=True):
+        assert (a.scenario, a.condition, a.agent) == (b.scenario, b.condition, b.agent)
+        assert type(a.agent) is type(b.agent)
+        assert np.array_equal(a.episodes.stats, b.episodes.stats)
+        assert np.array_equal(a.episodes.action_confusion, b.episodes.action_confusion)
+        assert np.array_equal(a.episodes.evaluation_confusion, b.episodes.evaluation_confusion)
+        assert (a.episodes._action is None) == (b.episodes._action is None)
+        assert a.wall_seconds.tobytes() == b.wall_seconds.tobytes()
+        assert a.q.shape == b.q.shape and a.q.tobytes() == b.q.tobytes()
+    assert any(b.episodes._action is not None for b in back)  # advised stacks came back
+    assert back[0].q.size  # the kept table
+    # Anything else (episodes as a list, walls as a list) travels as it is.
+    odd = AgentResult("open", "c", 0, list(agents[0].episodes), [0.1] * 20, np.ones(2))
+    mixed = pack_batch(MAIN, frozenset(), [odd, *agents[1:3]])
+    assert _stack_agents(mixed) is None
+    again = pickle.loads(pickle.dumps(mixed))
+    assert again.journal == mixed.journal and again[0].wall_seconds == [0.1] * 20
+    assert np.array_equal(
+        EpisodeTable.of(again[0].episodes).stats, EpisodeTable.of(odd.episodes).stats
+    )

@@ -346,6 +346,62 @@ class Batch(list):
     rows: list[str] | None = None
     seconds: float = 0.0  # the worker's time formatting them
 
+    def __reduce__(self):
+        # What travels back from a worker: the learners' agents as a few stacked arrays
+        # (stats, wall times) instead of several small objects per agent, which cost about
+        # 60 us an agent to pickle and unpickle; anything else as it is.
+        extra = (self.phase, self.journal, self.rows, self.seconds)
+        packed = _stack_agents(self)
+        if packed is None:
+            return _batch_of, (list(self), *extra)
+        return _unstack_batch, (packed, *extra)
+
+
+_NO_Q = np.zeros((0, 0))
+
+
+def _stack_agents(agents: Sequence[AgentResult]) -> tuple | None:
+    """A batch's agents as (names, stats, walls, Q-tables, confusion stacks), where each is
+    an AgentResult of the learners (an EpisodeTable, float64 wall times of its length, a
+    Q-table or none); None otherwise."""
+    if not agents:
+        return None
+    n = len(agents[0].wall_seconds)
+    tables, walls = [], []
+    for a in agents:
+        t, w = a.episodes, a.wall_seconds
+        if (
+            type(a) is not AgentResult
+            or type(t) is not EpisodeTable
+            or len(t) != n
+            or type(w) is not np.ndarray
+            or w.dtype != np.float64
+            or w.shape != (n,)
+            or type(a.q) is not np.ndarray
+        ):
+            return None
+        tables.append(t)
+        walls.append(w)
+    names = [(a.scenario, a.condition, a.agent) for a in agents]
+    qs = {i: a.q for i, a in enumerate(agents) if a.q.shape != (0, 0) or a.q.dtype != np.float64}
+    confusion = [(t._action, t._evaluation) for t in tables]
+    return names, np.stack([t.stats for t in tables]), np.stack(walls), qs, confusion
+
+
+def _batch_of(agents: list, phase: str, journal, rows, seconds: float) -> Batch:
+    batch = Batch(agents)
+    batch.phase, batch.journal, batch.rows, batch.seconds = phase, journal, rows, seconds
+    return batch
+
+
+def _unstack_batch(packed: tuple, phase: str, journal, rows, seconds: float) -> Batch:
+    names, stats, walls, qs, confusion = packed
+    agents = [
+        AgentResult(s, c, i, EpisodeTable(stats[k], *confusion[k]), walls[k], qs.get(k, _NO_Q))
+        for k, (s, c, i) in enumerate(names)
+    ]
+    return _batch_of(agents, phase, journal, rows, seconds)
+
 
 def _kept_q(q_conditions: frozenset[str], agents: Sequence[AgentResult]) -> set[int]:
     """The ids of a batch's agents whose Q-table the journal keeps. Of the trainer pool's
