@@ -26,6 +26,7 @@ XSHIFT = np.uint32(16)
 MASK32 = 0xFFFFFFFF
 PCG_MULT = (2549297995355413924 << 64) + 4865540595714422341  # PCG64's 128-bit multiplier
 MASK128 = (1 << 128) - 1
+MASK64 = (1 << 64) - 1
 
 
 def pool_words(words: np.ndarray) -> np.ndarray:
@@ -68,18 +69,30 @@ def pool_words(words: np.ndarray) -> np.ndarray:
     return state.astype("<u4").view("<u8").astype(np.uint64)
 
 
-def pcg64_state(words: Sequence[int]) -> dict:
-    """PCG64's `state` after seeding with generate_state(4, uint64)'s four words."""
+def _pcg64(words: Sequence[int]) -> tuple[int, int]:
+    """PCG64's (state, increment) after seeding with generate_state(4, uint64)'s words."""
     seed = (int(words[0]) << 64) | int(words[1])
     inc = ((((int(words[2]) << 64) | int(words[3])) << 1) | 1) & MASK128
     state = (inc + seed) & MASK128  # from 0: one step (0 * mult + inc), then + the seed
     state = (state * PCG_MULT + inc) & MASK128  # and one more step
+    return state, inc
+
+
+def pcg64_state(words: Sequence[int]) -> dict:
+    """PCG64's `state` after seeding with generate_state(4, uint64)'s four words."""
+    state, inc = _pcg64(words)
     return {
         "bit_generator": "PCG64",
         "state": {"state": state, "inc": inc},
         "has_uint32": 0,
         "uinteger": 0,
     }
+
+
+def pcg64_words(state: int, inc: int) -> tuple[int, int, int, int]:
+    """A PCG64 (state, increment) as the compiled generator's four words
+    (`learning.kernel.pcg64_random`): each as its high and low 64 bits."""
+    return state >> 64, state & MASK64, inc >> 64, inc & MASK64
 
 
 def agent_states(

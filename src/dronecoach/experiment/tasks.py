@@ -250,7 +250,9 @@ def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
     """A chunk of tasks (the unit shipped to a worker). On the grid what the agents of one
     condition share is built once (`kernel.condition_setup`) and each agent's generator is
     seeded in one pass over the chunk (`seeding.agent_states`): the same streams `default_rng(
-    task.seed_sequence)` gives, without a SeedSequence and a Generator per agent."""
+    task.seed_sequence)` gives, without a SeedSequence and a Generator per agent. Consecutive
+    agents of one condition in a deterministic world then learn in one compiled call
+    (`kernel.run_prepared_batch`, each from its generator's words), not one call each."""
     grid = [t for t in tasks if t.backend == "grid"]
     if not grid:
         return [_physics_task(t) for t in tasks]
@@ -264,12 +266,37 @@ def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
     )
     rng = None  # one Generator, re-seeded for each agent
     setups: dict[tuple, kernel.Setup] = {}
-    results = []
+    results: list[AgentResult] = []
+    batch: list[tuple[AgentTask, tuple[int, int, int, int]]] = []  # one condition's, in order
+
+    def flush() -> None:
+        if not batch:
+            return
+        first = batch[0][0]
+        runs = kernel.run_prepared_batch(
+            setups[_setup_key(first)], np.array([w for _, w in batch], np.uint64), first.max_steps
+        )
+        for (task, _), run in zip(batch, runs, strict=True):
+            results.append(_result(task, run))
+        batch.clear()
+
     for task in tasks:
         if task.backend != "grid":
+            flush()
             results.append(_physics_task(task))
             continue
         state = next(states)
+        key = _setup_key(task)
+        setup = setups.get(key)
+        if setup is None:
+            setup = setups[key] = _grid_setup(task)
+        if state is not None and not setup.stochastic:
+            if batch and (_setup_key(batch[0][0]), batch[0][0].max_steps) != (key, task.max_steps):
+                flush()
+            gen = state["state"]
+            batch.append((task, seeding.pcg64_words(gen["state"], gen["inc"])))
+            continue
+        flush()
         if state is None:  # a seed the fast pass does not cover: numpy's own way
             agent_rng = np.random.default_rng(task.seed_sequence)
         else:
@@ -277,19 +304,19 @@ def run_tasks(tasks: list[AgentTask]) -> list[AgentResult]:
                 rng = np.random.Generator(np.random.PCG64(0))
             rng.bit_generator.state = state
             agent_rng = rng
-        key = _setup_key(task)
-        setup = setups.get(key)
-        if setup is None:
-            setup = setups[key] = _grid_setup(task)
         world_rng = draws.world_rng(task.seed_sequence) if setup.stochastic else None
-        run = kernel.run_prepared(setup, agent_rng, task.max_steps, world_rng)
-        label = scenario_label(task.scenario)
         results.append(
-            AgentResult(
-                label, task.condition.name, task.agent, run.episodes, run.wall_seconds, run.q
-            )
+            _result(task, kernel.run_prepared(setup, agent_rng, task.max_steps, world_rng))
         )
+    flush()
     return results
+
+
+def _result(task: AgentTask, run: kernel.AgentRun) -> AgentResult:
+    label = scenario_label(task.scenario)
+    return AgentResult(
+        label, task.condition.name, task.agent, run.episodes, run.wall_seconds, run.q
+    )
 
 
 def agent_task(

@@ -22,7 +22,8 @@ from functools import cache
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from dronecoach.channels import ChannelTable, DirectChannel
 from dronecoach.channels.table import deliver
@@ -103,6 +104,59 @@ class Record(NamedTuple):
     evaluation_confusion: np.ndarray  # (episodes, 4, 5)
 
 
+# PCG64 (numpy's default bit generator) in compiled code, for a batch of agents in one call
+# (`run_batch`): a generator is four words, the 128-bit state and increment as (high, low)
+# halves; a step and a double are numpy's own (pcg64.h: the state advances by one LCG step,
+# then XSL-RR makes 64 bits, of which a double takes the top 53).
+_M32 = np.uint64(0xFFFFFFFF)
+_MULT_HI = np.uint64(0x2360ED051FC65DA4)
+_MULT_LO = np.uint64(0x4385DF649FCCF645)
+_U32, _U11, _U58, _U63, _U64 = (np.uint64(v) for v in (32, 11, 58, 63, 64))
+_ONE, _ZERO = np.uint64(1), np.uint64(0)
+
+
+@njit(cache=True, inline="always")
+def _mulhi(a, b):
+    """The high 64 bits of the 128-bit product of two uint64."""
+    a0, a1 = a & _M32, a >> _U32
+    b0, b1 = b & _M32, b >> _U32
+    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
+    mid = (p00 >> _U32) + (p01 & _M32) + (p10 & _M32)
+    return p11 + (p01 >> _U32) + (p10 >> _U32) + (mid >> _U32)
+
+
+@njit(cache=True, inline="always")
+def pcg64_random(g):
+    """The next double in [0, 1) of the PCG64 generator g (uint64[4]: state high, state low,
+    increment high, increment low), advancing g: Generator.random()'s value and step."""
+    hi, lo = g[0], g[1]
+    low = lo * _MULT_LO
+    new_lo = low + g[3]
+    carry = _ONE if new_lo < low else _ZERO
+    new_hi = _mulhi(lo, _MULT_LO) + lo * _MULT_HI + hi * _MULT_LO + g[2] + carry
+    g[0], g[1] = new_hi, new_lo
+    x = new_hi ^ new_lo
+    rot = new_hi >> _U58
+    out = (x >> rot) | (x << ((_U64 - rot) & _U63))
+    return float(out >> _U11) * (1.0 / 9007199254740992.0)
+
+
+def uniform(rng):
+    """The next uniform in [0, 1) of rng: a numpy Generator, or PCG64 words (`pcg64_random`)."""
+    if isinstance(rng, np.random.Generator):
+        return rng.random()
+    return pcg64_random(rng)
+
+
+@overload(uniform)
+def _uniform(rng):
+    if isinstance(rng, types.NumPyRandomGeneratorType):
+        return lambda rng: rng.random()
+    if isinstance(rng, types.Array):
+        return lambda rng: pcg64_random(rng)
+    return None
+
+
 @njit(cache=True, inline="always")
 def rate_at(rates, ramp, e, t):
     """The scheduled probability in episode e at the agent's step t (see learning.schedule)."""
@@ -133,7 +187,7 @@ def episode(q, world, learner, advice, channel, out, rng, world_rng, max_steps, 
     row = np.empty(draws.N_DRAWS)
     for t in range(max_steps):
         for k in range(draws.N_DRAWS):
-            row[k] = rng.random()
+            row[k] = uniform(rng)
         a = choose_action(q, s, row, learner.epsilon)
         policy_rate = rate_at(advice.policy_rates, advice.policy_ramp, e, t0 + t)
         if advised and speaks(row, draws.POLICY, policy_rate, advice.availability):
@@ -144,7 +198,7 @@ def episode(q, world, learner, advice, channel, out, rng, world_rng, max_steps, 
             record(stats, PS_ADVICE, out.action_confusion[e], said, got)
             if got != draws.NOTHING:
                 a = got
-        k = sample(world.cdf, s, a, world_rng.random()) if world.stochastic else 0
+        k = sample(world.cdf, s, a, uniform(world_rng)) if world.stochastic else 0
         s2 = world.next_states[s, a, k]
         r = world.rewards[s, a, k]
         o = world.outcomes[s, a, k]
@@ -177,6 +231,61 @@ def run_episodes(q, world, learner, advice, channel, out, rng, world_rng, max_st
     t = 0
     for e in range(out.stats.shape[0]):
         t += episode(q, world, learner, advice, channel, out, rng, world_rng, max_steps, e, t)
+
+
+@njit(cache=True)
+def run_batch(qs, world, learner, advice, channel, stats, actions, evaluations, gens, max_steps):
+    """Every episode of a batch of agents of one condition in one call (one dispatch, not one
+    per agent): agent k learns qs[k] into stats[k] (and its confusion stacks actions[k],
+    evaluations[k] when advised; unadvised agents share the placeholders [0]), drawing from
+    the PCG64 words gens[k]; a deterministic world (it draws nothing of its own)."""
+    for k in range(qs.shape[0]):
+        c = k if advice.advised else 0
+        out = Record(stats[k], actions[c], evaluations[c])
+        run_episodes(qs[k], world, learner, advice, channel, out, gens[k], gens[k], max_steps)
+
+
+def run_prepared_batch(setup: Setup, gens: np.ndarray, max_steps: int) -> list[AgentRun]:
+    """Train one agent per row of `gens` (PCG64 words, `core.seeding.agent_words`) of a
+    prepared condition of a deterministic world, in one compiled call: each agent learns
+    what `run_prepared` gives it with the Generator of those words. The call's wall time is
+    split over the agents' episodes by their steps, as one agent's is over its episodes."""
+    if setup.stochastic:
+        raise ValueError("a batch runs a deterministic world (a stochastic one draws its own)")
+    n, episodes = len(gens), setup.episodes
+    qs = np.full((n, setup.n_states, setup.n_actions), setup.q_init, dtype=np.float64)
+    stats = np.zeros((n, episodes, len(STATS)))
+    if setup.advised:
+        actions = np.zeros((n, episodes, *ACTION_CONFUSION), np.int64)
+        evaluations = np.zeros((n, episodes, *EVALUATION_CONFUSION), np.int64)
+    else:
+        actions = setup.action_confusion[None]
+        evaluations = setup.evaluation_confusion[None]
+    gens = np.array(gens, dtype=np.uint64).reshape(n, 4)  # a copy: the draws advance it
+    t0 = time.perf_counter()
+    run_batch(
+        qs,
+        setup.world,
+        setup.learner,
+        setup.advice,
+        setup.wires,
+        stats,
+        actions,
+        evaluations,
+        gens,
+        max_steps,
+    )
+    wall = time.perf_counter() - t0
+    steps = stats[:, :, STEPS]
+    walls = wall * steps / max(steps.sum(), 1)
+    runs = []
+    for k in range(n):
+        if setup.advised:
+            table = EpisodeTable(stats[k], actions[k], evaluations[k])
+        else:
+            table = EpisodeTable(stats[k])
+        runs.append(AgentRun(table, walls[k], qs[k].copy()))
+    return runs
 
 
 @dataclass
@@ -386,3 +495,5 @@ def warm_up() -> None:
 
     tiny = build_table(GridMap(2, 1, (0, 0), (1, 0)))
     run_agent(tiny, np.random.default_rng(0), 1, 1, QLearningConfig())
+    setup = condition_setup(tiny, 1, QLearningConfig())
+    run_prepared_batch(setup, np.ones((1, 4), np.uint64), 1)
