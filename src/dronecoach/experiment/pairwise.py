@@ -15,6 +15,10 @@ import numpy as np
 from numba import njit
 
 BLOCK = 128  # NumPy's PW_BLOCKSIZE
+# Indices are cast to unsigned where they are used: Numba then skips the negative-index
+# check of every access, which kept these loops from running at twice the speed (the same
+# additions in the same order, so the same bits).
+U = np.uint64
 
 
 @njit(cache=True)
@@ -22,25 +26,26 @@ def _block_sum(a, lo, n):
     if n < 8:
         res = 0.0
         for i in range(n):
-            res += a[lo + i]
+            res += a[U(lo + i)]
         return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    r0, r1, r2, r3 = a[U(lo)], a[U(lo + 1)], a[U(lo + 2)], a[U(lo + 3)]
+    r4, r5, r6, r7 = a[U(lo + 4)], a[U(lo + 5)], a[U(lo + 6)], a[U(lo + 7)]
     i = 8
     end = n - (n % 8)
     while i < end:
-        r0 += a[lo + i]
-        r1 += a[lo + i + 1]
-        r2 += a[lo + i + 2]
-        r3 += a[lo + i + 3]
-        r4 += a[lo + i + 4]
-        r5 += a[lo + i + 5]
-        r6 += a[lo + i + 6]
-        r7 += a[lo + i + 7]
+        b = lo + i
+        r0 += a[U(b)]
+        r1 += a[U(b + 1)]
+        r2 += a[U(b + 2)]
+        r3 += a[U(b + 3)]
+        r4 += a[U(b + 4)]
+        r5 += a[U(b + 5)]
+        r6 += a[U(b + 6)]
+        r7 += a[U(b + 7)]
         i += 8
     res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < n:
-        res += a[lo + i]
+        res += a[U(lo + i)]
         i += 1
     return res
 
@@ -89,14 +94,15 @@ def squared_deviation_sums(x, idx, means, out):
     rows, agents = idx.shape
     episodes = x.shape[1]
     buf = np.empty(agents * episodes)
+    flat = x.ravel()
     for r in range(rows):
         m = means[r]
         k = 0
         for j in range(agents):
-            a = idx[r, j]
+            base = idx[r, j] * episodes  # a resampled agent: 0 <= idx < agents
             for e in range(episodes):
-                d = x[a, e] - m
-                buf[k] = d * d
+                d = flat[U(base + e)] - m
+                buf[U(k)] = d * d
                 k += 1
         out[r] = pairwise_sum(buf, 0, k)
 
@@ -107,12 +113,13 @@ def gathered_sums(x, idx, out):
     rows, agents = idx.shape
     episodes = x.shape[1]
     buf = np.empty(agents * episodes)
+    flat = x.ravel()
     for r in range(rows):
         k = 0
         for j in range(agents):
-            a = idx[r, j]
+            base = idx[r, j] * episodes
             for e in range(episodes):
-                buf[k] = x[a, e]
+                buf[U(k)] = flat[U(base + e)]
                 k += 1
         out[r] = pairwise_sum(buf, 0, k)
 
