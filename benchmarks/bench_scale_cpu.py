@@ -9,7 +9,7 @@ inherits the timers and writes its totals after each item). CPU seconds are far 
 disturbed by other processes than wall time, and their sum bounds the wall time from below:
 on 2 cores a 15 s run has at most 30 CPU-seconds.
 
-Workers: kernel (the compiled episodes, with Numba's dispatch), set-up (the rest of
+Workers: kernel (the compiled episodes, with Numba's dispatch; a batch's one call), set-up (the rest of
 `run_tasks`: seeds, a condition's shared arrays, results), formatting (journal lines and
 rows, `pack_batch`), chunk other (choosing the batch's best pool agent, dropping
 Q-tables), statistics (the bootstrap of the cells), rest (start, pickling, waiting).
@@ -63,6 +63,8 @@ def timed(name, fn, save=False):
     return wrapper
 
 kernel.run_episodes = timed("kernel", kernel.run_episodes)
+if hasattr(kernel, "run_batch"):  # a condition's agents of a chunk in one compiled call
+    kernel.run_batch = timed("kernel", kernel.run_batch)
 protocol.run_tasks = timed("run_tasks", protocol.run_tasks)
 run_folder.pack_batch = timed("formatting", run_folder.pack_batch)
 protocol._run_chunk = timed("chunk", protocol._run_chunk, save=True)
