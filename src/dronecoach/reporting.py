@@ -13,6 +13,7 @@ the calling process, and any figure the other process failed to draw is drawn ag
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import pickle
@@ -174,6 +175,13 @@ class Painter:
     def _fork(self, warm: Sequence[str]) -> None:
         jobs_r, jobs_w = os.pipe()
         done_r, done_w = os.pipe()
+        # A figure's data (a large run's per-agent costs are hundreds of KB) should not wait in
+        # the pipe while the figure process draws the one before: room for 1 MiB where Linux
+        # allows it (F_SETPIPE_SZ; the default is 64 KiB).
+        with contextlib.suppress(OSError, AttributeError):
+            import fcntl
+
+            fcntl.fcntl(jobs_w, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
         pid = os.fork()
         if pid == 0:  # the figure process: never returns
             os.close(jobs_w)
