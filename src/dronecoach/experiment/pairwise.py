@@ -108,6 +108,23 @@ def squared_deviation_sums(x, idx, means, out):
 
 
 @njit(cache=True)
+def gathered_std(values, idx, out):
+    """out[r] = values[idx[r]].std(ddof=1): NumPy's two-pass `_var` on each gathered row (its
+    pairwise sum for the mean, the squared deviations, their pairwise sum over n - 1, the
+    square root), without gathering the rows into an array first."""
+    rows, n = idx.shape
+    buf = np.empty(n)
+    for r in range(rows):
+        for j in range(n):
+            buf[U(j)] = values[U(idx[r, j])]
+        mean = pairwise_sum(buf, 0, n) / n
+        for j in range(n):
+            d = buf[U(j)] - mean
+            buf[U(j)] = d * d
+        out[r] = np.sqrt(pairwise_sum(buf, 0, n) / (n - 1))
+
+
+@njit(cache=True)
 def gathered_sums(x, idx, out):
     """out[r] = np.add.reduce(x[idx[r]].ravel()), in NumPy's order."""
     rows, agents = idx.shape

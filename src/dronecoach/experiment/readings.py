@@ -200,13 +200,15 @@ def _resample(
     rows, agents = idx.shape
     episodes = x.shape[1]
     n_flat = agents * episodes
-    if defined["agents"]:
-        out[Reading(measure, "agents").std_column][:] = agent_means[idx].std(axis=-1, ddof=1)
     from dronecoach.experiment.pairwise import (
+        gathered_std,
         gathered_sums,
         resampled_sums,
         squared_deviation_sums,
     )
+
+    if defined["agents"]:  # agent_means[idx].std(axis=-1, ddof=1), numpy's order
+        gathered_std(agent_means, idx, out[Reading(measure, "agents").std_column])
 
     if exact:
         curve, mean = np.empty((rows, episodes)), np.empty((rows, 1))
