@@ -145,7 +145,7 @@ def test_chunked_bootstrap_gives_the_bits_of_the_whole_array(
 def test_compiled_pairwise_sum_is_numpys_sum_bit_for_bit(n, scale, seed):
     """The compiled sums the bootstrap uses add in numpy's own pairwise order, for any length
     (blocks, halvings at multiples of 8) and values whose sums round."""
-    from dronecoach.experiment.pairwise import gathered_sums, pairwise_sum
+    from dronecoach.experiment.pairwise import gathered_std, gathered_sums, pairwise_sum
 
     rng = np.random.default_rng(seed)
     a = rng.normal(0, scale, size=(2, n))
@@ -157,6 +157,11 @@ def test_compiled_pairwise_sum_is_numpys_sum_bit_for_bit(n, scale, seed):
         out = np.empty(3)
         gathered_sums(x, idx, out)
         np.testing.assert_array_equal(out, np.add.reduce(x[idx].reshape(3, -1), axis=1))
+    if n > 1:  # the spread over resampled agents: numpy's std of the gathered rows
+        idx = rng.integers(0, n, size=(3, n))
+        out = np.empty(3)
+        gathered_std(a[0], idx, out)
+        assert out.tobytes() == a[0][idx].std(axis=-1, ddof=1).tobytes()
 
 
 def test_bootstrap_memory_is_bounded_by_the_chunk():
