@@ -6,6 +6,8 @@
     python benchmarks/bench_whisper.py --every 16 --window 4 6 10 --prompt phrases --no-cache
                                                     # the accuracy/CPU curve (docs/voice.md)
     python benchmarks/bench_whisper.py --breakdown --lang en   # encoder vs beam search CPU
+    python benchmarks/bench_whisper.py --every 4 --rescore      # likelihood-ratio rescoring:
+                                     # fit LR_WEIGHTS, choose LR_BELOW, adopt or not (tuning)
 
 Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
 rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
@@ -83,7 +85,25 @@ def main() -> None:
         help="CPU of the encoder and of the beam search per clip, by window, beams and "
         "prompt (24 tuning clips, batched as decoding is; nothing cached)",
     )
+    ap.add_argument(
+        "--rescore",
+        action="store_true",
+        help="decode the tuning sets with the likelihood-ratio rescoring, fit its weights and "
+        "compare with the free route on the same clips (tuning sets only)",
+    )
+    ap.add_argument(
+        "--snr", type=float, nargs="+", default=[40.0], help="corpus levels (with --rescore)"
+    )
+    ap.add_argument(
+        "--protocol-rescore",
+        choices=["tuned", "off", "lr"],
+        default="tuned",
+        help="Whisper's rescoring in the --protocol run (lr: its weights are fitted on the "
+        "tuning sets there, as FREE_WEIGHTS are)",
+    )
     args = ap.parse_args()
+    if args.rescore and not args.protocol:
+        return rescore_tuning(args)
     if args.breakdown:
         return breakdown(args.lang)
     if args.cached_only:
@@ -157,16 +177,19 @@ def _cached_only() -> None:
 
 def protocol(args) -> None:
     """The protocol per recogniser, fitted and thresholded on its tuning sets only."""
+    import functools
     from pathlib import Path
 
     from dronecoach.speech import protocol as pr
     from dronecoach.speech.report import write_protocol_report
 
+    kw = {}
     if args.protocol_prompt != "tuned":
-        import functools
-
-        prompt = None if args.protocol_prompt == "none" else args.protocol_prompt
-        pr.PipelineOptions = functools.partial(PipelineOptions, prompt=prompt)
+        kw["prompt"] = None if args.protocol_prompt == "none" else args.protocol_prompt
+    if args.protocol_rescore != "tuned":
+        kw["rescore"] = args.protocol_rescore
+    if kw:
+        pr.PipelineOptions = functools.partial(PipelineOptions, **kw)
     d = load_dictionary()
     cache = default_cache_dir()
     sets, skipped = [], []
@@ -192,6 +215,15 @@ def protocol(args) -> None:
                 conf.FREE_WEIGHTS[lang] = shifted
                 print(f"whisper {lang}: fitted on {len(xs)} tuning clips: {w}; threshold {t:g} "
                       f"-> FREE_WEIGHTS[{lang!r}] = {shifted}", flush=True)  # fmt: skip
+                opts = pr.PipelineOptions(recognizer="whisper", threshold=0.0)
+                if harness.pipeline_for(d, lang, opts).recognizer.rescore:
+                    inst = [
+                        (h, k, s.in_domain, c.command)
+                        for s in mine
+                        if s.name.startswith("tuning") or s.name == "rejection (tuning)"
+                        for c, h, k in zip(s.clips, s.hyps, s.kinds, strict=True)
+                    ]
+                    fit_lr(d, lang, inst, opts)
     out = Path(args.protocol)
     lines = write_protocol_report(sets, d, out, 0.5, sorted(set(skipped)))
     (out / "protocol.md").write_text("\n".join(lines), "utf-8")
@@ -235,6 +267,111 @@ def breakdown(langs: list[str]) -> None:
             print(f"{lang} window {window} s, beam {beam}, prompt {name} ({len(prompt)} tokens): "
                   f"encoder {1000 * enc_s / n:.0f} ms, beam search {1000 * gen_s / n:.0f} ms "
                   f"per clip", flush=True)  # fmt: skip
+
+
+def cost(p, inst) -> tuple[float, float, float]:
+    """(in-domain not delivered right %, of which rejected %, false acceptance %) of
+    (hypothesis, kind, in-domain, intended command) instances judged by pipeline `p`."""
+    wrong = fr = fa = n_in = n_out = 0
+    for h, k, pos, cmd in inst:
+        u = p.judge(h, k)
+        if pos:
+            n_in += 1
+            wrong += u.command != cmd
+            fr += u.command is None
+        else:
+            n_out += 1
+            fa += u.command is not None
+    return 100 * wrong / max(1, n_in), 100 * fr / max(1, n_in), 100 * fa / max(1, n_out)
+
+
+def fit_lr(d, lang, inst, opts, belows=(0.5, 0.65, 0.8)) -> bool:
+    """Fit LR_WEIGHTS[lang] on tuning instances, choose LR_BELOW and the bias shift that
+    minimise (in-domain not right + false acceptance) of the combined rule, and compare with
+    the free route alone on the same instances. Returns whether the tuning sets choose it."""
+    from dataclasses import replace
+
+    p_lr = pipeline_for(d, lang, replace(opts, rescore="lr", threshold=0.5))
+    p_off = pipeline_for(d, lang, replace(opts, rescore="off", threshold=0.5))
+    base = cost(p_off, inst)
+    n_rescored = sum(bool(h.rescored) for h, *_ in inst)
+    print(f"   {lang} rescoring: {n_rescored} of {len(inst)} tuning instances have a shortlist; "
+          f"free route alone: not right {base[0]:.1f} % (rejected {base[1]:.1f}), false "
+          f"acceptance {base[2]:.1f} %: cost {base[0] + base[2]:.1f}", flush=True)  # fmt: skip
+    best = (base[0] + base[2], None)
+    for below in belows:
+        conf.LR_BELOW = below
+        xs, ys = [], []
+        for h, k, pos, cmd in inst:
+            if not h.rescored or not normalize(h):
+                continue
+            _, x = p_off.free_evidence(h, k)
+            if x is None or conf.free_confidence(x, lang) >= below:
+                continue
+            got = p_lr.rescored_evidence(h, k)
+            if got is None:
+                continue
+            (_, c_lr), xr = got
+            xs.append(xr)
+            ys.append(pos and c_lr == cmd)
+        if len(set(ys)) < 2:
+            print(f"   below {below}: {len(ys)} instances, one class only: not fitted")
+            continue
+        w = conf.fit(xs, ys, conf.FREE_L2, conf.LR_SIGNS)
+        for shift in np.round(np.arange(-3.0, 3.01, 0.25), 2):
+            conf.LR_WEIGHTS[lang] = (*w[:-1], round(w[-1] + shift, 4))
+            c = cost(p_lr, inst)
+            if c[0] + c[2] < best[0] - 1e-9:
+                best = (c[0] + c[2], (below, conf.LR_WEIGHTS[lang], c))
+        print(f"   below {below}: fitted on {len(xs)} ({sum(ys)} right): {w}", flush=True)
+    if best[1] is None:
+        print(f"   {lang}: the tuning sets do not choose rescoring (no setting beats "
+              f"{base[0] + base[2]:.1f})", flush=True)  # fmt: skip
+        conf.LR_BELOW = belows[0]
+        return False
+    below, w, c = best[1]
+    conf.LR_BELOW, conf.LR_WEIGHTS[lang] = below, w
+    print(f"   {lang}: chosen LR_BELOW = {below}, LR_WEIGHTS[{lang!r}] = {w}: not right "
+          f"{c[0]:.1f} % (rejected {c[1]:.1f}), false acceptance {c[2]:.1f} %: cost "
+          f"{c[0] + c[2]:.1f} against {base[0] + base[2]:.1f}", flush=True)  # fmt: skip
+    return True
+
+
+def normalize(h) -> bool:
+    from dronecoach.speech.dictionary import normalize_text
+
+    return bool(normalize_text(h.text))
+
+
+def rescore_tuning(args) -> None:
+    """The rescoring on the tuning sets only (project corpus at --snr, every --every-th clip,
+    + the tuning rejection set, each rejection clip as both kinds)."""
+    d = load_dictionary()
+    cache = default_cache_dir()
+    root = cache / f"corpus-{d.digest()}-seed0"
+    for snr in args.snr:
+        if not all((root / snr_dir(snr) / lg).is_dir() for lg in args.lang):
+            build_corpus(root, d, args.lang, (snr,), 0)
+    opts = PipelineOptions(recognizer="whisper", rescore="lr", threshold=0.0)
+    for lang in args.lang:
+        clips = [
+            c
+            for snr in args.snr
+            for c in load_clip_set(root / snr_dir(snr), d, [lang]).clips[:: args.every]
+        ]
+        ood, _ = ev.rejection_clips(lang, "tuning")
+        t0 = time.process_time()
+        hyps = recognize_clips(clips, d, opts, cache)
+        hyps_ood = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+        secs = [s for _, s in hyps + hyps_ood if s > 0]
+        print(f"{lang}: {len(clips)} tuning clips + {len(ood)} tuning rejection clips; CPU "
+              f"{statistics.fmean(secs) if secs else float('nan'):.2f} s/clip decoded with "
+              f"rescoring (run {time.process_time() - t0:.0f} s)", flush=True)  # fmt: skip
+        inst = [
+            (h, kind_of(c.command), True, c.command) for c, (h, _) in zip(clips, hyps, strict=True)
+        ]
+        inst += [(h, k, False, None) for (h, _) in hyps_ood for k in ("action", "evaluation")]
+        fit_lr(d, lang, inst, opts)
 
 
 def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:

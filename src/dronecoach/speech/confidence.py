@@ -160,3 +160,38 @@ def free_confidence(x: np.ndarray, lang: str) -> float:
     w = FREE_WEIGHTS.get(lang, FREE_WEIGHTS["en"])
     z = float(np.dot(w[:-1], x) + w[-1])
     return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))
+
+
+# Domain-constrained rescoring (Whisper with `rescore`, `whisper.py`): where the free route
+# is unsure (its confidence below LR_BELOW), the best-scoring shortlisted phrase gets its own
+# confidence from the constrained evidence, and is taken when that is the higher one. Its
+# features: the log-likelihood ratio of the phrase against silence (/ LR_SCALE), its margin
+# over the best phrase of another command (/ LR_SCALE; LR_NO_RIVAL when no other command was
+# shortlisted) and the phoneme distance of the closest beam to the phrase. Monotone by
+# construction, like FREE_WEIGHTS (signs LR_SIGNS), fitted on the tuning sets only.
+LR_FEATURES: tuple[str, ...] = ("log_likelihood_ratio", "lr_margin", "phone_distance")
+LR_SIGNS: tuple[int, ...] = (1, 1, -1)
+LR_SCALE = 10.0
+LR_NO_RIVAL = 1.0  # margin (scaled) when no phrase of another command was shortlisted
+LR_BELOW = 0.5  # the free confidence under which the constrained score is consulted
+LR_WEIGHTS: dict[str, tuple[float, ...]] = {
+    "en": (1.0, 1.0, -4.0, 0.0),
+    "es": (1.0, 1.0, -4.0, 0.0),
+}
+
+
+def lr_features(lr: float, margin: float | None, phone_distance: float) -> np.ndarray:
+    """The feature vector (order of LR_FEATURES): ratio and margin scaled by LR_SCALE and
+    clipped to [-3, 3] and [0, 2], distance capped at 1.5."""
+    r = 0.0 if not math.isfinite(lr) else min(3.0, max(-3.0, lr / LR_SCALE))
+    mg = LR_NO_RIVAL if margin is None else margin / LR_SCALE
+    mg = 0.0 if not math.isfinite(mg) else min(2.0, max(0.0, mg))
+    d = 1.5 if not math.isfinite(phone_distance) else min(1.5, max(0.0, phone_distance))
+    return np.array([r, mg, d])
+
+
+def lr_confidence(x: np.ndarray, lang: str) -> float:
+    """logistic(w . x + b) with the language's fitted rescoring weights."""
+    w = LR_WEIGHTS.get(lang, LR_WEIGHTS["en"])
+    z = float(np.dot(w[:-1], x) + w[-1])
+    return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))

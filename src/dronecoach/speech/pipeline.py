@@ -36,6 +36,7 @@ DEFAULT_THRESHOLD = 0.5
 # The recognisers behind the seam; "auto" is the one the measurements chose (`AUTO`,
 # docs/voice.md). The options' `mode` and `decoder` are pocketsphinx's; Whisper is free.
 RECOGNIZERS: tuple[str, ...] = ("pocketsphinx", "whisper", "auto")
+RESCORES: tuple[str, ...] = ("off", "lr", "tuned")
 AUTO = "whisper"
 QUIET_DBFS = -65.0  # loudest 10 ms below this: nothing to decode (a quiet room, a muted mic)
 MIN_PHONES = 2  # a phone loop that hears fewer phones heard noise, claps or a click
@@ -61,7 +62,9 @@ class PipelineOptions:
     prompt: Whisper's initial prompt: None, "phrases" (the dictionary's phrases of the
     language), "names" (each command's first phrase), "context" (a sentence, no phrases)
     or "tuned" (the one chosen per language on the tuning sets,
-    `whisper.TUNED_PROMPT`).
+    `whisper.TUNED_PROMPT`); rescore: Whisper's domain-constrained rescoring where the free
+    decoding is unsure, "lr" (likelihood ratio against silence, `whisper.py`), "off" or
+    "tuned" (`whisper.TUNED_RESCORE` of the language).
     """
 
     mode: str = "grammar"
@@ -71,8 +74,11 @@ class PipelineOptions:
     decoder: dict | None = field(default=None, hash=False)
     recognizer: str = "pocketsphinx"
     prompt: str | None = "tuned"
+    rescore: str = "tuned"
 
     def __post_init__(self) -> None:
+        if self.rescore not in RESCORES:
+            raise UserError(f"rescore {self.rescore!r} must be one of {', '.join(RESCORES)}")
         if self.prompt not in (None, "phrases", "names", "context", "tuned"):
             raise UserError(
                 f"prompt {self.prompt!r} must be None, 'phrases', 'names', 'context' or 'tuned'"
@@ -99,7 +105,7 @@ class PipelineOptions:
     def decoding_key(self) -> tuple:
         """What decides decoding (pipelines equal in it share a loaded recogniser)."""
         if self.resolved == "whisper":
-            return ("whisper", self.prompt)
+            return ("whisper", self.prompt, self.rescore)
         return ("pocketsphinx", self.mode, repr(sorted((self.decoder or {}).items())))
 
 
@@ -151,11 +157,13 @@ class SpeechPipeline:
         self.dictionary, self.lang = dictionary, lang
         self.options = options or PipelineOptions()
         if self.options.resolved == "whisper":
-            from dronecoach.speech.whisper import TUNED_PROMPT, WhisperRecognizer
+            from dronecoach.speech.whisper import TUNED_PROMPT, TUNED_RESCORE, WhisperRecognizer
 
             prompt = self.options.prompt
             prompt = TUNED_PROMPT.get(lang) if prompt == "tuned" else prompt
-            self.recognizer = WhisperRecognizer(dictionary, lang, prompt)
+            rescore = self.options.rescore
+            rescore = TUNED_RESCORE.get(lang, "off") if rescore == "tuned" else rescore
+            self.recognizer = WhisperRecognizer(dictionary, lang, prompt, rescore=rescore == "lr")
         else:
             self.recognizer = Recognizer(
                 dictionary, lang, self.options.mode, options=self.options.decoder
@@ -218,7 +226,8 @@ class SpeechPipeline:
             else:
                 loud.append(i)
         if self.options.resolved == "whisper":
-            for i, h in zip(loud, self.recognizer.decode_many([xs[i] for i in loud]), strict=True):
+            got = self.recognizer.decode_many([xs[i] for i in loud], self.shortlist)
+            for i, h in zip(loud, got, strict=True):
                 out[i] = h
         else:
             for i in loud:
@@ -280,13 +289,74 @@ class SpeechPipeline:
             return Understanding(hyp.text, phones, None, None, None, None, 0.0, "no words heard")
         d = float(x[conf.FREE_FEATURES.index("phone_distance")])
         c = conf.free_confidence(x, self.lang)
+        phrase, command, how = m.phrase, m.command, ""
+        if hyp.rescored and c < conf.LR_BELOW and getattr(self.recognizer, "rescore", False):
+            got = self.rescored_evidence(hyp, kind)
+            if got is not None:
+                (p_lr, cmd_lr), xr = got
+                c_lr = conf.lr_confidence(xr, self.lang)
+                if c_lr > c:  # the constrained score is surer than the free route
+                    phrase, command, c = p_lr, cmd_lr, c_lr
+                    d = float(xr[conf.LR_FEATURES.index("phone_distance")])
+                    how = f", rescored: log-likelihood ratio {xr[0] * conf.LR_SCALE:.1f}"
         if c < self.options.threshold:
             return Understanding(
-                hyp.text, phones, m.phrase, None, None, d, c,
+                hyp.text, phones, phrase, None, None, d, c,
                 f"low confidence {c:.2f} < threshold {self.options.threshold:g} "
-                f"(heard {hyp.text!r}, phoneme distance {d:.2f} to {m.phrase!r})",
+                f"(heard {hyp.text!r}, phoneme distance {d:.2f} to {phrase!r}{how})",
             )  # fmt: skip
-        return Understanding(hyp.text, phones, m.phrase, m.command, kind_of(m.command), d, c, None)
+        return Understanding(hyp.text, phones, phrase, command, kind_of(command), d, c, None)
+
+    @cached_property
+    def _command_of(self) -> dict[str, str]:
+        return {p: c for c, p in self.dictionary.entries(self.lang)}
+
+    def _beam_distances(self, hyp: Hypothesis) -> list[tuple[float, str, str]]:
+        """(normalised phoneme distance from the closest beam, command, phrase) of every
+        phrase of the language."""
+        pm = self._free_matcher
+        texts = [t for t in (hyp.text, *hyp.nbest) if normalize_text(t)]
+        heard = [pm.encode_hypothesis(t, self.lang) for t in texts]
+        codes, entries = pm.choices(None)
+        return [
+            (min(Levenshtein.distance(h, code) / max(1, len(code)) for h in heard), cmd, p)
+            for code, (cmd, p) in zip(codes, entries, strict=True)
+        ] if heard else []  # fmt: skip
+
+    def shortlist(self, hyp: Hypothesis) -> list[str]:
+        """The phrases to rescore for a decoded clip (Whisper with rescoring): per kind whose
+        free confidence is below `whisper.RESCORE_BELOW` and whose closest phrase is within
+        `RESCORE_FAR`, the RESCORE_PER_KIND phrases closest to any beam."""
+        from dronecoach.speech import whisper as wh
+
+        if not normalize_text(hyp.text):
+            return []
+        dists = self._beam_distances(hyp)
+        out: list[str] = []
+        for kind in KINDS:
+            _, x = self.free_evidence(hyp, kind)
+            if x is None or conf.free_confidence(x, self.lang) >= wh.RESCORE_BELOW:
+                continue
+            mine = sorted((dd, p) for dd, cmd, p in dists if kind_of(cmd) == kind)
+            if mine and mine[0][0] <= wh.RESCORE_FAR:
+                out += [p for _, p in mine[: wh.RESCORE_PER_KIND]]
+        return out
+
+    def rescored_evidence(self, hyp: Hypothesis, kind: str | None = None):
+        """((phrase, command) with the best log-likelihood ratio among the rescored phrases
+        of `kind`, `confidence.lr_features`), or None when none was rescored."""
+        cands = [
+            (lr, p, self._command_of[p])
+            for p, lr in hyp.rescored
+            if p in self._command_of and (kind is None or kind_of(self._command_of[p]) == kind)
+        ]
+        if not cands:
+            return None
+        lr, p, cmd = max(cands)
+        others = [v for v, _, c in cands if c != cmd]
+        dist = {q: dd for dd, _, q in self._beam_distances(hyp)}
+        x = conf.lr_features(lr, (lr - max(others)) if others else None, dist.get(p, 1.5))
+        return (p, cmd), x
 
     def free_evidence(self, hyp: Hypothesis, kind: str | None = None):
         """(phoneme match of the closest beam, free-recogniser feature vector) of a non-empty

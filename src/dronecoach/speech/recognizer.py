@@ -82,18 +82,26 @@ class Hypothesis:
     # log-probability of the best text, and the probability that the clip holds no speech.
     logprob: float | None = None
     no_speech: float | None = None
+    # Domain-constrained rescoring (Whisper with `rescore`): (phrase, log-likelihood ratio)
+    # of the shortlisted phrases, i.e. the phrase's summed token log-probability given the
+    # clip minus the same given silence; empty where the free decoding was sure or far from
+    # every phrase (`whisper.RESCORE_BELOW`, `RESCORE_FAR`).
+    rescored: tuple[tuple[str, float], ...] = ()
 
     def to_json(self) -> list:
         out = [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score,
                self.loop_frames]  # fmt: skip
-        if self.logprob is not None or self.no_speech is not None:
+        if self.logprob is not None or self.no_speech is not None or self.rescored:
             out += [self.logprob, self.no_speech]
+        if self.rescored:
+            out.append([[p, r] for p, r in self.rescored])
         return out
 
     @classmethod
     def from_json(cls, v: list) -> Hypothesis:
-        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:12])
+        rescored = tuple((str(p), float(r)) for p, r in v[12]) if len(v) > 12 else ()
+        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:12], rescored=rescored)
 
 
 def _ln(p: float) -> float | None:

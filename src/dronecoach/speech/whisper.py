@@ -12,6 +12,15 @@ Clips are decoded in batches (`decode_many`): one encoder call and one beam sear
 BATCH clips. The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
 trained on 30 s windows, so the window (`TUNED_WINDOW` per language, else `WINDOW_SECONDS`)
 is what decides cost and quality (measured in docs/voice.md). faster_whisper / ctranslate2 are imported only when a clip is decoded.
+
+Domain-constrained rescoring (`rescore=True`): for a clip whose free decoding is unsure, the
+pipeline shortlists the phrases closest to its beams (`SpeechPipeline.shortlist`), and each
+is scored under the clip's own encoder output with CTranslate2's `Whisper.align`: the sum of
+its tokens' log-probabilities after the start tokens, minus the same phrase's sum under a
+silent clip (a log-likelihood ratio: what the audio adds to the phrase, the language prior
+cancelled). Scored without the initial prompt: with it every listed phrase is copied almost
+for free and each candidate re-reads 140-200 prompt tokens (1.3 s per clip for 5 candidates
+against 0.14 s without, docs/voice.md).
 """
 
 from __future__ import annotations
@@ -50,6 +59,23 @@ CONTEXT = {"en": "Short spoken commands to a drone.", "es": "Órdenes cortas hab
 # rejection + false acceptance: en 3.4 + 2.2 % against 11.9 + 1.1 % without, es 3.4 + 2.2 %
 # against 6.8 + 8.9 %).
 TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
+# Rescoring (above): which clips and phrases get scored is decided by the pipeline at decode
+# time, so these are part of the fingerprint of a rescoring recogniser.
+RESCORE_VERSION = 1
+RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
+RESCORE_BELOW = 0.8  # rescored only where the free confidence of that kind is below this
+RESCORE_FAR = 0.9  # ... and its closest phrase is at most this far (normalised phonemes)
+LR_SILENCE_SECONDS = 1.0  # the reference clip: digital silence
+
+
+# Whether the pipeline rescores, per language: "lr" or "off", chosen on the tuning sets only
+# (`benchmarks/bench_whisper.py --rescore`, docs/voice.md).
+TUNED_RESCORE: dict[str, str] = {"en": "off", "es": "off"}
+
+
+def phrase_text(phrase: str) -> str:
+    """A phrase as Whisper writes a short utterance: leading space, capitalised, a period."""
+    return " " + phrase[:1].upper() + phrase[1:] + "."
 
 
 @lru_cache(maxsize=2)
@@ -70,6 +96,7 @@ class WhisperRecognizer:
         prompt: str | None = None,
         window: float | None = None,
         cache_dir: Path | None = None,
+        rescore: bool = False,
     ):
         if prompt not in PROMPTS:
             raise ValueError(f"prompt must be one of {PROMPTS}")
@@ -78,6 +105,8 @@ class WhisperRecognizer:
         self.window = TUNED_WINDOW.get(lang, WINDOW_SECONDS) if window is None else window
         self.text_lang = lang
         self.cache_dir = cache_dir
+        self.rescore = rescore
+        self._silence_scores: dict[str, float] = {}
 
     @cached_property
     def fingerprint(self) -> str:
@@ -91,6 +120,14 @@ class WhisperRecognizer:
         )
         if self.prompt:
             h.update(self._prompt_text.encode())
+        if self.rescore:  # the gate uses the confidence weights: they decide what is scored
+            from dronecoach.speech.confidence import FREE_WEIGHTS
+
+            h.update(
+                f" rescore v{RESCORE_VERSION} per-kind{RESCORE_PER_KIND} below{RESCORE_BELOW:g} "
+                f"far{RESCORE_FAR:g} silence{LR_SILENCE_SECONDS:g} "
+                f"weights{FREE_WEIGHTS.get(self.lang)}".encode()
+            )
         return h.hexdigest()[:24]
 
     @cached_property
@@ -137,8 +174,46 @@ class WhisperRecognizer:
         recogniser is free; the matcher restricts)."""
         return self.decode_many([samples])[0]
 
-    def decode_many(self, clips: list[np.ndarray]) -> list[Hypothesis]:
-        """Hypotheses of many clips, BATCH at a time (same results as one by one)."""
+    def _align_scores(self, enc: np.ndarray, phrases: list[str], frames: list[int]) -> list[float]:
+        """Summed token log-probability of each phrase (`phrase_text`) after the start tokens
+        (no prompt), given the encoder output row of each (one batched `align` call)."""
+        import ctranslate2
+
+        if not phrases:
+            return []
+        prompt = self._prompt_tokens  # (sets the tokenizer)
+        tok = self._tokenizer
+        start = prompt[-len(tok.sot_sequence) - 1 :]  # sot, language, task, no-timestamps
+        tokens = [tok.encode(phrase_text(p)) for p in phrases]
+        res = self._model.model.align(
+            ctranslate2.StorageView.from_array(np.ascontiguousarray(enc, dtype=np.float32)),
+            start, tokens, frames,
+        )  # fmt: skip
+        return [float(np.log(np.maximum(1e-12, np.asarray(r.text_token_probs))).sum()) for r in res]
+
+    def silence_scores(self, phrases: list[str]) -> list[float]:
+        """Each phrase's `_align_scores` under LR_SILENCE_SECONDS of digital silence (once
+        per phrase and process)."""
+        import ctranslate2
+
+        need = [p for p in dict.fromkeys(phrases) if p not in self._silence_scores]
+        if need:
+            x = np.zeros(int(LR_SILENCE_SECONDS * 16000), np.float32)
+            feats = self._features(x)[None]
+            enc = np.asarray(
+                self._model.model.encode(ctranslate2.StorageView.from_array(feats), to_cpu=True)
+            )
+            n = [feats.shape[-1]] * len(need)
+            got = self._align_scores(np.repeat(enc, len(need), 0), need, n)
+            self._silence_scores.update(zip(need, got, strict=True))
+        return [self._silence_scores[p] for p in phrases]
+
+    def decode_many(self, clips: list[np.ndarray], shortlist=None) -> list[Hypothesis]:
+        """Hypotheses of many clips, BATCH at a time (same results as one by one).
+        `shortlist` (with `rescore`): hypothesis -> phrases to rescore (empty: none); their
+        log-likelihood ratios go into `Hypothesis.rescored`."""
+        import dataclasses
+
         import ctranslate2
 
         out: list[Hypothesis] = []
@@ -155,13 +230,33 @@ class WhisperRecognizer:
                 return_no_speech_prob=True, suppress_blank=True, sampling_temperature=1.0,
                 sampling_topk=1,
             )  # fmt: skip
+            hyps = []
             for c, r in zip(chunk, res, strict=True):
                 texts = [tok.decode([t for t in s if t < tok.eot]).strip() for s in r.sequences_ids]
                 score = float(r.scores[0]) if r.scores else None
-                out.append(
+                hyps.append(
                     Hypothesis(
                         texts[0] if texts else "", tuple(texts[1:]), self.lang,
                         frames=len(c) // 160, logprob=score, no_speech=float(r.no_speech_prob),
                     )
                 )  # fmt: skip
+            if self.rescore and shortlist is not None:
+                lists = [list(shortlist(h)) for h in hyps]
+                if any(lists):
+                    e = np.asarray(enc)
+                    rows = [j for j, ph in enumerate(lists) for _ in ph]
+                    flat = [p for ph in lists for p in ph]
+                    n = feats.shape[-1]
+                    frames = [min(n, max(1, len(chunk[j]) // 160)) for j in rows]
+                    got = self._align_scores(e[rows], flat, frames)
+                    sil = self.silence_scores(flat)
+                    k = 0
+                    for j, ph in enumerate(lists):
+                        if ph:
+                            lr = tuple(
+                                (p, round(got[k + q] - sil[k + q], 4)) for q, p in enumerate(ph)
+                            )
+                            hyps[j] = dataclasses.replace(hyps[j], rescored=lr)
+                            k += len(ph)
+            out += hyps
         return out
