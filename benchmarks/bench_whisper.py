@@ -71,6 +71,12 @@ def main() -> None:
         "install asterisk-core-sounds-en-wav asterisk-core-sounds-es-wav asterisk-prompt-es-co)",
     )
     ap.add_argument("--human-every", type=int, default=1)
+    ap.add_argument(
+        "--no-refit",
+        action="store_true",
+        help="judge the --protocol run with the shipped weights (FREE_WEIGHTS, LR_WEIGHTS) "
+        "instead of refitting them on its tuning sets",
+    )
     ap.add_argument("--held-out-every", type=int, default=2)
     ap.add_argument("--conditions-every", type=int, default=4)
     ap.add_argument(
@@ -190,6 +196,15 @@ def protocol(args) -> None:
         kw["rescore"] = args.protocol_rescore
     if kw:
         pr.PipelineOptions = functools.partial(PipelineOptions, **kw)
+    free = functools.partial(PipelineOptions, **{**kw, "rescore": "off"})
+
+    class Free(pr.Decoded):
+        """The same decodings judged by the free route alone (side by side)."""
+
+        @property
+        def options(self):
+            return free(recognizer="whisper")
+
     d = load_dictionary()
     cache = default_cache_dir()
     sets, skipped = [], []
@@ -203,7 +218,12 @@ def protocol(args) -> None:
         print(f"{rec}: decoded in {time.time() - t0:.0f} s", flush=True)
         sets += got
         skipped += skip
-        if rec == "whisper":
+        if rec == "whisper" and args.protocol_rescore != "off":
+            sets += [
+                Free(s.name, s.lang, s.in_domain, s.clips, s.kinds, s.hyps, s.seconds, "whisper-free")
+                for s in got
+            ]  # fmt: skip
+        if rec == "whisper" and not args.no_refit:
             for lang in args.lang:
                 mine = [s for s in got if s.lang == lang]
                 xs, ys = pr.training_data(mine, d, lang)
@@ -300,7 +320,7 @@ def fit_lr(d, lang, inst, opts, belows=(0.5, 0.65, 0.8)) -> bool:
           f"acceptance {base[2]:.1f} %: cost {base[0] + base[2]:.1f}", flush=True)  # fmt: skip
     best = (base[0] + base[2], None)
     for below in belows:
-        conf.LR_BELOW = below
+        conf.LR_BELOW[lang] = below
         xs, ys = [], []
         for h, k, pos, cmd in inst:
             if not h.rescored or not normalize(h):
@@ -327,10 +347,10 @@ def fit_lr(d, lang, inst, opts, belows=(0.5, 0.65, 0.8)) -> bool:
     if best[1] is None:
         print(f"   {lang}: the tuning sets do not choose rescoring (no setting beats "
               f"{base[0] + base[2]:.1f})", flush=True)  # fmt: skip
-        conf.LR_BELOW = belows[0]
+        conf.LR_BELOW[lang] = belows[0]
         return False
     below, w, c = best[1]
-    conf.LR_BELOW, conf.LR_WEIGHTS[lang] = below, w
+    conf.LR_BELOW[lang], conf.LR_WEIGHTS[lang] = below, w
     print(f"   {lang}: chosen LR_BELOW = {below}, LR_WEIGHTS[{lang!r}] = {w}: not right "
           f"{c[0]:.1f} % (rejected {c[1]:.1f}), false acceptance {c[2]:.1f} %: cost "
           f"{c[0] + c[2]:.1f} against {base[0] + base[2]:.1f}", flush=True)  # fmt: skip

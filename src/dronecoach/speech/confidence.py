@@ -173,10 +173,15 @@ LR_FEATURES: tuple[str, ...] = ("log_likelihood_ratio", "lr_margin", "phone_dist
 LR_SIGNS: tuple[int, ...] = (1, 1, -1)
 LR_SCALE = 10.0
 LR_NO_RIVAL = 1.0  # margin (scaled) when no phrase of another command was shortlisted
-LR_BELOW = 0.5  # the free confidence under which the constrained score is consulted
+# Fitted on the tuning sets only: the project corpus at 40 and 20 dB, every 2nd clip (234 per
+# language), and the tuning rejection set (45 clips, each as both kinds), decoded with the
+# shipped FREE_WEIGHTS' gate; LR_BELOW (0.5 / 0.65 / 0.8) and the bias shift chosen there to
+# minimise (in-domain clips not delivered right + false acceptance) of the combined rule
+# (`benchmarks/bench_whisper.py --every 2 --snr 40 20 --rescore`, docs/voice.md).
+LR_BELOW: dict[str, float] = {"en": 0.5, "es": 0.65}  # free confidence under which it is used
 LR_WEIGHTS: dict[str, tuple[float, ...]] = {
-    "en": (1.0, 1.0, -4.0, 0.0),
-    "es": (1.0, 1.0, -4.0, 0.0),
+    "en": (2.1188, 1.8698, 0.0, -2.852 + 1.25),
+    "es": (2.7233, 0.6802, -0.4565, -2.4887 + 0.5),
 }
 
 

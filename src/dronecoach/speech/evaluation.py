@@ -8,6 +8,10 @@
   cmu_us_slt_arctic_hts); for Spanish, where neither Debian nor PyPI offer a second engine
   here, espeak-ng's Klatt synthesisers and named voice variants that the corpus never uses,
   at rates outside the corpus's range. Each voice says every phrasing of every command once.
+- *held-out, second engine* (Spanish, optional): Kokoro-82M, a neural synthesiser shipped
+  whole on PyPI, speaking espeak-ng's Spanish IPA with its five (Japanese) voice styles at
+  five speeds (`kokoro.py`; `second_engine_clips`). Reported as a set of its own, beside the
+  Klatt set, not instead of it; skipped where its packages are not installed.
 - *conditions*: the held-out clips as a person at a laptop sounds: a room (reverberation,
   RT60 about 0.4 s), a band-limited microphone (300-3400 Hz), pitch shifted up and down
   (other speakers).
@@ -22,6 +26,7 @@ Engines that are not installed are skipped, and the report says which.
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import subprocess
 import tempfile
@@ -40,10 +45,11 @@ class Voice:
     """A synthetic voice of some engine: name, engine, its voice id, rate (wpm) and pitch."""
 
     name: str
-    engine: str  # "flite" | "festival" | "espeak"
+    engine: str  # "flite" | "festival" | "espeak" | "kokoro"
     voice: str
-    rate: int = 160
+    rate: int = 160  # words per minute; kokoro: speed in percent
     pitch: int = 50
+    lang: str = "en"  # kokoro: the language of the IPA it is given
 
 
 HELD_OUT: dict[str, tuple[Voice, ...]] = {
@@ -68,6 +74,17 @@ HELD_OUT: dict[str, tuple[Voice, ...]] = {
         Voice("esv-anika", "espeak", "es+anika", 180, 80),
     ),
 }
+# A second engine's voices, a set of their own (kokoro.py): Kokoro-82M's five voice styles,
+# each at its own speed (percent), speaking Spanish IPA.
+SECOND_ENGINE: dict[str, tuple[Voice, ...]] = {
+    "es": tuple(
+        Voice(f"kokoro-{v}", "kokoro", v, rate, lang="es")
+        for v, rate in (
+            ("jf_alpha", 100), ("jf_gongitsune", 90), ("jf_nezumi", 110),
+            ("jf_tebukuro", 95), ("jm_kumo", 105),
+        )
+    ),
+}  # fmt: skip
 # Out-of-domain sentences: the tuning ones are used for fitting the confidence; the held-out
 # ones only for measuring it.
 TUNING_OOD: dict[str, tuple[str, ...]] = {
@@ -100,6 +117,10 @@ def _seed(*parts: object) -> int:
 def engine_available(engine: str) -> bool:
     if engine == "espeak":
         return True
+    if engine == "kokoro":
+        from dronecoach.speech import kokoro
+
+        return kokoro.available()
     return shutil.which("flite" if engine == "flite" else "text2wave") is not None
 
 
@@ -112,6 +133,11 @@ def synthesize(text: str, voice: Voice) -> np.ndarray:
 
         raw, sr = espeak.synthesize(text, voice.voice, voice.rate, voice.pitch)
         return resample(raw.astype(np.float64), sr)
+    if voice.engine == "kokoro":
+        from dronecoach.speech import kokoro
+
+        raw, sr = kokoro.synthesize(text, voice.voice, voice.rate / 100, voice.lang)
+        return resample(raw * 32768.0, sr)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "x.wav"
         if voice.engine == "flite":
@@ -148,6 +174,43 @@ def held_out_clips(
                 clips.append(
                     Clip(Path(f"held-out/{lang}/{cmd}/{v.name}-p{i + 1}.wav"), lang, cmd, x)
                 )
+    return clips, skipped
+
+
+def second_engine_clips(
+    dictionary: Dictionary, lang: str, seed: int = 0
+) -> tuple[list[Clip], list[str]]:
+    """The second engine's held-out clips (`SECOND_ENGINE`; none for a language without
+    one), as `held_out_clips` makes them: (clips, voices skipped). Kept in the cache folder
+    (about 1 s of CPU per clip to synthesise), keyed by model, voices, phrases and seed."""
+    from dronecoach.speech import kokoro
+    from dronecoach.speech.config import default_cache_dir
+
+    voices = SECOND_ENGINE.get(lang, ())
+    if not voices:
+        return [], []
+    if not engine_available("kokoro"):
+        return [], [v.name for v in voices]
+    key = hashlib.sha256(
+        repr((kokoro.MODEL_SHA256, voices, dictionary.digest(), lang, seed)).encode()
+    ).hexdigest()[:16]
+    path = default_cache_dir() / f"held-out-second-engine-{lang}-{key}.npz"
+    if path.is_file():
+        with np.load(path) as z:
+            names = [str(n) for n in z["names"]]
+            commands = [str(c) for c in z["commands"]]
+            return [
+                Clip(Path(n), lang, c, z[f"x{i}"]) for i, (n, c) in enumerate(zip(names, commands, strict=True))
+            ], []  # fmt: skip
+    clips, skipped = held_out_clips(dictionary, lang, seed, voices)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+    np.savez(
+        tmp, names=np.array([str(c.path) for c in clips]),
+        commands=np.array([c.command for c in clips]),
+        **{f"x{i}": c.samples for i, c in enumerate(clips)},
+    )  # fmt: skip
+    os.replace(tmp, path)
     return clips, skipped
 
 

@@ -290,7 +290,11 @@ class SpeechPipeline:
         d = float(x[conf.FREE_FEATURES.index("phone_distance")])
         c = conf.free_confidence(x, self.lang)
         phrase, command, how = m.phrase, m.command, ""
-        if hyp.rescored and c < conf.LR_BELOW and getattr(self.recognizer, "rescore", False):
+        if (
+            hyp.rescored
+            and c < conf.LR_BELOW.get(self.lang, 0.5)
+            and getattr(self.recognizer, "rescore", False)
+        ):
             got = self.rescored_evidence(hyp, kind)
             if got is not None:
                 (p_lr, cmd_lr), xr = got

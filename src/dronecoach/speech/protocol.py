@@ -78,6 +78,11 @@ def build_sets(
         skipped += skip
         held = held[::held_out_every]
         sets.append(Decoded("held-out", lang, True, held, []))
+        second, skip = ev.second_engine_clips(dictionary, lang)
+        skipped += skip
+        if second:
+            second = second[::held_out_every]
+            sets.append(Decoded("held-out, second engine (Kokoro-82M)", lang, True, second, []))
         clips, skip = ev.obvious_clips(dictionary, lang)
         skipped += skip
         sets.append(Decoded("obvious (espeak-ng stock voices)", lang, True, clips, []))

@@ -70,7 +70,7 @@ LR_SILENCE_SECONDS = 1.0  # the reference clip: digital silence
 
 # Whether the pipeline rescores, per language: "lr" or "off", chosen on the tuning sets only
 # (`benchmarks/bench_whisper.py --rescore`, docs/voice.md).
-TUNED_RESCORE: dict[str, str] = {"en": "off", "es": "off"}
+TUNED_RESCORE: dict[str, str] = {"en": "lr", "es": "lr"}
 
 
 def phrase_text(phrase: str) -> str:
