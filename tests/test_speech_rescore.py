@@ -1,0 +1,156 @@
+"""Whisper's domain-constrained rescoring (a likelihood ratio against silence): the judging
+rule on hand-made hypotheses (no model), the cache key, and the real model on a few clips."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dronecoach.speech import confidence as conf
+from dronecoach.speech import whisper as wh
+from dronecoach.speech.dictionary import load_dictionary
+from dronecoach.speech.pipeline import PipelineOptions, SpeechPipeline
+from dronecoach.speech.recognizer import Hypothesis
+
+
+@pytest.fixture(scope="module")
+def d():
+    return load_dictionary()
+
+
+@pytest.fixture(scope="module")
+def lr(d):
+    return {lg: SpeechPipeline(d, lg, PipelineOptions(recognizer="whisper", rescore="lr"))
+            for lg in ("en", "es")}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def off(d):
+    return SpeechPipeline(d, "es", PipelineOptions(recognizer="whisper", rescore="off"))
+
+
+def misheard(rescored):
+    """A Spanish "atrás" as Whisper base mis-hears it: the free route rejects it."""
+    return Hypothesis("Gracias.", ("gracias,", "Las."), "es", frames=90, logprob=-1.4,
+                      no_speech=0.5, rescored=tuple(rescored))  # fmt: skip
+
+
+def test_a_misheard_command_with_a_clear_ratio_is_rescued_and_says_so(lr, off):
+    h = misheard([("atrás", 12.0), ("hacia atrás", 1.0), ("gracias", -8.0)])
+    free = off.judge(h, "action")
+    assert free.command is None  # the free route alone rejects it
+    u = lr["es"].judge(h, "action")
+    assert u.command == "back" and u.phrase == "atrás" and u.confidence >= 0.5, u
+    # judged with rescoring off, the stored ratios are ignored
+    assert off.judge(h, "action") == free
+
+
+def test_a_weak_ratio_leaves_the_rejection_standing(lr):
+    h = misheard([("atrás", 0.5), ("ve atrás", 0.2), ("alto", 0.4)])
+    u = lr["es"].judge(h, "action")
+    assert u.command is None and "confidence" in u.reason
+
+
+def test_far_speech_is_not_rescored_and_stays_rejected(lr):
+    h = Hypothesis("¿Dónde está la cocina de mi abuela?", (), "es", frames=200, logprob=-0.3,
+                   no_speech=0.1)  # fmt: skip
+    assert lr["es"].shortlist(h) == []  # far from every phrase: nothing to score
+    assert lr["es"].judge(h, "action").command is None
+
+
+def test_only_the_kind_asked_for_is_considered(lr):
+    h = misheard([("atrás", 12.0), ("muy bien", 15.0)])
+    assert lr["es"].judge(h, "action").command == "back"
+    u = lr["es"].judge(h, "evaluation")
+    assert u.command in (None, "well") and u.phrase in ("muy bien", None) or u.command is None
+
+
+def test_a_sure_free_decoding_is_left_alone(lr):
+    h = Hypothesis("gira a la izquierda", ("gira a la izquierda,",) * 2, "es", frames=100,
+                   logprob=-0.1, no_speech=0.05, rescored=(("ve a la derecha", 30.0),))  # fmt: skip
+    u = lr["es"].judge(h, "action")
+    assert u.command == "turn_left"
+
+
+def test_the_shortlist_is_per_unsure_kind_and_short(lr):
+    h = misheard([])
+    got = lr["es"].shortlist(h)
+    assert 0 < len(got) <= 2 * wh.RESCORE_PER_KIND and len(set(got)) == len(got)
+    assert "atrás" in got or "hacia atrás" in got
+
+
+def test_rescored_hypotheses_survive_the_cache_layout():
+    h = misheard([("atrás", 12.25), ("ve atrás", -1.5)])
+    assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h
+    old = Hypothesis("x", (), "en", frames=3)  # pocketsphinx's layout, no Whisper fields
+    assert Hypothesis.from_json(json.loads(json.dumps(old.to_json()))) == old
+
+
+def test_the_cache_key_names_the_rescoring_and_its_gate(d, monkeypatch):
+    a = wh.WhisperRecognizer(d, "es", "phrases").fingerprint
+    b = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    assert a != b
+    monkeypatch.setitem(conf.FREE_WEIGHTS, "es", (0.0,) * 6)  # the gate uses the weights
+    assert wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint != b
+    monkeypatch.setattr(wh, "RESCORE_BELOW", 0.3)
+    assert wh.WhisperRecognizer(d, "es", "phrases").fingerprint == a  # off: unchanged
+
+
+def test_every_rescoring_weight_has_its_sign():
+    for w in conf.LR_WEIGHTS.values():
+        assert all(s * v >= 0 for s, v in zip(conf.LR_SIGNS, w[:-1], strict=True))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.floats(-40, 40), st.floats(0, 30), st.one_of(st.none(), st.floats(-20, 20)),
+       st.floats(0, 2), st.sampled_from(["en", "es"]))  # fmt: skip
+def test_lr_confidence_is_monotone_in_the_ratio(r, up, margin, dist, lang):
+    """A phrase the audio supports more (same margin and distance) never gets less."""
+    lo = conf.lr_confidence(conf.lr_features(r, margin, dist), lang)
+    hi = conf.lr_confidence(conf.lr_features(r + up, margin, dist), lang)
+    assert hi >= lo - 1e-12 and 0.0 <= lo <= 1.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["atrás", "alto", "muy bien", "nada", ""]),
+                          st.floats(-50, 50)), max_size=6),
+       st.sampled_from([None, "action", "evaluation"]))  # fmt: skip
+def test_any_rescoring_gives_a_command_or_a_reason(lr, rescored, kind):
+    u = lr["es"].judge(misheard(rescored), kind)
+    assert 0.0 <= u.confidence <= 1.0 and (u.command is None) == (u.reason is not None)
+    assert kind is None or u.command is None or u.kind == kind
+
+
+needs_espeak = pytest.mark.skipif(
+    subprocess.run(["which", "espeak-ng"], capture_output=True).returncode != 0,
+    reason="the espeak-ng command line makes the clips",
+)
+
+
+@needs_espeak
+def test_the_real_model_rescores_unsure_clips_batched_as_one_by_one(lr):
+    """Whisper base itself: an unsure clip gets ratios for exactly its shortlist (the best
+    for what was said where it is shortlisted); batched decoding gives the same ratios as
+    one by one."""
+    from dronecoach.speech.evaluation import stock_espeak
+
+    p = lr["es"]
+    xs = [stock_espeak("atrás", "es", 230), stock_espeak("sube", "es"), np.zeros(8000, np.int16)]
+    batch = p.hear_many(xs, [None] * 3)
+    assert batch == [p.hear(x) for x in xs]
+    assert batch[2].rescored == ()  # silence is not decoded at all
+    scored = [h for h in batch[:2] if h.rescored]
+    assert scored, batch
+    for h in scored:
+        assert set(dict(h.rescored)) == set(p.shortlist(h))
+        assert all(np.isfinite(v) for _, v in h.rescored)
+    fast = dict(batch[0].rescored) if batch[0].rescored else {}
+    if "atrás" in fast:  # what was said is more likely under the clip than under silence
+        assert fast["atrás"] > 0 and fast["atrás"] == max(fast.values())
+    u = p.judge(batch[0], "action")  # "Gracias." for a fast "atrás": rescued or not, said why
+    assert u.command in (None, "back") and (u.command is None) == (u.reason is not None)
