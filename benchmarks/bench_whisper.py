@@ -372,6 +372,7 @@ def rescore_tuning(args) -> None:
     for snr in args.snr:
         if not all((root / snr_dir(snr) / lg).is_dir() for lg in args.lang):
             build_corpus(root, d, args.lang, (snr,), 0)
+    whisper.RESCORE_BELOW = 0.8  # wide enough for every LR_BELOW tried
     opts = PipelineOptions(recognizer="whisper", rescore="lr", threshold=0.0)
     for lang in args.lang:
         clips = [

@@ -67,7 +67,7 @@ def test_only_the_kind_asked_for_is_considered(lr):
     h = misheard([("atrás", 12.0), ("muy bien", 15.0)])
     assert lr["es"].judge(h, "action").command == "back"
     u = lr["es"].judge(h, "evaluation")
-    assert u.command in (None, "well") and u.phrase in ("muy bien", None) or u.command is None
+    assert (u.command in (None, "well") and u.phrase in ("muy bien", None)) or u.command is None
 
 
 def test_a_sure_free_decoding_is_left_alone(lr):
@@ -96,6 +96,8 @@ def test_the_cache_key_names_the_rescoring_and_its_gate(d, monkeypatch):
     b = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
     assert a != b
     monkeypatch.setitem(conf.FREE_WEIGHTS, "es", (0.0,) * 6)  # the gate uses the weights
+    assert wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint != b
+    monkeypatch.setitem(conf.LR_BELOW, "es", 0.3)  # the gate follows the rule's LR_BELOW
     assert wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint != b
     monkeypatch.setattr(wh, "RESCORE_BELOW", 0.3)
     assert wh.WhisperRecognizer(d, "es", "phrases").fingerprint == a  # off: unchanged

@@ -329,7 +329,7 @@ class SpeechPipeline:
 
     def shortlist(self, hyp: Hypothesis) -> list[str]:
         """The phrases to rescore for a decoded clip (Whisper with rescoring): per kind whose
-        free confidence is below `whisper.RESCORE_BELOW` and whose closest phrase is within
+        free confidence is below the recogniser's `gate` and whose closest phrase is within
         `RESCORE_FAR`, the RESCORE_PER_KIND phrases closest to any beam."""
         from dronecoach.speech import whisper as wh
 
@@ -339,7 +339,7 @@ class SpeechPipeline:
         out: list[str] = []
         for kind in KINDS:
             _, x = self.free_evidence(hyp, kind)
-            if x is None or conf.free_confidence(x, self.lang) >= wh.RESCORE_BELOW:
+            if x is None or conf.free_confidence(x, self.lang) >= self.recognizer.gate:
                 continue
             mine = sorted((dd, p) for dd, cmd, p in dists if kind_of(cmd) == kind)
             if mine and mine[0][0] <= wh.RESCORE_FAR:

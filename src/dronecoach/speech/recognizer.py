@@ -85,7 +85,7 @@ class Hypothesis:
     # Domain-constrained rescoring (Whisper with `rescore`): (phrase, log-likelihood ratio)
     # of the shortlisted phrases, i.e. the phrase's summed token log-probability given the
     # clip minus the same given silence; empty where the free decoding was sure or far from
-    # every phrase (`whisper.RESCORE_BELOW`, `RESCORE_FAR`).
+    # every phrase (`WhisperRecognizer.gate`, `whisper.RESCORE_FAR`).
     rescored: tuple[tuple[str, float], ...] = ()
 
     def to_json(self) -> list:

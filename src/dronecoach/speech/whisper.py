@@ -63,7 +63,11 @@ TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 # time, so these are part of the fingerprint of a rescoring recogniser.
 RESCORE_VERSION = 1
 RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
-RESCORE_BELOW = 0.8  # rescored only where the free confidence of that kind is below this
+# Rescored only where the free confidence of that kind is below the gate: the language's
+# `confidence.LR_BELOW`, the only clips the judging rule consults (None), or a wider one to
+# explore the rule on the tuning sets (`bench_whisper.py --rescore` sets 0.8). A gate of 0.8
+# scored 82 % of the Spanish protocol's clips; LR_BELOW gives the same judgements for less.
+RESCORE_BELOW: float | None = None
 RESCORE_FAR = 0.9  # ... and its closest phrase is at most this far (normalised phonemes)
 LR_SILENCE_SECONDS = 1.0  # the reference clip: digital silence
 
@@ -124,7 +128,7 @@ class WhisperRecognizer:
             from dronecoach.speech.confidence import FREE_WEIGHTS
 
             h.update(
-                f" rescore v{RESCORE_VERSION} per-kind{RESCORE_PER_KIND} below{RESCORE_BELOW:g} "
+                f" rescore v{RESCORE_VERSION} per-kind{RESCORE_PER_KIND} below{self.gate:g} "
                 f"far{RESCORE_FAR:g} silence{LR_SILENCE_SECONDS:g} "
                 f"weights{FREE_WEIGHTS.get(self.lang)}".encode()
             )
@@ -173,6 +177,13 @@ class WhisperRecognizer:
         """Hypothesis of one clip (16 kHz mono, int16 or float); `kind` is not used (the
         recogniser is free; the matcher restricts)."""
         return self.decode_many([samples])[0]
+
+    @property
+    def gate(self) -> float:
+        """The free confidence under which a kind's phrases are rescored."""
+        from dronecoach.speech.confidence import LR_BELOW
+
+        return LR_BELOW.get(self.lang, 0.5) if RESCORE_BELOW is None else RESCORE_BELOW
 
     def _align_scores(self, enc: np.ndarray, phrases: list[str], frames: list[int]) -> list[float]:
         """Summed token log-probability of each phrase (`phrase_text`) after the start tokens
