@@ -107,7 +107,16 @@ def main() -> None:
         help="Whisper's rescoring in the --protocol run (lr: its weights are fitted on the "
         "tuning sets there, as FREE_WEIGHTS are)",
     )
+    ap.add_argument(
+        "--rescore-cost",
+        action="store_true",
+        help="CPU per clip of the free route and of the rescoring, fresh decodes of the same "
+        "clips (every 4th tuning clip at 40 dB + every 2nd tuning rejection clip), alternately, "
+        "twice, in one process",
+    )
     args = ap.parse_args()
+    if args.rescore_cost:
+        return rescore_cost(args.lang)
     if args.rescore and not args.protocol:
         return rescore_tuning(args)
     if args.breakdown:
@@ -393,6 +402,35 @@ def rescore_tuning(args) -> None:
         ]
         inst += [(h, k, False, None) for (h, _) in hyps_ood for k in ("action", "evaluation")]
         fit_lr(d, lang, inst, opts)
+
+
+def rescore_cost(langs: list[str]) -> None:
+    """What the rescoring adds to a clip's CPU (nothing cached; a warm-up decode first)."""
+    d = load_dictionary()
+    root = default_cache_dir() / f"corpus-{d.digest()}-seed0"
+    if not all((root / snr_dir(40.0) / lg).is_dir() for lg in langs):
+        build_corpus(root, d, langs, (40.0,), 0)
+    for lang in langs:
+        clips = load_clip_set(root / snr_dir(40.0), d, [lang]).clips[::4]
+        ood = ev.rejection_clips(lang, "tuning")[0][::2]
+        both = clips + ood
+        kinds = [kind_of(c.command) for c in clips] + ["action"] * len(ood)
+        for rep in range(2):
+            for mode in ("off", "lr"):
+                opts = PipelineOptions(recognizer="whisper", rescore=mode)
+                p = pipeline_for(d, lang, opts)
+                p.hear_many([both[0].samples], [None])  # warm-up: the model load
+                if mode == "lr" and rep == 0:
+                    t = time.process_time()
+                    p.recognizer.silence_scores([ph for _, ph in d.entries(lang)])
+                    print(f"{lang}: silence scores of all {len(d.entries(lang))} phrases, once "
+                          f"per process: {time.process_time() - t:.2f} s", flush=True)  # fmt: skip
+                t = time.process_time()
+                out = recognize_clips(both, d, opts, None, kinds=kinds)
+                ms = 1000 * (time.process_time() - t) / len(both)
+                n = sum(bool(h.rescored) for h, _ in out)
+                print(f"{lang} rescore={mode} round {rep + 1}: {len(clips)} tuning + {len(ood)} "
+                      f"rejection clips, {ms:.0f} ms CPU per clip, {n} rescored", flush=True)  # fmt: skip
 
 
 def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
