@@ -6,6 +6,8 @@
     python benchmarks/bench_whisper.py --every 16 --window 4 6 10 --prompt phrases --no-cache
                                                     # the accuracy/CPU curve (docs/voice.md)
     python benchmarks/bench_whisper.py --breakdown --lang en   # encoder vs beam search CPU
+    python benchmarks/bench_whisper.py --every 4 --rescore      # likelihood-ratio rescoring:
+                                     # fit LR_WEIGHTS, choose LR_BELOW, adopt or not (tuning)
 
 Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
 rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
@@ -69,6 +71,12 @@ def main() -> None:
         "install asterisk-core-sounds-en-wav asterisk-core-sounds-es-wav asterisk-prompt-es-co)",
     )
     ap.add_argument("--human-every", type=int, default=1)
+    ap.add_argument(
+        "--no-refit",
+        action="store_true",
+        help="judge the --protocol run with the shipped weights (FREE_WEIGHTS, LR_WEIGHTS) "
+        "instead of refitting them on its tuning sets",
+    )
     ap.add_argument("--held-out-every", type=int, default=2)
     ap.add_argument("--conditions-every", type=int, default=4)
     ap.add_argument(
@@ -83,7 +91,34 @@ def main() -> None:
         help="CPU of the encoder and of the beam search per clip, by window, beams and "
         "prompt (24 tuning clips, batched as decoding is; nothing cached)",
     )
+    ap.add_argument(
+        "--rescore",
+        action="store_true",
+        help="decode the tuning sets with the likelihood-ratio rescoring, fit its weights and "
+        "compare with the free route on the same clips (tuning sets only)",
+    )
+    ap.add_argument(
+        "--snr", type=float, nargs="+", default=[40.0], help="corpus levels (with --rescore)"
+    )
+    ap.add_argument(
+        "--protocol-rescore",
+        choices=["tuned", "off", "lr"],
+        default="tuned",
+        help="Whisper's rescoring in the --protocol run (lr: its weights are fitted on the "
+        "tuning sets there, as FREE_WEIGHTS are)",
+    )
+    ap.add_argument(
+        "--rescore-cost",
+        action="store_true",
+        help="CPU per clip of the free route and of the rescoring, fresh decodes of the same "
+        "clips (every 4th tuning clip at 40 dB + every 2nd tuning rejection clip), alternately, "
+        "twice, in one process",
+    )
     args = ap.parse_args()
+    if args.rescore_cost:
+        return rescore_cost(args.lang)
+    if args.rescore and not args.protocol:
+        return rescore_tuning(args)
     if args.breakdown:
         return breakdown(args.lang)
     if args.cached_only:
@@ -157,16 +192,28 @@ def _cached_only() -> None:
 
 def protocol(args) -> None:
     """The protocol per recogniser, fitted and thresholded on its tuning sets only."""
+    import functools
     from pathlib import Path
 
     from dronecoach.speech import protocol as pr
     from dronecoach.speech.report import write_protocol_report
 
+    kw = {}
     if args.protocol_prompt != "tuned":
-        import functools
+        kw["prompt"] = None if args.protocol_prompt == "none" else args.protocol_prompt
+    if args.protocol_rescore != "tuned":
+        kw["rescore"] = args.protocol_rescore
+    if kw:
+        pr.PipelineOptions = functools.partial(PipelineOptions, **kw)
+    free = functools.partial(PipelineOptions, **{**kw, "rescore": "off"})
 
-        prompt = None if args.protocol_prompt == "none" else args.protocol_prompt
-        pr.PipelineOptions = functools.partial(PipelineOptions, prompt=prompt)
+    class Free(pr.Decoded):
+        """The same decodings judged by the free route alone (side by side)."""
+
+        @property
+        def options(self):
+            return free(recognizer="whisper")
+
     d = load_dictionary()
     cache = default_cache_dir()
     sets, skipped = [], []
@@ -180,7 +227,12 @@ def protocol(args) -> None:
         print(f"{rec}: decoded in {time.time() - t0:.0f} s", flush=True)
         sets += got
         skipped += skip
-        if rec == "whisper":
+        if rec == "whisper" and args.protocol_rescore != "off":
+            sets += [
+                Free(s.name, s.lang, s.in_domain, s.clips, s.kinds, s.hyps, s.seconds, "whisper-free")
+                for s in got
+            ]  # fmt: skip
+        if rec == "whisper" and not args.no_refit:
             for lang in args.lang:
                 mine = [s for s in got if s.lang == lang]
                 xs, ys = pr.training_data(mine, d, lang)
@@ -192,6 +244,15 @@ def protocol(args) -> None:
                 conf.FREE_WEIGHTS[lang] = shifted
                 print(f"whisper {lang}: fitted on {len(xs)} tuning clips: {w}; threshold {t:g} "
                       f"-> FREE_WEIGHTS[{lang!r}] = {shifted}", flush=True)  # fmt: skip
+                opts = pr.PipelineOptions(recognizer="whisper", threshold=0.0)
+                if harness.pipeline_for(d, lang, opts).recognizer.rescore:
+                    inst = [
+                        (h, k, s.in_domain, c.command)
+                        for s in mine
+                        if s.name.startswith("tuning") or s.name == "rejection (tuning)"
+                        for c, h, k in zip(s.clips, s.hyps, s.kinds, strict=True)
+                    ]
+                    fit_lr(d, lang, inst, opts)
     out = Path(args.protocol)
     lines = write_protocol_report(sets, d, out, 0.5, sorted(set(skipped)))
     (out / "protocol.md").write_text("\n".join(lines), "utf-8")
@@ -235,6 +296,141 @@ def breakdown(langs: list[str]) -> None:
             print(f"{lang} window {window} s, beam {beam}, prompt {name} ({len(prompt)} tokens): "
                   f"encoder {1000 * enc_s / n:.0f} ms, beam search {1000 * gen_s / n:.0f} ms "
                   f"per clip", flush=True)  # fmt: skip
+
+
+def cost(p, inst) -> tuple[float, float, float]:
+    """(in-domain not delivered right %, of which rejected %, false acceptance %) of
+    (hypothesis, kind, in-domain, intended command) instances judged by pipeline `p`."""
+    wrong = fr = fa = n_in = n_out = 0
+    for h, k, pos, cmd in inst:
+        u = p.judge(h, k)
+        if pos:
+            n_in += 1
+            wrong += u.command != cmd
+            fr += u.command is None
+        else:
+            n_out += 1
+            fa += u.command is not None
+    return 100 * wrong / max(1, n_in), 100 * fr / max(1, n_in), 100 * fa / max(1, n_out)
+
+
+def fit_lr(d, lang, inst, opts, belows=(0.5, 0.65, 0.8)) -> bool:
+    """Fit LR_WEIGHTS[lang] on tuning instances, choose LR_BELOW and the bias shift that
+    minimise (in-domain not right + false acceptance) of the combined rule, and compare with
+    the free route alone on the same instances. Returns whether the tuning sets choose it."""
+    from dataclasses import replace
+
+    p_lr = pipeline_for(d, lang, replace(opts, rescore="lr", threshold=0.5))
+    p_off = pipeline_for(d, lang, replace(opts, rescore="off", threshold=0.5))
+    base = cost(p_off, inst)
+    n_rescored = sum(bool(h.rescored) for h, *_ in inst)
+    print(f"   {lang} rescoring: {n_rescored} of {len(inst)} tuning instances have a shortlist; "
+          f"free route alone: not right {base[0]:.1f} % (rejected {base[1]:.1f}), false "
+          f"acceptance {base[2]:.1f} %: cost {base[0] + base[2]:.1f}", flush=True)  # fmt: skip
+    best = (base[0] + base[2], None)
+    for below in belows:
+        conf.LR_BELOW[lang] = below
+        xs, ys = [], []
+        for h, k, pos, cmd in inst:
+            if not h.rescored or not normalize(h):
+                continue
+            _, x = p_off.free_evidence(h, k)
+            if x is None or conf.free_confidence(x, lang) >= below:
+                continue
+            got = p_lr.rescored_evidence(h, k)
+            if got is None:
+                continue
+            (_, c_lr), xr = got
+            xs.append(xr)
+            ys.append(pos and c_lr == cmd)
+        if len(set(ys)) < 2:
+            print(f"   below {below}: {len(ys)} instances, one class only: not fitted")
+            continue
+        w = conf.fit(xs, ys, conf.FREE_L2, conf.LR_SIGNS)
+        for shift in np.round(np.arange(-3.0, 3.01, 0.25), 2):
+            conf.LR_WEIGHTS[lang] = (*w[:-1], round(w[-1] + shift, 4))
+            c = cost(p_lr, inst)
+            if c[0] + c[2] < best[0] - 1e-9:
+                best = (c[0] + c[2], (below, conf.LR_WEIGHTS[lang], c))
+        print(f"   below {below}: fitted on {len(xs)} ({sum(ys)} right): {w}", flush=True)
+    if best[1] is None:
+        print(f"   {lang}: the tuning sets do not choose rescoring (no setting beats "
+              f"{base[0] + base[2]:.1f})", flush=True)  # fmt: skip
+        conf.LR_BELOW[lang] = belows[0]
+        return False
+    below, w, c = best[1]
+    conf.LR_BELOW[lang], conf.LR_WEIGHTS[lang] = below, w
+    print(f"   {lang}: chosen LR_BELOW = {below}, LR_WEIGHTS[{lang!r}] = {w}: not right "
+          f"{c[0]:.1f} % (rejected {c[1]:.1f}), false acceptance {c[2]:.1f} %: cost "
+          f"{c[0] + c[2]:.1f} against {base[0] + base[2]:.1f}", flush=True)  # fmt: skip
+    return True
+
+
+def normalize(h) -> bool:
+    from dronecoach.speech.dictionary import normalize_text
+
+    return bool(normalize_text(h.text))
+
+
+def rescore_tuning(args) -> None:
+    """The rescoring on the tuning sets only (project corpus at --snr, every --every-th clip,
+    + the tuning rejection set, each rejection clip as both kinds)."""
+    d = load_dictionary()
+    cache = default_cache_dir()
+    root = cache / f"corpus-{d.digest()}-seed0"
+    for snr in args.snr:
+        if not all((root / snr_dir(snr) / lg).is_dir() for lg in args.lang):
+            build_corpus(root, d, args.lang, (snr,), 0)
+    whisper.RESCORE_BELOW = 0.8  # wide enough for every LR_BELOW tried
+    opts = PipelineOptions(recognizer="whisper", rescore="lr", threshold=0.0)
+    for lang in args.lang:
+        clips = [
+            c
+            for snr in args.snr
+            for c in load_clip_set(root / snr_dir(snr), d, [lang]).clips[:: args.every]
+        ]
+        ood, _ = ev.rejection_clips(lang, "tuning")
+        t0 = time.process_time()
+        hyps = recognize_clips(clips, d, opts, cache)
+        hyps_ood = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+        secs = [s for _, s in hyps + hyps_ood if s > 0]
+        print(f"{lang}: {len(clips)} tuning clips + {len(ood)} tuning rejection clips; CPU "
+              f"{statistics.fmean(secs) if secs else float('nan'):.2f} s/clip decoded with "
+              f"rescoring (run {time.process_time() - t0:.0f} s)", flush=True)  # fmt: skip
+        inst = [
+            (h, kind_of(c.command), True, c.command) for c, (h, _) in zip(clips, hyps, strict=True)
+        ]
+        inst += [(h, k, False, None) for (h, _) in hyps_ood for k in ("action", "evaluation")]
+        fit_lr(d, lang, inst, opts)
+
+
+def rescore_cost(langs: list[str]) -> None:
+    """What the rescoring adds to a clip's CPU (nothing cached; a warm-up decode first)."""
+    d = load_dictionary()
+    root = default_cache_dir() / f"corpus-{d.digest()}-seed0"
+    if not all((root / snr_dir(40.0) / lg).is_dir() for lg in langs):
+        build_corpus(root, d, langs, (40.0,), 0)
+    for lang in langs:
+        clips = load_clip_set(root / snr_dir(40.0), d, [lang]).clips[::4]
+        ood = ev.rejection_clips(lang, "tuning")[0][::2]
+        both = clips + ood
+        kinds = [kind_of(c.command) for c in clips] + ["action"] * len(ood)
+        for rep in range(2):
+            for mode in ("off", "lr"):
+                opts = PipelineOptions(recognizer="whisper", rescore=mode)
+                p = pipeline_for(d, lang, opts)
+                p.hear_many([both[0].samples], [None])  # warm-up: the model load
+                if mode == "lr" and rep == 0:
+                    t = time.process_time()
+                    p.recognizer.silence_scores([ph for _, ph in d.entries(lang)])
+                    print(f"{lang}: silence scores of all {len(d.entries(lang))} phrases, once "
+                          f"per process: {time.process_time() - t:.2f} s", flush=True)  # fmt: skip
+                t = time.process_time()
+                out = recognize_clips(both, d, opts, None, kinds=kinds)
+                ms = 1000 * (time.process_time() - t) / len(both)
+                n = sum(bool(h.rescored) for h, _ in out)
+                print(f"{lang} rescore={mode} round {rep + 1}: {len(clips)} tuning + {len(ood)} "
+                      f"rejection clips, {ms:.0f} ms CPU per clip, {n} rescored", flush=True)  # fmt: skip
 
 
 def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:

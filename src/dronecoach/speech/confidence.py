@@ -160,3 +160,43 @@ def free_confidence(x: np.ndarray, lang: str) -> float:
     w = FREE_WEIGHTS.get(lang, FREE_WEIGHTS["en"])
     z = float(np.dot(w[:-1], x) + w[-1])
     return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))
+
+
+# Domain-constrained rescoring (Whisper with `rescore`, `whisper.py`): where the free route
+# is unsure (its confidence below LR_BELOW), the best-scoring shortlisted phrase gets its own
+# confidence from the constrained evidence, and is taken when that is the higher one. Its
+# features: the log-likelihood ratio of the phrase against silence (/ LR_SCALE), its margin
+# over the best phrase of another command (/ LR_SCALE; LR_NO_RIVAL when no other command was
+# shortlisted) and the phoneme distance of the closest beam to the phrase. Monotone by
+# construction, like FREE_WEIGHTS (signs LR_SIGNS), fitted on the tuning sets only.
+LR_FEATURES: tuple[str, ...] = ("log_likelihood_ratio", "lr_margin", "phone_distance")
+LR_SIGNS: tuple[int, ...] = (1, 1, -1)
+LR_SCALE = 10.0
+LR_NO_RIVAL = 1.0  # margin (scaled) when no phrase of another command was shortlisted
+# Fitted on the tuning sets only: the project corpus at 40 and 20 dB, every 2nd clip (234 per
+# language), and the tuning rejection set (45 clips, each as both kinds), decoded with the
+# shipped FREE_WEIGHTS' gate; LR_BELOW (0.5 / 0.65 / 0.8) and the bias shift chosen there to
+# minimise (in-domain clips not delivered right + false acceptance) of the combined rule
+# (`benchmarks/bench_whisper.py --every 2 --snr 40 20 --rescore`, docs/voice.md).
+LR_BELOW: dict[str, float] = {"en": 0.5, "es": 0.65}  # free confidence under which it is used
+LR_WEIGHTS: dict[str, tuple[float, ...]] = {
+    "en": (2.1188, 1.8698, 0.0, -2.852 + 1.25),
+    "es": (2.7233, 0.6802, -0.4565, -2.4887 + 0.5),
+}
+
+
+def lr_features(lr: float, margin: float | None, phone_distance: float) -> np.ndarray:
+    """The feature vector (order of LR_FEATURES): ratio and margin scaled by LR_SCALE and
+    clipped to [-3, 3] and [0, 2], distance capped at 1.5."""
+    r = 0.0 if not math.isfinite(lr) else min(3.0, max(-3.0, lr / LR_SCALE))
+    mg = LR_NO_RIVAL if margin is None else margin / LR_SCALE
+    mg = 0.0 if not math.isfinite(mg) else min(2.0, max(0.0, mg))
+    d = 1.5 if not math.isfinite(phone_distance) else min(1.5, max(0.0, phone_distance))
+    return np.array([r, mg, d])
+
+
+def lr_confidence(x: np.ndarray, lang: str) -> float:
+    """logistic(w . x + b) with the language's fitted rescoring weights."""
+    w = LR_WEIGHTS.get(lang, LR_WEIGHTS["en"])
+    z = float(np.dot(w[:-1], x) + w[-1])
+    return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))
