@@ -8,10 +8,15 @@ and sets the voice it needs.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
+import json
 import os
+import subprocess
+import sys
 import threading
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -113,24 +118,96 @@ def synthesize(
 ) -> tuple[np.ndarray, int]:
     """(int16 samples, sample rate) of `text` spoken by `voice` (e.g. 'en-us+f3').
 
-    libespeak-ng keeps waveform state from one utterance to the next that no API resets (a
-    function-static pitch-flutter index in wavegen.c), so the same call gives slightly
-    different samples depending on what was said before. Each utterance is therefore
-    synthesised in a forked child of a process that never synthesises itself: every clip
-    starts from the same state, and a rebuilt corpus is byte-identical whatever its order.
+    libespeak-ng keeps state from one call to the next that no API resets: a function-static
+    pitch-flutter index in wavegen.c changes with every utterance, and phonemising some texts
+    (punctuation, digits, random strings) changes what a later utterance sounds like. So no
+    utterance is synthesised in a process that has used the engine: each is synthesised in a
+    forked child of a *synthesis zygote*, a separate interpreter that initialised the engine
+    and never used it. Every clip starts from the same state, whatever this process phonemised
+    or synthesised before, and a rebuilt corpus is byte-identical whatever its order.
     """
-    e = engine()
     if not hasattr(os, "fork"):  # pragma: no cover - Windows: order-dependent samples
+        e = engine()
         with _LOCK:
             return e._synth_unlocked(text, voice, rate, pitch, pitch_range, seed), e.sample_rate
+    request = {"text": text, "voice": voice, "rate": rate, "pitch": pitch}
+    request |= {"range": pitch_range, "seed": seed}
     with _LOCK:
+        data, sample_rate = _zygote().ask(request)
+    return np.frombuffer(data, dtype="<i2").astype(np.int16), sample_rate
+
+
+class _Zygote:
+    """The synthesis zygote of this process (see `synthesize`): a fresh interpreter that
+    answers one request (a JSON line) with a header line ("ok RATE NBYTES" or "error TEXT")
+    and the samples, each synthesised in a child it forks for it. It exits when this process
+    closes its stdin (at exit, or when this process ends)."""
+
+    def __init__(self) -> None:
+        src = Path(__file__).resolve().parents[2]  # the folder that holds this dronecoach
+        code = f"import sys; sys.path.insert(0, {str(src)!r}); "
+        code += "from dronecoach.speech.espeak import _serve; _serve()"
+        self.owner = os.getpid()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+        )
+
+    def ask(self, request: dict) -> tuple[bytes, int]:
+        try:
+            self.proc.stdin.write(json.dumps(request).encode() + b"\n")
+            self.proc.stdin.flush()
+            head = self.proc.stdout.readline().decode().split(" ", 2)
+        except (BrokenPipeError, OSError):
+            head = []
+        if head[:1] == ["ok"]:
+            sample_rate, n = int(head[1]), int(head[2])
+            data = self.proc.stdout.read(n)
+            if len(data) == n:
+                return data, sample_rate
+        why = (head[1:] and " ".join(head[1:]).strip()) or "the synthesis process ended"
+        raise RuntimeError(
+            f"espeak-ng failed to synthesise {request['text']!r} with voice "
+            f"{request['voice']!r}: {why}"
+        )
+
+    def close(self) -> None:
+        if self.owner == os.getpid() and self.proc.poll() is None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:  # pragma: no cover - a hung engine
+                self.proc.kill()
+
+
+_ZYGOTE: _Zygote | None = None
+
+
+def _zygote() -> _Zygote:
+    """This process's zygote, started on first use; a forked process (an executor's worker)
+    starts its own rather than talk over its parent's pipes."""
+    global _ZYGOTE
+    z = _ZYGOTE
+    if z is None or z.owner != os.getpid() or z.proc.poll() is not None:
+        z = _ZYGOTE = _Zygote()
+        atexit.register(z.close)
+    return z
+
+
+def _serve() -> None:
+    """The zygote's loop (`_Zygote`): initialise the engine, never use it, fork per request."""
+    e = engine()
+    out = sys.stdout.buffer
+    for line in sys.stdin.buffer:
+        q = json.loads(line)
         r, w = os.pipe()
         pid = os.fork()
-        if pid == 0:  # child: synthesise, send, exit without running parent's cleanup
+        if pid == 0:  # child: synthesise, send, exit without running the zygote's cleanup
             code = 1
             try:
                 os.close(r)
-                x = e._synth_unlocked(text, voice, rate, pitch, pitch_range, seed)
+                x = e._synth_unlocked(
+                    q["text"], q["voice"], q["rate"], q["pitch"], q["range"], q["seed"]
+                )
                 with os.fdopen(w, "wb") as f:
                     f.write(x.astype("<i2").tobytes())
                 code = 0
@@ -140,6 +217,8 @@ def synthesize(
         with os.fdopen(r, "rb") as f:
             data = f.read()
         _, status = os.waitpid(pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"espeak-ng failed to synthesise {text!r} with voice {voice!r}")
-    return np.frombuffer(data, dtype="<i2").astype(np.int16), e.sample_rate
+        if os.waitstatus_to_exitcode(status) == 0:
+            out.write(f"ok {e.sample_rate} {len(data)}\n".encode() + data)
+        else:
+            out.write(b"error the synthesis child failed (unknown voice or text?)\n")
+        out.flush()
