@@ -103,6 +103,8 @@ def test_an_interrupted_parallel_run_keeps_its_finished_agents_and_resumes_to_th
     seen: list[str] = []
 
     def interrupt(line: str) -> None:  # as Ctrl-C arriving after the first agent finished
+        if " agents to train " in line:  # the opening line, before any agent
+            return
         seen.append(line)
         raise KeyboardInterrupt
 

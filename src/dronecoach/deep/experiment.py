@@ -442,6 +442,11 @@ def run_experiment(
             return on_done
 
         if missing:
+            echo(
+                f"{config.name}: {len(missing)} of {len(keys)} agents to train "
+                f"({config.deep.steps:,} env steps each) on --executor {executor or 'serial'}"
+                f" with {workers or 'all'} worker(s); a line as each agent finishes"
+            )
             with make_executor(workers, executor, address) as ex:
                 trainers: dict[str, object] = {}
                 if not deep_wanted:  # the lifted trainer: built here, before any task
