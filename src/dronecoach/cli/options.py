@@ -28,8 +28,9 @@ def add_executor_options(p: argparse.ArgumentParser, many: bool = False) -> None
 
 def executor_settings(args: argparse.Namespace) -> tuple[int | None, str | None, str | None]:
     """(workers, executor kind, address) from the options above, checked before any work."""
-    if args.workers is not None and args.workers < 1:
-        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    from dronecoach.parallel import check_executor
+
+    check_executor(args.executor, args.workers)
     if args.address and args.executor != "ray":
         raise UserError("--address is for --executor ray; add --executor ray or drop --address")
     workers = args.workers

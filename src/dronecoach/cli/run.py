@@ -206,7 +206,6 @@ def _run_deep(args: argparse.Namespace) -> int:
     from dronecoach.deep.config import load_deep_config
     from dronecoach.deep.experiment import (
         build_channel,
-        check_executor,
         check_folder,
         check_framework,
         run_experiment,
@@ -218,7 +217,6 @@ def _run_deep(args: argparse.Namespace) -> int:
         raise UserError("--backend does not apply to a deep experiment: it flies UAVFlight-v0")
     workers, kind, address = executor_settings(args)
     check_framework()
-    check_executor(kind, workers)
     out = args.out or Path("runs") / config.name
     check_folder(out, config, args.force, args.resume)
     console = _console()

@@ -36,6 +36,7 @@ from dronecoach.core.transitions import build_table
 from dronecoach.deep.config import DeepExperimentConfig, grid_of, load_deep_config
 from dronecoach.errors import UserError
 from dronecoach.output_folder import FOLDER_KINDS, FolderLock, check_writable
+from dronecoach.parallel import check_executor
 
 CONDITIONS = {
     "autonomous": (0.0, 0.0),
@@ -136,24 +137,6 @@ def deep_trainer(runs: Path, label: str, chosen: dict, config: DeepExperimentCon
     deep = config.deep
     network = (runs / f"{label}_autonomous_{chosen['agent']}.pt").read_bytes()
     return NetworkTrainer(network, deep.agent, deep.availability, deep.accuracy)
-
-
-def run_one(
-    scenario: str,
-    condition: str,
-    agent: int,
-    config: DeepExperimentConfig,
-    trainer,
-    network: Path | None = None,
-    channel: AdviceChannel | None = None,
-) -> dict:
-    """One agent trained under one condition; its network saved to `network` if given."""
-    task = AgentTask(scenario, condition, agent, config, trainer, channel, network is not None)
-    result = train_task(task)
-    saved = result.pop("network", None)
-    if network is not None and saved is not None:
-        _write_bytes(network, saved)
-    return result
 
 
 @dataclass(frozen=True)
@@ -349,26 +332,6 @@ def _write_bytes(path: Path, data: bytes) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_bytes(data)
     tmp.replace(path)
-
-
-def check_executor(executor: str | None, workers: int | None) -> None:
-    """The executor settings, checked before any folder is touched: a known kind, workers >= 1,
-    and Ray installed for "ray" (found without importing it)."""
-    from dronecoach.parallel import EXECUTORS
-
-    if executor is not None and executor not in EXECUTORS:
-        raise UserError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
-    if workers is not None and workers < 1:
-        raise UserError(f"--workers must be >= 1, got {workers}")
-    if executor == "ray":
-        import importlib.util
-
-        from dronecoach.parallel.ray import INSTALL_HINT
-
-        if importlib.util.find_spec("ray") is None:
-            raise UserError(
-                f"--executor ray needs Ray, which is not installed; install it with: {INSTALL_HINT}"
-            )
 
 
 def run_experiment(

@@ -7,6 +7,24 @@ from dronecoach.parallel.base import Executor, chunked
 EXECUTORS = ("serial", "process", "ray")
 
 
+def check_executor(kind: str | None, workers: int | None) -> None:
+    """The executor settings, checked before any folder is touched or anything is started: a
+    known kind, workers >= 1, and Ray installed for "ray" (found without importing it)."""
+    from dronecoach.errors import UserError
+
+    if kind is not None and kind not in EXECUTORS:
+        raise UserError(f"unknown executor {kind!r}; known: {', '.join(EXECUTORS)}")
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    if kind == "ray":
+        import importlib.util
+
+        from dronecoach.parallel.ray import MISSING
+
+        if importlib.util.find_spec("ray") is None:
+            raise UserError(MISSING)
+
+
 def make_executor(
     workers: int | None = 1, kind: str | None = None, address: str | None = None
 ) -> Executor:
@@ -28,4 +46,4 @@ def make_executor(
     raise ValueError(f"unknown executor {kind!r}; known: {', '.join(EXECUTORS)}")
 
 
-__all__ = ["EXECUTORS", "Executor", "chunked", "make_executor"]
+__all__ = ["EXECUTORS", "Executor", "check_executor", "chunked", "make_executor"]

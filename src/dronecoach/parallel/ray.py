@@ -28,6 +28,7 @@ from dronecoach.parallel.base import Executor, OnDone
 
 LOOPBACK = "127.0.0.1"
 INSTALL_HINT = "pip install 'dronecoach[ray]'"
+MISSING = f"--executor ray needs Ray, which is not installed; install it with: {INSTALL_HINT}"
 
 
 def import_ray(local: bool = False):
@@ -43,9 +44,7 @@ def import_ray(local: bool = False):
     try:
         import ray
     except ImportError:
-        raise UserError(
-            f"--executor ray needs Ray, which is not installed; install it with: {INSTALL_HINT}"
-        ) from None
+        raise UserError(MISSING) from None
     return ray
 
 
