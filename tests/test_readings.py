@@ -136,6 +136,36 @@ def test_chunked_bootstrap_gives_the_bits_of_the_whole_array(
         np.testing.assert_array_equal(got.replicates[col], reps, err_msg=col)
 
 
+@settings(max_examples=30, deadline=None)
+@given(
+    agents=st.integers(1, 30),
+    episodes=st.integers(1, 20),
+    samples=st.integers(1, 80),
+    integral=st.booleans(),
+    signed_zero=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_received_equal_to_env_gets_the_replicates_of_its_own_bootstrap(
+    agents, episodes, samples, integral, signed_zero, seed
+):
+    """Without reward shaping received is env's copy: its replicates are copied from env's,
+    and must be what bootstrapping it on its own gives. A -0.0 where env holds 0.0 is not the
+    same bits, and goes its own way."""
+    rng = np.random.default_rng(seed)
+    env = rng.normal(900, 300, size=(agents, episodes))
+    if integral:
+        env = np.round(env * 2) / 2
+    env[0, 0] = 0.0
+    received = env.copy()
+    if signed_zero:
+        received[0, 0] = -0.0
+    got = cell_statistics("open", "policy_shaping", env, received, samples=samples)
+    want = _whole_array_bootstrap("open", "policy_shaping", env, received, samples)
+    for col, reps in want.items():
+        np.testing.assert_array_equal(got.replicates[col], reps, err_msg=col)
+    assert got.point["mean_received"] == got.point["mean_return"]
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     n=st.one_of(st.integers(0, 300), st.integers(300, 200_000)),

@@ -135,8 +135,12 @@ def cell_statistics(
             )
         for col in (Reading(measure, "agents").mean_column, *_spread_columns(measure)):
             reps[col] = np.full(samples, np.nan)
-    agent_means = {m: x.mean(axis=-1) for m, x in returns.items()}
-    exact = {m: sums_are_exact(x) for m, x in returns.items()}
+    # Without reward shaping what the agents received is what the world paid, bit for bit:
+    # its replicates are env's (the same draws of the same values), so they are copied.
+    same = _same_bits(returns["env"], returns["received"])
+    resampled = {"env": returns["env"]} if same else returns
+    agent_means = {m: x.mean(axis=-1) for m, x in resampled.items()}
+    exact = {m: sums_are_exact(x) for m, x in resampled.items()}
     if all(exact.values()):  # nothing is gathered: a chunk holds its draws and their sums
         rows = max(1, CHUNK_BYTES // max(1, agents * 8))
         buffer = np.empty((0, agents, episodes))
@@ -146,11 +150,21 @@ def cell_statistics(
     for start in range(0, samples, rows):
         stop = min(start + rows, samples)
         idx = rng.integers(0, agents, size=(stop - start, agents))
-        for measure, x in returns.items():
+        for measure, x in resampled.items():
             chunk = {c: r[start:stop] for c, r in reps.items()}
             boot = buffer[: stop - start]
             _resample(measure, x, agent_means[measure], idx, boot, exact[measure], defined, chunk)
+    if same:
+        env_columns = (Reading("env", "agents").mean_column, *_spread_columns("env"))
+        received_columns = (Reading("received", "agents").mean_column, *_spread_columns("received"))
+        for env_column, column in zip(env_columns, received_columns, strict=True):
+            reps[column][:] = reps[env_column]
     return CellStatistics(scenario, condition, returns, point, reps)
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two float arrays hold the same bits (-0.0 is not 0.0; a NaN equals itself)."""
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
 
 
 # The gather buffer of one chunk of resamples (see chunk_rows): small enough to stay in a
