@@ -1,11 +1,13 @@
 """The rliable-style estimators against scipy's definitions, and their invariants."""
 
 import numpy as np
+import pytest
 import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from dronecoach.experiment import reliability as rel
 from dronecoach.experiment.reliability import (
     aggregate,
     difference,
@@ -58,3 +60,32 @@ def test_intervals_are_seeded_by_name_and_need_two_runs():
     assert np.isnan(one["std"]) and all(np.isnan(one["mean_ci"]))
     d = difference(np.array([1.0]), np.array([2.0]), True, ("a",))
     assert d.verdict == "too few agents to tell" and d.mean.show() == "1.0 [n/a]"
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    runs=st.integers(2, 60),
+    tasks=st.integers(1, 3),
+    samples=st.integers(1, 90),
+    chunk=st.integers(1, 5000),
+    ties=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_aggregate_in_chunks_gives_the_whole_arrays_intervals(
+    runs, tasks, samples, chunk, ties, seed
+):
+    """Any chunk of resamples (from one per chunk up) gives the bits of drawing them all in
+    one array: the report's IQM and mean intervals never move with the memory bound."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(900, 300, size=(runs, tasks))
+    if ties:
+        x = np.round(x / 100) * 100
+    names = ("open", "autonomous")
+    boot = np.take_along_axis(
+        x[None], rel.stratified_indices(runs, tasks, rel.rng_for("aggregate", *names), samples), 1
+    ).reshape(samples, -1)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rel, "AGGREGATE_BYTES", chunk * 8)
+        got = rel.aggregate(x, names, samples=samples)
+    assert got["mean_ci"] == rel._interval(boot.mean(axis=1))
+    assert got["iqm_ci"] == rel._interval(rel.iqm(boot, axis=1))

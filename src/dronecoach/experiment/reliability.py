@@ -102,11 +102,25 @@ def aggregate(scores: np.ndarray, names: tuple[str, ...], samples: int = SAMPLES
     if n < 2:
         out["mean_ci"] = out["iqm_ci"] = (float("nan"), float("nan"))
         return out
-    boot = _take(x, stratified_indices(n, tasks, rng_for("aggregate", *names), samples))
-    flat = boot.reshape(samples, -1)
-    out["mean_ci"] = _interval(flat.mean(axis=1))
-    out["iqm_ci"] = _interval(iqm(flat, axis=1))
+    # A chunk of resamples at a time: the generator's stream is the same however it is cut,
+    # and each resample's mean and IQM are reduced on its own row, so the intervals are the
+    # whole array's bits in AGGREGATE_BYTES of draws (and as much again of gathered scores).
+    rng = rng_for("aggregate", *names)
+    rows = max(1, AGGREGATE_BYTES // (8 * n * tasks))
+    means, iqms = np.empty(samples), np.empty(samples)
+    for start in range(0, samples, rows):
+        stop = min(start + rows, samples)
+        flat = _take(x, stratified_indices(n, tasks, rng, stop - start)).reshape(stop - start, -1)
+        means[start:stop] = flat.mean(axis=1)
+        iqms[start:stop] = iqm(flat, axis=1)
+    out["mean_ci"] = _interval(means)
+    out["iqm_ci"] = _interval(iqms)
     return out
+
+
+# The draws of one chunk of `aggregate`'s resamples: small enough to stay in a core's cache
+# (a 20,000-agent cell's 2,000 resamples as one array were 320 MB of indices, and slower).
+AGGREGATE_BYTES = 2**20
 
 
 @dataclass(frozen=True)
