@@ -89,3 +89,58 @@ def test_aggregate_in_chunks_gives_the_whole_arrays_intervals(
         got = rel.aggregate(x, names, samples=samples)
     assert got["mean_ci"] == rel._interval(boot.mean(axis=1))
     assert got["iqm_ci"] == rel._interval(rel.iqm(boot, axis=1))
+
+
+values = st.one_of(
+    st.sampled_from([0.0, -0.0, 1.0, -1.0, float("inf"), float("-inf"), float("nan")]),
+    st.floats(-5, 5),
+    st.integers(-3, 3).map(float),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(values, min_size=1, max_size=40), st.lists(values, min_size=1, max_size=40))
+def test_greater_pairs_counts_what_comparing_every_pair_counts(a, b):
+    """Counting on sorted scores gives the bits of comparing each pair, with ties, signed
+    zeros, infinities and NaN (which compares false with everything)."""
+    a, b = np.array(a), np.array(b)
+    every = (a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()
+    assert rel._greater_pairs(a, b) == every
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    runs=st.integers(2, 30),
+    other=st.integers(2, 30),
+    tasks=st.integers(1, 3),
+    samples=st.integers(1, 60),
+    chunk=st.integers(1, 3000),
+    paired=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_difference_in_chunks_gives_the_whole_arrays_intervals(
+    runs, other, tasks, samples, chunk, paired, seed
+):
+    """`compare`'s intervals drawn a chunk at a time are those of drawing every resample in
+    one array (A's, then B's unless paired), whatever the chunk."""
+    rng = np.random.default_rng(seed)
+    a = np.round(rng.normal(900, 300, size=(runs, tasks)) / 50) * 50
+    b = np.round(rng.normal(950, 300, size=(runs if paired else other, tasks)) / 50) * 50
+    names = ("open", "both", "return")
+    draw = rel.rng_for("difference", *names)
+    ia = rel.stratified_indices(len(a), tasks, draw, samples)
+    ib = ia if paired else rel.stratified_indices(len(b), tasks, draw, samples)
+    ba = np.take_along_axis(a[None], ia, 1).reshape(samples, -1)
+    bb = np.take_along_axis(b[None], ib, 1).reshape(samples, -1)
+    poi = [
+        rel.probability_of_improvement(
+            np.take_along_axis(b, ib[s], axis=0), np.take_along_axis(a, ia[s], axis=0)
+        )
+        for s in range(min(samples, 500))
+    ]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rel, "AGGREGATE_BYTES", chunk * 8)
+        got = rel.difference(a, b, paired, names, samples=samples)
+    assert (got.mean.low, got.mean.high) == rel._interval(bb.mean(axis=1) - ba.mean(axis=1))
+    assert (got.iqm.low, got.iqm.high) == rel._interval(rel.iqm(bb, axis=1) - rel.iqm(ba, axis=1))
+    assert (got.improvement.low, got.improvement.high) == rel._interval(np.array(poi))

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 SAMPLES = 2000
+POI_SAMPLES = 500  # the probability of improvement's resamples (a U statistic each): enough
 SEED = 20211  # with the names of what is compared
 LEVEL = 0.95
 
@@ -52,9 +53,19 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
         if np.array_equal(a, b):
             probs.append(0.5)
             continue
-        greater = (a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()
-        probs.append(greater / (len(a) * len(b)))
+        probs.append(_greater_pairs(a, b) / (len(a) * len(b)))
     return float(np.mean(probs))
+
+
+def _greater_pairs(a: np.ndarray, b: np.ndarray) -> float:
+    """The pairs (i, j) with a[i] > b[j], plus half those with a[i] == b[j]: counted on b
+    sorted (n log m), the same integers as comparing every pair (n x m, which took minutes
+    for `compare` of two 2,000-agent cells); every pair where a NaN would sort out of place."""
+    if np.isnan(a).any() or np.isnan(b).any():
+        return (a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()
+    s, a = np.sort(b), np.sort(a)  # a sorted too: the same sums, searched in order
+    below = np.searchsorted(s, a, "left")
+    return below.sum() + 0.5 * (np.searchsorted(s, a, "right") - below).sum()
 
 
 def _interval(reps: np.ndarray, level: float = LEVEL) -> tuple[float, float]:
@@ -102,24 +113,39 @@ def aggregate(scores: np.ndarray, names: tuple[str, ...], samples: int = SAMPLES
     if n < 2:
         out["mean_ci"] = out["iqm_ci"] = (float("nan"), float("nan"))
         return out
-    # A chunk of resamples at a time: the generator's stream is the same however it is cut,
-    # and each resample's mean and IQM are reduced on its own row, so the intervals are the
-    # whole array's bits in AGGREGATE_BYTES of draws (and as much again of gathered scores).
-    rng = rng_for("aggregate", *names)
-    rows = max(1, AGGREGATE_BYTES // (8 * n * tasks))
-    means, iqms = np.empty(samples), np.empty(samples)
-    for start in range(0, samples, rows):
-        stop = min(start + rows, samples)
-        flat = _take(x, stratified_indices(n, tasks, rng, stop - start)).reshape(stop - start, -1)
-        means[start:stop] = flat.mean(axis=1)
-        iqms[start:stop] = iqm(flat, axis=1)
+    (means,), (iqms,), _ = _resampled([x], rng_for("aggregate", *names), samples)
     out["mean_ci"] = _interval(means)
     out["iqm_ci"] = _interval(iqms)
     return out
 
 
-# The draws of one chunk of `aggregate`'s resamples: small enough to stay in a core's cache
-# (a 20,000-agent cell's 2,000 resamples as one array were 320 MB of indices, and slower).
+def _resampled(
+    scores: list[np.ndarray], rng: np.random.Generator, samples: int, keep: int = 0
+) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+    """Each resample's mean and IQM of every (runs, tasks) array of `scores`, all drawn with
+    the same stratified indices (`scores` share a shape: paired), and the first `keep`
+    resamples' indices. A chunk of resamples at a time: the generator's stream is the same
+    however it is cut, and each resample is reduced on its own row, so these are the whole
+    array's bits in AGGREGATE_BYTES of draws (and as much again per array of gathered scores)."""
+    n, tasks = scores[0].shape
+    rows = max(1, AGGREGATE_BYTES // (8 * n * tasks))
+    means = [np.empty(samples) for _ in scores]
+    iqms = [np.empty(samples) for _ in scores]
+    kept = [np.empty((0, n, tasks), np.int64)]
+    for start in range(0, samples, rows):
+        stop = min(start + rows, samples)
+        idx = stratified_indices(n, tasks, rng, stop - start)
+        for x, mean, middle in zip(scores, means, iqms, strict=True):
+            flat = _take(x, idx).reshape(stop - start, -1)
+            mean[start:stop] = flat.mean(axis=1)
+            middle[start:stop] = iqm(flat, axis=1)
+        if start < keep:
+            kept.append(idx[: keep - start])
+    return means, iqms, np.concatenate(kept)
+
+
+# The draws of one chunk of resamples (aggregate, difference): small enough to stay in a
+# core's cache (a 20,000-agent cell's 2,000 resamples in one array were 320 MB of indices).
 AGGREGATE_BYTES = 2**20
 
 
@@ -163,17 +189,17 @@ def difference(
         mean_ci = iqm_ci = poi_ci = nan
     else:
         rng = rng_for("difference", *names)
-        ia = stratified_indices(len(a), a.shape[1], rng, samples)
-        ib = ia if paired else stratified_indices(len(b), b.shape[1], rng, samples)
-        ba, bb = _take(a, ia).reshape(samples, -1), _take(b, ib).reshape(samples, -1)
-        mean_ci = _interval(bb.mean(axis=1) - ba.mean(axis=1))
-        iqm_ci = _interval(iqm(bb, axis=1) - iqm(ba, axis=1))
-        poi = [
-            probability_of_improvement(
-                np.take_along_axis(b, ib[s], axis=0), np.take_along_axis(a, ia[s], axis=0)
-            )
-            for s in range(min(samples, 500))  # the U statistic per resample: 500 suffice
-        ]
+        keep = min(samples, POI_SAMPLES)
+        if paired:  # the per-agent pairs resampled together
+            (mean_a, mean_b), (iqm_a, iqm_b), ia = _resampled([a, b], rng, samples, keep)
+            ib = ia
+        else:  # A's resamples first, then B's, from one stream
+            (mean_a,), (iqm_a,), ia = _resampled([a], rng, samples, keep)
+            (mean_b,), (iqm_b,), ib = _resampled([b], rng, samples, keep)
+        mean_ci = _interval(mean_b - mean_a)
+        iqm_ci = _interval(iqm_b - iqm_a)
+        tasks = np.arange(a.shape[1])  # x[i[s], tasks] is take_along_axis(x, i[s], axis=0)
+        poi = [probability_of_improvement(b[ib[s], tasks], a[ia[s], tasks]) for s in range(keep)]
         poi_ci = _interval(np.array(poi))
     return Difference(
         paired,
