@@ -54,6 +54,34 @@ def test_compare_refuses_what_is_not_a_run(runs, tmp_path):
     assert not out.exists()
 
 
+def _with_field(line: str, i: int, value: str) -> str:
+    fields = line.split(",")
+    fields[i] = value
+    return ",".join(fields)
+
+
+@pytest.mark.parametrize(
+    "damage, said",
+    [
+        (lambda lines: lines[:2] + [lines[2].rsplit(",", 3)[0]] + lines[3:], "fields, not"),
+        (lambda lines: lines[:2] + [_with_field(lines[2], 4, "abc")] + lines[3:], "'abc'"),
+    ],
+    ids=["short row", "not a number"],
+)
+def test_compare_names_the_damaged_line_and_writes_nothing(runs, tmp_path, capsys, damage, said):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(runs["a"], bad)
+    table = bad / "episodes.csv"
+    table.write_text("\n".join(damage(table.read_text().splitlines())) + "\n")
+    out = tmp_path / "cmp"
+    assert main(["compare", str(runs["a"]), str(bad), "--out", str(out)]) == 2
+    err = " ".join(capsys.readouterr().err.split())  # the console wraps long lines
+    assert said in err and "episodes.csv, line 3" in err
+    assert not out.exists()
+
+
 def test_compare_sweeps_cell_by_cell(tmp_path):
     import csv
     import shutil

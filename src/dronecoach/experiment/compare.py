@@ -95,16 +95,25 @@ def load_run(path: Path, label: str | None = None) -> RunData:
             seed = None
     sums: dict[tuple[str, str], dict[str, dict[int, list[float]]]] = {}
     with episodes.open(newline="") as f:
-        reader = csv.DictReader(f)
+        reader = csv.reader(f)  # by column index: a dict per row cost 1 s per 100,000 rows
+        fields = next(reader, [])
         need = {"scenario", "condition", "agent", *(c for c, _, _ in READINGS.values())}
-        if not need <= set(reader.fieldnames or ()):
-            raise UserError(
-                f"{episodes}: missing columns {sorted(need - set(reader.fieldnames or ()))}"
-            )
+        if not need <= set(fields):
+            raise UserError(f"{episodes}: missing columns {sorted(need - set(fields))}")
+        scenario, condition, agent = (fields.index(c) for c in ("scenario", "condition", "agent"))
+        columns = [(name, fields.index(col)) for name, (col, _, _) in READINGS.items()]
         for row in reader:
-            cell = sums.setdefault((row["scenario"], row["condition"]), {})
-            for name, (col, _, _) in READINGS.items():
-                cell.setdefault(name, {}).setdefault(int(row["agent"]), []).append(float(row[col]))
+            if len(row) != len(fields):
+                raise UserError(
+                    f"{episodes}, line {reader.line_num}: {len(row)} fields, not {len(fields)}"
+                )
+            cell = sums.setdefault((row[scenario], row[condition]), {})
+            try:
+                key = int(row[agent])
+                for name, i in columns:
+                    cell.setdefault(name, {}).setdefault(key, []).append(float(row[i]))
+            except ValueError as exc:
+                raise UserError(f"{episodes}, line {reader.line_num}: {exc}") from None
     if not sums:
         raise UserError(f"{episodes}: no episodes")
     scores = {
