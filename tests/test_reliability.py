@@ -105,7 +105,9 @@ def test_greater_pairs_counts_what_comparing_every_pair_counts(a, b):
     zeros, infinities and NaN (which compares false with everything)."""
     a, b = np.array(a), np.array(b)
     every = (a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()
-    assert rel._greater_pairs(a, b) == every
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rel, "PAIRS_COMPARED", 0)  # these are few: count them on sorted scores
+        assert rel._greater_pairs(a, b) == every
 
 
 @settings(max_examples=40, deadline=None)

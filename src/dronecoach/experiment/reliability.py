@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 SAMPLES = 2000
+PAIRS_COMPARED = 4096  # up to this many pairs, comparing each is quicker than sorting
 POI_SAMPLES = 500  # the probability of improvement's resamples (a U statistic each): enough
 SEED = 20211  # with the names of what is compared
 LEVEL = 0.95
@@ -60,8 +61,9 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
 def _greater_pairs(a: np.ndarray, b: np.ndarray) -> float:
     """The pairs (i, j) with a[i] > b[j], plus half those with a[i] == b[j]: counted on b
     sorted (n log m), the same integers as comparing every pair (n x m, which took minutes
-    for `compare` of two 2,000-agent cells); every pair where a NaN would sort out of place."""
-    if np.isnan(a).any() or np.isnan(b).any():
+    for `compare` of two 2,000-agent cells); every pair where a NaN would sort out of place,
+    and for a few runs, where comparing them all is quicker."""
+    if len(a) * len(b) <= PAIRS_COMPARED or np.isnan(a).any() or np.isnan(b).any():
         return (a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()
     s, a = np.sort(b), np.sort(a)  # a sorted too: the same sums, searched in order
     below = np.searchsorted(s, a, "left")
