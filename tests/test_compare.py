@@ -77,8 +77,8 @@ def test_compare_names_the_damaged_line_and_writes_nothing(runs, tmp_path, capsy
     table.write_text("\n".join(damage(table.read_text().splitlines())) + "\n")
     out = tmp_path / "cmp"
     assert main(["compare", str(runs["a"]), str(bad), "--out", str(out)]) == 2
-    err = " ".join(capsys.readouterr().err.split())  # the console wraps long lines
-    assert said in err and "episodes.csv, line 3" in err
+    err = "".join(capsys.readouterr().err.split())  # the console wraps long lines anywhere
+    assert said.replace(" ", "") in err and "episodes.csv,line3" in err
     assert not out.exists()
 
 
