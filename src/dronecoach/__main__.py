@@ -1,7 +1,5 @@
 """`python -m dronecoach`: the dronecoach command line."""
 
-import sys
+from dronecoach.cli import command
 
-from dronecoach.cli import main
-
-sys.exit(main())
+command()

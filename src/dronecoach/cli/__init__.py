@@ -40,6 +40,22 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def command() -> None:
+    """The `dronecoach` console script and `python -m dronecoach`: `main`, then exit.
+
+    Before exiting, a last collection of garbage and `gc.freeze()`: the interpreter's exit
+    otherwise walks every object Numba's compiler left behind, 0.3-0.5 s after each tabular
+    run (a sixth of the paper preset's wall); frozen, they are simply freed. Every file the
+    commands write is closed before they return. Not in `main`, which tests call many times
+    in one process."""
+    code = main()
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    sys.exit(code)
+
+
 def _stderr():
     from rich.console import Console
 
