@@ -400,3 +400,19 @@ def test_sigkill_at_random_times_resumes_exactly(tiny, tmp_path, uninterrupted):
             assert run(str(tiny), "--out", str(out), "--force") == 0
         for name in ("episodes.csv", "summary.csv"):
             assert table(out / name) == table(uninterrupted / name), (k, finished, name)
+
+
+def test_the_command_line_process_writes_what_main_writes_and_exits_with_its_code(
+    tiny, tmp_path, uninterrupted
+):
+    """`python -m dronecoach` (the console script's `command`: main, then a frozen exit)
+    leaves every table and the journal whole, and exits 0, or 2 for a user error."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "dronecoach", "run", str(tiny), "--out", str(out), "--quiet"]
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    for name in ("episodes.csv", "summary.csv"):
+        assert table(out / name) == table(uninterrupted / name), name
+    _, torn = read_journal(out / JOURNAL)
+    assert torn == 0 and (out / JOURNAL).read_text().count("\n") == 24
+    again = subprocess.run(cmd, capture_output=True, text=True)  # the folder holds a run
+    assert again.returncode == 2 and "--resume" in again.stderr
