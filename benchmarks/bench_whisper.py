@@ -114,7 +114,58 @@ def main() -> None:
         "clips (every 4th tuning clip at 40 dB + every 2nd tuning rejection clip), alternately, "
         "twice, in one process",
     )
+    ap.add_argument(
+        "--failures",
+        action="store_true",
+        help="classify what the shipped rule gets wrong on the tuning sets (--snr levels, "
+        "every --every-th clip, + the tuning rejection set): rejected with the right phrase in "
+        "a beam or the shortlist, rejected with nothing close, wrong command, false acceptance",
+    )
+    ap.add_argument(
+        "--guards",
+        action="store_true",
+        help="the rescoring's coverage guard (confidence.LR_COVER) against a distance limit, "
+        "on the tuning sets of --failures (cached decodings: judging only)",
+    )
+    ap.add_argument(
+        "--refit-guard",
+        type=lambda v: tuple(float(x) for x in v.split(":")),
+        nargs="*",
+        default=[],
+        help="with --guards: WORD_FAR:COVER pairs under which LR_WEIGHTS / LR_BELOW are "
+        "refitted (fit_lr) on the same tuning sets",
+    )
+    ap.add_argument(
+        "--per-kind",
+        type=int,
+        default=None,
+        help="with --failures / --guards: decode with this many shortlisted phrases a kind "
+        "(whisper.RESCORE_PER_KIND) ...",
+    )
+    ap.add_argument(
+        "--far",
+        type=float,
+        default=None,
+        help="... and this distance limit (whisper.RESCORE_FAR); --shortlists then judges "
+        "narrower shortlists from the same decodings",
+    )
+    ap.add_argument(
+        "--shortlists",
+        type=lambda v: (int(v.split(":")[0]), float(v.split(":")[1])),
+        nargs="*",
+        default=[],
+        help="with --guards: PER_KIND:FAR shortlists judged (a subset of what was decoded), "
+        "each with LR_WEIGHTS / LR_BELOW refitted under each --refit-guard",
+    )
     args = ap.parse_args()
+    if args.per_kind is not None:
+        whisper.RESCORE_PER_KIND = args.per_kind
+    if args.far is not None:
+        whisper.RESCORE_FAR = args.far
+    if args.guards:
+        return guards(args)
+    if args.failures:
+        return failures(args)
     if args.rescore_cost:
         return rescore_cost(args.lang)
     if args.rescore and not args.protocol:
@@ -402,6 +453,189 @@ def rescore_tuning(args) -> None:
         ]
         inst += [(h, k, False, None) for (h, _) in hyps_ood for k in ("action", "evaluation")]
         fit_lr(d, lang, inst, opts)
+
+
+def _tuning_instances(args, d, cache, lang, opts):
+    """(clip, hypothesis, kind, in-domain) of the tuning sets of `rescore_tuning` (decoded
+    with the 0.8 gate, a superset of the shipped gate's shortlists: same judgements)."""
+    root = cache / f"corpus-{d.digest()}-seed0"
+    for snr in args.snr:
+        if not (root / snr_dir(snr) / lang).is_dir():
+            build_corpus(root, d, [lang], (snr,), 0)
+    clips = [
+        c
+        for snr in args.snr
+        for c in load_clip_set(root / snr_dir(snr), d, [lang]).clips[:: args.every]
+    ]
+    ood = ev.rejection_clips(lang, "tuning")[0] + ev.near_domain_clips(lang)
+    hyps = recognize_clips(clips, d, opts, cache)
+    hyps_ood = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+    inst = [(c, h, kind_of(c.command), True) for c, (h, _) in zip(clips, hyps, strict=True)]
+    inst += [(c, h, k, False) for c, (h, _) in zip(ood, hyps_ood, strict=True)
+             for k in ("action", "evaluation")]  # fmt: skip
+    return inst
+
+
+def failures(args) -> None:
+    """What the shipped rule (free route + rescoring) gets wrong on the tuning sets, by class
+    (docs/voice.md, sixth pass): in-domain clips rejected although the right command's phrase
+    is the closest phrase of a beam or in the rescored shortlist ("right in reach"), rejected
+    with neither ("nothing close"), accepted as another command ("wrong"); out-of-domain clips
+    accepted ("false acceptance", by the free route or by the rescoring)."""
+    from collections import Counter
+
+    d = load_dictionary()
+    cache = default_cache_dir()
+    whisper.RESCORE_BELOW = 0.8
+    opts = PipelineOptions(recognizer="whisper", rescore="lr", threshold=0.5)
+    for lang in args.lang:
+        p = pipeline_for(d, lang, opts)
+        cmd_of = {ph: c for c, ph in d.entries(lang)}
+        counts: Counter = Counter()
+        n_in = n_out = 0
+        for c, h, k, pos in _tuning_instances(args, d, cache, lang, opts):
+            u = p.judge(h, k)
+            n_in += pos
+            n_out += not pos
+            if pos and u.command == c.command:
+                continue
+            if not pos and u.command is None:
+                continue
+            if pos and u.command is not None:
+                cls = "wrong command"
+            elif pos:
+                beams = {m.command for m in (p._free_matcher.match(t, k, lang)
+                                             for t in (h.text, *h.nbest) if t.strip())}  # fmt: skip
+                listed = {cmd_of.get(ph) for ph, _ in h.rescored}
+                cls = ("rejected, right in a beam" if c.command in beams else
+                       "rejected, right in the shortlist only" if c.command in listed else
+                       "rejected, nothing close")  # fmt: skip
+            else:
+                cls = "false acceptance, " + ("rescored" if "rescored" in _why(p, h, k) else "free")
+            counts[cls] += 1
+            lrs = ", ".join(f"{ph} {v:+.1f}" for ph, v in sorted(h.rescored, key=lambda t: -t[1]))
+            print(f"{lang} {cls}: {c.path.name} [{c.command or k}] heard {h.text!r} "
+                  f"(beams {list(h.nbest)}) -> {u.command} {u.confidence:.2f} "
+                  f"{u.phrase!r}; rescored: {lrs}", flush=True)  # fmt: skip
+        print(f"{lang}: {n_in} in-domain, {n_out} out-of-domain instances (tuning sets)")
+        for cls, n in sorted(counts.items()):
+            base = n_in if cls.startswith(("rejected", "wrong")) else n_out
+            print(f"   {cls}: {n} ({100 * n / max(1, base):.1f} %)")
+
+
+def guards(args) -> None:
+    """Cost (in-domain not right + false acceptance, %) on the tuning sets of `failures` for
+    each guard on taking a rescored phrase: none, a coverage of the phrase's words by the
+    beams (LR_COVER at COVER_WORD_FAR), or a limit on the beam's phoneme distance to it."""
+    import functools
+
+    from dronecoach.speech.pipeline import SpeechPipeline
+
+    d = load_dictionary()
+    cache = default_cache_dir()
+    whisper.RESCORE_BELOW = 0.8
+    opts = PipelineOptions(recognizer="whisper", rescore="lr", threshold=0.5)
+    evidence = SpeechPipeline.rescored_evidence
+    for lang in args.lang:
+        got = _tuning_instances(args, d, cache, lang, opts)
+        inst = [(h, k, pos, c.command) for c, h, k, pos in got]
+        near = [i for i, (c, *_r) in enumerate(got) if "/near/" in str(c.path)]
+        p = pipeline_for(d, lang, opts)
+        p_off = pipeline_for(d, lang, replace_opts(opts, rescore="off"))
+        show = functools.partial(_show, lang, inst=inst, near=near)
+
+        show("free route", p_off)
+        saved = conf.LR_COVER.pop(lang, None)
+        show("rescoring, no guard", p)
+        for far in (0.34, 0.5, 0.67):
+            conf.COVER_WORD_FAR = far
+            for cover in (0.34, 0.5, 0.67, 1.0):
+                conf.LR_COVER[lang] = cover
+                show(f"coverage >= {cover:g} (word within {far:g})", p)
+        if args.refit_guard:  # refit LR_WEIGHTS / LR_BELOW under each guard (fit_lr)
+            w0, b0 = conf.LR_WEIGHTS[lang], conf.LR_BELOW[lang]
+            for far, cover in [(None, None), *args.refit_guard]:
+                if far is None:
+                    conf.LR_COVER.pop(lang, None)
+                else:
+                    conf.COVER_WORD_FAR, conf.LR_COVER[lang] = far, cover
+                print(f"{lang} refit with coverage {cover} (word within {far}):", flush=True)
+                if fit_lr(d, lang, inst, replace_opts(opts, threshold=0.0)):
+                    show("   -> refitted", p)
+                else:
+                    print(f"{lang}    -> rescoring not chosen under this guard", flush=True)
+                conf.LR_WEIGHTS[lang], conf.LR_BELOW[lang] = w0, b0
+        for per_kind, far in args.shortlists:
+            w0, b0 = conf.LR_WEIGHTS[lang], conf.LR_BELOW[lang]
+            SpeechPipeline.rescored_evidence = functools.partial(
+                _narrowed, evidence=evidence, per_kind=per_kind, far=far
+            )
+            for wfar, cover in [(None, None), *args.refit_guard]:
+                if wfar is None:
+                    conf.LR_COVER.pop(lang, None)
+                else:
+                    conf.COVER_WORD_FAR, conf.LR_COVER[lang] = wfar, cover
+                name = f"shortlist {per_kind} within {far:g}, coverage {cover} ({wfar})"
+                print(f"{lang} {name}:", flush=True)
+                if fit_lr(d, lang, inst, replace_opts(opts, threshold=0.0)):
+                    show(f"   -> {name}, refitted", p)
+                else:
+                    print(f"{lang}    -> {name}: rescoring not chosen", flush=True)
+                conf.LR_WEIGHTS[lang], conf.LR_BELOW[lang] = w0, b0
+            SpeechPipeline.rescored_evidence = evidence
+        conf.COVER_WORD_FAR = 0.5
+        conf.LR_COVER.pop(lang, None)
+        for limit in (0.3, 0.4, 0.5, 0.6, 0.7):
+
+            def limited(self, hyp, kind=None, limit=limit):
+                got = evidence(self, hyp, kind)
+                dist = None if got is None else got[1][conf.LR_FEATURES.index("phone_distance")]
+                return None if got is None or dist > limit else got
+
+            SpeechPipeline.rescored_evidence = limited
+            show(f"beam distance <= {limit:g}", p)
+            SpeechPipeline.rescored_evidence = evidence
+        if saved is not None:
+            conf.LR_COVER[lang] = saved
+
+
+def _narrowed(self, hyp, kind=None, evidence=None, per_kind=3, far=0.9):
+    """`rescored_evidence` as if the shortlist had been `per_kind` phrases a kind whose
+    closest phrase is within `far` (a subset of the decoded, wider, shortlist)."""
+    import dataclasses
+
+    from dronecoach.speech.dictionary import KINDS
+
+    dists = self._beam_distances(hyp)
+    keep: set[str] = set()
+    for k in KINDS:
+        mine = sorted((dd, ph) for dd, cmd, ph in dists if kind_of(cmd) == k)
+        if mine and mine[0][0] <= far:
+            keep |= {ph for _, ph in mine[:per_kind]}
+    kept = tuple((ph, v) for ph, v in hyp.rescored if ph in keep)
+    return evidence(self, dataclasses.replace(hyp, rescored=kept), kind)
+
+
+def _show(lang, name, pipe, inst, near) -> None:
+    """One line of `guards`: cost on the instances, false acceptance on the near-domain ones."""
+    c = cost(pipe, inst)
+    fa_near = 100 * np.mean([pipe.judge(inst[i][0], inst[i][1]).command is not None for i in near])
+    print(f"{lang} {name}: not right {c[0]:.1f} % (rejected {c[1]:.1f}), false acceptance "
+          f"{c[2]:.1f} % (near-domain {fa_near:.1f}): cost {c[0] + c[2]:.1f}", flush=True)  # fmt: skip
+
+
+def replace_opts(opts, **kw):
+    from dataclasses import replace
+
+    return replace(opts, **kw)
+
+
+def _why(p, h, k) -> str:
+    """'rescored' when the rescoring's phrase was taken for this judgement."""
+    u = p.judge(h, k)
+    free = pipeline_for(p.dictionary, p.lang, p.options.__class__(
+        **{**p.options.__dict__, "rescore": "off"}))  # fmt: skip
+    return "rescored" if free.judge(h, k).command != u.command else "free"
 
 
 def rescore_cost(langs: list[str]) -> None:

@@ -200,3 +200,14 @@ def lr_confidence(x: np.ndarray, lang: str) -> float:
     w = LR_WEIGHTS.get(lang, LR_WEIGHTS["en"])
     z = float(np.dot(w[:-1], x) + w[-1])
     return 1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z))))
+
+
+# Guards on taking a rescored phrase (sixth pass, issue 15): a summed ratio grows with the
+# phrase's length, so audio that shares one word (or one sound) with a long phrase could carry
+# it ("the left hand" -> "rotate right", "go to bed" -> "go backward" on the tuning near-domain
+# set). The rescored phrase is taken only where the free hypothesis covers enough of it:
+# at least LR_COVER of its words each within COVER_WORD_FAR (normalised phonemes) of a word of
+# some beam. Chosen on the tuning sets only (`benchmarks/bench_whisper.py --guards`); a
+# language without an entry has no guard.
+LR_COVER: dict[str, float] = {}
+COVER_WORD_FAR = 0.5

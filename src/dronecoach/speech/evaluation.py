@@ -108,6 +108,20 @@ HELD_OUT_OOD: dict[str, tuple[str, ...]] = {
            "pizza", "maravilloso", "elefante", "me oyes", "vale", "mesa"),
 }  # fmt: skip
 CONDITIONS = ("room", "phone-mic", "pitch-up", "pitch-down")
+# Near-domain out-of-domain sentences (issue 15, sixth pass): each shares a word or a sound
+# with a command phrase without being one (what made the rescoring accept real human
+# sentences). A tuning set only, spoken by the corpus's own speakers (no held-out voice,
+# engine or sentence): the rescoring's guards are chosen on it (`near_domain_clips`).
+TUNING_NEAR_OOD: dict[str, tuple[str, ...]] = {
+    "en": ("all right then", "the left hand", "good night", "up to you", "go to bed",
+           "move the chair", "a great idea", "back home", "hold the phone", "spin the bottle",
+           "wrong number", "well I do not know", "lower the price", "the right answer",
+           "turn the page", "stop by later", "nine", "fine", "right now", "see you later"),
+    "es": ("la mano derecha", "buenas noches", "para mañana", "gira de conciertos",
+           "alto voltaje", "muy bonito", "bien temprano", "sube el volumen", "atrás del coche",
+           "no sé", "mal tiempo", "la casa de abajo", "adelante de mí", "cinco", "sí",
+           "perfectamente claro", "gracias", "quieto perro", "baja la voz", "voy a la tienda"),
+}  # fmt: skip
 
 
 def _seed(*parts: object) -> int:
@@ -306,6 +320,19 @@ def rejection_clips(lang: str, which: str, seed: int = 0) -> tuple[list[Clip], l
             x = to_int16(_pad(synthesize(text, v), rng))
             clips.append(Clip(Path(f"rejection/{lang}/speech/{v.name}-{i + 1}.wav"), lang, "", x))
     return clips + non_speech(lang, seed), skipped
+
+
+def near_domain_clips(lang: str, seed: int = 0) -> list[Clip]:
+    """The tuning near-domain rejection clips (`TUNING_NEAR_OOD` by the corpus speakers, two
+    speakers a sentence, padded as the rejection set; command "")."""
+    voices = [Voice(s.name, "espeak", s.voice, s.rate, s.pitch) for s in SPEAKERS[lang]]
+    clips = []
+    for i, text in enumerate(TUNING_NEAR_OOD.get(lang, ())):
+        for v in voices[i % len(voices) :][:2]:
+            rng = np.random.default_rng(_seed(seed + 2000, lang, v.name, text))
+            x = to_int16(_pad(synthesize(text, v), rng))
+            clips.append(Clip(Path(f"rejection/{lang}/near/{v.name}-{i + 1}.wav"), lang, "", x))
+    return clips
 
 
 # The obvious clips (issue 15): what a new user makes first to try `listen`: espeak-ng's stock

@@ -296,6 +296,8 @@ class SpeechPipeline:
             and getattr(self.recognizer, "rescore", False)
         ):
             got = self.rescored_evidence(hyp, kind)
+            if got is not None and self.coverage(hyp, got[0][0]) < conf.LR_COVER.get(self.lang, 0):
+                got = None  # the free words hold too little of the rescored phrase
             if got is not None:
                 (p_lr, cmd_lr), xr = got
                 c_lr = conf.lr_confidence(xr, self.lang)
@@ -326,6 +328,26 @@ class SpeechPipeline:
             (min(Levenshtein.distance(h, code) / max(1, len(code)) for h in heard), cmd, p)
             for code, (cmd, p) in zip(codes, entries, strict=True)
         ] if heard else []  # fmt: skip
+
+    def coverage(self, hyp: Hypothesis, phrase: str) -> float:
+        """Share of `phrase`'s words each within `confidence.COVER_WORD_FAR` (normalised
+        phoneme distance) of some word of some beam: how much of the phrase the free
+        recogniser heard (1 = every word)."""
+        pm = self._free_matcher
+        heard = {
+            pm.encode_hypothesis(w, self.lang)
+            for t in (hyp.text, *hyp.nbest)
+            for w in normalize_text(t).split()
+        } - {""}
+        words = [pm.encode_hypothesis(w, self.lang) for w in normalize_text(phrase).split()]
+        words = [w for w in words if w]
+        if not words or not heard:
+            return 0.0
+        near = [
+            min(Levenshtein.distance(w, h) / max(1, len(w)) for h in heard) <= conf.COVER_WORD_FAR
+            for w in words
+        ]
+        return sum(near) / len(words)
 
     def shortlist(self, hyp: Hypothesis) -> list[str]:
         """The phrases to rescore for a decoded clip (Whisper with rescoring): per kind whose
