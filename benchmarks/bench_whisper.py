@@ -158,10 +158,10 @@ def main() -> None:
         "each with LR_WEIGHTS / LR_BELOW refitted under each --refit-guard",
     )
     args = ap.parse_args()
-    if args.per_kind is not None:
-        whisper.RESCORE_PER_KIND = args.per_kind
-    if args.far is not None:
-        whisper.RESCORE_FAR = args.far
+    if args.per_kind is not None or args.far is not None:  # every language alike
+        whisper.TUNED_SHORTLIST = {}
+        whisper.RESCORE_PER_KIND = args.per_kind or whisper.RESCORE_PER_KIND
+        whisper.RESCORE_FAR = whisper.RESCORE_FAR if args.far is None else args.far
     if args.guards:
         return guards(args)
     if args.failures:
@@ -567,9 +567,11 @@ def guards(args) -> None:
                 conf.LR_WEIGHTS[lang], conf.LR_BELOW[lang] = w0, b0
         for per_kind, far in args.shortlists:
             w0, b0 = conf.LR_WEIGHTS[lang], conf.LR_BELOW[lang]
-            SpeechPipeline.rescored_evidence = functools.partial(
-                _narrowed, evidence=evidence, per_kind=per_kind, far=far
-            )
+
+            def narrowed(self, hyp, kind=None, per_kind=per_kind, far=far):
+                return _narrowed(self, hyp, kind, evidence, per_kind, far)
+
+            SpeechPipeline.rescored_evidence = narrowed
             for wfar, cover in [(None, None), *args.refit_guard]:
                 if wfar is None:
                     conf.LR_COVER.pop(lang, None)

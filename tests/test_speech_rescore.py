@@ -56,11 +56,60 @@ def test_a_weak_ratio_leaves_the_rejection_standing(lr):
     assert u.command is None and "confidence" in u.reason
 
 
-def test_far_speech_is_not_rescored_and_stays_rejected(lr):
+def test_far_speech_is_not_rescored_in_english_and_stays_rejected(lr):
+    h = Hypothesis("Where is my grandmother's kitchen?", (), "en", frames=200, logprob=-0.3,
+                   no_speech=0.1)  # fmt: skip
+    assert lr["en"].shortlist(h) == []  # far from every phrase: nothing to score
+    assert lr["en"].judge(h, "action").command is None
+
+
+def test_far_spanish_speech_is_scored_against_the_whole_shortlist_and_a_weak_ratio_fails(lr):
+    """Spanish has no distance limit (whisper.TUNED_SHORTLIST): far speech is scored against
+    its kind's closest phrases, and weak ratios leave it rejected."""
     h = Hypothesis("¿Dónde está la cocina de mi abuela?", (), "es", frames=200, logprob=-0.3,
                    no_speech=0.1)  # fmt: skip
-    assert lr["es"].shortlist(h) == []  # far from every phrase: nothing to score
-    assert lr["es"].judge(h, "action").command is None
+    per_kind, far = lr["es"].recognizer.shortlist_size
+    got = lr["es"].shortlist(h)
+    assert far == float("inf") and 0 < len(got) <= 2 * per_kind
+    weak = Hypothesis(h.text, (), "es", frames=200, logprob=-0.3, no_speech=0.1,
+                      rescored=tuple((p, -3.0) for p in got))  # fmt: skip
+    assert lr["es"].judge(weak, "action").command is None
+
+
+def left_hand(rescored):
+    """English near-domain speech ("the left hand") with a big ratio for a long phrase."""
+    return Hypothesis("for left hand,", ("the left hand,", "left, hand,"), "en", frames=90,
+                      logprob=-0.9, no_speech=0.3, rescored=tuple(rescored))  # fmt: skip
+
+
+def test_one_shared_word_does_not_carry_a_long_phrase_in_english(lr, monkeypatch):
+    h = left_hand([("rotate right", 9.0), ("very bad", 0.9), ("turn right", -4.6)])
+    assert lr["en"].coverage(h, "rotate right") == 0.0  # no word of it was heard
+    assert lr["en"].judge(h, "action").command is None
+    monkeypatch.setitem(conf.LR_COVER, "en", 0.0)  # without the guard it was delivered
+    assert lr["en"].judge(h, "action").command == "turn_right"
+
+
+def test_a_rescue_whose_words_were_heard_passes_the_guard(lr):
+    h = Hypothesis("Lime.", ("I'm.", "Lime"), "en", frames=60, logprob=-1.6, no_speech=0.6,
+                   rescored=(("climb", 20.0), ("higher", -3.0)))  # fmt: skip
+    assert lr["en"].coverage(h, "climb") == 1.0  # "lime" is one phoneme from "climb"
+    u = lr["en"].judge(h, "action")
+    assert u.command == "up" and "rescored" not in (u.reason or ""), u
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.sampled_from(["go", "left", "the", "hand", "up", "right", "turn", "gum"]),
+                min_size=1, max_size=4),
+       st.lists(st.sampled_from(["back", "rotate", "right", "for", "dog"]), max_size=3),
+       st.sampled_from(["go up", "rotate right", "left", "turn left", "go backward"]))  # fmt: skip
+def test_coverage_is_a_share_and_more_beams_never_lower_it(lr, words, extra, phrase):
+    p = lr["en"]
+    one = Hypothesis(" ".join(words), (), "en", frames=50)
+    more = Hypothesis(" ".join(words), (" ".join(extra),) if extra else (), "en", frames=50)
+    a, b = p.coverage(one, phrase), p.coverage(more, phrase)
+    assert 0.0 <= a <= b <= 1.0
+    assert p.coverage(Hypothesis(phrase, (), "en", frames=50), phrase) == 1.0
 
 
 def test_only_the_kind_asked_for_is_considered(lr):
@@ -80,7 +129,8 @@ def test_a_sure_free_decoding_is_left_alone(lr):
 def test_the_shortlist_is_per_unsure_kind_and_short(lr):
     h = misheard([])
     got = lr["es"].shortlist(h)
-    assert 0 < len(got) <= 2 * wh.RESCORE_PER_KIND and len(set(got)) == len(got)
+    per_kind, _ = lr["es"].recognizer.shortlist_size
+    assert 0 < len(got) <= 2 * per_kind and len(set(got)) == len(got)
     assert "atrás" in got or "hacia atrás" in got
 
 
@@ -99,6 +149,12 @@ def test_the_cache_key_names_the_rescoring_and_its_gate(d, monkeypatch):
     assert wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint != b
     monkeypatch.setitem(conf.LR_BELOW, "es", 0.3)  # the gate follows the rule's LR_BELOW
     assert wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint != b
+    b2 = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    monkeypatch.setitem(conf.LR_COVER, "es", 0.5)  # a judging guard is part of the key
+    c = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    assert c != b2
+    monkeypatch.setitem(wh.TUNED_SHORTLIST, "es", (3, 0.9))  # so is the shortlist
+    assert wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint != c
     monkeypatch.setattr(wh, "RESCORE_BELOW", 0.3)
     assert wh.WhisperRecognizer(d, "es", "phrases").fingerprint == a  # off: unchanged
 

@@ -178,10 +178,15 @@ LR_NO_RIVAL = 1.0  # margin (scaled) when no phrase of another command was short
 # shipped FREE_WEIGHTS' gate; LR_BELOW (0.5 / 0.65 / 0.8) and the bias shift chosen there to
 # minimise (in-domain clips not delivered right + false acceptance) of the combined rule
 # (`benchmarks/bench_whisper.py --every 2 --snr 40 20 --rescore`, docs/voice.md).
-LR_BELOW: dict[str, float] = {"en": 0.5, "es": 0.65}  # free confidence under which it is used
+# Refitted in the sixth pass on the same corpus clips + the tuning rejection set + the tuning
+# near-domain set (`evaluation.near_domain_clips`), each language with its shortlist
+# (`whisper.TUNED_SHORTLIST`) and English with its coverage guard (LR_COVER below):
+# `benchmarks/bench_whisper.py --guards --every 2 --snr 40 20 --per-kind 6 --far 99
+# --refit-guard 0.5:0.5 --shortlists 3:0.9 6:0.9 6:99 4:99`.
+LR_BELOW: dict[str, float] = {"en": 0.5, "es": 0.5}  # free confidence under which it is used
 LR_WEIGHTS: dict[str, tuple[float, ...]] = {
-    "en": (2.1188, 1.8698, 0.0, -2.852 + 1.25),
-    "es": (2.7233, 0.6802, -0.4565, -2.4887 + 0.5),
+    "en": (1.9064, 1.1974, -0.0618, -3.3032 + 1.5),
+    "es": (2.7348, 1.6999, 0.0, -3.3458 + 1.25),
 }
 
 
@@ -209,5 +214,8 @@ def lr_confidence(x: np.ndarray, lang: str) -> float:
 # at least LR_COVER of its words each within COVER_WORD_FAR (normalised phonemes) of a word of
 # some beam. Chosen on the tuning sets only (`benchmarks/bench_whisper.py --guards`); a
 # language without an entry has no guard.
-LR_COVER: dict[str, float] = {}
+# English: cost 19.6 against 19.1 without the guard (a wider shortlist, refitted): within one
+# in-domain clip of the best, with false acceptance 8.5 against 11.0 % (near-domain 12.2
+# against 17.6 %), so the guard is taken; Spanish: no guard (the guard cost 21.7 against 20.4).
+LR_COVER: dict[str, float] = {"en": 0.5}
 COVER_WORD_FAR = 0.5

@@ -352,11 +352,11 @@ class SpeechPipeline:
     def shortlist(self, hyp: Hypothesis) -> list[str]:
         """The phrases to rescore for a decoded clip (Whisper with rescoring): per kind whose
         free confidence is below the recogniser's `gate` and whose closest phrase is within
-        `RESCORE_FAR`, the RESCORE_PER_KIND phrases closest to any beam."""
-        from dronecoach.speech import whisper as wh
-
+        the recogniser's distance limit, that many phrases closest to any beam
+        (`WhisperRecognizer.shortlist_size`)."""
         if not normalize_text(hyp.text):
             return []
+        per_kind, far = self.recognizer.shortlist_size
         dists = self._beam_distances(hyp)
         out: list[str] = []
         for kind in KINDS:
@@ -364,8 +364,8 @@ class SpeechPipeline:
             if x is None or conf.free_confidence(x, self.lang) >= self.recognizer.gate:
                 continue
             mine = sorted((dd, p) for dd, cmd, p in dists if kind_of(cmd) == kind)
-            if mine and mine[0][0] <= wh.RESCORE_FAR:
-                out += [p for _, p in mine[: wh.RESCORE_PER_KIND]]
+            if mine and mine[0][0] <= far:
+                out += [p for _, p in mine[:per_kind]]
         return out
 
     def rescored_evidence(self, hyp: Hypothesis, kind: str | None = None):

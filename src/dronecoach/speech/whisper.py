@@ -61,7 +61,7 @@ CONTEXT = {"en": "Short spoken commands to a drone.", "es": "Órdenes cortas hab
 TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 # Rescoring (above): which clips and phrases get scored is decided by the pipeline at decode
 # time, so these are part of the fingerprint of a rescoring recogniser.
-RESCORE_VERSION = 1
+RESCORE_VERSION = 2  # 2: per-language shortlist, coverage guard in the key
 RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
 # Rescored only where the free confidence of that kind is below the gate: the language's
 # `confidence.LR_BELOW`, the only clips the judging rule consults (None), or a wider one to
@@ -69,6 +69,12 @@ RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
 # scored 82 % of the Spanish protocol's clips; LR_BELOW gives the same judgements for less.
 RESCORE_BELOW: float | None = None
 RESCORE_FAR = 0.9  # ... and its closest phrase is at most this far (normalised phonemes)
+# Per language (PER_KIND, FAR) instead of the two above, chosen on the tuning sets only
+# (sixth pass: `benchmarks/bench_whisper.py --guards --per-kind 6 --far 99 --shortlists ...`,
+# docs/voice.md): Spanish scores 6 phrases a kind with no distance limit (its unsure clips are
+# often far from every phrase: prompt copies, "muy bien" for "ve atrás"), cost 20.4 against
+# 22.3 for (3, 0.9) refitted; English keeps (3, 0.9) (no shortlist beat it under its guard).
+TUNED_SHORTLIST: dict[str, tuple[int, float]] = {"es": (6, float("inf"))}
 LR_SILENCE_SECONDS = 1.0  # the reference clip: digital silence
 
 
@@ -125,12 +131,14 @@ class WhisperRecognizer:
         if self.prompt:
             h.update(self._prompt_text.encode())
         if self.rescore:  # the gate uses the confidence weights: they decide what is scored
-            from dronecoach.speech.confidence import FREE_WEIGHTS
+            from dronecoach.speech.confidence import COVER_WORD_FAR, FREE_WEIGHTS, LR_COVER
 
+            per_kind, far = self.shortlist_size
             h.update(
-                f" rescore v{RESCORE_VERSION} per-kind{RESCORE_PER_KIND} below{self.gate:g} "
-                f"far{RESCORE_FAR:g} silence{LR_SILENCE_SECONDS:g} "
-                f"weights{FREE_WEIGHTS.get(self.lang)}".encode()
+                f" rescore v{RESCORE_VERSION} per-kind{per_kind} below{self.gate:g} "
+                f"far{far:g} silence{LR_SILENCE_SECONDS:g} "
+                f"weights{FREE_WEIGHTS.get(self.lang)} "
+                f"cover{LR_COVER.get(self.lang, 0):g}@{COVER_WORD_FAR:g}".encode()
             )
         return h.hexdigest()[:24]
 
@@ -177,6 +185,11 @@ class WhisperRecognizer:
         """Hypothesis of one clip (16 kHz mono, int16 or float); `kind` is not used (the
         recogniser is free; the matcher restricts)."""
         return self.decode_many([samples])[0]
+
+    @property
+    def shortlist_size(self) -> tuple[int, float]:
+        """(phrases shortlisted a kind, distance limit of its closest phrase) for rescoring."""
+        return TUNED_SHORTLIST.get(self.lang, (RESCORE_PER_KIND, RESCORE_FAR))
 
     @property
     def gate(self) -> float:
