@@ -296,6 +296,8 @@ class SpeechPipeline:
             and getattr(self.recognizer, "rescore", False)
         ):
             got = self.rescored_evidence(hyp, kind)
+            if got is not None and self.coverage(hyp, got[0][0]) < conf.LR_COVER.get(self.lang, 0):
+                got = None  # the free words hold too little of the rescored phrase
             if got is not None:
                 (p_lr, cmd_lr), xr = got
                 c_lr = conf.lr_confidence(xr, self.lang)
@@ -327,14 +329,34 @@ class SpeechPipeline:
             for code, (cmd, p) in zip(codes, entries, strict=True)
         ] if heard else []  # fmt: skip
 
+    def coverage(self, hyp: Hypothesis, phrase: str) -> float:
+        """Share of `phrase`'s words each within `confidence.COVER_WORD_FAR` (normalised
+        phoneme distance) of some word of some beam: how much of the phrase the free
+        recogniser heard (1 = every word)."""
+        pm = self._free_matcher
+        heard = {
+            pm.encode_hypothesis(w, self.lang)
+            for t in (hyp.text, *hyp.nbest)
+            for w in normalize_text(t).split()
+        } - {""}
+        words = [pm.encode_hypothesis(w, self.lang) for w in normalize_text(phrase).split()]
+        words = [w for w in words if w]
+        if not words or not heard:
+            return 0.0
+        near = [
+            min(Levenshtein.distance(w, h) / max(1, len(w)) for h in heard) <= conf.COVER_WORD_FAR
+            for w in words
+        ]
+        return sum(near) / len(words)
+
     def shortlist(self, hyp: Hypothesis) -> list[str]:
         """The phrases to rescore for a decoded clip (Whisper with rescoring): per kind whose
         free confidence is below the recogniser's `gate` and whose closest phrase is within
-        `RESCORE_FAR`, the RESCORE_PER_KIND phrases closest to any beam."""
-        from dronecoach.speech import whisper as wh
-
+        the recogniser's distance limit, that many phrases closest to any beam
+        (`WhisperRecognizer.shortlist_size`)."""
         if not normalize_text(hyp.text):
             return []
+        per_kind, far = self.recognizer.shortlist_size
         dists = self._beam_distances(hyp)
         out: list[str] = []
         for kind in KINDS:
@@ -342,8 +364,8 @@ class SpeechPipeline:
             if x is None or conf.free_confidence(x, self.lang) >= self.recognizer.gate:
                 continue
             mine = sorted((dd, p) for dd, cmd, p in dists if kind_of(cmd) == kind)
-            if mine and mine[0][0] <= wh.RESCORE_FAR:
-                out += [p for _, p in mine[: wh.RESCORE_PER_KIND]]
+            if mine and mine[0][0] <= far:
+                out += [p for _, p in mine[:per_kind]]
         return out
 
     def rescored_evidence(self, hyp: Hypothesis, kind: str | None = None):
