@@ -59,9 +59,15 @@ def test_wall_sums_are_pythons_sums(walls):
     got = wall_sums(agents)
     want = [float(sum(w)) for w in arrays]
     assert np.array_equal(np.array(got), np.array(want), equal_nan=True)
-    assert [np.signbit(x) for x in got] == [np.signbit(x) for x in want]
+    # a NaN's sign is not part of IEEE 754's result (x86 keeps one operand's: which one
+    # depends on how the compiler ordered an addition); every other value's sign is
+    assert [_sign(x) for x in got] == [_sign(x) for x in want]
     total, expect = sequential_sum(got), float(sum(sum(w) for w in arrays))
-    assert np.array_equal(total, expect, equal_nan=True) and np.signbit(total) == np.signbit(expect)
+    assert np.array_equal(total, expect, equal_nan=True) and _sign(total) == _sign(expect)
+
+
+def _sign(x: float) -> bool | None:
+    return None if np.isnan(x) else bool(np.signbit(x))
 
 
 def test_wall_sums_of_lists_and_ragged_agents_take_the_loop():
