@@ -128,6 +128,13 @@ def main() -> None:
         "on the tuning sets of --failures (cached decodings: judging only)",
     )
     ap.add_argument(
+        "--check",
+        action="store_true",
+        help="the second check of sure decodings (whisper.CHECK_PER_KIND, confidence."
+        "CHECK_SILENCE / CHECK_MARGIN) on the tuning sets of --failures: every kind scored "
+        "(gate 1.01), then judged with each phrases-a-kind, silence floor and rival margin",
+    )
+    ap.add_argument(
         "--refit-guard",
         type=lambda v: tuple(float(x) for x in v.split(":")),
         nargs="*",
@@ -164,6 +171,8 @@ def main() -> None:
         whisper.RESCORE_FAR = whisper.RESCORE_FAR if args.far is None else args.far
     if args.guards:
         return guards(args)
+    if args.check:
+        return check(args)
     if args.failures:
         return failures(args)
     if args.rescore_cost:
@@ -599,6 +608,59 @@ def guards(args) -> None:
             SpeechPipeline.rescored_evidence = evidence
         if saved is not None:
             conf.LR_COVER[lang] = saved
+
+
+def check(args) -> None:
+    """Cost (in-domain not right + false acceptance, %) on the tuning sets of `failures` of
+    the second check of sure free decodings, for each (phrases a kind K, silence floor S, rival
+    margin M). Decoded once with every kind's shortlist scored (gate 1.01: a sure kind gets
+    the unsure kinds' shortlist, of which the K closest to the beams are kept when judging,
+    as `shortlist` would score them with CHECK_PER_KIND = K). Judged by the shipped
+    `SpeechPipeline.second_check` (refuse below the floor, take the rival above the margin)."""
+    import dataclasses
+    import itertools
+
+    d = load_dictionary()
+    cache = default_cache_dir()
+    whisper.RESCORE_BELOW = 1.01
+    whisper.CHECK_PER_KIND = {}
+    opts = PipelineOptions(recognizer="whisper", rescore="lr", threshold=0.5)
+    for lang in args.lang:
+        got = _tuning_instances(args, d, cache, lang, opts)
+        p = pipeline_for(d, lang, opts)
+        sure = []
+        for _c, h, k, _pos in got:
+            _, x = p.free_evidence(h, k) if normalize(h) else (None, None)
+            sure.append(x is not None and conf.free_confidence(x, lang) >= conf.LR_BELOW[lang])
+
+        def narrow(h, k, K, p=p):
+            ds = sorted((dd, ph) for dd, c, ph in p._beam_distances(h) if kind_of(c) == k)
+            keep = {ph for _, ph in ds[:K]}
+            return dataclasses.replace(h, rescored=tuple((ph, v) for ph, v in h.rescored
+                                                         if ph in keep))  # fmt: skip
+
+        base = cost(p, [(h, k, pos, c.command) for c, h, k, pos in got])
+        print(f"{lang}: {sum(sure)} of {len(got)} tuning instances sure (free confidence >= "
+              f"{conf.LR_BELOW[lang]:g}); shipped rule: not right {base[0]:.1f} %, false "
+              f"acceptance {base[2]:.1f} %: cost {base[0] + base[2]:.1f}", flush=True)  # fmt: skip
+        results = []
+        for K in (2, 3, 6):
+            whisper.CHECK_PER_KIND[lang] = K
+            inst = [(narrow(h, k, K) if s else h, k, pos, c.command)
+                    for (c, h, k, pos), s in zip(got, sure, strict=True)]  # fmt: skip
+            grid = itertools.product((-np.inf, 0, 1, 1.5, 2, 2.5, 3), (np.inf, 2, 1, 0.5, 0))
+            for floor, margin in grid:
+                conf.CHECK_SILENCE[lang], conf.CHECK_MARGIN[lang] = floor, margin
+                c = cost(p, inst)
+                results.append((round(c[0] + c[2], 6), K, floor, margin, c))
+        results.sort(key=lambda r: (r[0], r[1]))
+        for tot, K, floor, margin, c in results[:10]:
+            print(f"{lang} check {K} a kind, silence >= {floor:g}, margin <= {margin:g}: not "
+                  f"right {c[0]:.1f} % (rejected {c[1]:.1f}), false acceptance {c[2]:.1f} %: "
+                  f"cost {tot:.1f}", flush=True)  # fmt: skip
+        whisper.CHECK_PER_KIND.pop(lang, None)
+        conf.CHECK_SILENCE.pop(lang, None)
+        conf.CHECK_MARGIN.pop(lang, None)
 
 
 def _narrowed(self, hyp, kind=None, evidence=None, per_kind=3, far=0.9):

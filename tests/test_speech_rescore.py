@@ -212,3 +212,111 @@ def test_the_real_model_rescores_unsure_clips_batched_as_one_by_one(lr):
         assert fast["atrás"] > 0 and fast["atrás"] == max(fast.values())
     u = p.judge(batch[0], "action")  # "Gracias." for a fast "atrás": rescued or not, said why
     assert u.command in (None, "back") and (u.command is None) == (u.reason is not None)
+
+
+# The second check of sure decodings (seventh pass): Whisper copies phrases of its prompt.
+def copied(rescored, text="perfecto,"):
+    """A Spanish "correcto" that Whisper base, primed by the prompt, writes "perfecto": the
+    free route is sure of it."""
+    return Hypothesis(text, ("perfecto.", "perfecto"), "es", frames=60, logprob=-0.15,
+                      no_speech=0.02, rescored=tuple(rescored))  # fmt: skip
+
+
+def test_a_copied_phrase_the_audio_does_not_support_is_refused(lr, monkeypatch):
+    h = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
+    u = lr["es"].judge(h, "evaluation")
+    assert u.command is None and "copied from the prompt" in u.reason, u
+    monkeypatch.setitem(wh.CHECK_PER_KIND, "es", 0)  # without the check it was delivered
+    assert lr["es"].judge(h, "evaluation").command == "perfect"
+
+
+def test_a_rival_the_audio_supports_more_replaces_the_copied_phrase(lr, monkeypatch):
+    top = conf.CHECK_SILENCE["es"] + 1.0
+    h = copied([("perfecto", top), ("correcto", top + conf.CHECK_MARGIN["es"] + 4.0),
+                ("genial", top - 5.0)])  # fmt: skip
+    u = lr["es"].judge(h, "evaluation")
+    assert u.command == "well" and u.phrase == "correcto" and u.reason is None, u
+    # a rival of the same command, or one within the margin, changes nothing
+    h2 = copied([("perfecto", top), ("genial", top + 9.0),
+                 ("correcto", top + conf.CHECK_MARGIN["es"] - 1e-3)])  # fmt: skip
+    assert lr["es"].judge(h2, "evaluation").command == "perfect"
+    monkeypatch.setitem(wh.CHECK_PER_KIND, "es", 0)
+    assert lr["es"].judge(h, "evaluation").command == "perfect"
+
+
+def test_an_unscored_decoded_phrase_is_not_checked(lr):
+    h = copied([("correcto", 30.0), ("muy bien", 25.0)])  # "perfecto" itself not scored
+    assert lr["es"].judge(h, "evaluation").command == "perfect"
+
+
+_ES_EVAL = ["perfecto", "excelente", "genial", "bien", "muy bien", "correcto", "mal", "fatal"]
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.dictionaries(st.sampled_from(_ES_EVAL), st.floats(-30, 30), max_size=6),
+       st.sampled_from(["perfecto,", "correcto.", "muy bien", "Me gusta el café."]),
+       st.floats(-2.0, -0.05), st.floats(0.0, 0.9))  # fmt: skip
+def test_the_check_only_refuses_or_takes_the_best_scored_rival(lr, lrs, text, lp, ns):
+    """Whatever the prompt-free scores, the checked judgement is the unchecked one, a
+    refusal with a reason, or the best-scored phrase of another command, more than the margin
+    above the decoded phrase; it never accepts what the unchecked rule refused."""
+    h = Hypothesis(text, (text,), "es", frames=60, logprob=lp, no_speech=ns,
+                   rescored=tuple(lrs.items()))  # fmt: skip
+    u = lr["es"].judge(h, "evaluation")
+    saved = wh.CHECK_PER_KIND.pop("es")
+    try:
+        base = lr["es"].judge(h, "evaluation")
+    finally:
+        wh.CHECK_PER_KIND["es"] = saved
+    assert (u.command is None) == (u.reason is not None)
+    if base.command is None:
+        assert u == base
+    elif u.command is not None and u.command != base.command:
+        cmd = lr["es"]._command_of
+        assert lrs[u.phrase] == max(v for q, v in lrs.items() if cmd[q] != base.command)
+        assert lrs[u.phrase] - lrs[base.phrase] > conf.CHECK_MARGIN["es"]
+    elif u.command is None:
+        assert lrs[base.phrase] < conf.CHECK_SILENCE["es"]
+
+
+def test_a_sure_kind_is_shortlisted_for_the_check(lr):
+    p = lr["es"]
+    h = copied([])
+    got = p.shortlist(h)
+    evals = [q for q in got if q in _ES_EVAL or q in ("incorrecto", "bien hecho", "pésimo")]
+    assert "perfecto" in got and len(evals) == p.recognizer.check_size, got
+
+
+def test_the_cache_key_names_the_check(d, monkeypatch):
+    a = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    monkeypatch.setitem(conf.CHECK_SILENCE, "es", conf.CHECK_SILENCE["es"] + 0.5)
+    b = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    monkeypatch.setitem(conf.CHECK_MARGIN, "es", conf.CHECK_MARGIN["es"] + 0.5)
+    c = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    monkeypatch.setitem(wh.CHECK_PER_KIND, "es", wh.CHECK_PER_KIND["es"] + 1)
+    e = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    assert len({a, b, c, e}) == 4
+
+
+def test_the_real_model_refuses_noise_it_hears_as_a_phrase_of_its_prompt(lr):
+    """Whisper base itself on the tuning set's white noise, clicks and claps (English): the
+    prompt makes it write "good job" (sure enough for the free route); scored without the
+    prompt the audio adds little to that over silence, so the check refuses it."""
+    from dronecoach.speech.evaluation import non_speech
+
+    p = lr["en"]
+    clips = [c for c in non_speech("en", 1000) if c.path.stem in
+             ("white-noise-300", "clicks", "claps")]  # fmt: skip
+    assert len(clips) == 3
+    saved = wh.CHECK_PER_KIND.pop("en")
+    try:
+        unchecked = [p.judge(h, "evaluation") for h in p.hear_many([c.samples for c in clips],
+                                                                   [None] * 3)]  # fmt: skip
+    finally:
+        wh.CHECK_PER_KIND["en"] = saved
+    hyps = p.hear_many([c.samples for c in clips], [None] * 3)
+    got = [p.judge(h, "evaluation") for h in hyps]
+    assert all(u.command is None for u in got), got
+    refused = [u for u, v in zip(got, unchecked, strict=True) if v.command is not None]
+    assert refused, unchecked  # the free route delivered at least one of them
+    assert all("copied from the prompt" in u.reason for u in refused), refused

@@ -219,3 +219,17 @@ def lr_confidence(x: np.ndarray, lang: str) -> float:
 # against 17.6 %), so the guard is taken; Spanish: no guard (the guard cost 21.7 against 20.4).
 LR_COVER: dict[str, float] = {"en": 0.5}
 COVER_WORD_FAR = 0.5
+
+
+# Second check of sure free decodings (seventh pass, issue 15; `whisper.CHECK_PER_KIND`
+# phrases of the sure kind scored without the prompt): a decoded phrase is refused where its
+# log-likelihood ratio against silence is below CHECK_SILENCE, or where a phrase of another
+# command of the kind scores more than CHECK_MARGIN above it. Chosen on the tuning sets only
+# (`benchmarks/bench_whisper.py --check --every 2 --snr 40 20`: corpus 40 + 20 dB every 2nd,
+# tuning rejection + near-domain sets; cost = in-domain not right + false acceptance, ties to
+# the lower floor and the wider margin); a language without an entry is not checked on it.
+# English: floor 2.5 (2.5-3 tie), no margin (no margin changed anything): cost 19.6 -> 12.1
+# (not right 11.1 -> 11.5 %, false acceptance 8.5 -> 0.6 %). Spanish: floor 1.5, margin 1
+# (0-1 tie): cost 20.4 -> 12.7 (not right 10.7 -> 10.3 %, false acceptance 9.8 -> 2.4 %).
+CHECK_SILENCE: dict[str, float] = {"en": 2.5, "es": 1.5}
+CHECK_MARGIN: dict[str, float] = {"es": 1.0}

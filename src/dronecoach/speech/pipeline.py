@@ -311,7 +311,40 @@ class SpeechPipeline:
                 f"low confidence {c:.2f} < threshold {self.options.threshold:g} "
                 f"(heard {hyp.text!r}, phoneme distance {d:.2f} to {phrase!r}{how})",
             )  # fmt: skip
+        if not how and getattr(self.recognizer, "check_size", 0):
+            phrase, command, why = self.second_check(hyp, kind, phrase, command)
+            if why:
+                return Understanding(hyp.text, phones, phrase, None, None, d, c, why)
+            d = next((dd for dd, _, q in self._beam_distances(hyp) if q == phrase), d)
         return Understanding(hyp.text, phones, phrase, command, kind_of(command), d, c, None)
+
+    def second_check(self, hyp: Hypothesis, kind: str | None, phrase: str, command: str):
+        """(phrase, command, reason) of a sure free decoding after its prompt-free scores
+        (the `WhisperRecognizer.check_size` phrases of the kind closest to the beams): refused
+        (reason set) where the decoded phrase's log-likelihood ratio against silence is below
+        `confidence.CHECK_SILENCE` (noise or a click heard as a phrase of the prompt), and
+        replaced by the best-scoring phrase of another command where that scores more than
+        `confidence.CHECK_MARGIN` above it (the prompt's phrase copied for a similar one:
+        "perfecto" for "correcto"). Unchanged where the decoded phrase was not scored."""
+        lrs = {
+            p: v
+            for p, v in hyp.rescored
+            if p in self._command_of and (kind is None or kind_of(self._command_of[p]) == kind)
+        }
+        if phrase not in lrs:
+            return phrase, command, None
+        lr = lrs[phrase]
+        floor = conf.CHECK_SILENCE.get(self.lang, -np.inf)
+        if lr < floor:
+            return phrase, None, (
+                f"heard {hyp.text!r}, but without the prompt the audio adds {lr:.1f} to "
+                f"{phrase!r} over silence (< {floor:g}): a phrase copied from the prompt"
+            )  # fmt: skip
+        rivals = [(v, p) for p, v in lrs.items() if self._command_of[p] != command]
+        if rivals and max(rivals)[0] - lr > conf.CHECK_MARGIN.get(self.lang, np.inf):
+            p = max(rivals)[1]
+            return p, self._command_of[p], None
+        return phrase, command, None
 
     @cached_property
     def _command_of(self) -> dict[str, str]:
@@ -353,18 +386,22 @@ class SpeechPipeline:
         """The phrases to rescore for a decoded clip (Whisper with rescoring): per kind whose
         free confidence is below the recogniser's `gate` and whose closest phrase is within
         the recogniser's distance limit, that many phrases closest to any beam
-        (`WhisperRecognizer.shortlist_size`)."""
+        (`WhisperRecognizer.shortlist_size`); per kind at or above the gate, the
+        `WhisperRecognizer.check_size` phrases closest to any beam (the second check)."""
         if not normalize_text(hyp.text):
             return []
         per_kind, far = self.recognizer.shortlist_size
         dists = self._beam_distances(hyp)
         out: list[str] = []
+        check = self.recognizer.check_size
         for kind in KINDS:
             _, x = self.free_evidence(hyp, kind)
-            if x is None or conf.free_confidence(x, self.lang) >= self.recognizer.gate:
+            if x is None:
                 continue
             mine = sorted((dd, p) for dd, cmd, p in dists if kind_of(cmd) == kind)
-            if mine and mine[0][0] <= far:
+            if conf.free_confidence(x, self.lang) >= self.recognizer.gate:
+                out += [p for _, p in mine[:check]]  # the second check of a sure kind
+            elif mine and mine[0][0] <= far:
                 out += [p for _, p in mine[:per_kind]]
         return out
 

@@ -61,7 +61,7 @@ CONTEXT = {"en": "Short spoken commands to a drone.", "es": "Órdenes cortas hab
 TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 # Rescoring (above): which clips and phrases get scored is decided by the pipeline at decode
 # time, so these are part of the fingerprint of a rescoring recogniser.
-RESCORE_VERSION = 2  # 2: per-language shortlist, coverage guard in the key
+RESCORE_VERSION = 3  # 2: per-language shortlist, coverage guard; 3: check of sure kinds
 RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
 # Rescored only where the free confidence of that kind is below the gate: the language's
 # `confidence.LR_BELOW`, the only clips the judging rule consults (None), or a wider one to
@@ -76,6 +76,17 @@ RESCORE_FAR = 0.9  # ... and its closest phrase is at most this far (normalised 
 # 22.3 for (3, 0.9) refitted; English keeps (3, 0.9) (no shortlist beat it under its guard).
 TUNED_SHORTLIST: dict[str, tuple[int, float]] = {"es": (6, float("inf"))}
 LR_SILENCE_SECONDS = 1.0  # the reference clip: digital silence
+# Second check of confident decodings (seventh pass): Whisper copies phrases from its prompt
+# ("good job, good job" from noise, "perfecto" for "correcto"), and the rescoring only sees
+# unsure kinds. For a kind whose free confidence reaches the gate, this many phrases closest
+# to the beams (the decoded phrase first) are scored too, without the prompt, so the judge can
+# check the decoded phrase against silence and against its best rival (`confidence.CHECK_*`).
+# Per language, chosen on the tuning sets only (`benchmarks/bench_whisper.py --check --every 2
+# --snr 40 20`, docs/voice.md "Seventh pass"): English needs only the decoded phrase against
+# silence (2 a kind: the decoded phrase is not always the single closest), Spanish 3 a kind
+# (its rival replaces a copied phrase: cost 12.7 against 14.4 with 2). A language without an
+# entry aligns nothing more.
+CHECK_PER_KIND: dict[str, int] = {"en": 2, "es": 3}
 
 
 # Whether the pipeline rescores, per language: "lr" or "off", chosen on the tuning sets only
@@ -131,7 +142,13 @@ class WhisperRecognizer:
         if self.prompt:
             h.update(self._prompt_text.encode())
         if self.rescore:  # the gate uses the confidence weights: they decide what is scored
-            from dronecoach.speech.confidence import COVER_WORD_FAR, FREE_WEIGHTS, LR_COVER
+            from dronecoach.speech.confidence import (
+                CHECK_MARGIN,
+                CHECK_SILENCE,
+                COVER_WORD_FAR,
+                FREE_WEIGHTS,
+                LR_COVER,
+            )
 
             per_kind, far = self.shortlist_size
             h.update(
@@ -140,6 +157,11 @@ class WhisperRecognizer:
                 f"weights{FREE_WEIGHTS.get(self.lang)} "
                 f"cover{LR_COVER.get(self.lang, 0):g}@{COVER_WORD_FAR:g}".encode()
             )
+            if self.check_size:  # the second check of sure kinds: what is scored and judged
+                h.update(
+                    f" check{self.check_size} silence>={CHECK_SILENCE.get(self.lang)} "
+                    f"margin<={CHECK_MARGIN.get(self.lang)}".encode()
+                )
         return h.hexdigest()[:24]
 
     @cached_property
@@ -190,6 +212,11 @@ class WhisperRecognizer:
     def shortlist_size(self) -> tuple[int, float]:
         """(phrases shortlisted a kind, distance limit of its closest phrase) for rescoring."""
         return TUNED_SHORTLIST.get(self.lang, (RESCORE_PER_KIND, RESCORE_FAR))
+
+    @property
+    def check_size(self) -> int:
+        """Phrases of each sure kind scored for the second check (0: no check)."""
+        return CHECK_PER_KIND.get(self.lang, 0)
 
     @property
     def gate(self) -> float:
