@@ -614,8 +614,9 @@ def check(args) -> None:
     """Cost (in-domain not right + false acceptance, %) on the tuning sets of `failures` of
     the second check of sure free decodings, for each (phrases a kind K, silence floor S, rival
     margin M). Decoded once with every kind's shortlist scored (gate 1.01: a sure kind gets
-    the unsure kinds' shortlist, of which the K closest to the beams are kept when judging,
-    as `shortlist` would score them with CHECK_PER_KIND = K). Judged by the shipped
+    the unsure kinds' shortlist, of which its decoded phrase and the closest to the beams, K
+    in all, are kept when judging, as `shortlist` scores them with CHECK_PER_KIND = K; a
+    decoded phrase outside that shortlist is left unchecked here). Judged by the shipped
     `SpeechPipeline.second_check` (refuse below the floor, take the rival above the margin)."""
     import dataclasses
     import itertools
@@ -635,7 +636,8 @@ def check(args) -> None:
 
         def narrow(h, k, K, p=p):
             ds = sorted((dd, ph) for dd, c, ph in p._beam_distances(h) if kind_of(c) == k)
-            keep = {ph for _, ph in ds[:K]}
+            own = p.free_evidence(h, k)[0].phrase
+            keep = {own, *[ph for _, ph in ds if ph != own][: K - 1]}
             return dataclasses.replace(h, rescored=tuple((ph, v) for ph, v in h.rescored
                                                          if ph in keep))  # fmt: skip
 
@@ -644,7 +646,7 @@ def check(args) -> None:
               f"{conf.LR_BELOW[lang]:g}); shipped rule: not right {base[0]:.1f} %, false "
               f"acceptance {base[2]:.1f} %: cost {base[0] + base[2]:.1f}", flush=True)  # fmt: skip
         results = []
-        for K in (2, 3, 6):
+        for K in (1, 2, 3, 6):
             whisper.CHECK_PER_KIND[lang] = K
             inst = [(narrow(h, k, K) if s else h, k, pos, c.command)
                     for (c, h, k, pos), s in zip(got, sure, strict=True)]  # fmt: skip

@@ -230,6 +230,7 @@ COVER_WORD_FAR = 0.5
 # the lower floor and the wider margin); a language without an entry is not checked on it.
 # English: floor 2.5 (2.5-3 tie), no margin (no margin changed anything): cost 19.6 -> 12.1
 # (not right 11.1 -> 11.5 %, false acceptance 8.5 -> 0.6 %). Spanish: floor 1.5, margin 1
-# (0-1 tie): cost 20.4 -> 12.7 (not right 10.7 -> 10.3 %, false acceptance 9.8 -> 2.4 %).
+# (floor 1.5-2.5, margin 0-1 tie): cost 20.4 -> 12.5 (not right 10.7 -> 10.7 %, false
+# acceptance 9.8 -> 1.8 %; without the margin 15.1).
 CHECK_SILENCE: dict[str, float] = {"en": 2.5, "es": 1.5}
 CHECK_MARGIN: dict[str, float] = {"es": 1.0}

@@ -320,7 +320,7 @@ class SpeechPipeline:
 
     def second_check(self, hyp: Hypothesis, kind: str | None, phrase: str, command: str):
         """(phrase, command, reason) of a sure free decoding after its prompt-free scores
-        (the `WhisperRecognizer.check_size` phrases of the kind closest to the beams): refused
+        (its phrase and the kind's phrases closest to the beams, `shortlist`): refused
         (reason set) where the decoded phrase's log-likelihood ratio against silence is below
         `confidence.CHECK_SILENCE` (noise or a click heard as a phrase of the prompt), and
         replaced by the best-scoring phrase of another command where that scores more than
@@ -386,8 +386,9 @@ class SpeechPipeline:
         """The phrases to rescore for a decoded clip (Whisper with rescoring): per kind whose
         free confidence is below the recogniser's `gate` and whose closest phrase is within
         the recogniser's distance limit, that many phrases closest to any beam
-        (`WhisperRecognizer.shortlist_size`); per kind at or above the gate, the
-        `WhisperRecognizer.check_size` phrases closest to any beam (the second check)."""
+        (`WhisperRecognizer.shortlist_size`); per kind at or above the gate, its decoded
+        phrase and the phrases closest to any beam, `WhisperRecognizer.check_size` in all
+        (the second check)."""
         if not normalize_text(hyp.text):
             return []
         per_kind, far = self.recognizer.shortlist_size
@@ -395,12 +396,13 @@ class SpeechPipeline:
         out: list[str] = []
         check = self.recognizer.check_size
         for kind in KINDS:
-            _, x = self.free_evidence(hyp, kind)
+            m, x = self.free_evidence(hyp, kind)
             if x is None:
                 continue
             mine = sorted((dd, p) for dd, cmd, p in dists if kind_of(cmd) == kind)
             if conf.free_confidence(x, self.lang) >= self.recognizer.gate:
-                out += [p for _, p in mine[:check]]  # the second check of a sure kind
+                if check:  # the second check of a sure kind: its phrase and closest rivals
+                    out += [m.phrase, *[p for _, p in mine if p != m.phrase][: check - 1]]
             elif mine and mine[0][0] <= far:
                 out += [p for _, p in mine[:per_kind]]
         return out

@@ -78,15 +78,15 @@ TUNED_SHORTLIST: dict[str, tuple[int, float]] = {"es": (6, float("inf"))}
 LR_SILENCE_SECONDS = 1.0  # the reference clip: digital silence
 # Second check of confident decodings (seventh pass): Whisper copies phrases from its prompt
 # ("good job, good job" from noise, "perfecto" for "correcto"), and the rescoring only sees
-# unsure kinds. For a kind whose free confidence reaches the gate, this many phrases closest
-# to the beams (the decoded phrase first) are scored too, without the prompt, so the judge can
-# check the decoded phrase against silence and against its best rival (`confidence.CHECK_*`).
-# Per language, chosen on the tuning sets only (`benchmarks/bench_whisper.py --check --every 2
-# --snr 40 20`, docs/voice.md "Seventh pass"): English needs only the decoded phrase against
-# silence (2 a kind: the decoded phrase is not always the single closest), Spanish 3 a kind
-# (its rival replaces a copied phrase: cost 12.7 against 14.4 with 2). A language without an
-# entry aligns nothing more.
-CHECK_PER_KIND: dict[str, int] = {"en": 2, "es": 3}
+# unsure kinds. For a kind whose free confidence reaches the gate, its decoded phrase and the
+# phrases closest to the beams, this many in all, are scored too, without the prompt, so the
+# judge can check the decoded phrase against silence and against its best rival
+# (`confidence.CHECK_*`). Per language, chosen on the tuning sets only
+# (`benchmarks/bench_whisper.py --check --every 2 --snr 40 20`, docs/voice.md "Seventh
+# pass"): English needs only its decoded phrase against silence (no margin changed a
+# judgement; 2 a kind cost 90 ms a clip under load), Spanish 3 (its rival replaces a copied
+# phrase: cost 12.5 against 13.8 with 2, 15.1 with 1). A language without an entry aligns nothing more.
+CHECK_PER_KIND: dict[str, int] = {"en": 1, "es": 3}
 
 
 # Whether the pipeline rescores, per language: "lr" or "off", chosen on the tuning sets only
