@@ -222,10 +222,11 @@ def copied(rescored, text="perfecto,"):
                       no_speech=0.02, rescored=tuple(rescored))  # fmt: skip
 
 
-def test_a_copied_phrase_the_audio_does_not_support_is_refused(lr, monkeypatch):
+def test_a_copied_phrase_the_audio_does_not_support_is_refused(lr, off, monkeypatch):
     h = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
     u = lr["es"].judge(h, "evaluation")
     assert u.command is None and "copied from the prompt" in u.reason, u
+    assert off.judge(h, "evaluation").command == "perfect"  # the free route alone: unchecked
     monkeypatch.setitem(wh.CHECK_PER_KIND, "es", 0)  # without the check it was delivered
     assert lr["es"].judge(h, "evaluation").command == "perfect"
 

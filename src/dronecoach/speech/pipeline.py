@@ -311,7 +311,7 @@ class SpeechPipeline:
                 f"low confidence {c:.2f} < threshold {self.options.threshold:g} "
                 f"(heard {hyp.text!r}, phoneme distance {d:.2f} to {phrase!r}{how})",
             )  # fmt: skip
-        if not how and getattr(self.recognizer, "check_size", 0):
+        if not how and getattr(self.recognizer, "rescore", False) and self.recognizer.check_size:
             phrase, command, why = self.second_check(hyp, kind, phrase, command)
             if why:
                 return Understanding(hyp.text, phones, phrase, None, None, d, c, why)
