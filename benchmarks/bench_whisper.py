@@ -650,7 +650,7 @@ def check(args) -> None:
             whisper.CHECK_PER_KIND[lang] = K
             inst = [(narrow(h, k, K) if s else h, k, pos, c.command)
                     for (c, h, k, pos), s in zip(got, sure, strict=True)]  # fmt: skip
-            grid = itertools.product((-np.inf, 0, 1, 1.5, 2, 2.5, 3), (np.inf, 2, 1, 0.5, 0))
+            grid = itertools.product((-np.inf, 0, 1, 1.5, 2, 2.5, 3, 4), (np.inf, 2, 1, 0.5, 0))
             for floor, margin in grid:
                 conf.CHECK_SILENCE[lang], conf.CHECK_MARGIN[lang] = floor, margin
                 c = cost(p, inst)
