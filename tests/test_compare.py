@@ -63,8 +63,8 @@ def _with_field(line: str, i: int, value: str) -> str:
 @pytest.mark.parametrize(
     "damage, said",
     [
-        (lambda lines: lines[:2] + [lines[2].rsplit(",", 3)[0]] + lines[3:], "fields, not"),
-        (lambda lines: lines[:2] + [_with_field(lines[2], 4, "abc")] + lines[3:], "'abc'"),
+        (lambda lines: [*lines[:2], lines[2].rsplit(",", 3)[0], *lines[3:]], "fields, not"),
+        (lambda lines: [*lines[:2], _with_field(lines[2], 4, "abc"), *lines[3:]], "'abc'"),
     ],
     ids=["short row", "not a number"],
 )
@@ -80,6 +80,20 @@ def test_compare_names_the_damaged_line_and_writes_nothing(runs, tmp_path, capsy
     err = "".join(capsys.readouterr().err.split())  # the console wraps long lines anywhere
     assert said.replace(" ", "") in err and "episodes.csv,line3" in err
     assert not out.exists()
+
+
+def test_compare_reads_past_blank_lines_as_before(runs, tmp_path):
+    import shutil
+
+    spaced = tmp_path / "spaced"
+    shutil.copytree(runs["a"], spaced)
+    table = spaced / "episodes.csv"
+    lines = table.read_text().splitlines()
+    table.write_text("\n".join([*lines[:3], "", *lines[3:], ""]) + "\n")
+    out = tmp_path / "cmp"
+    assert main(["compare", str(runs["a"]), str(spaced), "--out", str(out)]) == 0
+    rows = json.loads((out / "comparison.json").read_text())["rows"]
+    assert {r["verdict"] for r in rows} == {"identical"}
 
 
 def test_compare_sweeps_cell_by_cell(tmp_path):

@@ -103,6 +103,8 @@ def load_run(path: Path, label: str | None = None) -> RunData:
         scenario, condition, agent = (fields.index(c) for c in ("scenario", "condition", "agent"))
         columns = [(name, fields.index(col)) for name, (col, _, _) in READINGS.items()]
         for row in reader:
+            if not row:  # a blank line, which DictReader skipped too
+                continue
             if len(row) != len(fields):
                 raise UserError(
                     f"{episodes}, line {reader.line_num}: {len(row)} fields, not {len(fields)}"
