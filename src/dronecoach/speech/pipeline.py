@@ -326,11 +326,7 @@ class SpeechPipeline:
         replaced by the best-scoring phrase of another command where that scores more than
         `confidence.CHECK_MARGIN` above it (the prompt's phrase copied for a similar one:
         "perfecto" for "correcto"). Unchanged where the decoded phrase was not scored."""
-        lrs = {
-            p: v
-            for p, v in hyp.rescored
-            if p in self._command_of and (kind is None or kind_of(self._command_of[p]) == kind)
-        }
+        lrs = self._rescored_of(hyp, kind)
         if phrase not in lrs:
             return phrase, command, None
         lr = lrs[phrase]
@@ -345,6 +341,15 @@ class SpeechPipeline:
             p = max(rivals)[1]
             return p, self._command_of[p], None
         return phrase, command, None
+
+    def _rescored_of(self, hyp: Hypothesis, kind: str | None) -> dict[str, float]:
+        """The log-likelihood ratio of each rescored phrase of `kind` (None: any), in the
+        order they were rescored."""
+        return {
+            p: lr
+            for p, lr in hyp.rescored
+            if p in self._command_of and (kind is None or kind_of(self._command_of[p]) == kind)
+        }
 
     @cached_property
     def _command_of(self) -> dict[str, str]:
@@ -410,11 +415,7 @@ class SpeechPipeline:
     def rescored_evidence(self, hyp: Hypothesis, kind: str | None = None):
         """((phrase, command) with the best log-likelihood ratio among the rescored phrases
         of `kind`, `confidence.lr_features`), or None when none was rescored."""
-        cands = [
-            (lr, p, self._command_of[p])
-            for p, lr in hyp.rescored
-            if p in self._command_of and (kind is None or kind_of(self._command_of[p]) == kind)
-        ]
+        cands = [(lr, p, self._command_of[p]) for p, lr in self._rescored_of(hyp, kind).items()]
         if not cands:
             return None
         lr, p, cmd = max(cands)
