@@ -146,3 +146,31 @@ def test_difference_in_chunks_gives_the_whole_arrays_intervals(
     assert (got.mean.low, got.mean.high) == rel._interval(bb.mean(axis=1) - ba.mean(axis=1))
     assert (got.iqm.low, got.iqm.high) == rel._interval(rel.iqm(bb, axis=1) - rel.iqm(ba, axis=1))
     assert (got.improvement.low, got.improvement.high) == rel._interval(np.array(poi))
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    x=st.one_of(
+        arrays(
+            float,
+            st.tuples(st.integers(2, 40), st.integers(1, 3)),
+            elements=st.one_of(values, st.floats(-1e300, 1e300)),
+        ),
+        st.tuples(st.integers(2, 400), st.integers(1, 3), st.integers(0, 2**32 - 1)).map(
+            lambda s: np.random.default_rng(s[2]).normal(900, 300, s[:2])
+        ),
+    ),
+    samples=st.integers(1, 40),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_resamples_sorted_by_counting_are_np_sorts_bits(x, samples, seed):
+    """Each resample's mean and IQM with its draws sorted by counting (`COUNTED_FROM` 0: for
+    any size) are the bits of np.sort on the gathered scores: for hostile values (ties,
+    infinities, NaN and -0.0, which keep np.sort) and for scores like a cell's."""
+    idx = rel.stratified_indices(*x.shape, np.random.default_rng(seed), samples)
+    boot = np.take_along_axis(x[None], idx, 1).reshape(samples, -1)
+    with pytest.MonkeyPatch.context() as mp, np.errstate(invalid="ignore"):
+        mp.setattr(rel, "COUNTED_FROM", 0)
+        (means,), (iqms,), _ = rel._resampled([x], np.random.default_rng(seed), samples)
+        assert means.tobytes() == boot.mean(axis=1).tobytes()
+        assert iqms.tobytes() == rel.iqm(boot, axis=1).tobytes()

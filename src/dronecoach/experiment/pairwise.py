@@ -164,3 +164,40 @@ def resampled_sums(x, idx, curve, total):
                 curve[r, e] += x[a, e]
             t += sums[a]
         total[r] = t
+
+
+@njit(cache=True)
+def resampled_mean_iqm(values, ranked, rank, pos, means, iqms):
+    """means[r] = values[pos[r]].mean() and iqms[r] = the mean of the middle half of
+    values[pos[r]] sorted (`reliability.iqm`: int(0.25 m) cut from each end), both in
+    NumPy's pairwise order. The resample is sorted by counting, not comparing: `ranked` is
+    `values` sorted and `rank[i]` the place of value i in it, so a resample's sorted values
+    are each rank's value repeated as often as it was drawn. Equal values have equal bits
+    wherever ties fall, so this is np.sort's sequence where values hold no NaN and no -0.0
+    (the caller's check: those two are where bits could depend on how ties are broken)."""
+    rows, m = pos.shape
+    cut = int(0.25 * m)
+    kept = m - 2 * cut
+    buf = np.empty(m)
+    counts = np.zeros(len(values), np.int64)
+    for r in range(rows):
+        for j in range(m):
+            p = pos[r, j]
+            buf[U(j)] = values[U(p)]
+            counts[U(rank[U(p)])] += 1
+        means[r] = pairwise_sum(buf, 0, m) / m
+        skip, w, q = cut, 0, 0
+        while w < kept:
+            c = counts[U(q)]
+            if c > skip:
+                v = ranked[U(q)]
+                for _ in range(min(c - skip, kept - w)):
+                    buf[U(w)] = v
+                    w += 1
+                skip = 0
+            else:
+                skip -= c
+            q += 1
+        iqms[r] = pairwise_sum(buf, 0, kept) / kept
+        for j in range(m):
+            counts[U(rank[U(pos[r, j])])] = 0

@@ -134,16 +134,49 @@ def _resampled(
     means = [np.empty(samples) for _ in scores]
     iqms = [np.empty(samples) for _ in scores]
     kept = [np.empty((0, n, tasks), np.int64)]
+    counted = [_counting_sort(x) for x in scores]
     for start in range(0, samples, rows):
         stop = min(start + rows, samples)
         idx = stratified_indices(n, tasks, rng, stop - start)
-        for x, mean, middle in zip(scores, means, iqms, strict=True):
+        pos = None
+        for x, mean, middle, sort in zip(scores, means, iqms, counted, strict=True):
+            if sort is not None:  # compiled: the same bits (tests/test_reliability.py)
+                from dronecoach.experiment.pairwise import resampled_mean_iqm
+
+                if pos is None:  # flat places of the draws, in _take(...).reshape's order
+                    pos = (idx if tasks == 1 else idx * tasks + np.arange(tasks)).reshape(
+                        stop - start, -1
+                    )
+                resampled_mean_iqm(*sort, pos, mean[start:stop], middle[start:stop])
+                continue
             flat = _take(x, idx).reshape(stop - start, -1)
             mean[start:stop] = flat.mean(axis=1)
             middle[start:stop] = iqm(flat, axis=1)
         if start < keep:
             kept.append(idx[: keep - start])
     return means, iqms, np.concatenate(kept)
+
+
+# From this many pooled scores up the resamples are sorted by counting (`_counting_sort`),
+# below by np.sort: the same bits, and below it NumPy is as quick (and Numba not imported).
+COUNTED_FROM = 256
+
+
+def _counting_sort(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(x's pooled values, the same sorted, each value's place in them), with which every resample is
+    sorted by counting its draws (`pairwise.resampled_mean_iqm`, O(n) instead of np.sort's
+    O(n log n): at 2,000 agents a cell's IQM interval took 0.14 of its 0.22 CPU-s sorting);
+    None where np.sort stays: few scores, or a NaN or -0.0 (whose place among equals could
+    change a bit)."""
+    values = np.ascontiguousarray(x, float).ravel()
+    if values.size < COUNTED_FROM or np.isnan(values).any():
+        return None
+    if np.signbit(values[values == 0]).any():
+        return None
+    order = np.argsort(values, kind="stable")
+    rank = np.empty(values.size, np.int64)
+    rank[order] = np.arange(values.size)
+    return values, values[order], rank
 
 
 # The draws of one chunk of resamples (aggregate, difference): small enough to stay in a
