@@ -163,14 +163,13 @@ def test_difference_in_chunks_gives_the_whole_arrays_intervals(
     samples=st.integers(1, 40),
     seed=st.integers(0, 2**32 - 1),
 )
-def test_resamples_sorted_by_counting_are_np_sorts_bits(x, samples, seed):
-    """Each resample's mean and IQM with its draws sorted by counting (`COUNTED_FROM` 0: for
-    any size) are the bits of np.sort on the gathered scores: for hostile values (ties,
-    infinities, NaN and -0.0, which keep np.sort) and for scores like a cell's."""
+def test_resamples_sorted_by_rank_are_np_sorts_bits(x, samples, seed):
+    """Each resample's mean and IQM, its draws sorted by their places among the scores, are
+    the bits of np.sort on the gathered scores: for hostile values (ties, infinities, NaN
+    and -0.0, which keep np.sort) and for scores like a cell's."""
     idx = rel.stratified_indices(*x.shape, np.random.default_rng(seed), samples)
     boot = np.take_along_axis(x[None], idx, 1).reshape(samples, -1)
-    with pytest.MonkeyPatch.context() as mp, np.errstate(invalid="ignore"):
-        mp.setattr(rel, "COUNTED_FROM", 0)
+    with np.errstate(invalid="ignore"):
         (means,), (iqms,), _ = rel._resampled([x], np.random.default_rng(seed), samples)
         assert means.tobytes() == boot.mean(axis=1).tobytes()
         assert iqms.tobytes() == rel.iqm(boot, axis=1).tobytes()

@@ -134,47 +134,41 @@ def _resampled(
     means = [np.empty(samples) for _ in scores]
     iqms = [np.empty(samples) for _ in scores]
     kept = [np.empty((0, n, tasks), np.int64)]
-    counted = [_counting_sort(x) for x in scores]
+    ranked = [_ranked(x) for x in scores]
     for start in range(0, samples, rows):
         stop = min(start + rows, samples)
         idx = stratified_indices(n, tasks, rng, stop - start)
-        pos = None
-        for x, mean, middle, sort in zip(scores, means, iqms, counted, strict=True):
-            if sort is not None:  # compiled: the same bits (tests/test_reliability.py)
-                from dronecoach.experiment.pairwise import resampled_mean_iqm
-
-                if pos is None:  # flat places of the draws, in _take(...).reshape's order
-                    pos = (idx if tasks == 1 else idx * tasks + np.arange(tasks)).reshape(
-                        stop - start, -1
-                    )
-                resampled_mean_iqm(*sort, pos, mean[start:stop], middle[start:stop])
+        pos = (idx if tasks == 1 else idx * tasks + np.arange(tasks)).reshape(stop - start, -1)
+        for x, mean, middle, by_rank in zip(scores, means, iqms, ranked, strict=True):
+            if by_rank is None:
+                flat = _take(x, idx).reshape(stop - start, -1)
+                mean[start:stop] = flat.mean(axis=1)
+                middle[start:stop] = iqm(flat, axis=1)
                 continue
-            flat = _take(x, idx).reshape(stop - start, -1)
-            mean[start:stop] = flat.mean(axis=1)
-            middle[start:stop] = iqm(flat, axis=1)
+            values, in_order, rank = by_rank  # the same bits (tests/test_reliability.py)
+            mean[start:stop] = values[pos].mean(axis=1)  # _take(x, idx)'s flat rows
+            places = rank[pos]
+            places.sort(axis=1, kind="stable")  # 16-bit integers: a radix sort
+            cut = int(0.25 * places.shape[1])
+            middle[start:stop] = in_order[places[:, cut : places.shape[1] - cut]].mean(axis=1)
         if start < keep:
             kept.append(idx[: keep - start])
     return means, iqms, np.concatenate(kept)
 
 
-# From this many pooled scores up the resamples are sorted by counting (`_counting_sort`),
-# below by np.sort: the same bits, and below it NumPy is as quick (and Numba not imported).
-COUNTED_FROM = 256
-
-
-def _counting_sort(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(x's pooled values, the same sorted, each value's place in them), with which every resample is
-    sorted by counting its draws (`pairwise.resampled_mean_iqm`, O(n) instead of np.sort's
-    O(n log n): at 2,000 agents a cell's IQM interval took 0.14 of its 0.22 CPU-s sorting);
-    None where np.sort stays: few scores, or a NaN or -0.0 (whose place among equals could
-    change a bit)."""
+def _ranked(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(x's pooled values, the same sorted, each value's place among them as a 16-bit
+    integer), so that a resample is sorted by sorting its places: numpy sorts 16-bit
+    integers by radix, O(n), where np.sort on the values compares, O(n log n) (at 2,000
+    agents a cell's IQM interval spent 0.14 of its 0.20 CPU-s sorting). Equal values have
+    equal bits wherever their ties fall, so the sorted resample is np.sort's; None (np.sort
+    stays) where that could fail, a NaN or a -0.0 among the values, or where places need
+    more than 16 bits."""
     values = np.ascontiguousarray(x, float).ravel()
-    if values.size < COUNTED_FROM or np.isnan(values).any():
-        return None
-    if np.signbit(values[values == 0]).any():
+    if values.size > 2**16 or np.isnan(values).any() or np.signbit(values[values == 0]).any():
         return None
     order = np.argsort(values, kind="stable")
-    rank = np.empty(values.size, np.int64)
+    rank = np.empty(values.size, np.uint16)
     rank[order] = np.arange(values.size)
     return values, values[order], rank
 
