@@ -173,11 +173,13 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
                 )
         # The bootstrap starts on the workers; meanwhile the report sends its figures to the
         # figure process and writes what needs no statistics, then waits for them.
+        # episodes.csv is put in order meanwhile too: it needs no statistics.
         result.compute_cells(executor)
         try:
+            episodes = folder.finish_episodes(result.agents)
             report = write_report(result, out, baseline, painter)
             paths = write_results(result, out, episodes=False)
-            paths["episodes"] = folder.finish_episodes(result.agents)
+            paths["episodes"] = episodes
             painter.close()
         except OSError as exc:
             raise folder.failure(exc) from None
