@@ -148,13 +148,16 @@ def measure(total: int, workers: int, tmp: Path) -> dict:
     return m
 
 
-def print_goals(rows: list[dict]) -> None:
+def print_goals(rows: list[dict], workers: int) -> None:
     """Issue 20's goals beside what this run measured (peak: the run's own process)."""
     by = {m["total"]: m for m in rows}
     print("\nissue 20 goals | goal | measured | met")
     if 16_000 in by:
         m = by[16_000]
         share = 100 * m["phases"]["learning"] / m["wall"]
+        # The stricter reading: the workers' journal text is bookkeeping, not learning (its
+        # worker seconds spread over the workers, which format it between chunks).
+        bare = m["phases"]["learning"] - m.get("worker_format", 0.0) / max(1, workers)
         for what, goal, got, ok in (
             ("16,000 agents, wall", "<= 15 s", f"{m['wall']:.1f} s", m["wall"] <= 15),
             ("16,000 agents, learning share", ">= 60 %", f"{share:.0f} %", share >= 60),
@@ -173,6 +176,10 @@ def print_goals(rows: list[dict]) -> None:
             ),
         ):
             print(f"{what} | {goal} | {got} | {'yes' if ok else 'no'}")
+        print(
+            f"16,000 agents, learning share without the workers' journal text | - | "
+            f"{100 * bare / m['wall']:.0f} % | -"
+        )
     if 160_000 in by:
         m = by[160_000]
         ok = m["code"] == 0 and m["rss_mb"] <= 2048
@@ -239,7 +246,7 @@ def main() -> None:
         + ", ".join(f"{m['total']:,}: {m.get('worker_format', 0.0):.1f}" for m in rows)
         + "); journaling = the run process's writes and fsyncs"
     )
-    print_goals(rows)
+    print_goals(rows, args.workers)
     if args.json:
         args.json.write_text(json.dumps({"sizes": rows, "fsync": probe}, indent=1))
 
