@@ -1,5 +1,6 @@
-"""How `dronecoach compare` grows with the agents, and its probability of improvement against
-comparing every pair (the baseline, timed in the same run).
+"""How `dronecoach compare` grows with the agents, its probability of improvement against
+comparing every pair, and its (and the report's) IQM resamples sorted by rank against np.sort
+(the baselines, timed in the same run).
 
     python benchmarks/bench_compare.py [--sizes 1600,16000] [--workers 2]
 
@@ -7,7 +8,10 @@ Each size runs the paper protocol twice (seeds 1 and 2, `agents` = size / 8) and
 `dronecoach compare A B` in a fresh subprocess: wall time and peak memory (max RSS of the
 compare process). The second table times the probability of improvement of two score
 vectors of n agents each, counted on sorted scores (`reliability._greater_pairs`) against
-comparing all n x n pairs, and checks that both count the same.
+comparing all n x n pairs, and checks that both count the same. The third times one cell's
+2,000 IQM resamples (`reliability._resampled`, what `aggregate` and `difference` draw) with
+each resample sorted by its draws' 16-bit ranks against np.sort of its scores, and checks
+that both give the same bits.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dronecoach.experiment import reliability
 from dronecoach.experiment.reliability import _greater_pairs
 
 
@@ -64,6 +69,20 @@ def every_pair(a: np.ndarray, b: np.ndarray) -> float:
     return (a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()
 
 
+def resampled(scores: np.ndarray, by_rank: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Each of 2,000 resamples' mean and IQM of (n, 1) scores, as `aggregate` draws them:
+    each resample sorted by its draws' ranks (now), or by np.sort (the baseline)."""
+    ranked = reliability._ranked
+    if not by_rank:
+        reliability._ranked = lambda x: None
+    try:
+        rng = reliability.rng_for("aggregate", "bench")
+        (means,), (iqms,), _ = reliability._resampled([scores], rng, reliability.SAMPLES)
+    finally:
+        reliability._ranked = ranked
+    return means, iqms
+
+
 def best_of(fn, *args, repeat: int = 5) -> float:
     best = float("inf")
     for _ in range(repeat):
@@ -97,6 +116,17 @@ def main() -> None:
         fast = best_of(_greater_pairs, a, b)
         same = every_pair(a, b) == _greater_pairs(a, b)
         print(f"{n:>8,} {1e3 * slow:>14.3f} {1e3 * fast:>10.3f} {slow / fast:>6.0f}x  {same}")
+    print("\nIQM and mean of 2,000 stratified resamples of n agents' scores (a cell's interval)")
+    print(f"{'n':>8} {'np.sort ms':>11} {'by rank ms':>11} {'ratio':>7}  same bits")
+    for n in (200, 2000, 20000):
+        x = (np.round(rng.normal(950, 60, (n, 20)) * 2) / 2).mean(axis=1)[:, None]
+        slow = best_of(resampled, x, False, repeat=3)
+        fast = best_of(resampled, x, True, repeat=3)
+        same = all(
+            u.tobytes() == v.tobytes()
+            for u, v in zip(resampled(x, False), resampled(x, True), strict=True)
+        )
+        print(f"{n:>8,} {1e3 * slow:>11.1f} {1e3 * fast:>11.1f} {slow / fast:>6.1f}x  {same}")
 
 
 if __name__ == "__main__":
