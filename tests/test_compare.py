@@ -3,7 +3,10 @@ before anything is written."""
 
 import json
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dronecoach.cli import main
 from dronecoach.experiment.config import parse_config
@@ -132,3 +135,57 @@ def test_compare_sweeps_cell_by_cell(tmp_path):
     )
     across = [r for r in rows if r["scenario"] == "all (stratified)"]
     assert across and all(r["paired"] == 1 and r["agents_a"] == 3 for r in across)
+
+
+@st.composite
+def episode_tables(draw):
+    """Rows (scenario, agent, return, received, steps): a few agents of two cells with as many
+    episodes each (or, ragged, some rows dropped), in any interleaving."""
+    agents, episodes = draw(st.integers(1, 4)), draw(st.integers(1, 30))
+    value = st.floats(-1e6, 1e6, allow_nan=False)
+    rows = [
+        (scenario, a, draw(value), draw(st.one_of(value, st.just(float("nan")))), float(e))
+        for scenario in ("open", "pillars")
+        for a in range(agents)
+        for e in range(episodes)
+    ]
+    if draw(st.booleans()):  # ragged
+        rows = [r for r in rows if draw(st.booleans())] or rows[:1]
+    return draw(st.permutations(rows))
+
+
+@settings(max_examples=60, deadline=None)
+@given(episode_tables())
+def test_episode_scores_are_each_agents_np_mean(tmp_path_factory, rows):
+    """Agents' scores read a cell at a time are, bit for bit, np.mean of each agent's values
+    in file order, in the order cells and agents first come, for any interleaving of rows
+    and agents with different numbers of episodes."""
+    import csv
+
+    from dronecoach.experiment.compare import _episode_scores
+
+    path = tmp_path_factory.mktemp("scores") / "episodes.csv"
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            ["scenario", "condition", "agent", "episode", "return", "received_return", "steps"]
+        )
+        for e, (scenario, agent, ret, rec, steps) in enumerate(rows):
+            w.writerow([scenario, "c", agent, e, repr(ret), repr(rec), repr(steps)])
+    want: dict = {}
+    for scenario, agent, *values in rows:
+        cell = want.setdefault((scenario, "c"), {})
+        for name, v in zip(("return", "received_return", "steps"), values, strict=True):
+            cell.setdefault(name, {}).setdefault(agent, []).append(v)
+    want = {
+        k: {r: {a: float(np.mean(v)) for a, v in agents.items()} for r, agents in cell.items()}
+        for k, cell in want.items()
+    }
+    got = _episode_scores(path)
+    assert list(got) == list(want)
+    for key, cell in want.items():
+        for reading, agents in cell.items():
+            assert list(got[key][reading]) == list(agents)
+            assert np.array(list(got[key][reading].values())).tobytes() == (
+                np.array(list(agents.values())).tobytes()
+            )

@@ -93,7 +93,18 @@ def load_run(path: Path, label: str | None = None) -> RunData:
             seed = tomllib.loads(config.read_text()).get("seed", 0)
         except tomllib.TOMLDecodeError:
             seed = None
-    sums: dict[tuple[str, str], dict[str, dict[int, list[float]]]] = {}
+    scores = _episode_scores(episodes)
+    return RunData(label or path.name, path, seed, scores)
+
+
+def _episode_scores(episodes: Path) -> dict[tuple[str, str], dict[str, dict[int, float]]]:
+    """(scenario, condition) -> reading -> {agent: its mean over its episodes}, from
+    episodes.csv, cells and agents in the order they first come. Each agent's values are
+    kept as text and converted a cell at a time (an agents x episodes array whose rows'
+    means are np.mean's bits of each agent's list): about 4x quicker than a float and three
+    dict look-ups a value. A value that is not a number is looked for again row by row, to
+    name its line (`_raise_at_bad_value`)."""
+    cells: dict[tuple[str, str], dict[int, tuple[list[str], ...]]] = {}
     with episodes.open(newline="") as f:
         reader = csv.reader(f)  # by column index: a dict per row cost 1 s per 100,000 rows
         fields = next(reader, [])
@@ -101,28 +112,60 @@ def load_run(path: Path, label: str | None = None) -> RunData:
         if not need <= set(fields):
             raise UserError(f"{episodes}: missing columns {sorted(need - set(fields))}")
         scenario, condition, agent = (fields.index(c) for c in ("scenario", "condition", "agent"))
-        columns = [(name, fields.index(col)) for name, (col, _, _) in READINGS.items()]
+        columns = [fields.index(col) for col, _, _ in READINGS.values()]
+        width = len(fields)
         for row in reader:
             if not row:  # a blank line, which DictReader skipped too
                 continue
-            if len(row) != len(fields):
+            if len(row) != width:
                 raise UserError(
-                    f"{episodes}, line {reader.line_num}: {len(row)} fields, not {len(fields)}"
+                    f"{episodes}, line {reader.line_num}: {len(row)} fields, not {width}"
                 )
-            cell = sums.setdefault((row[scenario], row[condition]), {})
+            key = (row[scenario], row[condition])
+            agents = cells.get(key)
+            if agents is None:
+                agents = cells[key] = {}
             try:
-                key = int(row[agent])
-                for name, i in columns:
-                    cell.setdefault(name, {}).setdefault(key, []).append(float(row[i]))
+                number = int(row[agent])
             except ValueError as exc:
                 raise UserError(f"{episodes}, line {reader.line_num}: {exc}") from None
-    if not sums:
+            texts = agents.get(number)
+            if texts is None:
+                texts = agents[number] = tuple([] for _ in columns)
+            for values, i in zip(texts, columns, strict=True):
+                values.append(row[i])
+    if not cells:
         raise UserError(f"{episodes}: no episodes")
-    scores = {
-        k: {r: {a: float(np.mean(v)) for a, v in agents.items()} for r, agents in cell.items()}
-        for k, cell in sums.items()
-    }
-    return RunData(label or path.name, path, seed, scores)
+    scores: dict[tuple[str, str], dict[str, dict[int, float]]] = {}
+    try:
+        for key, agents in cells.items():
+            scores[key] = {}
+            for r, name in enumerate(READINGS):
+                texts = [t[r] for t in agents.values()]
+                if len({len(t) for t in texts}) == 1:  # one array: each row's mean as np.mean's
+                    means = np.array(texts, dtype=float).mean(axis=1).tolist()
+                else:
+                    means = [float(np.mean(np.array(t, dtype=float))) for t in texts]
+                scores[key][name] = dict(zip(agents, means, strict=True))
+    except ValueError:
+        _raise_at_bad_value(episodes)
+        raise
+    return scores
+
+
+def _raise_at_bad_value(episodes: Path) -> None:
+    """Name the line of the first reading in episodes.csv that is not a number (its columns
+    and rows were checked as they were read)."""
+    with episodes.open(newline="") as f:
+        reader = csv.reader(f)
+        fields = next(reader, [])
+        columns = [fields.index(col) for col, _, _ in READINGS.values()]
+        for row in reader:
+            for i in columns if row else ():
+                try:
+                    float(row[i])
+                except ValueError as exc:
+                    raise UserError(f"{episodes}, line {reader.line_num}: {exc}") from None
 
 
 @dataclass(frozen=True)
