@@ -321,3 +321,23 @@ def test_the_real_model_refuses_noise_it_hears_as_a_phrase_of_its_prompt(lr):
     refused = [u for u, v in zip(got, unchecked, strict=True) if v.command is not None]
     assert refused, unchecked  # the free route delivered at least one of them
     assert all("copied from the prompt" in u.reason for u in refused), refused
+
+
+@needs_espeak
+def test_the_real_model_hears_the_same_whatever_the_rows_per_call(lr, monkeypatch):
+    """Eighth pass: the encoder and `align` take ENCODE_ROWS / ALIGN_ROWS rows a call (so
+    their memory is reused, not faulted in afresh each call); the hypotheses, ratios and
+    silence scores included, are bit for bit those of one call a batch."""
+    from dronecoach.speech.evaluation import stock_espeak
+
+    p = lr["es"]
+    said = [("atrás", 230), ("sube", 175), ("correcto", 175), ("muy bien", 120), ("baja", 230)]
+    xs = [stock_espeak(w, "es", rate) for w, rate in said]
+    heard = {}
+    for rows in ((8, 10**6), (2, 3), (1, 1)):
+        monkeypatch.setattr(wh, "ENCODE_ROWS", rows[0])
+        monkeypatch.setattr(wh, "ALIGN_ROWS", rows[1])
+        p.recognizer._silence_scores.clear()
+        heard[rows] = p.hear_many(xs, [None] * len(xs))
+    assert heard[(2, 3)] == heard[(8, 10**6)] == heard[(1, 1)]
+    assert sum(len(h.rescored) for h in heard[(1, 1)]) > 3  # several align calls a batch

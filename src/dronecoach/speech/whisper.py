@@ -46,6 +46,17 @@ WINDOW_SECONDS = 10.0  # 30 s (Whisper's training window) cost ~4x the CPU per c
 # 94.9 / 4.4, 93.2 / 5.6 %. English keeps 10 s; Spanish takes 6 s (as good, and cheaper).
 TUNED_WINDOW: dict[str, float] = {"en": 10.0, "es": 6.0}
 THREADS = 2
+# Rows per CTranslate2 call inside a batch (eighth pass, docs/voice.md). CTranslate2 takes
+# each call's tensors from malloc; a call over a whole batch (8 clips through the encoder, or
+# every shortlisted phrase of 8 clips through `align`: up to 76 copies of the encoder output,
+# ~600 MB a call) needs blocks so large that glibc maps them (or its worker thread's arena
+# heaps) afresh and hands them back on free, so the kernel zeroes ~110,000 fresh pages a clip:
+# that kernel (sys) time was 60 % of what rescoring cost. Calls of these many rows reuse their
+# memory. Each row is computed alone (int8 products quantise per row), so the encoder output
+# and the token probabilities are bit for bit those of one call (all tuning and held-out sets:
+# `benchmarks/bench_whisper.py --verdicts`, then `--same-verdicts`).
+ENCODE_ROWS = 4
+ALIGN_ROWS = 8
 DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates caches)
 # Initial prompt: None (plain transcription), "phrases" (the dictionary's phrases of the
 # language listed before the clip, which primes the model towards them), "names" (only each
@@ -225,9 +236,23 @@ class WhisperRecognizer:
 
         return LR_BELOW.get(self.lang, 0.5) if RESCORE_BELOW is None else RESCORE_BELOW
 
-    def _align_scores(self, enc: np.ndarray, phrases: list[str], frames: list[int]) -> list[float]:
+    def _encode(self, feats: np.ndarray) -> np.ndarray:
+        """Encoder output of a batch of log-mel frames, ENCODE_ROWS clips a call."""
+        import ctranslate2
+
+        model = self._model.model
+        parts = []
+        for i in range(0, len(feats), ENCODE_ROWS):
+            x = ctranslate2.StorageView.from_array(np.ascontiguousarray(feats[i : i + ENCODE_ROWS]))
+            parts.append(np.asarray(model.encode(x, to_cpu=True)))
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def _align_scores(
+        self, enc: np.ndarray, rows: list[int], phrases: list[str], frames: list[int]
+    ) -> list[float]:
         """Summed token log-probability of each phrase (`phrase_text`) after the start tokens
-        (no prompt), given the encoder output row of each (one batched `align` call)."""
+        (no prompt), given the row of the encoder output `enc` it is scored under (`align`,
+        ALIGN_ROWS phrases a call)."""
         import ctranslate2
 
         if not phrases:
@@ -236,26 +261,28 @@ class WhisperRecognizer:
         tok = self._tokenizer
         start = prompt[-len(tok.sot_sequence) - 1 :]  # sot, language, task, no-timestamps
         tokens = [tok.encode(phrase_text(p)) for p in phrases]
-        res = self._model.model.align(
-            ctranslate2.StorageView.from_array(np.ascontiguousarray(enc, dtype=np.float32)),
-            start, tokens, frames,
-        )  # fmt: skip
-        return [float(np.log(np.maximum(1e-12, np.asarray(r.text_token_probs))).sum()) for r in res]
+        out: list[float] = []
+        for i in range(0, len(phrases), ALIGN_ROWS):
+            part = np.ascontiguousarray(enc[rows[i : i + ALIGN_ROWS]], dtype=np.float32)
+            res = self._model.model.align(
+                ctranslate2.StorageView.from_array(part), start,
+                tokens[i : i + ALIGN_ROWS], frames[i : i + ALIGN_ROWS],
+            )  # fmt: skip
+            out += [
+                float(np.log(np.maximum(1e-12, np.asarray(r.text_token_probs))).sum()) for r in res
+            ]
+        return out
 
     def silence_scores(self, phrases: list[str]) -> list[float]:
         """Each phrase's `_align_scores` under LR_SILENCE_SECONDS of digital silence (once
         per phrase and process)."""
-        import ctranslate2
-
         need = [p for p in dict.fromkeys(phrases) if p not in self._silence_scores]
         if need:
             x = np.zeros(int(LR_SILENCE_SECONDS * 16000), np.float32)
             feats = self._features(x)[None]
-            enc = np.asarray(
-                self._model.model.encode(ctranslate2.StorageView.from_array(feats), to_cpu=True)
-            )
+            enc = self._encode(feats)
             n = [feats.shape[-1]] * len(need)
-            got = self._align_scores(np.repeat(enc, len(need), 0), need, n)
+            got = self._align_scores(enc, [0] * len(need), need, n)
             self._silence_scores.update(zip(need, got, strict=True))
         return [self._silence_scores[p] for p in phrases]
 
@@ -274,9 +301,9 @@ class WhisperRecognizer:
         for i in range(0, len(clips), BATCH):
             chunk = clips[i : i + BATCH]
             feats = np.stack([self._features(c) for c in chunk])
-            enc = model.encode(ctranslate2.StorageView.from_array(feats), to_cpu=True)
+            e = self._encode(feats)
             res = model.generate(
-                enc, [prompt] * len(chunk), beam_size=BEAM, num_hypotheses=BEAM,
+                ctranslate2.StorageView.from_array(e), [prompt] * len(chunk), beam_size=BEAM, num_hypotheses=BEAM,
                 max_length=len(prompt) + MAX_NEW_TOKENS, return_scores=True,
                 return_no_speech_prob=True, suppress_blank=True, sampling_temperature=1.0,
                 sampling_topk=1,
@@ -294,12 +321,11 @@ class WhisperRecognizer:
             if self.rescore and shortlist is not None:
                 lists = [list(shortlist(h)) for h in hyps]
                 if any(lists):
-                    e = np.asarray(enc)
                     rows = [j for j, ph in enumerate(lists) for _ in ph]
                     flat = [p for ph in lists for p in ph]
                     n = feats.shape[-1]
                     frames = [min(n, max(1, len(chunk[j]) // 160)) for j in rows]
-                    got = self._align_scores(e[rows], flat, frames)
+                    got = self._align_scores(e, rows, flat, frames)
                     sil = self.silence_scores(flat)
                     k = 0
                     for j, ph in enumerate(lists):
