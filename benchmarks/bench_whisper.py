@@ -164,11 +164,52 @@ def main() -> None:
         help="with --guards: PER_KIND:FAR shortlists judged (a subset of what was decoded), "
         "each with LR_WEIGHTS / LR_BELOW refitted under each --refit-guard",
     )
+    ap.add_argument(
+        "--rescore-breakdown",
+        action="store_true",
+        help="where a clip's CPU goes with rescoring and the check (the --rescore-cost clips, "
+        "twice): features, encoder, beam search, shortlist (matcher, phonemes), align of the "
+        "rescored (unsure) kinds, align of the checked (sure) kinds, judging; user and "
+        "kernel CPU apart",
+    )
+    ap.add_argument(
+        "--rows",
+        type=lambda v: tuple(int(x) for x in v.split(":")),
+        default=None,
+        metavar="ENCODE:ALIGN",
+        help="rows per encoder / align call (whisper.ENCODE_ROWS, ALIGN_ROWS; 8:999 = one "
+        "call a batch, as before the eighth pass)",
+    )
+    ap.add_argument(
+        "--verdicts",
+        metavar="OUT",
+        default=None,
+        help="judge every tuning and held-out set (decoded, cached) and write each "
+        "instance's verdict to OUT (JSON lines): proof that a change keeps every judgement "
+        "(--same-verdicts); the sets: corpus 40 + 20 dB every --every-th, tuning rejection + "
+        "near-domain, held-out every --held-out-every-th, obvious, conditions, rejection "
+        "sets, real human sets under --human",
+    )
+    ap.add_argument(
+        "--same-verdicts",
+        nargs=2,
+        metavar=("A", "B"),
+        default=None,
+        help="compare two --verdicts files: the instances whose verdict differs",
+    )
     args = ap.parse_args()
     if args.per_kind is not None or args.far is not None:  # every language alike
         whisper.TUNED_SHORTLIST = {}
         whisper.RESCORE_PER_KIND = args.per_kind or whisper.RESCORE_PER_KIND
         whisper.RESCORE_FAR = whisper.RESCORE_FAR if args.far is None else args.far
+    if args.rows:
+        whisper.ENCODE_ROWS, whisper.ALIGN_ROWS = args.rows
+    if args.rescore_breakdown:
+        return rescore_breakdown(args.lang)
+    if args.same_verdicts:
+        return same_verdicts(*args.same_verdicts)
+    if args.verdicts:
+        return verdicts(args)
     if args.guards:
         return guards(args)
     if args.check:
@@ -731,6 +772,206 @@ def rescore_cost(langs: list[str]) -> None:
                 n = sum(bool(h.rescored) for h, _ in out)
                 print(f"{lang} rescore={mode} round {rep + 1}: {len(clips)} tuning + {len(ood)} "
                       f"rejection clips, {ms:.0f} ms CPU per clip, {n} rescored", flush=True)  # fmt: skip
+
+
+VERDICT_THRESHOLDS = (0.0, 0.5)  # the report's (curves from threshold 0) and the default
+
+
+def verdicts(args) -> None:
+    """Every instance of the tuning and held-out sets judged as shipped, written one JSON
+    line each: set, clip, kind, threshold, and the verdict (command, phrase, confidence to
+    6 places, reason) with a digest of the hypothesis. Judged as the set's kind and as no
+    kind (`teach` and `listen` without --kind), at VERDICT_THRESHOLDS."""
+    import hashlib
+    import json
+    from pathlib import Path
+
+    from dronecoach.speech import protocol as pr
+
+    d = load_dictionary()
+    cache = default_cache_dir()
+    t0, c0 = time.time(), time.process_time()
+    sets, skipped = pr.build_sets(
+        d, args.lang, cache, tuple(args.snr), args.conditions_every, None, "whisper",
+        args.held_out_every, args.every, Path(args.human) if args.human else None,
+        args.human_every,
+    )  # fmt: skip
+    opts = PipelineOptions(recognizer="whisper")
+    for lang in args.lang:
+        near = ev.near_domain_clips(lang)
+        both = [c for c in near for _ in (0, 1)]
+        s = pr.Decoded("rejection (tuning near-domain)", lang, False, both,
+                       ["action", "evaluation"] * len(near), recognizer="whisper")  # fmt: skip
+        s.hyps = [h for h, _ in recognize_clips(both, d, opts, cache, kinds=s.kinds)]
+        sets.append(s)
+    print(f"decoded in {time.time() - t0:.0f} s ({time.process_time() - c0:.0f} CPU-s); "
+          f"skipped voices: {skipped}", flush=True)  # fmt: skip
+    n = 0
+    with open(args.verdicts, "w", encoding="utf-8") as f:
+        for s in sets:
+            ok = 0
+            for c, h, k in zip(s.clips, s.hyps, s.kinds, strict=True):
+                digest = hashlib.sha256(json.dumps(h.to_json()).encode()).hexdigest()[:16]
+                for t in VERDICT_THRESHOLDS:
+                    p = pipeline_for(d, s.lang, replace_opts(opts, threshold=t))
+                    for kind in (k, None):
+                        u = p.judge(h, kind)
+                        f.write(json.dumps({
+                            "set": s.name, "lang": s.lang, "clip": str(c.path), "kind": kind,
+                            "threshold": t, "command": u.command, "phrase": u.phrase,
+                            "confidence": round(u.confidence, 6), "reason": u.reason,
+                            "hyp": digest,
+                        }, ensure_ascii=False) + "\n")  # fmt: skip
+                        n += 1
+                        if t == 0.5 and kind == k:
+                            ok += (u.command == c.command) if s.in_domain else u.command is None
+            print(f"{s.lang} {s.name}: {len(s.clips)} instances, "
+                  f"{'correct' if s.in_domain else 'rejected'} at 0.5 "
+                  f"{100 * ok / max(1, len(s.clips)):.1f} %", flush=True)  # fmt: skip
+    print(f"{n} verdicts -> {args.verdicts}")
+
+
+def same_verdicts(a: str, b: str) -> None:
+    """How many verdicts of two --verdicts files agree (keyed by set, clip, kind and
+    threshold); each one that differs is printed."""
+    import json
+
+    def load(path):
+        out = {}
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                v = json.loads(line)
+                out[(v["set"], v["lang"], v["clip"], v["kind"], v["threshold"])] = v
+        return out
+
+    va, vb = load(a), load(b)
+    keys = va.keys() & vb.keys()
+    fields = ("command", "phrase", "confidence", "reason")
+    differ = [k for k in sorted(keys, key=repr) if any(va[k][f] != vb[k][f] for f in fields)]
+    hyps = sum(va[k]["hyp"] != vb[k]["hyp"] for k in keys)
+    for k in differ:
+        print("differs:", k, {f: (va[k][f], vb[k][f]) for f in fields if va[k][f] != vb[k][f]})
+    print(f"{len(keys)} verdicts in both ({len(va) - len(keys)} only in {a}, "
+          f"{len(vb) - len(keys)} only in {b}); {len(differ)} differ; "
+          f"{hyps} with another hypothesis digest")  # fmt: skip
+
+
+def rescore_breakdown(langs: list[str]) -> None:
+    """`WhisperRecognizer.decode_many` with rescoring and the check, stage by stage, on the
+    --rescore-cost clips (nothing cached; model load and silence scores before the clock):
+    CPU per clip, user and kernel (sys) apart, and the align rows a clip."""
+    import resource
+
+    import ctranslate2
+
+    from dronecoach.speech.dictionary import KINDS, normalize_text
+    from dronecoach.speech.recognizer import Hypothesis
+
+    def now():
+        u = resource.getrusage(resource.RUSAGE_SELF)
+        return np.array([u.ru_utime, u.ru_stime])
+
+    d = load_dictionary()
+    root = default_cache_dir() / f"corpus-{d.digest()}-seed0"
+    if not all((root / snr_dir(40.0) / lg).is_dir() for lg in langs):
+        build_corpus(root, d, langs, (40.0,), 0)
+    stages = ("features", "encoder", "beam search", "shortlist", "align rescored",
+              "align checked", "judge")  # fmt: skip
+    for lang in langs:
+        clips = load_clip_set(root / snr_dir(40.0), d, [lang]).clips[::4]
+        ood = ev.rejection_clips(lang, "tuning")[0][::2]
+        both = [c.samples for c in clips + ood]
+        p = pipeline_for(d, lang, PipelineOptions(recognizer="whisper", rescore="lr"))
+        r = p.recognizer
+        r.silence_scores([ph for _, ph in d.entries(lang)])
+        p.hear_many([both[0]], [None])
+        prompt, tok, model = r._prompt_tokens, r._tokenizer, r._model.model
+        per_kind, far = r.shortlist_size
+        for rep in range(2):
+            t = dict.fromkeys(stages, np.zeros(2))
+            rows = {"align rescored": 0, "align checked": 0}
+            other = 0  # rows of in-domain clips scoring the kind the clip is not judged as
+            start = now()
+            for i in range(0, len(both), whisper.BATCH):
+                chunk = [p.check(c) for c in both[i : i + whisper.BATCH]]
+                a = now()
+                feats = np.stack([r._features(c) for c in chunk])
+                b = now()
+                e = r._encode(feats)
+                c = now()
+                res = model.generate(
+                    ctranslate2.StorageView.from_array(e),
+                    [prompt] * len(chunk), beam_size=whisper.BEAM, num_hypotheses=whisper.BEAM,
+                    max_length=len(prompt) + whisper.MAX_NEW_TOKENS, return_scores=True,
+                    return_no_speech_prob=True, suppress_blank=True, sampling_temperature=1.0,
+                    sampling_topk=1,
+                )  # fmt: skip
+                hyps = []
+                for x, rr in zip(chunk, res, strict=True):
+                    texts = [tok.decode([q for q in s if q < tok.eot]).strip()
+                             for s in rr.sequences_ids]  # fmt: skip
+                    hyps.append(Hypothesis(
+                        texts[0] if texts else "", tuple(texts[1:]), lang, frames=len(x) // 160,
+                        logprob=float(rr.scores[0]) if rr.scores else None,
+                        no_speech=float(rr.no_speech_prob),
+                    ))  # fmt: skip
+                g = now()
+                lists = {"align rescored": [], "align checked": []}
+                for j, h in enumerate(hyps):  # `SpeechPipeline.shortlist`, its two parts apart
+                    said = kind_of(clips[i + j].command) if i + j < len(clips) else None
+                    unsure, sure = [], []
+                    if normalize_text(h.text):
+                        dists = p._beam_distances(h)
+                        for kind in KINDS:
+                            m, x = p.free_evidence(h, kind)
+                            if x is None:
+                                continue
+                            mine = sorted((dd, q) for dd, cmd, q in dists if kind_of(cmd) == kind)
+                            before = len(unsure) + len(sure)
+                            if conf.free_confidence(x, lang) >= r.gate:
+                                others = [q for _, q in mine if q != m.phrase]
+                                sure += [m.phrase, *others[: r.check_size - 1]]
+                            elif mine and mine[0][0] <= far:
+                                unsure += [q for _, q in mine[:per_kind]]
+                            if said is not None and kind != said:
+                                other += len(unsure) + len(sure) - before
+                    lists["align rescored"].append(unsure)
+                    lists["align checked"].append(sure)
+                s_ = now()
+                spent = {}
+                for name, ls in lists.items():
+                    a2 = now()
+                    js = [j for j, ph in enumerate(ls) for _ in ph]
+                    flat = [q for ph in ls for q in ph]
+                    n = feats.shape[-1]
+                    frames = [min(n, max(1, len(chunk[j]) // 160)) for j in js]
+                    r._align_scores(e, js, flat, frames)
+                    r.silence_scores(flat)
+                    rows[name] += len(flat)
+                    spent[name] = now() - a2
+                j0 = now()
+                for h in hyps:
+                    for k in KINDS:
+                        p.judge(h, k)
+                j1 = now()
+                for name, v in (
+                    ("features", b - a),
+                    ("encoder", c - b),
+                    ("beam search", g - c),
+                    ("shortlist", s_ - g),
+                    ("judge", j1 - j0),
+                    *spent.items(),
+                ):
+                    t[name] = t[name] + v  # fmt: skip
+            n = len(both)
+            total = now() - start
+            print(f"{lang} round {rep + 1} ({len(clips)} tuning + {len(ood)} rejection clips): "
+                  f"CPU per clip {1000 * total.sum() / n:.0f} ms (sys {1000 * total[1] / n:.0f}); "
+                  + "; ".join(f"{k} {1000 * v.sum() / n:.0f} (sys {1000 * v[1] / n:.0f})"
+                              for k, v in t.items())
+                  + f"; align rows a clip: rescored {rows['align rescored'] / n:.2f}, "
+                  f"checked {rows['align checked'] / n:.2f}, of which for the kind an in-domain "
+                  f"clip is not judged as {other / n:.2f}", flush=True)  # fmt: skip
 
 
 def fit(d, lang, p, clips, hyps, ood, hyps_ood) -> None:
