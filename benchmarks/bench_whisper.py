@@ -817,7 +817,7 @@ def verdicts(args) -> None:
                     for kind in (k, None):
                         u = p.judge(h, kind)
                         f.write(json.dumps({
-                            "set": s.name, "lang": s.lang, "clip": str(c.path), "kind": kind,
+                            "set": s.name, "lang": s.lang, "clip": _below(c.path, cache), "kind": kind,
                             "threshold": t, "command": u.command, "phrase": u.phrase,
                             "confidence": round(u.confidence, 6), "reason": u.reason,
                             "hyp": digest,
@@ -831,17 +831,28 @@ def verdicts(args) -> None:
     print(f"{n} verdicts -> {args.verdicts}")
 
 
+def _below(path, root) -> str:
+    """A clip's path below the cache folder where it lies there (two caches compare)."""
+    try:
+        return str(path.relative_to(root))
+    except ValueError:
+        return str(path)
+
+
 def same_verdicts(a: str, b: str) -> None:
     """How many verdicts of two --verdicts files agree (keyed by set, clip, kind and
-    threshold); each one that differs is printed."""
+    threshold; corpus clips by their path below the cache folder); each one that differs is
+    printed."""
     import json
+    import re
 
     def load(path):
         out = {}
         with open(path, encoding="utf-8") as f:
             for line in f:
                 v = json.loads(line)
-                out[(v["set"], v["lang"], v["clip"], v["kind"], v["threshold"])] = v
+                clip = re.sub(r"^.*/(corpus-[^/]+/)", r"\1", v["clip"])  # the cache root
+                out[(v["set"], v["lang"], clip, v["kind"], v["threshold"])] = v
         return out
 
     va, vb = load(a), load(b)
