@@ -8,8 +8,8 @@ normalised log-probability of the best text and the no-speech probability.
 
 Decoding is greedy-bounded: temperature 0 (no sampling fallback: with it a few clips looped,
 "bien, bien, bien", for 6-13 s) and at most MAX_NEW_TOKENS tokens (a command is 1-4 tokens).
-Clips are decoded in batches (`decode_many`): one encoder call and one beam search for up to
-BATCH clips. The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
+Clips are decoded in batches (`decode_many`): one beam search for up to BATCH clips, their
+encoder and align calls ENCODE_ROWS / ALIGN_ROWS rows at a time (memory reused, same results). The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
 trained on 30 s windows, so the window (`TUNED_WINDOW` per language, else `WINDOW_SECONDS`)
 is what decides cost and quality (measured in docs/voice.md). faster_whisper / ctranslate2 are imported only when a clip is decoded.
 
