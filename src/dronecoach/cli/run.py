@@ -171,9 +171,9 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
                     keep_q=False,
                     pack=folder.packer(BASELINE),
                 )
-        # The bootstrap starts on the workers; meanwhile the report sends its figures to the
-        # figure process and writes what needs no statistics, then waits for them.
-        # episodes.csv is put in order meanwhile too: it needs no statistics.
+        # The bootstrap starts on the workers; meanwhile episodes.csv is put in order and the
+        # report sends its figures to the figure process and writes what needs no
+        # statistics, then waits for them.
         result.compute_cells(executor)
         try:
             episodes = folder.finish_episodes(result.agents)

@@ -97,11 +97,9 @@ def squared_deviation_sums(x, idx, means, out):
     rows_of = buf.reshape((agents, episodes))  # a view: row j holds resampled agent j
     for r in range(rows):
         m = means[r]
-        for j in range(agents):
+        for j in range(agents):  # a row at a time: vectorised, 25 % quicker than a flat count
             a = idx[r, j]
-            for e in range(
-                episodes
-            ):  # a row at a time (vectorised: 25 % quicker than a flat count)
+            for e in range(episodes):
                 d = x[a, e] - m
                 rows_of[j, e] = d * d
         out[r] = pairwise_sum(buf, 0, agents * episodes)

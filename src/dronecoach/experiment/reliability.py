@@ -138,7 +138,9 @@ def _resampled(
     for start in range(0, samples, rows):
         stop = min(start + rows, samples)
         idx = stratified_indices(n, tasks, rng, stop - start)
-        pos = (idx if tasks == 1 else idx * tasks + np.arange(tasks)).reshape(stop - start, -1)
+        pos = None  # the draws' places in the pooled scores, for the arrays sorted by rank
+        if any(r is not None for r in ranked):
+            pos = (idx if tasks == 1 else idx * tasks + np.arange(tasks)).reshape(stop - start, -1)
         for x, mean, middle, by_rank in zip(scores, means, iqms, ranked, strict=True):
             if by_rank is None:
                 flat = _take(x, idx).reshape(stop - start, -1)
