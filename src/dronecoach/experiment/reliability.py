@@ -128,7 +128,9 @@ def _resampled(
     the same stratified indices (`scores` share a shape: paired), and the first `keep`
     resamples' indices. A chunk of resamples at a time: the generator's stream is the same
     however it is cut, and each resample is reduced on its own row, so these are the whole
-    array's bits in AGGREGATE_BYTES of draws (and as much again per array of gathered scores)."""
+    array's bits in AGGREGATE_BYTES of draws, and per array of scores as much again of
+    gathered scores and of the draws' flat places, and a quarter of it of 16-bit ranks (where
+    the array is sorted by rank, `_ranked`)."""
     n, tasks = scores[0].shape
     rows = max(1, AGGREGATE_BYTES // (8 * n * tasks))
     means = [np.empty(samples) for _ in scores]

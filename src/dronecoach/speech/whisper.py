@@ -9,9 +9,11 @@ normalised log-probability of the best text and the no-speech probability.
 Decoding is greedy-bounded: temperature 0 (no sampling fallback: with it a few clips looped,
 "bien, bien, bien", for 6-13 s) and at most MAX_NEW_TOKENS tokens (a command is 1-4 tokens).
 Clips are decoded in batches (`decode_many`): one beam search for up to BATCH clips, their
-encoder and align calls ENCODE_ROWS / ALIGN_ROWS rows at a time (memory reused, same results). The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
+encoder and align calls ENCODE_ROWS / ALIGN_ROWS rows at a time (memory reused, same
+results). The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
 trained on 30 s windows, so the window (`TUNED_WINDOW` per language, else `WINDOW_SECONDS`)
-is what decides cost and quality (measured in docs/voice.md). faster_whisper / ctranslate2 are imported only when a clip is decoded.
+is what decides cost and quality (measured in docs/voice.md). faster_whisper / ctranslate2
+are imported only when a clip is decoded.
 
 Domain-constrained rescoring (`rescore=True`): for a clip whose free decoding is unsure, the
 pipeline shortlists the phrases closest to its beams (`SpeechPipeline.shortlist`), and each
@@ -303,10 +305,10 @@ class WhisperRecognizer:
             feats = np.stack([self._features(c) for c in chunk])
             e = self._encode(feats)
             res = model.generate(
-                ctranslate2.StorageView.from_array(e), [prompt] * len(chunk), beam_size=BEAM, num_hypotheses=BEAM,
-                max_length=len(prompt) + MAX_NEW_TOKENS, return_scores=True,
-                return_no_speech_prob=True, suppress_blank=True, sampling_temperature=1.0,
-                sampling_topk=1,
+                ctranslate2.StorageView.from_array(e), [prompt] * len(chunk),
+                beam_size=BEAM, num_hypotheses=BEAM, max_length=len(prompt) + MAX_NEW_TOKENS,
+                return_scores=True, return_no_speech_prob=True, suppress_blank=True,
+                sampling_temperature=1.0, sampling_topk=1,
             )  # fmt: skip
             hyps = []
             for c, r in zip(chunk, res, strict=True):
