@@ -336,6 +336,128 @@ def agent_text(
     return line, "".join(out)
 
 
+# --- A batch's numbers in one compiled pass -------------------------------------------------
+_MEMBER_KEYS = "".join(_KEYS[: len(STATS)]).encode()
+_MEMBER_AT = np.cumsum([0, *(len(k) for k in _KEYS[: len(STATS)])]).astype(np.int64)
+
+
+def batch_text(
+    phase: str, agents: Sequence[AgentResult], keep: set[int], rows: bool = True
+) -> list[tuple[str, str | None]]:
+    """`agent_text` of each agent (its Q-table kept where its id is in `keep`): the bytes are
+    agent_text's, but for the batch's ordinary agents (halves for returns, a float64 array of
+    wall times, ASCII names, one episode count) the numbers are written for all of them in one
+    compiled pass (`batch_text.write_batch`), about a quarter of agent_text's time."""
+    texts: list[tuple[str, str | None] | None] = [None] * len(agents)
+    chosen = _ordinary(agents) if _FAST else []
+    if len(chosen) > 1:
+        _write_ordinary(phase, [agents[i] for i in chosen], keep, rows, chosen, texts)
+    return [
+        t if t is not None else agent_text(phase, a, id(a) in keep, rows)
+        for t, a in zip(texts, agents, strict=True)
+    ]
+
+
+def _ordinary(agents: Sequence[AgentResult]) -> list[int]:
+    """The places of the agents whose values `write_batch` can write (checked by type here,
+    by value in `_write_ordinary`)."""
+    chosen, n = [], None
+    for i, a in enumerate(agents):
+        table, walls = a.episodes, a.wall_seconds
+        if (
+            type(table) is EpisodeTable
+            and type(walls) is np.ndarray
+            and walls.dtype == np.float64
+            and walls.ndim == 1
+            and len(walls) == len(table) > 0
+            and (n is None or len(walls) == n)
+            and type(a.agent) is int
+            and type(a.scenario) is str
+            and type(a.condition) is str
+            and a.scenario.isascii()
+            and a.condition.isascii()
+        ):
+            chosen.append(i)
+            n = len(walls)
+    return chosen
+
+
+def _write_ordinary(phase, agents, keep, rows, places, texts) -> None:
+    from dronecoach.experiment.batch_text import HALF_LIMIT, wall_nanoseconds, write_batch
+
+    stats = np.stack([a.episodes.stats for a in agents])  # (agents, episodes, stats)
+    walls = np.stack([a.wall_seconds for a in agents])
+    returns = stats[:, :, _RETURN_SLOTS]
+    twice = 2.0 * returns
+    ok = (np.abs(stats) < _SAFE).all(axis=(1, 2))  # also for NaN
+    ok &= ((np.abs(returns) < HALF_LIMIT) & (np.rint(twice) == twice)).all(axis=(1, 2))
+    ok &= (np.abs(walls) < 1e300).all(axis=1)  # finite, and so is their sum (agent_text's test)
+    if not ok.all():  # the others take agent_text
+        keep_rows = np.flatnonzero(ok)
+        agents = [agents[k] for k in keep_rows]
+        places = [places[k] for k in keep_rows]
+        stats, walls, returns = stats[keep_rows], walls[keep_rows], returns[keep_rows]
+        if len(agents) < 2:
+            return
+    n = stats.shape[1]
+    ints = stats[:, :, 2:].astype(np.int64) @ _SUMS  # exact: small integers
+    reached = stats[:, :, _REACHED] != 0
+    wall_ns = wall_nanoseconds(walls)  # the learners' (whole nanoseconds): written compiled
+    wall_at = np.zeros(walls.size + 1, np.int64)
+    wall_text = ""
+    if (wall_ns < 0).any():  # the others as repr writes them
+        other = np.flatnonzero(wall_ns.ravel() < 0)
+        reprs = list(map(repr, walls.ravel()[other].tolist()))
+        lengths = np.zeros(walls.size, np.int64)
+        lengths[other] = np.fromiter(map(len, reprs), np.int64, len(reprs))
+        np.cumsum(lengths, out=wall_at[1:])
+        wall_text = "".join(reprs)
+    heads = [_head(a.scenario, a.condition) for a in agents]
+    head_bytes = [fields.encode() for _, fields in heads]
+    head_at = np.zeros(len(agents) + 1, np.int64)
+    np.cumsum(np.fromiter(map(len, head_bytes), np.int64, len(agents)), out=head_at[1:])
+    buf, at = write_batch(
+        np.ascontiguousarray(returns),
+        ints,
+        reached,
+        _REACHED,
+        np.array([a.agent for a in agents], np.int64),
+        np.frombuffer(_MEMBER_KEYS, np.uint8),
+        _MEMBER_AT,
+        np.frombuffer(b"".join(head_bytes), np.uint8),
+        head_at,
+        wall_ns,
+        np.frombuffer(wall_text.encode(), np.uint8),
+        wall_at,
+    )
+    text = buf.tobytes().decode("ascii")
+    at = at.tolist()
+    phase_json = json.dumps(phase)
+    action_key, evaluation_key = _KEYS[len(STATS)], _KEYS[len(STATS) + 1]
+    for a, place, (members_at, walls_at, rows_at, end), (members, _) in zip(
+        agents, places, at, heads, strict=True
+    ):
+        table = a.episodes
+        action = (
+            _zero_pack((n, *ACTION_CONFUSION))
+            if table._action is None
+            else _packed(table.action_confusion)
+        )
+        evaluation = (
+            _zero_pack((n, *EVALUATION_CONFUSION))
+            if table._evaluation is None
+            else _packed(table.evaluation_confusion)
+        )
+        q = _packed(a.q) if id(a) in keep else "null"
+        line = (
+            f'{{"phase":{phase_json},{members},"agent":{a.agent},"episodes":{{'
+            f"{text[members_at:walls_at]},{action_key}{action},{evaluation_key}{evaluation}}},"
+            f'"wall_seconds":[{text[walls_at:rows_at]}],"q":{q}}}'
+        )
+        line = f"{hashlib.sha256(line.encode()).hexdigest()} {line}\n"
+        texts[place] = (line, text[rows_at:end] if rows else None)
+
+
 class Batch(list):
     """The agents of one worker chunk with their journal lines and (main run) episode rows,
     formatted on the worker that trained them (`pack_batch`): `record_batch` then only writes
@@ -424,7 +546,7 @@ def batch_lines(phase: str, q_conditions: frozenset[str], agents: Sequence[Agent
     """A batch's journal lines; of the trainer pool only the batch's best agent per scenario
     keeps its Q-table (`_kept_q`)."""
     keep = _kept_q(q_conditions, agents)
-    return "".join(agent_text(phase, a, id(a) in keep, rows=False)[0] for a in agents)
+    return "".join(line for line, _ in batch_text(phase, agents, keep, rows=False))
 
 
 def pack_batch(phase: str, q_conditions: frozenset[str], agents: list[AgentResult]) -> Batch:
@@ -434,7 +556,7 @@ def pack_batch(phase: str, q_conditions: frozenset[str], agents: list[AgentResul
     batch = Batch(agents)
     batch.phase = phase
     keep = _kept_q(q_conditions, agents)
-    texts = [agent_text(phase, a, id(a) in keep, rows=phase == MAIN) for a in agents]
+    texts = batch_text(phase, agents, keep, rows=phase == MAIN)
     batch.journal = "".join(line for line, _ in texts)
     batch.rows = [rows for _, rows in texts] if phase == MAIN else None
     batch.seconds = time.perf_counter() - t0
@@ -584,7 +706,11 @@ class RunFolder:
             raise self.failure(exc) from None
 
     def packer(self, phase: str = MAIN):
-        """What a worker applies to its chunk (picklable): `pack_batch` for this run."""
+        """What a worker applies to its chunk (picklable): `pack_batch` for this run. Its
+        compiled part is made ready here first, before the run forks its workers."""
+        from dronecoach.experiment.batch_text import warm_up
+
+        warm_up()
         return functools.partial(pack_batch, phase, self._q_conditions())
 
     def _q_conditions(self) -> frozenset[str]:

@@ -239,7 +239,7 @@ def _physics_task(task: AgentTask) -> AgentResult:
         )
         episodes.append(stats)
         steps += stats.steps
-        walls.append(time.perf_counter() - t0)
+        walls.append(round(time.perf_counter() - t0, 9))  # to the nanosecond, as the kernel's
     return AgentResult(label, cond.name, task.agent, EpisodeTable.of(episodes), walls, q)
 
 

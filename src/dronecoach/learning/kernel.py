@@ -277,7 +277,7 @@ def run_prepared_batch(setup: Setup, gens: np.ndarray, max_steps: int) -> list[A
     )
     wall = time.perf_counter() - t0
     steps = stats[:, :, STEPS]
-    walls = wall * steps / max(steps.sum(), 1)
+    walls = nanoseconds(wall * steps / max(steps.sum(), 1))
     runs = []
     for k in range(n):
         if setup.advised:
@@ -418,7 +418,7 @@ def run_prepared(
     wall = time.perf_counter() - t0
     # One call runs every episode: split its wall time over episodes by their steps.
     steps = out.stats[:, STEPS]
-    walls = wall * steps / max(steps.sum(), 1)  # an array: 20 floats, not 20 objects
+    walls = nanoseconds(wall * steps / max(steps.sum(), 1))  # an array, not 20 objects
     if setup.advised:
         result = EpisodeTable(out.stats, out.action_confusion, out.evaluation_confusion)
     else:  # nothing was counted: no confusion stacks, as EpisodeTable keeps all-zero ones
@@ -480,6 +480,13 @@ def _ramp(rate: AdviceRate) -> np.ndarray:
 
 # Passed (never drawn from) where the world is deterministic: compiled code needs a Generator.
 _NO_WORLD_RNG = np.random.default_rng(0)
+
+
+def nanoseconds(seconds: np.ndarray) -> np.ndarray:
+    """Wall times to the nanosecond (perf_counter's resolution; the split over episodes is an
+    estimate anyway): the double nearest a whole number of nanoseconds has a short exact text,
+    which the run folder's journal and episodes.csv write quickly (`experiment.batch_text`)."""
+    return np.round(seconds, 9)
 
 
 @cache
