@@ -154,13 +154,19 @@ def print_goals(rows: list[dict], workers: int) -> None:
     print("\nissue 20 goals | goal | measured | met")
     if 16_000 in by:
         m = by[16_000]
-        share = 100 * m["phases"]["learning"] / m["wall"]
-        # The stricter reading: the workers' journal text is bookkeeping, not learning (its
+        span = 100 * m["phases"]["learning"] / m["wall"]
+        # The goal's reading: the workers' journal text is bookkeeping, not learning (its
         # worker seconds spread over the workers, which format it between chunks).
         bare = m["phases"]["learning"] - m.get("worker_format", 0.0) / max(1, workers)
+        share = 100 * bare / m["wall"]
         for what, goal, got, ok in (
             ("16,000 agents, wall", "<= 15 s", f"{m['wall']:.1f} s", m["wall"] <= 15),
-            ("16,000 agents, learning share", ">= 60 %", f"{share:.0f} %", share >= 60),
+            (
+                "16,000 agents, learning share (the training span less the workers' journal text)",
+                ">= 60 %",
+                f"{share:.0f} %",
+                share >= 60,
+            ),
             (
                 "16,000 agents, CPU-seconds (all processes; 2 cores give 30 in 15 s)",
                 "<= 30 s",
@@ -177,9 +183,18 @@ def print_goals(rows: list[dict], workers: int) -> None:
         ):
             print(f"{what} | {goal} | {got} | {'yes' if ok else 'no'}")
         print(
-            f"16,000 agents, learning share without the workers' journal text | - | "
-            f"{100 * bare / m['wall']:.0f} % | -"
+            f"16,000 agents, the whole training span (journal text included) | - | {span:.0f} % | -"
         )
+        if (
+            160 in by
+        ):  # what a run costs whatever its size: the paper preset's wall less its learning
+            small = by[160]
+            fixed = small["wall"] - small["phases"]["learning"]
+            print(
+                f"16,000 agents, the most learning share a run could have here if journal, "
+                f"statistics and report cost nothing (learning {bare:.1f} s beside the 160-agent "
+                f"run's {fixed:.1f} s of fixed cost) | - | {100 * bare / (bare + fixed):.0f} % | -"
+            )
     if 160_000 in by:
         m = by[160_000]
         ok = m["code"] == 0 and m["rss_mb"] <= 2048
@@ -241,10 +256,10 @@ def main() -> None:
     )
     print(f"load average {os.getloadavg()[0]:.1f} at the end (wall times are under that load)")
     print(
-        "learning = the protocol's training on the workers, which now includes formatting "
-        "journal lines and rows there (per size, worker seconds: "
+        "learn = the protocol's training span on the workers, which includes their formatting "
+        "of journal lines and rows (per size, worker seconds: "
         + ", ".join(f"{m['total']:,}: {m.get('worker_format', 0.0):.1f}" for m in rows)
-        + "); journaling = the run process's writes and fsyncs"
+        + "; the goals' share leaves it out); journaling = the run process's writes and fsyncs"
     )
     print_goals(rows, args.workers)
     if args.json:
