@@ -123,7 +123,6 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
     from dronecoach.experiment.report import write_report
     from dronecoach.experiment.results import write_results
     from dronecoach.experiment.run_folder import BASELINE, JOURNAL, MAIN
-    from dronecoach.experiment.step_limit import step_limit_warning
     from dronecoach.parallel import make_executor
 
     base_dir = None if args.experiment in PRESETS else Path(args.experiment).resolve().parent
@@ -184,7 +183,7 @@ def _run(args: argparse.Namespace, config, out: Path, folder, console, painter) 
         except OSError as exc:
             raise folder.failure(exc) from None
     _print_summary(console, result)
-    warning = step_limit_warning(result.agents, config.max_steps, result.tables)
+    warning = result.step_limit_warning
     if warning:
         console.print(f"[bold yellow]warning:[/] {warning}", highlight=False)
     written = [p.name for p in paths.values()] + [report.name, JOURNAL]

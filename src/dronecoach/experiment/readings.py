@@ -281,7 +281,17 @@ def cell_items(agents: Sequence) -> list[tuple[str, str, np.ndarray, np.ndarray]
 
 
 def _returns(group: Sequence, name: str) -> np.ndarray:
-    """(agents, episodes) of one return field of AgentResults (read column-wise)."""
+    """(agents, episodes) of one return field of AgentResults (read column-wise): where every
+    agent holds an EpisodeTable of one length, one stack of their stats and a column of it
+    (the same values as the agents' columns, without a copy per agent)."""
+    from dronecoach.learning.qlearning import STATS, EpisodeTable  # loaded where agents are
+
+    tables = [a.episodes for a in group]
+    if tables and all(type(t) is EpisodeTable for t in tables):
+        n = len(tables[0])
+        if all(len(t) == n for t in tables):
+            stacked = np.stack([t.stats for t in tables])  # (agents, episodes, stats)
+            return np.ascontiguousarray(stacked[:, :, STATS.index(name)])
     return np.array([a.column(name) for a in group]).reshape(len(group), -1)
 
 

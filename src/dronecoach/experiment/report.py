@@ -18,7 +18,6 @@ from dronecoach.experiment.readings import (
     verdicts,
 )
 from dronecoach.experiment.results import ExperimentResult, step_totals, wall_sums
-from dronecoach.experiment.step_limit import step_limit_warning
 from dronecoach.experiment.tasks import scenario_label
 from dronecoach.learning.qlearning import EpisodeStats, EpisodeTable
 from dronecoach.reporting import REJECTED, Painter, md_table
@@ -519,7 +518,7 @@ def write_report(
         per_agent_cost(result),
         out / "execution_time.png",
     )
-    warning = step_limit_warning(result.agents, cfg.max_steps, result.tables)
+    warning = result.step_limit_warning
     summary = result.summary  # waits for the cells where they are computed elsewhere
     aggregates = result.aggregates
     rows = []

@@ -121,7 +121,7 @@ class ExperimentResult:
         report's IQM and its stratified-bootstrap interval)."""
         if self._pending is not None:
             return self._collect()[1]
-        return {(s, c): cell_aggregate(s, c, env) for s, c, env, _ in cell_items(self.agents)}
+        return {(s, c): cell_aggregate(s, c, env) for s, c, env, _ in self._cell_items}
 
     def compute_cells(self, executor) -> None:
         """Start bootstrapping the cells on the executor's workers, one cell per item (its
@@ -129,7 +129,7 @@ class ExperimentResult:
         wait for them, so this process can draw and tabulate meanwhile. With one worker
         they stay lazy (the report starts its figures first)."""
         if executor.workers > 1 and "cells" not in self.__dict__ and self._pending is None:
-            items = cell_items(self.agents)
+            items = self._cell_items
             if len(items) > 1:
                 self._pending = executor.start(cell_work, items)
 
@@ -142,7 +142,21 @@ class ExperimentResult:
     @cached_property
     def curves(self) -> Curves:
         """The learning curves of every scenario x condition (what the figures draw)."""
-        return curves_of(self.agents)
+        return curves_of(self.agents, self._cell_items)
+
+    @cached_property
+    def _cell_items(self) -> list:
+        """Each cell's (scenario, condition, env, received) returns, built once for the
+        cells' bootstrap, the IQM intervals and the curves."""
+        return cell_items(self.agents)
+
+    @cached_property
+    def step_limit_warning(self) -> str | None:
+        """`step_limit.step_limit_warning` of this run, counted once (the report writes it and
+        the command prints it)."""
+        from dronecoach.experiment.step_limit import step_limit_warning
+
+        return step_limit_warning(self.agents, self.config.max_steps, self.tables)
 
     @cached_property
     def summary(self) -> list[dict]:
@@ -212,21 +226,13 @@ def step_totals(group: Sequence[AgentResult]) -> list[int]:
     return [int(a.column("steps").sum()) for a in group]
 
 
-def curves_of(agents: Iterable[AgentResult]) -> Curves:
-    """The learning curves of every scenario x condition, agent by agent."""
-    groups: dict[str, dict[str, list[AgentResult]]] = {}
-    for a in agents:
-        groups.setdefault(a.scenario, {}).setdefault(a.condition, []).append(a)
-    return {
-        scenario: {
-            cond: tuple(
-                np.array([a.column(attr) for a in group]).reshape(len(group), -1)
-                for attr in ("env_return", "received_return")
-            )
-            for cond, group in conds.items()
-        }
-        for scenario, conds in groups.items()
-    }
+def curves_of(agents: Sequence[AgentResult], items: list | None = None) -> Curves:
+    """The learning curves of every scenario x condition, agent by agent: the cells' returns
+    (`readings.cell_items`, or `items` where they are already built), by scenario."""
+    curves: Curves = {}
+    for scenario, condition, env, received in cell_items(agents) if items is None else items:
+        curves.setdefault(scenario, {})[condition] = (env, received)
+    return curves
 
 
 def episode_rows(agents: Iterable[AgentResult]) -> list[dict]:
