@@ -94,19 +94,25 @@ def test_hand_built_text_is_the_general_text(agent, phase, keep_q):
     )
 
 
-def test_real_agents_take_the_hand_built_path(monkeypatch):
-    """Trained agents (unadvised and advised, with confusion counts) get the same bytes without
-    the general formatters being called at all."""
+def _trained(pool: int, taught: int) -> list[AgentResult]:
+    """Paper agents: `pool` unadvised ones, then `taught` of each advised condition, advised by
+    the best of them through the paper's channel."""
     cfg = load_config("paper")
     from dronecoach.experiment.protocol import build_channel, make_trainer, pick_trainer
 
     plain = [c for c in cfg.conditions if not c.advised]
-    pool = run_tasks(make_tasks(cfg, plain)[:4])
-    trainers = {s: make_trainer(cfg, pick_trainer(pool).q) for s in cfg.scenarios}
+    unadvised = run_tasks(make_tasks(cfg, plain)[:pool])
+    trainers = {s: make_trainer(cfg, pick_trainer(unadvised).q) for s in cfg.scenarios}
     advised = [c for c in cfg.conditions if c.advised]
     table = build_channel(cfg).channel.table()
-    taught = run_tasks([t for t in make_tasks(cfg, advised, trainers, table) if t.agent < 2])
-    everyone = pool + taught
+    tasks = [t for t in make_tasks(cfg, advised, trainers, table) if t.agent < taught]
+    return unadvised + run_tasks(tasks)
+
+
+def test_real_agents_take_the_hand_built_path(monkeypatch):
+    """Trained agents (unadvised and advised, with confusion counts) get the same bytes without
+    the general formatters being called at all."""
+    everyone = _trained(pool=4, taught=2)
     want = [expected("main", a, i == 0) for i, a in enumerate(everyone)]
 
     def general(*args, **kwargs):
@@ -115,7 +121,7 @@ def test_real_agents_take_the_hand_built_path(monkeypatch):
     monkeypatch.setattr(run_folder, "journal_line", general)
     monkeypatch.setattr(run_folder, "episode_text", general)
     assert [agent_text("main", a, i == 0) for i, a in enumerate(everyone)] == want
-    assert any(a.episodes._action is not None for a in taught)  # confusion stacks packed too
+    assert any(a.episodes._action is not None for a in everyone)  # confusion stacks packed too
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), 2.0**60])
@@ -214,16 +220,7 @@ def test_a_batch_is_written_as_each_agent_alone(batch, phase, rows):
 def test_real_batches_take_the_compiled_path(monkeypatch):
     """A trained chunk (every condition, advised agents with confusion counts, one trainer
     table kept) is written by the compiled pass alone, to the general formatters' bytes."""
-    cfg = load_config("paper")
-    from dronecoach.experiment.protocol import build_channel, make_trainer, pick_trainer
-
-    plain = [c for c in cfg.conditions if not c.advised]
-    pool = run_tasks(make_tasks(cfg, plain)[:6])
-    trainers = {s: make_trainer(cfg, pick_trainer(pool).q) for s in cfg.scenarios}
-    advised = [c for c in cfg.conditions if c.advised]
-    table = build_channel(cfg).channel.table()
-    taught = run_tasks([t for t in make_tasks(cfg, advised, trainers, table) if t.agent < 3])
-    chunk = pool + taught
+    chunk = _trained(pool=6, taught=3)
     keep = {id(chunk[0])}
     want = [expected("main", a, id(a) in keep) for a in chunk]
 

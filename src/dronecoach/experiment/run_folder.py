@@ -266,6 +266,22 @@ def _packed(array: np.ndarray) -> str:
     return f'{{"dtype":{json.dumps(array.dtype.str)},"shape":[{shape}],"z":"{z}"}}'
 
 
+def _confusion_packs(table: EpisodeTable, n: int) -> tuple[str, str]:
+    """The packed JSON of an agent's action and evaluation confusion stacks (an unadvised
+    agent's all-zero ones remembered)."""
+    action = (
+        _zero_pack((n, *ACTION_CONFUSION))
+        if table._action is None
+        else _packed(table.action_confusion)
+    )
+    evaluation = (
+        _zero_pack((n, *EVALUATION_CONFUSION))
+        if table._evaluation is None
+        else _packed(table.evaluation_confusion)
+    )
+    return action, evaluation
+
+
 def agent_text(
     phase: str, agent: AgentResult, keep_q: bool, rows: bool = True
 ) -> tuple[str, str | None]:
@@ -299,16 +315,7 @@ def agent_text(
     cols = [",".join(c) for c in columns[: len(STATS) - 2]]
     reached = (stats[:, _REACHED] != 0).tolist()
     cols[_REACHED - 2] = ",".join([_BOOL_TEXT[r] for r in reached])
-    action = (
-        _zero_pack((n, *ACTION_CONFUSION))
-        if table._action is None
-        else _packed(table.action_confusion)
-    )
-    evaluation = (
-        _zero_pack((n, *EVALUATION_CONFUSION))
-        if table._evaluation is None
-        else _packed(table.evaluation_confusion)
-    )
+    action, evaluation = _confusion_packs(table, n)
     members, fields = _head(agent.scenario, agent.condition)
     episodes = ",".join(
         [
@@ -437,17 +444,7 @@ def _write_ordinary(phase, agents, keep, rows, places, texts) -> None:
     for a, place, (members_at, walls_at, rows_at, end), (members, _) in zip(
         agents, places, at, heads, strict=True
     ):
-        table = a.episodes
-        action = (
-            _zero_pack((n, *ACTION_CONFUSION))
-            if table._action is None
-            else _packed(table.action_confusion)
-        )
-        evaluation = (
-            _zero_pack((n, *EVALUATION_CONFUSION))
-            if table._evaluation is None
-            else _packed(table.evaluation_confusion)
-        )
+        action, evaluation = _confusion_packs(a.episodes, n)
         q = _packed(a.q) if id(a) in keep else "null"
         line = (
             f'{{"phase":{phase_json},{members},"agent":{a.agent},"episodes":{{'
