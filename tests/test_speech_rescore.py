@@ -324,20 +324,35 @@ def test_the_real_model_refuses_noise_it_hears_as_a_phrase_of_its_prompt(lr):
 
 
 @needs_espeak
-def test_the_real_model_hears_the_same_whatever_the_rows_per_call(lr, monkeypatch):
-    """Eighth pass: the encoder and `align` take ENCODE_ROWS / ALIGN_ROWS rows a call (so
-    their memory is reused, not faulted in afresh each call); the hypotheses, ratios and
-    silence scores included, are bit for bit those of one call a batch."""
+def test_the_real_model_hears_a_clip_the_same_in_any_batch(lr, monkeypatch):
+    """Eighth and ninth passes: the encoder takes ENCODE_ROWS clips a call (its output is that
+    of each clip alone, whatever the rows), `align` one phrase a call (with several, a score
+    moved with its call's other phrases on an AVX2-only CPU). So each clip's hypothesis, its
+    ratios and silence scores included, is bit for bit the same in a batch, alone, or with
+    other encoder rows per call."""
     from dronecoach.speech.evaluation import stock_espeak
 
     p = lr["es"]
     said = [("atrás", 230), ("sube", 175), ("correcto", 175), ("muy bien", 120), ("baja", 230)]
     xs = [stock_espeak(w, "es", rate) for w, rate in said]
     heard = {}
-    for rows in ((8, 10**6), (2, 3), (1, 1)):
-        monkeypatch.setattr(wh, "ENCODE_ROWS", rows[0])
-        monkeypatch.setattr(wh, "ALIGN_ROWS", rows[1])
+    for rows in (8, 2, 1):
+        monkeypatch.setattr(wh, "ENCODE_ROWS", rows)
         p.recognizer._silence_scores.clear()
         heard[rows] = p.hear_many(xs, [None] * len(xs))
-    assert heard[(2, 3)] == heard[(8, 10**6)] == heard[(1, 1)]
-    assert sum(len(h.rescored) for h in heard[(1, 1)]) > 3  # several align calls a batch
+    p.recognizer._silence_scores.clear()
+    alone = [p.hear_many([x], [None])[0] for x in xs]
+    assert heard[8] == heard[2] == heard[1] == alone
+    assert sum(len(h.rescored) for h in alone) > 3  # several phrases aligned a clip
+    # every phrase's silence score, all in one go and one at a time (on the AVX2-only CPU
+    # "así no" moved by 0.26 when aligned with the others)
+    r = p.recognizer
+    phrases = sorted({q for _, q in load_dictionary().entries("es")})
+    r._silence_scores.clear()
+    together = r.silence_scores(phrases)
+    one_by_one = []
+    for q in phrases:
+        r._silence_scores.clear()
+        one_by_one += r.silence_scores([q])
+    r._silence_scores.clear()
+    assert together == one_by_one

@@ -9,8 +9,8 @@ normalised log-probability of the best text and the no-speech probability.
 Decoding is greedy-bounded: temperature 0 (no sampling fallback: with it a few clips looped,
 "bien, bien, bien", for 6-13 s) and at most MAX_NEW_TOKENS tokens (a command is 1-4 tokens).
 Clips are decoded in batches (`decode_many`): one beam search for up to BATCH clips, their
-encoder and align calls ENCODE_ROWS / ALIGN_ROWS rows at a time (memory reused, same
-results). The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
+encoder and align calls ENCODE_ROWS / ALIGN_ROWS rows at a time (memory reused; the same
+results as one clip alone). The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
 trained on 30 s windows, so the window (`TUNED_WINDOW` per language, else `WINDOW_SECONDS`)
 is what decides cost and quality (measured in docs/voice.md). faster_whisper / ctranslate2
 are imported only when a clip is decoded.
@@ -54,12 +54,16 @@ THREADS = 2
 # ~600 MB a call) needs blocks so large that glibc maps them (or its worker thread's arena
 # heaps) afresh and hands them back on free, so the kernel zeroes ~110,000 fresh pages a clip:
 # that kernel (sys) time was 60 % of what rescoring cost. Calls of these many rows reuse their
-# memory. Each row is computed alone (int8 products quantise per row), so the encoder output
-# and the token probabilities are bit for bit those of one call (all tuning and held-out sets:
-# `benchmarks/bench_whisper.py --verdicts`, then `--same-verdicts`).
+# memory. The encoder computes each row alone, so its output is bit for bit that of one call.
+# `align` does not on every CPU: on an AVX2-only AMD EPYC (ninth pass) a phrase's score moved
+# with the other phrases of its call (by 1e-6, and by 0.26 for one phrase of the silence
+# scores), so one clip heard alone and in a batch could be judged apart. One phrase a call
+# makes every score depend on its clip and phrase alone (the eighth pass's AVX-512 machine
+# gave the same bits either way); it cost about the same CPU here (`bench_whisper.py
+# --rescore-cost --rows 4:1` against 4:8, under load).
 ENCODE_ROWS = 4
-ALIGN_ROWS = 8
-DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates caches)
+ALIGN_ROWS = 1
+DECODE_VERSION = 2  # bump when what is decoded or stored changes (invalidates caches)
 # Initial prompt: None (plain transcription), "phrases" (the dictionary's phrases of the
 # language listed before the clip, which primes the model towards them), "names" (only each
 # command's first phrase, the paper's names: a quarter of the tokens, so a cheaper decoder
