@@ -168,3 +168,107 @@ def test_the_prompt_options_list_what_they_say(d):
 
     with pytest.raises(UserError, match="prompt"):
         PipelineOptions(prompt="everything")
+
+
+# The CPU path (ninth pass, docs/voice.md): features and kernels that do not depend on it.
+_FEATURES = """
+import hashlib, sys
+import numpy as np
+from dronecoach.speech.evaluation import stock_espeak
+from dronecoach.speech.whisper import HOP, log_mel
+from faster_whisper.feature_extractor import FeatureExtractor
+x = stock_espeak("gira a la izquierda", "es", 175).astype(np.float32) / 32768.0
+x = np.pad(x, (0, 600 * HOP - len(x)))
+for f in (log_mel(x, 600), FeatureExtractor(80)(x, padding=0)[:, :600]):
+    print(hashlib.sha256(np.ascontiguousarray(f).tobytes()).hexdigest())
+"""
+
+
+def _no_dispatch() -> str:
+    """NPY_DISABLE_CPU_FEATURES naming the dispatched features this CPU has (NumPy 2.4+
+    groups them as X86_V3 / X86_V4, older NumPy by name)."""
+    from numpy._core._multiarray_umath import __cpu_features__ as cpu
+
+    names = ("X86_V4", "X86_V3") if "X86_V3" in cpu else ("AVX512_SKX", "AVX512F", "AVX2", "FMA3")
+    return " ".join(n for n in names if cpu.get(n))
+
+
+def test_the_features_do_not_depend_on_numpys_or_the_blas_dispatch():
+    """Whisper's log-mel features, bit for bit, whatever kernels NumPy and OpenBLAS pick
+    (faster-whisper's own extractor differs in the last bit under these settings)."""
+    import os
+
+    envs = [{}, {"OPENBLAS_CORETYPE": "Prescott"}, {"OPENBLAS_NUM_THREADS": "1"}]
+    if _no_dispatch():
+        envs.append({"NPY_DISABLE_CPU_FEATURES": _no_dispatch()})
+    got = []
+    for extra in envs:
+        env = {**os.environ, **extra}
+        out = subprocess.run([sys.executable, "-c", _FEATURES], env=env, capture_output=True,
+                             text=True, check=True)  # fmt: skip
+        got.append(out.stdout.split())
+    assert len({ours for ours, _ in got}) == 1, got
+    if len({theirs for _, theirs in got}) == 1:
+        pytest.skip("these settings change no kernel here: nothing was compared")
+
+
+def test_the_features_are_faster_whispers_within_a_float32_step():
+    from faster_whisper.feature_extractor import FeatureExtractor
+
+    from dronecoach.speech.whisper import HOP, log_mel
+
+    x = stock_espeak("turn left", "en-us", 150).astype(np.float32) / 32768.0
+    x = np.pad(x, (0, 1000 * HOP - len(x)))
+    ours, theirs = log_mel(x, 1000), FeatureExtractor(80)(x, padding=0)[:, :1000]
+    assert ours.shape == theirs.shape == (80, 1000) and ours.dtype == np.float32
+    assert np.abs(ours - theirs).max() <= 2.5e-7
+
+
+_KERNELS = """
+import os, sys
+import numpy as np
+if sys.argv[1] == "late":
+    import ctranslate2  # before the pin: CT2_USE_MKL is read now
+from dronecoach.speech import whisper
+assert "ctranslate2" in sys.modules or "CT2_USE_MKL" in os.environ  # pinned on import
+from dronecoach.speech.dictionary import load_dictionary
+r = whisper.WhisperRecognizer(load_dictionary(), "es", "phrases")
+r.decode(np.zeros(16000, np.float32) + 0.01)
+print("PATH", whisper.cpu_path())
+"""
+
+
+def test_ctranslate2_takes_the_pinned_kernels_unless_the_user_chose():
+    """CTranslate2's ISA, its GEMM backend and oneDNN's ISA as pinned (on a CPU with AVX2),
+    set when the module is imported; a variable the user set wins, and the cache key names
+    it, and a pin too late to take effect (CTranslate2 imported first)."""
+    import os
+
+    from dronecoach.speech import whisper
+
+    if not whisper._has_avx2():
+        pytest.skip("no AVX2: nothing is pinned")
+    base = {k: v for k, v in os.environ.items() if k not in whisper.CPU_PIN}
+    base |= {"CT2_VERBOSE": "1", "ONEDNN_VERBOSE": "1"}
+
+    def run(env, *args):
+        out = subprocess.run([sys.executable, "-c", _KERNELS, *args], env=env,
+                             capture_output=True, text=True, check=True)  # fmt: skip
+        return out.stdout + out.stderr
+
+    log = run(base, "")
+    assert "Selected ISA: AVX2" in log and "GEMM_S8 backend: DNNL" in log, log
+    assert "isa:Intel AVX2" in log, log
+    assert "PATH CT2_USE_MKL=0 CT2_FORCE_CPU_ISA=AVX2 ONEDNN_MAX_CPU_ISA=AVX2" in log
+    log = run(base | {"CT2_FORCE_CPU_ISA": "AVX", "ONEDNN_MAX_CPU_ISA": "AVX"}, "")
+    assert "Selected ISA: AVX\n" in log and "isa:Intel AVX\n" in log, log
+    assert "PATH CT2_USE_MKL=0 CT2_FORCE_CPU_ISA=AVX ONEDNN_MAX_CPU_ISA=AVX\n" in log
+    assert "PATH CT2_USE_MKL=late CT2_FORCE_CPU_ISA=AVX2 " in run(base, "late")
+
+
+def test_the_cache_key_names_the_cpu_path(d, monkeypatch):
+    from dronecoach.speech.whisper import WhisperRecognizer
+
+    pinned = WhisperRecognizer(d, "en", "phrases").fingerprint
+    monkeypatch.setenv("CT2_FORCE_CPU_ISA", "GENERIC")
+    assert WhisperRecognizer(d, "en", "phrases").fingerprint != pinned

@@ -59,7 +59,7 @@ THREADS = 2
 # `benchmarks/bench_whisper.py --verdicts`, then `--same-verdicts`).
 ENCODE_ROWS = 4
 ALIGN_ROWS = 8
-DECODE_VERSION = 1  # bump when what is decoded or stored changes (invalidates caches)
+DECODE_VERSION = 2  # bump when what is decoded or stored changes (invalidates caches); 2: log_mel
 # Initial prompt: None (plain transcription), "phrases" (the dictionary's phrases of the
 # language listed before the clip, which primes the model towards them), "names" (only each
 # command's first phrase, the paper's names: a quarter of the tokens, so a cheaper decoder
@@ -112,12 +112,126 @@ def phrase_text(phrase: str) -> str:
     return " " + phrase[:1].upper() + phrase[1:] + "."
 
 
+# The CPU path (ninth pass, docs/voice.md): CTranslate2 picks its kernels by the CPU it runs
+# on (its own ISA: GENERIC, AVX, AVX2, AVX512; int8 and float GEMMs by MKL on Intel CPUs and
+# oneDNN elsewhere, oneDNN then by its own ISA, VNNI included), and every choice changes the
+# encoder output and so a few judgements (docs/voice.md). Where the CPU has AVX2 the same
+# kernels are taken on every such CPU, Intel or AMD, with or without AVX-512: oneDNN (not
+# MKL) at AVX2, CTranslate2's AVX2 kernels. Set when this module is imported (CTranslate2
+# reads CT2_USE_MKL when it is imported, the other two when it first runs), only where the
+# user has not set the variable: a user's choice wins and the fingerprint names it. On CPUs
+# without AVX2 (or not x86) nothing is pinned and the fingerprint says so.
+CPU_PIN: dict[str, str] = {
+    "CT2_USE_MKL": "0",
+    "CT2_FORCE_CPU_ISA": "AVX2",
+    "ONEDNN_MAX_CPU_ISA": "AVX2",
+}
+_READ_AT_IMPORT = ("CT2_USE_MKL",)
+_LATE: set[str] = set()  # pinned after CTranslate2 was imported: not in effect
+
+
+def _has_avx2() -> bool:
+    """Whether the CPU has AVX2 and FMA (NumPy's detection, which NPY_DISABLE_CPU_FEATURES
+    does not change)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as cpu
+    except ImportError:  # NumPy 1.x
+        try:
+            from numpy.core._multiarray_umath import __cpu_features__ as cpu
+        except ImportError:
+            return False
+    return bool(cpu.get("AVX2")) and bool(cpu.get("FMA3"))
+
+
+def cpu_path() -> str:
+    """The CPU path CTranslate2 takes in this process, as the recognition cache names it:
+    each CPU_PIN variable's value (pinned or the user's; "late" where it was pinned after
+    CTranslate2 had read it), or "unpinned" and the machine."""
+    import os
+    import platform
+
+    if not _has_avx2():
+        return f"unpinned {platform.machine()} " + " ".join(
+            f"{k}={os.environ.get(k, '-')}" for k in CPU_PIN
+        )
+    return " ".join(
+        f"{k}={'late' if k in _LATE else os.environ.get(k, v)}" for k, v in CPU_PIN.items()
+    )
+
+
+def pin_cpu_path() -> str:
+    """Set CPU_PIN's variables the environment lacks (where the CPU has AVX2); `cpu_path()`."""
+    import os
+    import sys
+
+    if _has_avx2():
+        late = "ctranslate2" in sys.modules
+        for k, v in CPU_PIN.items():
+            if k not in os.environ:
+                os.environ[k] = v
+                if late and k in _READ_AT_IMPORT:
+                    _LATE.add(k)
+    return cpu_path()
+
+
+pin_cpu_path()
+
+
 @lru_cache(maxsize=2)
 def _load(model_dir: str, threads: int):
+    pin_cpu_path()  # again: a variable removed since the import (before any model runs)
     from faster_whisper import WhisperModel
 
     # A local folder only: a model name would mean a hub download.
     return WhisperModel(model_dir, device="cpu", compute_type="int8", cpu_threads=threads)
+
+
+# Log-mel features (ninth pass): faster-whisper's extractor multiplies by the mel filters with
+# a BLAS sgemm (OpenBLAS picks its kernel and blocking by the CPU and thread count) and takes a
+# float32 log10 that NumPy dispatches to AVX-512 code where the CPU has it, so the features
+# differed in the last bit with OPENBLAS_CORETYPE, OPENBLAS_NUM_THREADS or
+# NPY_DISABLE_CPU_FEATURES. The same computation in fixed order: |z|^2 as re * re + im * im,
+# each band's filter bins summed one bin at a time (elementwise IEEE operations, the same
+# result at any SIMD width), the log10 in float64 rounded to float32 (a float64 log that
+# differs in its last bit changes the float32 result only on a rounding tie). Within one
+# float32 step (1.2e-7) of faster-whisper's. The filters and window are faster-whisper's.
+N_FFT, HOP, N_MELS = 400, 160, 80
+
+
+@lru_cache(maxsize=1)
+def _mel_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Hann window, [band, j] -> FFT bin, [band, j] -> weight): each band's nonzero filter
+    bins, the j-th at column j (weight 0 past a band's last bin)."""
+    from faster_whisper.feature_extractor import FeatureExtractor
+
+    window = np.hanning(N_FFT + 1)[:-1].astype(np.float32)
+    filters = FeatureExtractor.get_mel_filters(16000, N_FFT, N_MELS).astype(np.float32)
+    bins = [np.flatnonzero(f) for f in filters]
+    width = max(len(b) for b in bins)
+    first = np.array([b[0] for b in bins])
+    index = np.minimum(first[:, None] + np.arange(width)[None], N_FFT // 2)
+    weight = np.zeros((N_MELS, width), np.float32)
+    for m, b in enumerate(bins):
+        assert (b == np.arange(b[0], b[0] + len(b))).all()  # a band's bins are contiguous
+        weight[m, : len(b)] = filters[m, b]
+    return window, index, weight
+
+
+def log_mel(x: np.ndarray, frames: int) -> np.ndarray:
+    """Whisper's log-mel features (N_MELS x `frames`) of float32 audio of `frames` * HOP
+    samples, computed in an order that does not depend on the CPU (above)."""
+    window, index, weight = _mel_tables()
+    x = np.pad(np.asarray(x, np.float32), (N_FFT // 2, N_FFT // 2), mode="reflect")
+    cols = np.lib.stride_tricks.sliding_window_view(x, N_FFT)[::HOP][:frames]
+    z = np.fft.rfft(cols * window, axis=-1)  # complex64 (pocketfft: no run-time dispatch)
+    re, im = z.real.T, z.imag.T
+    power = re * re + im * im
+    mel = np.zeros((N_MELS, power.shape[1]), np.float32)
+    for j in range(weight.shape[1]):
+        mel += weight[:, j, None] * power[index[:, j]]
+    spec = np.log10(np.maximum(mel, 1e-10).astype(np.float64)).astype(np.float32)
+    spec = np.maximum(spec, spec.max() - 8.0)
+    return (spec + 4.0) / 4.0
 
 
 class WhisperRecognizer:
@@ -150,7 +264,7 @@ class WhisperRecognizer:
         h.update(
             f"whisper {model_files.fingerprint()} faster-whisper {FASTER_WHISPER} "
             f"{self.lang} beam{BEAM} max{MAX_NEW_TOKENS} window{self.window:g} "
-            f"prompt={self.prompt} v{DECODE_VERSION}".encode()
+            f"prompt={self.prompt} v{DECODE_VERSION} {cpu_path()}".encode()
         )
         if self.prompt:
             h.update(self._prompt_text.encode())
@@ -213,8 +327,8 @@ class WhisperRecognizer:
         x = np.asarray(samples)
         x = x.astype(np.float32) / 32768.0 if x.dtype == np.int16 else x.astype(np.float32)
         n = int(self.window * 100)
-        x = np.pad(x[: n * 160], (0, max(0, n * 160 - len(x))))
-        return self._model.feature_extractor(x, padding=0)[:, :n]
+        x = np.pad(x[: n * HOP], (0, max(0, n * HOP - len(x))))
+        return log_mel(x, n)
 
     def decode(self, samples: np.ndarray, kind: str | None = None) -> Hypothesis:
         """Hypothesis of one clip (16 kHz mono, int16 or float); `kind` is not used (the
