@@ -272,3 +272,42 @@ def test_the_cache_key_names_the_cpu_path(d, monkeypatch):
     pinned = WhisperRecognizer(d, "en", "phrases").fingerprint
     monkeypatch.setenv("CT2_FORCE_CPU_ISA", "GENERIC")
     assert WhisperRecognizer(d, "en", "phrases").fingerprint != pinned
+
+
+_CANARY = """
+import hashlib
+import numpy as np
+from dronecoach.speech import whisper
+from dronecoach.speech.dictionary import load_dictionary
+x = np.random.default_rng(2022).integers(-3000, 3000, 32000).astype(np.int16)
+r = whisper.WhisperRecognizer(load_dictionary(), "es", "phrases")
+f = r._features(x)
+e = r._encode(f[None])
+h = r.decode(x)
+for v in (f, e):
+    print(hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()[:16])
+print(repr(h.text), f"{h.logprob:.6f}", whisper.cpu_path())
+"""
+# What the pinned path gives for the canary clip (noise from a seeded generator), measured on
+# an AMD EPYC (Zen 3, AVX2, no AVX-512), per (CTranslate2, NumPy) version. Another CPU with
+# AVX2 should give the same bytes: where it does not, the pin does not make the judgements
+# independent of the CPU there (docs/voice.md, ninth pass).
+CANARY = {
+    ("4.8.5", "2.4.6"): ["8dff8cc4af82f8f4", "0a5bba43270b8347", "'y,'", "-3.663131"],
+}
+
+
+def test_the_pinned_path_gives_the_recorded_bytes_on_this_cpu():
+    import ctranslate2
+
+    from dronecoach.speech import whisper
+
+    want = CANARY.get((ctranslate2.__version__, np.__version__))
+    if want is None or not whisper._has_avx2():
+        pytest.skip("no value recorded for these versions, or no AVX2 (nothing pinned)")
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in whisper.CPU_PIN}  # the pin itself
+    out = subprocess.run([sys.executable, "-c", _CANARY], env=env, capture_output=True,
+                         text=True, check=True).stdout.split()  # fmt: skip
+    assert out[:4] == want, (out, whisper.cpu_path())
