@@ -326,18 +326,30 @@ def test_the_real_model_refuses_noise_it_hears_as_a_phrase_of_its_prompt(lr):
 @needs_espeak
 def test_the_real_model_hears_the_same_whatever_the_rows_per_call(lr, monkeypatch):
     """Eighth pass: the encoder and `align` take ENCODE_ROWS / ALIGN_ROWS rows a call (so
-    their memory is reused, not faulted in afresh each call); the hypotheses, ratios and
-    silence scores included, are bit for bit those of one call a batch."""
+    their memory is reused, not faulted in afresh each call). The transcriptions, n-best,
+    log-probabilities and no-speech probabilities are bit for bit those of one call a batch;
+    the ratios are not on oneDNN's AVX2 kernels (ninth pass: an align call's rows change its
+    last bits), so ALIGN_ROWS is in the fingerprint, and a clip's ratios are the same batched
+    or alone (its phrases get calls of their own)."""
+    import dataclasses
+
     from dronecoach.speech.evaluation import stock_espeak
 
     p = lr["es"]
     said = [("atrás", 230), ("sube", 175), ("correcto", 175), ("muy bien", 120), ("baja", 230)]
     xs = [stock_espeak(w, "es", rate) for w, rate in said]
     heard = {}
+    prints = set()
     for rows in ((8, 10**6), (2, 3), (1, 1)):
         monkeypatch.setattr(wh, "ENCODE_ROWS", rows[0])
         monkeypatch.setattr(wh, "ALIGN_ROWS", rows[1])
         p.recognizer._silence_scores.clear()
+        p.recognizer.__dict__.pop("_silence_groups", None)
         heard[rows] = p.hear_many(xs, [None] * len(xs))
-    assert heard[(2, 3)] == heard[(8, 10**6)] == heard[(1, 1)]
+        alone = [p.hear_many([x], [None])[0] for x in xs]
+        assert alone == heard[rows]  # batched = one by one, under each ALIGN_ROWS
+        prints.add(wh.WhisperRecognizer(p.dictionary, "es", "phrases", rescore=True).fingerprint)
+    free = {r: [dataclasses.replace(h, rescored=()) for h in hs] for r, hs in heard.items()}
+    assert free[(2, 3)] == free[(8, 10**6)] == free[(1, 1)]
+    assert len(prints) == 3
     assert sum(len(h.rescored) for h in heard[(1, 1)]) > 3  # several align calls a batch

@@ -54,9 +54,11 @@ THREADS = 2
 # ~600 MB a call) needs blocks so large that glibc maps them (or its worker thread's arena
 # heaps) afresh and hands them back on free, so the kernel zeroes ~110,000 fresh pages a clip:
 # that kernel (sys) time was 60 % of what rescoring cost. Calls of these many rows reuse their
-# memory. Each row is computed alone (int8 products quantise per row), so the encoder output
-# and the token probabilities are bit for bit those of one call (all tuning and held-out sets:
-# `benchmarks/bench_whisper.py --verdicts`, then `--same-verdicts`).
+# memory. On the eighth pass's AVX-512 machine the results were bit for bit those of one call;
+# on oneDNN's AVX2 kernels (the pinned path, ninth pass) the encoder's still are, but an align
+# call's token probabilities depend in the last bits on its rows (up to 0.26 in a ratio), so a
+# clip's phrases are aligned in calls of their own (batched = one by one), silence scores in
+# fixed groups, and ALIGN_ROWS is part of a rescoring recogniser's fingerprint.
 ENCODE_ROWS = 4
 ALIGN_ROWS = 8
 DECODE_VERSION = 2  # bump when what is decoded or stored changes (invalidates caches); 2: log_mel
@@ -74,7 +76,8 @@ CONTEXT = {"en": "Short spoken commands to a drone.", "es": "Órdenes cortas hab
 TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 # Rescoring (above): which clips and phrases get scored is decided by the pipeline at decode
 # time, so these are part of the fingerprint of a rescoring recogniser.
-RESCORE_VERSION = 3  # 2: per-language shortlist, coverage guard; 3: check of sure kinds
+RESCORE_VERSION = 4  # 2: per-language shortlist, coverage guard; 3: check of sure kinds;
+# 4: one clip's phrases per align call
 RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
 # Rescored only where the free confidence of that kind is below the gate: the language's
 # `confidence.LR_BELOW`, the only clips the judging rule consults (None), or a wider one to
@@ -279,7 +282,7 @@ class WhisperRecognizer:
 
             per_kind, far = self.shortlist_size
             h.update(
-                f" rescore v{RESCORE_VERSION} per-kind{per_kind} below{self.gate:g} "
+                f" rescore v{RESCORE_VERSION} rows{ALIGN_ROWS} per-kind{per_kind} below{self.gate:g} "
                 f"far{far:g} silence{LR_SILENCE_SECONDS:g} "
                 f"weights{FREE_WEIGHTS.get(self.lang)} "
                 f"cover{LR_COVER.get(self.lang, 0):g}@{COVER_WORD_FAR:g}".encode()
@@ -389,17 +392,27 @@ class WhisperRecognizer:
             ]
         return out
 
+    @cached_property
+    def _silence_groups(self) -> dict[str, tuple[str, ...]]:
+        """phrase -> the ALIGN_ROWS phrases its silence score is computed with: the language's
+        phrases sorted, cut into fixed groups, so a score never depends on which phrases a
+        process needed before (a call's rows change its results in the last bits)."""
+        ps = sorted({p for _, p in self.dictionary.entries(self.lang)})
+        groups = [tuple(ps[i : i + ALIGN_ROWS]) for i in range(0, len(ps), ALIGN_ROWS)]
+        return {p: g for g in groups for p in g}
+
     def silence_scores(self, phrases: list[str]) -> list[float]:
         """Each phrase's `_align_scores` under LR_SILENCE_SECONDS of digital silence (once
-        per phrase and process)."""
+        per phrase and process, with its fixed group: `_silence_groups`)."""
         need = [p for p in dict.fromkeys(phrases) if p not in self._silence_scores]
-        if need:
+        groups = list(dict.fromkeys(self._silence_groups.get(p, (p,)) for p in need))
+        if groups:
             x = np.zeros(int(LR_SILENCE_SECONDS * 16000), np.float32)
             feats = self._features(x)[None]
             enc = self._encode(feats)
-            n = [feats.shape[-1]] * len(need)
-            got = self._align_scores(enc, [0] * len(need), need, n)
-            self._silence_scores.update(zip(need, got, strict=True))
+            for g in groups:  # one call a group (at most ALIGN_ROWS phrases)
+                got = self._align_scores(enc, [0] * len(g), list(g), [feats.shape[-1]] * len(g))
+                self._silence_scores.update(zip(g, got, strict=True))
         return [self._silence_scores[p] for p in phrases]
 
     def decode_many(self, clips: list[np.ndarray], shortlist=None) -> list[Hypothesis]:
@@ -436,20 +449,17 @@ class WhisperRecognizer:
                 )  # fmt: skip
             if self.rescore and shortlist is not None:
                 lists = [list(shortlist(h)) for h in hyps]
-                if any(lists):
-                    rows = [j for j, ph in enumerate(lists) for _ in ph]
-                    flat = [p for ph in lists for p in ph]
-                    n = feats.shape[-1]
-                    frames = [min(n, max(1, len(chunk[j]) // 160)) for j in rows]
-                    got = self._align_scores(e, rows, flat, frames)
-                    sil = self.silence_scores(flat)
-                    k = 0
-                    for j, ph in enumerate(lists):
-                        if ph:
-                            lr = tuple(
-                                (p, round(got[k + q] - sil[k + q], 4)) for q, p in enumerate(ph)
-                            )
-                            hyps[j] = dataclasses.replace(hyps[j], rescored=lr)
-                            k += len(ph)
+                n = feats.shape[-1]
+                for j, ph in enumerate(lists):
+                    if not ph:
+                        continue
+                    # One clip's phrases per align call (ninth pass): a call mixing clips gave a
+                    # ratio that depended on its neighbours (one of 12 by 0.05: batched was not
+                    # one by one), so a clip's calls are the same batched or alone.
+                    frames = [min(n, max(1, len(chunk[j]) // 160))] * len(ph)
+                    got = self._align_scores(e, [j] * len(ph), ph, frames)
+                    sil = self.silence_scores(ph)
+                    lr = tuple((p, round(g - z, 4)) for p, g, z in zip(ph, got, sil, strict=True))
+                    hyps[j] = dataclasses.replace(hyps[j], rescored=lr)
             out += hyps
         return out
