@@ -9,8 +9,8 @@ normalised log-probability of the best text and the no-speech probability.
 Decoding is greedy-bounded: temperature 0 (no sampling fallback: with it a few clips looped,
 "bien, bien, bien", for 6-13 s) and at most MAX_NEW_TOKENS tokens (a command is 1-4 tokens).
 Clips are decoded in batches (`decode_many`): one beam search for up to BATCH clips, their
-encoder and align calls ENCODE_ROWS / ALIGN_ROWS rows at a time (memory reused; the same
-results as one clip alone). The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
+encoder and align calls ENCODE_ROWS / ALIGN_ROWS rows at a time (memory reused, same
+results). The encoder sees the clip padded to `window` seconds of mel frames; Whisper was
 trained on 30 s windows, so the window (`TUNED_WINDOW` per language, else `WINDOW_SECONDS`)
 is what decides cost and quality (measured in docs/voice.md). faster_whisper / ctranslate2
 are imported only when a clip is decoded.
@@ -54,16 +54,14 @@ THREADS = 2
 # ~600 MB a call) needs blocks so large that glibc maps them (or its worker thread's arena
 # heaps) afresh and hands them back on free, so the kernel zeroes ~110,000 fresh pages a clip:
 # that kernel (sys) time was 60 % of what rescoring cost. Calls of these many rows reuse their
-# memory. The encoder computes each row alone, so its output is bit for bit that of one call.
-# `align` does not on every CPU: on an AVX2-only AMD EPYC (ninth pass) a phrase's score moved
-# with the other phrases of its call (by 1e-6, and by 0.26 for one phrase of the silence
-# scores), so one clip heard alone and in a batch could be judged apart. One phrase a call
-# makes every score depend on its clip and phrase alone (the eighth pass's AVX-512 machine
-# gave the same bits either way); it cost about the same CPU here (`bench_whisper.py
-# --rescore-cost --rows 4:1` against 4:8, under load).
+# memory. On the eighth pass's AVX-512 machine the results were bit for bit those of one call;
+# on oneDNN's AVX2 kernels (the pinned path, ninth pass) the encoder's still are, but an align
+# call's token probabilities depend in the last bits on its rows (up to 0.26 in a ratio), so a
+# clip's phrases are aligned in calls of their own (batched = one by one), silence scores in
+# fixed groups, and ALIGN_ROWS is part of a rescoring recogniser's fingerprint.
 ENCODE_ROWS = 4
-ALIGN_ROWS = 1
-DECODE_VERSION = 2  # bump when what is decoded or stored changes (invalidates caches)
+ALIGN_ROWS = 8
+DECODE_VERSION = 2  # bump when what is decoded or stored changes (invalidates caches); 2: log_mel
 # Initial prompt: None (plain transcription), "phrases" (the dictionary's phrases of the
 # language listed before the clip, which primes the model towards them), "names" (only each
 # command's first phrase, the paper's names: a quarter of the tokens, so a cheaper decoder
@@ -78,7 +76,8 @@ CONTEXT = {"en": "Short spoken commands to a drone.", "es": "Órdenes cortas hab
 TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 # Rescoring (above): which clips and phrases get scored is decided by the pipeline at decode
 # time, so these are part of the fingerprint of a rescoring recogniser.
-RESCORE_VERSION = 3  # 2: per-language shortlist, coverage guard; 3: check of sure kinds
+RESCORE_VERSION = 4  # 2: per-language shortlist, coverage guard; 3: check of sure kinds;
+# 4: one clip's phrases per align call
 RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
 # Rescored only where the free confidence of that kind is below the gate: the language's
 # `confidence.LR_BELOW`, the only clips the judging rule consults (None), or a wider one to
@@ -116,12 +115,126 @@ def phrase_text(phrase: str) -> str:
     return " " + phrase[:1].upper() + phrase[1:] + "."
 
 
+# The CPU path (ninth pass, docs/voice.md): CTranslate2 picks its kernels by the CPU it runs
+# on (its own ISA: GENERIC, AVX, AVX2, AVX512; int8 and float GEMMs by MKL on Intel CPUs and
+# oneDNN elsewhere, oneDNN then by its own ISA, VNNI included), and every choice changes the
+# encoder output and so a few judgements (docs/voice.md). Where the CPU has AVX2 the same
+# kernels are taken on every such CPU, Intel or AMD, with or without AVX-512: oneDNN (not
+# MKL) at AVX2, CTranslate2's AVX2 kernels. Set when this module is imported (CTranslate2
+# reads CT2_USE_MKL when it is imported, the other two when it first runs), only where the
+# user has not set the variable: a user's choice wins and the fingerprint names it. On CPUs
+# without AVX2 (or not x86) nothing is pinned and the fingerprint says so.
+CPU_PIN: dict[str, str] = {
+    "CT2_USE_MKL": "0",
+    "CT2_FORCE_CPU_ISA": "AVX2",
+    "ONEDNN_MAX_CPU_ISA": "AVX2",
+}
+_READ_AT_IMPORT = ("CT2_USE_MKL",)
+_LATE: set[str] = set()  # pinned after CTranslate2 was imported: not in effect
+
+
+def _has_avx2() -> bool:
+    """Whether the CPU has AVX2 and FMA (NumPy's detection, which NPY_DISABLE_CPU_FEATURES
+    does not change)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as cpu
+    except ImportError:  # NumPy 1.x
+        try:
+            from numpy.core._multiarray_umath import __cpu_features__ as cpu
+        except ImportError:
+            return False
+    return bool(cpu.get("AVX2")) and bool(cpu.get("FMA3"))
+
+
+def cpu_path() -> str:
+    """The CPU path CTranslate2 takes in this process, as the recognition cache names it:
+    each CPU_PIN variable's value (pinned or the user's; "late" where it was pinned after
+    CTranslate2 had read it), or "unpinned" and the machine."""
+    import os
+    import platform
+
+    if not _has_avx2():
+        return f"unpinned {platform.machine()} " + " ".join(
+            f"{k}={os.environ.get(k, '-')}" for k in CPU_PIN
+        )
+    return " ".join(
+        f"{k}={'late' if k in _LATE else os.environ.get(k, v)}" for k, v in CPU_PIN.items()
+    )
+
+
+def pin_cpu_path() -> str:
+    """Set CPU_PIN's variables the environment lacks (where the CPU has AVX2); `cpu_path()`."""
+    import os
+    import sys
+
+    if _has_avx2():
+        late = "ctranslate2" in sys.modules
+        for k, v in CPU_PIN.items():
+            if k not in os.environ:
+                os.environ[k] = v
+                if late and k in _READ_AT_IMPORT:
+                    _LATE.add(k)
+    return cpu_path()
+
+
+pin_cpu_path()
+
+
 @lru_cache(maxsize=2)
 def _load(model_dir: str, threads: int):
+    pin_cpu_path()  # again: a variable removed since the import (before any model runs)
     from faster_whisper import WhisperModel
 
     # A local folder only: a model name would mean a hub download.
     return WhisperModel(model_dir, device="cpu", compute_type="int8", cpu_threads=threads)
+
+
+# Log-mel features (ninth pass): faster-whisper's extractor multiplies by the mel filters with
+# a BLAS sgemm (OpenBLAS picks its kernel and blocking by the CPU and thread count) and takes a
+# float32 log10 that NumPy dispatches to AVX-512 code where the CPU has it, so the features
+# differed in the last bit with OPENBLAS_CORETYPE, OPENBLAS_NUM_THREADS or
+# NPY_DISABLE_CPU_FEATURES. The same computation in fixed order: |z|^2 as re * re + im * im,
+# each band's filter bins summed one bin at a time (elementwise IEEE operations, the same
+# result at any SIMD width), the log10 in float64 rounded to float32 (a float64 log that
+# differs in its last bit changes the float32 result only on a rounding tie). Within one
+# float32 step (1.2e-7) of faster-whisper's. The filters and window are faster-whisper's.
+N_FFT, HOP, N_MELS = 400, 160, 80
+
+
+@lru_cache(maxsize=1)
+def _mel_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Hann window, [band, j] -> FFT bin, [band, j] -> weight): each band's nonzero filter
+    bins, the j-th at column j (weight 0 past a band's last bin)."""
+    from faster_whisper.feature_extractor import FeatureExtractor
+
+    window = np.hanning(N_FFT + 1)[:-1].astype(np.float32)
+    filters = FeatureExtractor.get_mel_filters(16000, N_FFT, N_MELS).astype(np.float32)
+    bins = [np.flatnonzero(f) for f in filters]
+    width = max(len(b) for b in bins)
+    first = np.array([b[0] for b in bins])
+    index = np.minimum(first[:, None] + np.arange(width)[None], N_FFT // 2)
+    weight = np.zeros((N_MELS, width), np.float32)
+    for m, b in enumerate(bins):
+        assert (b == np.arange(b[0], b[0] + len(b))).all()  # a band's bins are contiguous
+        weight[m, : len(b)] = filters[m, b]
+    return window, index, weight
+
+
+def log_mel(x: np.ndarray, frames: int) -> np.ndarray:
+    """Whisper's log-mel features (N_MELS x `frames`) of float32 audio of `frames` * HOP
+    samples, computed in an order that does not depend on the CPU (above)."""
+    window, index, weight = _mel_tables()
+    x = np.pad(np.asarray(x, np.float32), (N_FFT // 2, N_FFT // 2), mode="reflect")
+    cols = np.lib.stride_tricks.sliding_window_view(x, N_FFT)[::HOP][:frames]
+    z = np.fft.rfft(cols * window, axis=-1)  # complex64 (pocketfft: no run-time dispatch)
+    re, im = z.real.T, z.imag.T
+    power = re * re + im * im
+    mel = np.zeros((N_MELS, power.shape[1]), np.float32)
+    for j in range(weight.shape[1]):
+        mel += weight[:, j, None] * power[index[:, j]]
+    spec = np.log10(np.maximum(mel, 1e-10).astype(np.float64)).astype(np.float32)
+    spec = np.maximum(spec, spec.max() - 8.0)
+    return (spec + 4.0) / 4.0
 
 
 class WhisperRecognizer:
@@ -154,7 +267,7 @@ class WhisperRecognizer:
         h.update(
             f"whisper {model_files.fingerprint()} faster-whisper {FASTER_WHISPER} "
             f"{self.lang} beam{BEAM} max{MAX_NEW_TOKENS} window{self.window:g} "
-            f"prompt={self.prompt} v{DECODE_VERSION}".encode()
+            f"prompt={self.prompt} v{DECODE_VERSION} {cpu_path()}".encode()
         )
         if self.prompt:
             h.update(self._prompt_text.encode())
@@ -169,7 +282,7 @@ class WhisperRecognizer:
 
             per_kind, far = self.shortlist_size
             h.update(
-                f" rescore v{RESCORE_VERSION} per-kind{per_kind} below{self.gate:g} "
+                f" rescore v{RESCORE_VERSION} rows{ALIGN_ROWS} per-kind{per_kind} below{self.gate:g} "
                 f"far{far:g} silence{LR_SILENCE_SECONDS:g} "
                 f"weights{FREE_WEIGHTS.get(self.lang)} "
                 f"cover{LR_COVER.get(self.lang, 0):g}@{COVER_WORD_FAR:g}".encode()
@@ -217,8 +330,8 @@ class WhisperRecognizer:
         x = np.asarray(samples)
         x = x.astype(np.float32) / 32768.0 if x.dtype == np.int16 else x.astype(np.float32)
         n = int(self.window * 100)
-        x = np.pad(x[: n * 160], (0, max(0, n * 160 - len(x))))
-        return self._model.feature_extractor(x, padding=0)[:, :n]
+        x = np.pad(x[: n * HOP], (0, max(0, n * HOP - len(x))))
+        return log_mel(x, n)
 
     def decode(self, samples: np.ndarray, kind: str | None = None) -> Hypothesis:
         """Hypothesis of one clip (16 kHz mono, int16 or float); `kind` is not used (the
@@ -279,17 +392,27 @@ class WhisperRecognizer:
             ]
         return out
 
+    @cached_property
+    def _silence_groups(self) -> dict[str, tuple[str, ...]]:
+        """phrase -> the ALIGN_ROWS phrases its silence score is computed with: the language's
+        phrases sorted, cut into fixed groups, so a score never depends on which phrases a
+        process needed before (a call's rows change its results in the last bits)."""
+        ps = sorted({p for _, p in self.dictionary.entries(self.lang)})
+        groups = [tuple(ps[i : i + ALIGN_ROWS]) for i in range(0, len(ps), ALIGN_ROWS)]
+        return {p: g for g in groups for p in g}
+
     def silence_scores(self, phrases: list[str]) -> list[float]:
         """Each phrase's `_align_scores` under LR_SILENCE_SECONDS of digital silence (once
-        per phrase and process)."""
+        per phrase and process, with its fixed group: `_silence_groups`)."""
         need = [p for p in dict.fromkeys(phrases) if p not in self._silence_scores]
-        if need:
+        groups = list(dict.fromkeys(self._silence_groups.get(p, (p,)) for p in need))
+        if groups:
             x = np.zeros(int(LR_SILENCE_SECONDS * 16000), np.float32)
             feats = self._features(x)[None]
             enc = self._encode(feats)
-            n = [feats.shape[-1]] * len(need)
-            got = self._align_scores(enc, [0] * len(need), need, n)
-            self._silence_scores.update(zip(need, got, strict=True))
+            for g in groups:  # one call a group (at most ALIGN_ROWS phrases)
+                got = self._align_scores(enc, [0] * len(g), list(g), [feats.shape[-1]] * len(g))
+                self._silence_scores.update(zip(g, got, strict=True))
         return [self._silence_scores[p] for p in phrases]
 
     def decode_many(self, clips: list[np.ndarray], shortlist=None) -> list[Hypothesis]:
@@ -326,20 +449,17 @@ class WhisperRecognizer:
                 )  # fmt: skip
             if self.rescore and shortlist is not None:
                 lists = [list(shortlist(h)) for h in hyps]
-                if any(lists):
-                    rows = [j for j, ph in enumerate(lists) for _ in ph]
-                    flat = [p for ph in lists for p in ph]
-                    n = feats.shape[-1]
-                    frames = [min(n, max(1, len(chunk[j]) // 160)) for j in rows]
-                    got = self._align_scores(e, rows, flat, frames)
-                    sil = self.silence_scores(flat)
-                    k = 0
-                    for j, ph in enumerate(lists):
-                        if ph:
-                            lr = tuple(
-                                (p, round(got[k + q] - sil[k + q], 4)) for q, p in enumerate(ph)
-                            )
-                            hyps[j] = dataclasses.replace(hyps[j], rescored=lr)
-                            k += len(ph)
+                n = feats.shape[-1]
+                for j, ph in enumerate(lists):
+                    if not ph:
+                        continue
+                    # One clip's phrases per align call (ninth pass): a call mixing clips gave a
+                    # ratio that depended on its neighbours (one of 12 by 0.05: batched was not
+                    # one by one), so a clip's calls are the same batched or alone.
+                    frames = [min(n, max(1, len(chunk[j]) // 160))] * len(ph)
+                    got = self._align_scores(e, [j] * len(ph), ph, frames)
+                    sil = self.silence_scores(ph)
+                    lr = tuple((p, round(g - z, 4)) for p, g, z in zip(ph, got, sil, strict=True))
+                    hyps[j] = dataclasses.replace(hyps[j], rescored=lr)
             out += hyps
         return out
