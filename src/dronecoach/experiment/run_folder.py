@@ -354,7 +354,7 @@ def batch_text(
     """`agent_text` of each agent (its Q-table kept where its id is in `keep`): the bytes are
     agent_text's, but for the batch's ordinary agents (halves for returns, a float64 array of
     wall times, ASCII names, one episode count) the numbers are written for all of them in one
-    compiled pass (`batch_text.write_batch`), about a quarter of agent_text's time."""
+    compiled pass (`batch_text.write_batch`), about a third of agent_text's time."""
     texts: list[tuple[str, str | None] | None] = [None] * len(agents)
     chosen = _ordinary(agents) if _FAST else []
     if len(chosen) > 1:
