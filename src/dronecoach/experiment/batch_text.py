@@ -235,8 +235,9 @@ def write_batch(
 def wall_nanoseconds(walls: np.ndarray) -> np.ndarray:
     """Per wall time, k where it is the double nearest k nanoseconds (0 <= k < 1e14: the
     learners round their wall times so), else -1 (it is written from repr's text)."""
-    k = np.rint(walls * 1e9)
-    exact = ~np.signbit(walls) & (walls < WALL_LIMIT) & (k / 1e9 == walls)  # NaN: not exact
+    with np.errstate(over="ignore", invalid="ignore"):  # huge or NaN wall times: not exact
+        k = np.rint(walls * 1e9)
+        exact = ~np.signbit(walls) & (walls < WALL_LIMIT) & (k / 1e9 == walls)
     return np.where(exact, k, -1).astype(np.int64)
 
 

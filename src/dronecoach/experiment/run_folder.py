@@ -395,10 +395,11 @@ def _write_ordinary(phase, agents, keep, rows, places, texts) -> None:
     stats = np.stack([a.episodes.stats for a in agents])  # (agents, episodes, stats)
     walls = np.stack([a.wall_seconds for a in agents])
     returns = stats[:, :, _RETURN_SLOTS]
-    twice = 2.0 * returns
-    ok = (np.abs(stats) < _SAFE).all(axis=(1, 2))  # also for NaN
-    ok &= ((np.abs(returns) < HALF_LIMIT) & (np.rint(twice) == twice)).all(axis=(1, 2))
-    ok &= (np.abs(walls) < 1e300).all(axis=1)  # finite, and so is their sum (agent_text's test)
+    with np.errstate(over="ignore", invalid="ignore"):  # hostile values are only tested here
+        twice = 2.0 * returns
+        ok = (np.abs(stats) < _SAFE).all(axis=(1, 2))  # also for NaN
+        ok &= ((np.abs(returns) < HALF_LIMIT) & (np.rint(twice) == twice)).all(axis=(1, 2))
+        ok &= (np.abs(walls) < 1e300).all(axis=1)  # finite, and so is their sum (agent_text's)
     if not ok.all():  # the others take agent_text
         keep_rows = np.flatnonzero(ok)
         agents = [agents[k] for k in keep_rows]
