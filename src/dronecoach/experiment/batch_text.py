@@ -12,8 +12,10 @@ time. Here one compiled pass writes them for a whole batch into one byte buffer:
 
 Only what has one exact text is written here: returns that are multiples of 0.5 below 2**50
 (repr writes them as digits, a point and 0 or 5; the grid's rewards are halves), counts as
-int64, and the wall times as Python's repr wrote them (passed in as bytes). `run_folder`
-checks that before it calls `write_batch`; anything else takes `agent_text`.
+int64, and wall times of whole nanoseconds (the learners round them so: repr's shortest text
+is then k's digits, placed here as repr places them); other wall times come in as the bytes
+of Python's repr. `run_folder` checks that before it calls `write_batch`; anything else takes
+`agent_text`.
 `tests/test_journal_text.py` holds the result to the general formatters' bytes.
 """
 

@@ -251,11 +251,14 @@ def _resample(
         out[Reading(measure, "episodes").std_column][:] = np.sqrt(var)
 
 
-def statistics_by_cell(agents: Sequence, executor=None) -> dict[tuple[str, str], CellStatistics]:
+def statistics_by_cell(
+    agents: Sequence, executor=None, items: list | None = None
+) -> dict[tuple[str, str], CellStatistics]:
     """CellStatistics per (scenario, condition) of AgentResults, in the order they come; with
     an `executor` (parallel.Executor) the cells are computed on its workers, one per item
-    (the same numbers: each cell's draws are seeded by its names)."""
-    items = cell_items(agents)
+    (the same numbers: each cell's draws are seeded by its names). `items`: the agents'
+    `cell_items`, where they are already built."""
+    items = cell_items(agents) if items is None else items
     if executor is not None and executor.workers > 1 and len(items) > 1:
         cells = executor.run(cell_statistics_of, items)
     else:
@@ -270,29 +273,26 @@ def cell_items(agents: Sequence) -> list[tuple[str, str, np.ndarray, np.ndarray]
     for a in agents:
         groups.setdefault((a.scenario, a.condition), []).append(a)
     return [
-        (
-            scenario,
-            condition,
-            _returns(group, "env_return"),
-            _returns(group, "received_return"),
-        )
-        for (scenario, condition), group in groups.items()
+        (scenario, condition, *_returns(group)) for (scenario, condition), group in groups.items()
     ]
 
 
-def _returns(group: Sequence, name: str) -> np.ndarray:
-    """(agents, episodes) of one return field of AgentResults (read column-wise): where every
-    agent holds an EpisodeTable of one length, one stack of their stats and a column of it
-    (the same values as the agents' columns, without a copy per agent)."""
+def _returns(group: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """(agents, episodes) env and received returns of AgentResults (read column-wise): where
+    every agent holds an EpisodeTable of one length, both are columns of one stack of their
+    stats (the same values as the agents' columns, without a copy per agent and column)."""
     from dronecoach.learning.qlearning import STATS, EpisodeTable  # loaded where agents are
 
+    names = ("env_return", "received_return")
     tables = [a.episodes for a in group]
     if tables and all(type(t) is EpisodeTable for t in tables):
         n = len(tables[0])
         if all(len(t) == n for t in tables):
             stacked = np.stack([t.stats for t in tables])  # (agents, episodes, stats)
-            return np.ascontiguousarray(stacked[:, :, STATS.index(name)])
-    return np.array([a.column(name) for a in group]).reshape(len(group), -1)
+            env, received = (np.ascontiguousarray(stacked[:, :, STATS.index(m)]) for m in names)
+            return env, received
+    env, received = (np.array([a.column(m) for a in group]).reshape(len(group), -1) for m in names)
+    return env, received
 
 
 def cell_statistics_of(item: tuple[str, str, np.ndarray, np.ndarray]) -> CellStatistics:

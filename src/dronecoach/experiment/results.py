@@ -113,7 +113,7 @@ class ExperimentResult:
         """Every reading's statistics per scenario x condition (bootstrapped once)."""
         if self._pending is not None:
             return self._collect()[0]
-        return statistics_by_cell(self.agents)
+        return statistics_by_cell(self.agents, items=self._cell_items)
 
     @cached_property
     def aggregates(self) -> dict[tuple[str, str], dict]:
