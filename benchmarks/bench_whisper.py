@@ -197,6 +197,14 @@ def main() -> None:
         default=None,
         help="compare two --verdicts files: the instances whose verdict differs",
     )
+    ap.add_argument(
+        "--digest",
+        nargs="+",
+        metavar="FILE",
+        default=None,
+        help="a digest of each set's verdicts in --verdicts files (and of the whole file): "
+        "what another machine compares with docs/voice.md's without the files",
+    )
     args = ap.parse_args()
     if args.per_kind is not None or args.far is not None:  # every language alike
         whisper.TUNED_SHORTLIST = {}
@@ -208,6 +216,10 @@ def main() -> None:
         return rescore_breakdown(args.lang)
     if args.same_verdicts:
         return same_verdicts(*args.same_verdicts)
+    if args.digest:
+        for path in args.digest:
+            verdict_digest(path)
+        return None
     if args.verdicts:
         return verdicts(args)
     if args.guards:
@@ -829,6 +841,31 @@ def verdicts(args) -> None:
                   f"{'correct' if s.in_domain else 'rejected'} at 0.5 "
                   f"{100 * ok / max(1, len(s.clips)):.1f} %", flush=True)  # fmt: skip
     print(f"{n} verdicts -> {args.verdicts}")
+    verdict_digest(args.verdicts)
+
+
+def verdict_digest(path: str) -> None:
+    """sha256 (16 hex digits) of each set's verdicts (every field but the clip's cache root,
+    in the file's order) and of the file's: equal digests = the same judgements and the same
+    hypotheses' numbers (the `hyp` digest), on another machine too."""
+    import hashlib
+    import json
+    import re
+
+    sets: dict[tuple[str, str], hashlib._Hash] = {}
+    whole, count = hashlib.sha256(), {}
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            v = json.loads(line)
+            v["clip"] = re.sub(r"^.*/(corpus-[^/]+/)", r"\1", v["clip"])
+            b = json.dumps(v, sort_keys=True, ensure_ascii=False).encode()
+            key = (v["lang"], v["set"])
+            sets.setdefault(key, hashlib.sha256()).update(b)
+            count[key] = count.get(key, 0) + 1
+            whole.update(b)
+    for (lang, name), h in sets.items():
+        print(f"digest {lang} {name} ({count[lang, name]} verdicts): {h.hexdigest()[:16]}")
+    print(f"digest {path}: {whole.hexdigest()[:16]}")
 
 
 def _below(path, root) -> str:

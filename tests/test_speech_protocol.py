@@ -15,6 +15,7 @@ from dronecoach.speech.corpus import load_clip_set
 from dronecoach.speech.dictionary import kind_of, load_dictionary
 from dronecoach.speech.harness import recognize_clips
 from dronecoach.speech.pipeline import PipelineOptions
+from dronecoach.speech.recognizer import Hypothesis
 from dronecoach.speech.report import write_protocol_report
 
 D = load_dictionary()
@@ -52,3 +53,24 @@ def test_metrics_curve_and_report(tmp_path):
     assert (tmp_path / "rep" / "threshold-curve-en-pocketsphinx.png").stat().st_size > 5000
     saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
     assert 0.0 <= saved["chosen"]["en pocketsphinx"] <= 1.0 and len(saved["rows"]) == 2
+    assert saved["whisper_cpu_path"] is None  # Whisper heard nothing here
+    assert not any("Whisper's CPU path" in line for line in lines)
+
+
+def test_a_report_of_whisper_sets_names_its_cpu_path(tmp_path):
+    """Figures heard by Whisper depend on its kernels: the report says which path heard them."""
+    from dronecoach.speech.whisper import cpu_path
+
+    clips = [c for c in load_clip_set(small_corpus(), D, ["en"]).clips if c.speaker == "en1"]
+    noise = ev.non_speech("en", 0)[:2]
+    sets = [
+        pr.Decoded("tuning 40 dB", "en", True, clips[:2], ["action"] * 2, recognizer="whisper"),
+        pr.Decoded("rejection (tuning)", "en", False, noise, ["action"] * 2, recognizer="whisper"),
+    ]
+    for s in sets:  # what Whisper hears in silence: nothing, unsure
+        s.hyps = [Hypothesis("", (), "en", logprob=-9.0, no_speech=0.9)] * 2
+        s.seconds = [0.0, 0.0]
+    lines = write_protocol_report(sets, D, tmp_path / "rep", 0.5)
+    assert f"Whisper's CPU path: `{cpu_path()}`" in "\n".join(lines)
+    saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
+    assert saved["whisper_cpu_path"] == cpu_path()

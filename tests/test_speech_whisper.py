@@ -267,6 +267,50 @@ def test_ctranslate2_takes_the_pinned_kernels_unless_the_user_chose():
     assert "PATH CT2_USE_MKL=late CT2_FORCE_CPU_ISA=AVX2 " in run(base, "late")
 
 
+_NATIVE = """
+import os
+import numpy as np
+from dronecoach.speech import whisper
+from dronecoach.speech.dictionary import load_dictionary
+r = whisper.WhisperRecognizer(load_dictionary(), "es", "phrases")
+r.decode(np.zeros(16000, np.float32) + 0.01)
+print("SET", [k for k in whisper.CPU_PIN if k in os.environ])
+print("PATH", whisper.cpu_path())
+"""
+
+
+def test_native_kernels_pin_nothing_and_the_cache_key_names_the_cpu():
+    """DRONECOACH_WHISPER_KERNELS=native: none of the pin's variables is set, oneDNN takes the
+    CPU's own ISA (AVX-512 where the CPU has it; CTranslate2 itself keeps AVX2 on AMD CPUs)
+    and the path names the CPU."""
+    import os
+
+    from dronecoach.speech import whisper
+
+    base = {k: v for k, v in os.environ.items() if k not in whisper.CPU_PIN}
+    env = base | {"DRONECOACH_WHISPER_KERNELS": "native", "ONEDNN_VERBOSE": "1"}
+    out = subprocess.run([sys.executable, "-c", _NATIVE], env=env, capture_output=True,
+                         text=True, check=True)  # fmt: skip
+    log = out.stdout + out.stderr
+    assert "SET []" in log, log
+    assert "PATH native " in log and "CT2_FORCE_CPU_ISA=-" in log, log
+    if _cpu_kind()[2]:
+        assert "isa:Intel AVX-512" in log, log
+
+
+def test_a_bad_kernels_value_is_refused_by_name(d, monkeypatch):
+    from dronecoach.errors import UserError
+    from dronecoach.speech.whisper import WhisperRecognizer
+
+    pinned = WhisperRecognizer(d, "en", "phrases").fingerprint
+    monkeypatch.setenv("DRONECOACH_WHISPER_KERNELS", "fast")
+    with pytest.raises(UserError, match=r"DRONECOACH_WHISPER_KERNELS='fast'.*pinned, native"):
+        WhisperRecognizer(d, "en", "phrases")
+    monkeypatch.setenv("DRONECOACH_WHISPER_KERNELS", "native")
+    native = WhisperRecognizer(d, "en", "phrases").fingerprint
+    assert native != pinned
+
+
 def test_the_cache_key_names_the_cpu_path(d, monkeypatch):
     from dronecoach.speech.whisper import WhisperRecognizer
 
@@ -290,16 +334,17 @@ for v in (f, e):
 print(repr(h.text), f"{h.logprob:.6f}", whisper.cpu_path())
 """
 # What the pinned path gives for the canary clip (noise from a seeded generator), measured on
-# an AMD EPYC (Zen 3, AVX2, no AVX-512), per (CTranslate2, NumPy) version. Another CPU with
-# AVX2 should give the same bytes: where it does not, the pin does not make the judgements
-# independent of the CPU there (docs/voice.md, ninth pass).
+# an AMD EPYC (Zen 3, AVX2, no AVX-512), per (CTranslate2, NumPy) version, and the same bytes
+# on an AMD EPYC Zen 5 (AVX-512 VNNI and BF16; tenth pass). Another CPU with AVX2 should give
+# the same bytes: where it does not, the pin does not make the judgements independent of the
+# CPU there (docs/voice.md, ninth and tenth passes).
 CANARY = {
     ("4.8.5", "2.4.6"): ["8dff8cc4af82f8f4", "0a5bba43270b8347", "'y,'", "-3.663131"],
 }
 
 
-# The kind of CPU the bytes were recorded on: (vendor, family, has AVX-512F).
-CANARY_CPU = ("AuthenticAMD", "25", False)
+# The kinds of CPU the bytes were measured on: (vendor, family, has AVX-512F).
+CANARY_CPUS = {("AuthenticAMD", "25", False), ("AuthenticAMD", "26", True)}
 
 
 def _cpu_kind() -> tuple[str, str, bool]:
@@ -314,7 +359,7 @@ def _cpu_kind() -> tuple[str, str, bool]:
 
 
 def test_the_pinned_path_gives_the_recorded_bytes_on_this_cpu():
-    """On the kind of CPU the canary was recorded on, the pinned path must give its bytes (a
+    """On the kinds of CPU the canary was measured on, the pinned path must give its bytes (a
     change of code or packages that moves them fails here). On another kind it is the first
     check that the pin carries over: a difference is reported (xfail), not a failure, because
     it is a fact about that CPU that no commit can fix; docs/voice.md's figures then may not
@@ -331,10 +376,10 @@ def test_the_pinned_path_gives_the_recorded_bytes_on_this_cpu():
     env = {k: v for k, v in os.environ.items() if k not in whisper.CPU_PIN}  # the pin itself
     out = subprocess.run([sys.executable, "-c", _CANARY], env=env, capture_output=True,
                          text=True, check=True).stdout.split()  # fmt: skip
-    if out[:4] != want and _cpu_kind() != CANARY_CPU:
+    if out[:4] != want and _cpu_kind() not in CANARY_CPUS:
         pytest.xfail(
-            f"this CPU {_cpu_kind()} decodes the canary otherwise than the recorded one "
-            f"{CANARY_CPU} under the pin ({out[:4]} against {want}): its voice judgements may "
+            f"this CPU {_cpu_kind()} decodes the canary otherwise than the recorded ones "
+            f"{sorted(CANARY_CPUS)} under the pin ({out[:4]} against {want}): its voice judgements may "
             "differ from docs/voice.md's"
         )
     assert out[:4] == want, (out, whisper.cpu_path())

@@ -211,7 +211,15 @@ def write_protocol_report(
     ]
     if skipped:
         lines.append(f"Held-out voices skipped (engine not installed): {', '.join(skipped)}.")
-    (out / "protocol.json").write_text(
-        json.dumps({"threshold": threshold, "chosen": chosen, "rows": rows}, indent=1)
-    )
+    kernels = None
+    if any(s.recognizer != "pocketsphinx" for s in sets):  # Whisper heard some sets
+        from dronecoach.speech.whisper import cpu_path
+
+        kernels = cpu_path()
+        lines.append(
+            f"Whisper's CPU path: `{kernels}` (pinned: the same judgements on every CPU with "
+            "AVX2; native or unpinned: this CPU's own; docs/voice.md, ninth and tenth passes)."
+        )
+    saved = {"threshold": threshold, "chosen": chosen, "rows": rows, "whisper_cpu_path": kernels}
+    (out / "protocol.json").write_text(json.dumps(saved, indent=1))
     return [*lines, ""]

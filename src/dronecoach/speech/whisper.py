@@ -123,12 +123,17 @@ def phrase_text(phrase: str) -> str:
 # MKL) at AVX2, CTranslate2's AVX2 kernels. Set when this module is imported (CTranslate2
 # reads CT2_USE_MKL when it is imported, the other two when it first runs), only where the
 # user has not set the variable: a user's choice wins and the fingerprint names it. On CPUs
-# without AVX2 (or not x86) nothing is pinned and the fingerprint says so.
+# without AVX2 (or not x86) nothing is pinned and the fingerprint says so. The pin costs
+# CPU where the CPU has faster kernels: 1.6-2.0x on an AVX-512 VNNI CPU (tenth pass).
+# DRONECOACH_WHISPER_KERNELS=native pins nothing: the CPU's fastest kernels, judgements that
+# are this CPU's own (the fingerprint then names the CPU); "pinned" (the default) pins.
 CPU_PIN: dict[str, str] = {
     "CT2_USE_MKL": "0",
     "CT2_FORCE_CPU_ISA": "AVX2",
     "ONEDNN_MAX_CPU_ISA": "AVX2",
 }
+KERNELS_VAR = "DRONECOACH_WHISPER_KERNELS"
+KERNELS = ("pinned", "native")
 _READ_AT_IMPORT = ("CT2_USE_MKL",)
 _LATE: set[str] = set()  # pinned after CTranslate2 was imported: not in effect
 
@@ -146,13 +151,53 @@ def _has_avx2() -> bool:
     return bool(cpu.get("AVX2")) and bool(cpu.get("FMA3"))
 
 
+def kernels() -> str:
+    """DRONECOACH_WHISPER_KERNELS ("pinned" where unset); UserError naming the variable and
+    its values for anything else."""
+    import os
+
+    value = os.environ.get(KERNELS_VAR, "pinned")
+    if value not in KERNELS:
+        from dronecoach.errors import UserError
+
+        raise UserError(
+            f"{KERNELS_VAR}={value!r} is not one of {', '.join(KERNELS)} (pinned: the same "
+            "judgements on every CPU with AVX2; native: this CPU's fastest kernels)"
+        )
+    return value
+
+
+def _cpu_identity() -> str:
+    """The CPU as /proc/cpuinfo names it (vendor, family, model) and NumPy's list of its
+    features: what a native path's kernels follow."""
+    import contextlib
+    import platform
+
+    info: dict[str, str] = {}
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().split("\n\n")[0].splitlines():
+            key, _, value = line.partition(":")
+            info[key.strip()] = value.strip()
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as cpu
+    except ImportError:  # NumPy 1.x
+        cpu = {}
+    flags = ",".join(sorted(k for k, v in cpu.items() if v))
+    ident = " ".join(info.get(k, "?") for k in ("vendor_id", "cpu family", "model"))
+    return f"{platform.machine()} {ident} [{flags}]"
+
+
 def cpu_path() -> str:
     """The CPU path CTranslate2 takes in this process, as the recognition cache names it:
     each CPU_PIN variable's value (pinned or the user's; "late" where it was pinned after
-    CTranslate2 had read it), or "unpinned" and the machine."""
+    CTranslate2 had read it), or "unpinned" / "native" and the machine."""
     import os
     import platform
 
+    if os.environ.get(KERNELS_VAR) == "native":
+        return f"native {_cpu_identity()} " + " ".join(
+            f"{k}={os.environ.get(k, '-')}" for k in CPU_PIN
+        )
     if not _has_avx2():
         return f"unpinned {platform.machine()} " + " ".join(
             f"{k}={os.environ.get(k, '-')}" for k in CPU_PIN
@@ -163,11 +208,13 @@ def cpu_path() -> str:
 
 
 def pin_cpu_path() -> str:
-    """Set CPU_PIN's variables the environment lacks (where the CPU has AVX2); `cpu_path()`."""
+    """Set CPU_PIN's variables the environment lacks (where the CPU has AVX2 and the kernels
+    are not "native"); `cpu_path()`. An unknown DRONECOACH_WHISPER_KERNELS pins nothing here
+    (an import does not fail): the recogniser refuses it (`kernels()`)."""
     import os
     import sys
 
-    if _has_avx2():
+    if _has_avx2() and os.environ.get(KERNELS_VAR, "pinned") == "pinned":
         late = "ctranslate2" in sys.modules
         for k, v in CPU_PIN.items():
             if k not in os.environ:
@@ -182,6 +229,7 @@ pin_cpu_path()
 
 @lru_cache(maxsize=2)
 def _load(model_dir: str, threads: int):
+    kernels()
     pin_cpu_path()  # again: a variable removed since the import (before any model runs)
     from faster_whisper import WhisperModel
 
@@ -251,6 +299,7 @@ class WhisperRecognizer:
     ):
         if prompt not in PROMPTS:
             raise ValueError(f"prompt must be one of {PROMPTS}")
+        kernels()  # a bad DRONECOACH_WHISPER_KERNELS is refused before anything is heard
         dictionary.require(lang)
         self.dictionary, self.lang, self.prompt = dictionary, lang, prompt
         self.window = TUNED_WINDOW.get(lang, WINDOW_SECONDS) if window is None else window
