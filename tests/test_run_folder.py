@@ -10,6 +10,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dronecoach.cli import main
@@ -416,3 +417,42 @@ def test_the_command_line_process_writes_what_main_writes_and_exits_with_its_cod
     assert torn == 0 and (out / JOURNAL).read_text().count("\n") == 24
     again = subprocess.run(cmd, capture_output=True, text=True)  # the folder holds a run
     assert again.returncode == 2 and "--resume" in again.stderr
+
+
+@pytest.mark.parametrize("kernel_copy", ["yes", "refused", "absent"])
+def test_episode_rows_are_put_in_order_with_or_without_the_kernels_copy(
+    tmp_path, monkeypatch, kernel_copy
+):
+    """finish_episodes copies runs of rows (merged where they lie together) by
+    copy_file_range, or by reading and writing where the file system refuses it or the
+    platform lacks it: the same bytes; a file shorter than its spans is an error, not a
+    short table."""
+    import errno
+
+    from dronecoach.experiment import run_folder as rf
+
+    if kernel_copy == "refused":
+
+        def refuse(*a, **k):
+            raise OSError(errno.EXDEV, "cross-device")
+
+        monkeypatch.setattr(os, "copy_file_range", refuse, raising=False)
+    elif kernel_copy == "absent":
+        monkeypatch.delattr(os, "copy_file_range", raising=False)
+    rng = np.random.default_rng(3)
+    chunks = [
+        bytes(rng.integers(97, 123, int(n), dtype=np.uint8)) for n in rng.integers(1, 5000, 60)
+    ]
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.write_bytes(b"".join(chunks))
+    starts = np.cumsum([0] + [len(c) for c in chunks])[:-1]
+    spans = [(int(s), len(c)) for s, c in zip(starts, chunks, strict=True)]
+    order = rng.permutation(len(spans))
+    wanted = [spans[i] for i in sorted(order[:40])] + [spans[i] for i in order[40:]]
+    assert len(rf._runs(wanted)) < len(wanted)  # runs merge
+    with src.open("rb") as a, dst.open("wb") as b:
+        for offset, size in rf._runs(wanted):
+            rf._copy_span(a.fileno(), b.fileno(), offset, size)
+    assert dst.read_bytes() == b"".join(src.read_bytes()[o : o + n] for o, n in wanted)
+    with src.open("rb") as a, dst.open("wb") as b, pytest.raises(OSError, match="ends before"):
+        rf._copy_span(a.fileno(), b.fileno(), src.stat().st_size - 10, 20)

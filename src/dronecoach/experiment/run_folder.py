@@ -22,6 +22,7 @@ import base64
 import contextlib
 import csv
 import dataclasses
+import errno
 import functools
 import hashlib
 import io
@@ -592,6 +593,40 @@ def _config_differences(saved: str, config: ExperimentConfig) -> list[str]:
     return sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
 
 
+def _runs(spans: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Spans merged where each begins where the one before it ends (a worker chunk's agents
+    lie together in the file and in the table): one copy per run, not per agent."""
+    out: list[list[int]] = []
+    for offset, size in spans:
+        if out and out[-1][0] + out[-1][1] == offset:
+            out[-1][1] += size
+        else:
+            out.append([offset, size])
+    return [(o, n) for o, n in out]
+
+
+def _copy_span(src: int, dst: int, offset: int, size: int) -> None:
+    """`size` bytes of `src` from `offset` appended to `dst`: in the kernel where it can
+    (copy_file_range: no pass through Python's memory), else read and written."""
+    copy = getattr(os, "copy_file_range", None)
+    while size > 0 and copy is not None:
+        try:
+            n = copy(src, dst, size, offset)
+        except OSError as exc:  # another file system, or none: copy the bytes ourselves
+            if exc.errno not in (errno.EXDEV, errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+                raise
+            break
+        if n == 0:
+            raise OSError(errno.EIO, f"episodes.csv ends before byte {offset + size}")
+        offset, size = offset + n, size - n
+    while size > 0:
+        data = os.pread(src, min(size, 1 << 24), offset)
+        if not data:
+            raise OSError(errno.EIO, f"episodes.csv ends before byte {offset + size}")
+        os.write(dst, data)  # a regular file: written whole
+        offset, size = offset + len(data), size - len(data)
+
+
 def _consecutive(spans: list[tuple[int, int]], start: int) -> list[tuple[int, int]]:
     out = []
     for _, size in spans:
@@ -774,9 +809,8 @@ class RunFolder:
                 return path  # already the table: nothing to move
             tmp = path.with_suffix(".csv.tmp")
             with path.open("rb") as src, tmp.open("wb") as dst:
-                dst.write(src.read(header))
-                for offset, size in spans:
-                    dst.write(os.pread(src.fileno(), size, offset))
+                for offset, size in _runs([(0, header), *spans]):
+                    _copy_span(src.fileno(), dst.fileno(), offset, size)
             tmp.replace(path)
         except OSError as exc:
             raise self.failure(exc) from None
