@@ -3,6 +3,7 @@ rule on hand-made hypotheses (no model), the cache key, and the real model on a 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 
@@ -137,6 +138,9 @@ def test_the_shortlist_is_per_unsure_kind_and_short(lr):
 def test_rescored_hypotheses_survive_the_cache_layout():
     h = misheard([("atrás", 12.25), ("ve atrás", -1.5)])
     assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h
+    for rescored in ((), (("atrás", 1.0),)):  # an unprompted decoding, with or without ratios
+        u = dataclasses.replace(misheard(rescored), unprompted=("Atrás.", ("atrás",), -0.3, 0.1))
+        assert Hypothesis.from_json(json.loads(json.dumps(u.to_json()))) == u
     old = Hypothesis("x", (), "en", frames=3)  # pocketsphinx's layout, no Whisper fields
     assert Hypothesis.from_json(json.loads(json.dumps(old.to_json()))) == old
 
@@ -245,6 +249,79 @@ def test_a_rival_the_audio_supports_more_replaces_the_copied_phrase(lr, monkeypa
     assert lr["es"].judge(h, "evaluation").command == "perfect"
 
 
+def test_a_refused_copy_heard_near_a_phrase_without_the_prompt_is_delivered(lr, monkeypatch):
+    """Tenth pass: where the check refuses a copy, the clip's decoding without the prompt
+    gives the command if its closest phrase is within UNPROMPTED_FAR and its free confidence
+    reaches the threshold; otherwise the refusal stands and says what it heard."""
+    base = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
+    near = dataclasses.replace(base, unprompted=("Correcto.", ("correcto",), -0.3, 0.05))
+    u = lr["es"].judge(near, "evaluation")
+    assert u.command == "well" and u.phrase == "correcto" and u.reason is None, u
+    assert u.text == base.text  # the words heard first, as reported
+    # both decodings sure: the lower confidence, so judging at 0 then thresholding agrees
+    prompted = lr["es"].judge(base, "evaluation").confidence
+    assert 0.5 <= u.confidence <= prompted
+    far = dataclasses.replace(base, unprompted=("Me gusta el café.", (), -0.3, 0.05))
+    u = lr["es"].judge(far, "evaluation")
+    assert u.command is None and "copied from the prompt" in u.reason, u
+    assert "without the prompt it heard 'Me gusta el café.'" in u.reason
+    assert lr["es"].judge(base, "evaluation").reason_is_copy  # none decoded: refused
+    strict = lr["es"].with_options(dataclasses.replace(lr["es"].options, threshold=0.9999))
+    assert strict.judge(near, "evaluation").command is None
+    monkeypatch.setitem(conf.UNPROMPTED_FAR, "es", -1.0)
+    assert lr["es"].judge(near, "evaluation").command is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-30, 30), st.floats(-3.0, -0.05), st.floats(0.0, 0.95),
+       st.sampled_from(["Correcto.", "correcta", "Pentecto", "Me gusta el café.", "perfecto", ""]),
+       st.floats(-2.0, -0.05), st.floats(0.0, 0.9), st.floats(0.0, 1.0))  # fmt: skip
+def test_judging_at_zero_then_thresholding_is_judging_at_the_threshold(
+    lr, lr0, plp, pns, text, lp, ns, t
+):
+    """With an unprompted decoding too, an understanding judged at threshold 0 and kept where
+    its confidence reaches t is the one judged at t (the protocol's curves rely on it)."""
+    h = dataclasses.replace(
+        copied([("perfecto", lr0), ("correcto", -9.0)]), logprob=plp, no_speech=pns,
+        unprompted=(text, (text,), lp, ns),
+    )  # fmt: skip
+    at = lr["es"].with_options(dataclasses.replace(lr["es"].options, threshold=t))
+    zero = lr["es"].with_options(dataclasses.replace(lr["es"].options, threshold=0.0))
+    u, z = at.judge(h, "evaluation"), zero.judge(h, "evaluation")
+    kept = z.command is not None and z.confidence >= t
+    assert (u.command is not None) == kept, (u, z)
+    if kept:
+        assert (u.command, u.phrase, u.confidence) == (z.command, z.phrase, z.confidence)
+
+
+def test_only_clips_refused_as_copies_are_decoded_again_without_the_prompt(lr, monkeypatch):
+    """hear_many asks the unprompted recogniser for exactly the clips the check refuses as
+    copies (as any kind), and keeps its words in Hypothesis.unprompted (decoders mocked)."""
+    p = lr["es"]
+    refused = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
+    sure = copied([("perfecto", conf.CHECK_SILENCE["es"] + 9.0)])
+    asked = []
+
+    def decode_many(self, clips, shortlist=None):
+        if self.prompt is None:
+            asked.append([int(c[0]) for c in clips])
+            return [Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
+                    for _ in clips]  # fmt: skip
+        return [refused if c[0] == 1 else sure for c in clips]
+
+    monkeypatch.setattr(wh.WhisperRecognizer, "decode_many", decode_many)
+    tone = (np.sin(np.arange(16000) / 5) * 8000).astype(np.int16)  # loud enough to decode
+    clips = [np.concatenate([[v], tone[1:]]).astype(np.int16) for v in (2, 1, 2)]  # id first
+    got = p.hear_many(clips, [None] * 3)
+    assert asked == [[1]], asked
+    assert got[1].unprompted == ("Correcto.", ("correcto",), -0.3, 0.05)
+    assert got[0].unprompted is None and got[2].unprompted is None
+    assert p.judge(got[1], "evaluation").command == "well"
+    monkeypatch.setattr(wh, "UNPROMPTED", frozenset())
+    asked.clear()
+    assert all(h.unprompted is None for h in p.hear_many(clips, [None] * 3)) and not asked
+
+
 def test_an_unscored_decoded_phrase_is_not_checked(lr):
     h = copied([("correcto", 30.0), ("muy bien", 25.0)])  # "perfecto" itself not scored
     assert lr["es"].judge(h, "evaluation").command == "perfect"
@@ -296,7 +373,9 @@ def test_the_cache_key_names_the_check(d, monkeypatch):
     c = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
     monkeypatch.setitem(wh.CHECK_PER_KIND, "es", wh.CHECK_PER_KIND["es"] + 1)
     e = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
-    assert len({a, b, c, e}) == 4
+    monkeypatch.setattr(wh, "UNPROMPTED", frozenset())
+    f = wh.WhisperRecognizer(d, "es", "phrases", rescore=True).fingerprint
+    assert len({a, b, c, e, f}) == 5
 
 
 def test_the_real_model_refuses_noise_it_hears_as_a_phrase_of_its_prompt(lr):

@@ -233,4 +233,11 @@ COVER_WORD_FAR = 0.5
 # (floor 1.5-2.5, margin 0-1 tie): cost 20.4 -> 12.5 (not right 10.7 -> 10.7 %, false
 # acceptance 9.8 -> 1.8 %; without the margin 15.1).
 CHECK_SILENCE: dict[str, float] = {"en": 2.5, "es": 1.5}
+# Where the check refuses a copy, the clip decoded without the prompt (`whisper.UNPROMPTED`)
+# gives the command if its closest phrase is at most this far (normalised phonemes) and its
+# free confidence reaches the threshold. Chosen on the tuning sets only (tenth pass,
+# docs/voice.md): of the Spanish tuning clips refused as copies, unprompted decodings within
+# 0.34 named 7 of 17 in-domain clips right and none of 15 rejection decodes; the rejection
+# decodes it would have accepted were 0.38-0.7 away.
+UNPROMPTED_FAR: dict[str, float] = {"en": 0.34, "es": 0.34}
 CHECK_MARGIN: dict[str, float] = {"es": 1.0}

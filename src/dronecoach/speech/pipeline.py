@@ -32,6 +32,9 @@ from dronecoach.speech.dictionary import KINDS, Dictionary, kind_of, normalize_t
 from dronecoach.speech.matcher import PhonemeMatcher, make_matcher
 from dronecoach.speech.recognizer import MODES, Hypothesis, Recognizer
 
+# The end of the second check's reason for a refused copy (what the fallback looks for).
+COPIED = "a phrase copied from the prompt"
+
 DEFAULT_THRESHOLD = 0.5
 # The recognisers behind the seam; "auto" is the one the measurements chose (`AUTO`,
 # docs/voice.md). The options' `mode` and `decoder` are pocketsphinx's; Whisper is free.
@@ -125,6 +128,11 @@ class Understanding:
     distance: float | None
     confidence: float
     reason: str | None
+
+    @property
+    def reason_is_copy(self) -> bool:
+        """Refused by the second check as a phrase copied from Whisper's prompt."""
+        return self.command is None and bool(self.reason) and self.reason.endswith(COPIED)
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -227,6 +235,7 @@ class SpeechPipeline:
                 loud.append(i)
         if self.options.resolved == "whisper":
             got = self.recognizer.decode_many([xs[i] for i in loud], self.shortlist)
+            got = self._unprompted_where_copied([xs[i] for i in loud], got)
             for i, h in zip(loud, got, strict=True):
                 out[i] = h
         else:
@@ -274,7 +283,9 @@ class SpeechPipeline:
     def _free_matcher(self) -> PhonemeMatcher:
         return PhonemeMatcher(self.dictionary, self.lang, 0.0)
 
-    def _judge_free(self, hyp: Hypothesis, kind: str | None) -> Understanding:
+    def _judge_free(
+        self, hyp: Hypothesis, kind: str | None, fallback: bool = True
+    ) -> Understanding:
         """The paper's route for a free recogniser: its words -> phonemes -> Levenshtein to
         every phrase -> the closest command, accepted if the confidence (the recogniser's
         evidence with the phoneme distance, `confidence.free_confidence`) reaches the
@@ -314,9 +325,63 @@ class SpeechPipeline:
         if not how and getattr(self.recognizer, "rescore", False) and self.recognizer.check_size:
             phrase, command, why = self.second_check(hyp, kind, phrase, command)
             if why:
-                return Understanding(hyp.text, phones, phrase, None, None, d, c, why)
+                refused = Understanding(hyp.text, phones, phrase, None, None, d, c, why)
+                if fallback and hyp.unprompted is not None and why.endswith(COPIED):
+                    return self._unprompted_judgement(hyp, kind, phones, refused)
+                return refused
             d = next((dd for dd, _, q in self._beam_distances(hyp) if q == phrase), d)
         return Understanding(hyp.text, phones, phrase, command, kind_of(command), d, c, None)
+
+    def _unprompted_where_copied(self, xs: list[np.ndarray], hyps: list[Hypothesis]):
+        """Each clip whose decoded phrase the second check refuses as copied from the prompt
+        (as either kind, at any threshold) decoded again without the prompt, kept in
+        `Hypothesis.unprompted` (languages in `whisper.UNPROMPTED`)."""
+        from dataclasses import replace
+
+        from dronecoach.speech.whisper import UNPROMPTED, WhisperRecognizer
+
+        rec = self.recognizer
+        if self.lang not in UNPROMPTED or not (getattr(rec, "rescore", False) and rec.check_size):
+            return hyps
+        judge = self.with_options(replace(self.options, threshold=0.0))
+        need = [
+            j for j, h in enumerate(hyps)
+            if any(judge._judge_free(h, k, fallback=False).reason_is_copy for k in KINDS)
+        ]  # fmt: skip
+        if not need:
+            return hyps
+        bare = WhisperRecognizer(self.dictionary, self.lang, None, rec.window, rescore=False)
+        again = bare.decode_many([xs[j] for j in need])
+        out = list(hyps)
+        for j, h in zip(need, again, strict=True):
+            out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
+        return out
+
+    def _unprompted_judgement(self, hyp, kind, phones, refused: Understanding) -> Understanding:
+        """Where the check refused a copy: the unprompted decoding's closest phrase if it is
+        within `confidence.UNPROMPTED_FAR` and its free confidence reaches the threshold, else
+        the refusal (with what the unprompted decoding heard). Its confidence is the lower of
+        the two decodings' (both must be sure), so a judgement at threshold 0 thresholded
+        later is the judgement at that threshold."""
+        text, nbest, logprob, no_speech = hyp.unprompted
+        bare = Hypothesis(text, nbest, hyp.text_lang, logprob=logprob, no_speech=no_speech)
+        if not normalize_text(text):
+            return refused
+        m, x = self.free_evidence(bare, kind)
+        if m.phrase is None:
+            return refused
+        d = float(x[conf.FREE_FEATURES.index("phone_distance")])
+        c = min(refused.confidence, conf.free_confidence(x, self.lang))
+        if d <= conf.UNPROMPTED_FAR.get(self.lang, -1.0) and c >= self.options.threshold:
+            return Understanding(hyp.text, phones, m.phrase, m.command, kind_of(m.command), d, c,
+                                 None)  # fmt: skip
+        from dataclasses import replace
+
+        return replace(
+            refused,
+            reason=f"{refused.reason}; without the prompt it heard {text!r} (phoneme distance "
+            f"{d:.2f} to {m.phrase!r}, confidence {c:.2f})",
+        )
 
     def second_check(self, hyp: Hypothesis, kind: str | None, phrase: str, command: str):
         """(phrase, command, reason) of a sure free decoding after its prompt-free scores
@@ -334,7 +399,7 @@ class SpeechPipeline:
         if lr < floor:
             return phrase, None, (
                 f"heard {hyp.text!r}, but without the prompt the audio adds {lr:.1f} to "
-                f"{phrase!r} over silence (< {floor:g}): a phrase copied from the prompt"
+                f"{phrase!r} over silence (< {floor:g}): {COPIED}"
             )  # fmt: skip
         rivals = [(v, p) for p, v in lrs.items() if self._command_of[p] != command]
         if rivals and max(rivals)[0] - lr > conf.CHECK_MARGIN.get(self.lang, np.inf):

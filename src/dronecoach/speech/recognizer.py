@@ -87,21 +87,31 @@ class Hypothesis:
     # clip minus the same given silence; empty where the free decoding was sure or far from
     # every phrase (`WhisperRecognizer.gate`, `whisper.RESCORE_FAR`).
     rescored: tuple[tuple[str, float], ...] = ()
+    # The clip decoded again without the prompt (text, n-best, log-probability, no-speech
+    # probability), where the second check refused its decoded phrase as copied from the
+    # prompt (`pipeline.SpeechPipeline.hear_many`, `whisper.UNPROMPTED`); None elsewhere.
+    unprompted: tuple[str, tuple[str, ...], float | None, float | None] | None = None
 
     def to_json(self) -> list:
         out = [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score,
                self.loop_frames]  # fmt: skip
-        if self.logprob is not None or self.no_speech is not None or self.rescored:
+        extra = self.unprompted is not None
+        if self.logprob is not None or self.no_speech is not None or self.rescored or extra:
             out += [self.logprob, self.no_speech]
-        if self.rescored:
+        if self.rescored or extra:
             out.append([[p, r] for p, r in self.rescored])
+        if extra:
+            text, nbest, logprob, no_speech = self.unprompted
+            out.append([text, list(nbest), logprob, no_speech])
         return out
 
     @classmethod
     def from_json(cls, v: list) -> Hypothesis:
         rescored = tuple((str(p), float(r)) for p, r in v[12]) if len(v) > 12 else ()
-        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:12], rescored=rescored)
+        unprompted = (v[13][0], tuple(v[13][1]), v[13][2], v[13][3]) if len(v) > 13 else None
+        return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:12], rescored=rescored,
+                   unprompted=unprompted)  # fmt: skip
 
 
 def _ln(p: float) -> float | None:

@@ -76,8 +76,14 @@ CONTEXT = {"en": "Short spoken commands to a drone.", "es": "Órdenes cortas hab
 TUNED_PROMPT: dict[str, str | None] = {"en": "phrases", "es": "phrases"}
 # Rescoring (above): which clips and phrases get scored is decided by the pipeline at decode
 # time, so these are part of the fingerprint of a rescoring recogniser.
-RESCORE_VERSION = 4  # 2: per-language shortlist, coverage guard; 3: check of sure kinds;
-# 4: one clip's phrases per align call
+RESCORE_VERSION = 5  # 2: per-language shortlist, coverage guard; 3: check of sure kinds;
+# 4: one clip's phrases per align call; 5: a clip refused as a prompt copy decoded unprompted
+# Languages whose clips the second check refuses as copied from the prompt are decoded again
+# without the prompt (`Hypothesis.unprompted`; judged by `confidence.UNPROMPTED_FAR`). Chosen on
+# the tuning sets only (40 + 20 dB every 2nd, tuning rejection + near-domain; docs/voice.md,
+# tenth pass): Spanish cost (not right + false acceptance) 14.6 -> 11.7 %, 7 clips; English
+# 15.3 -> 14.8, 1 clip, within the 2-3 clips a last-bit change of the features moves: left off.
+UNPROMPTED: frozenset[str] = frozenset({"es"})
 RESCORE_PER_KIND = 3  # phrases of each kind shortlisted (closest to any beam)
 # Rescored only where the free confidence of that kind is below the gate: the language's
 # `confidence.LR_BELOW`, the only clips the judging rule consults (None), or a wider one to
@@ -339,7 +345,8 @@ class WhisperRecognizer:
             if self.check_size:  # the second check of sure kinds: what is scored and judged
                 h.update(
                     f" check{self.check_size} silence>={CHECK_SILENCE.get(self.lang)} "
-                    f"margin<={CHECK_MARGIN.get(self.lang)}".encode()
+                    f"margin<={CHECK_MARGIN.get(self.lang)} "
+                    f"unprompted{self.lang in UNPROMPTED}".encode()
                 )
         return h.hexdigest()[:24]
 
