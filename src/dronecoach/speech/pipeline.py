@@ -18,7 +18,7 @@ cached by the channel through `hear`; `judge` is cheap and re-run on every build
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -336,26 +336,34 @@ class SpeechPipeline:
         """Each clip whose decoded phrase the second check refuses as copied from the prompt
         (as either kind, at any threshold) decoded again without the prompt, kept in
         `Hypothesis.unprompted` (languages in `whisper.UNPROMPTED`)."""
-        from dataclasses import replace
-
-        from dronecoach.speech.whisper import UNPROMPTED, WhisperRecognizer
+        from dronecoach.speech.whisper import UNPROMPTED
 
         rec = self.recognizer
         if self.lang not in UNPROMPTED or not (getattr(rec, "rescore", False) and rec.check_size):
             return hyps
-        judge = self.with_options(replace(self.options, threshold=0.0))
+        judge = self._at_threshold_zero
         need = [
             j for j, h in enumerate(hyps)
             if any(judge._judge_free(h, k, fallback=False).reason_is_copy for k in KINDS)
         ]  # fmt: skip
         if not need:
             return hyps
-        bare = WhisperRecognizer(self.dictionary, self.lang, None, rec.window, rescore=False)
-        again = bare.decode_many([xs[j] for j in need])
+        again = self._unprompted_recognizer.decode_many([xs[j] for j in need])
         out = list(hyps)
         for j, h in zip(need, again, strict=True):
             out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
         return out
+
+    @cached_property
+    def _at_threshold_zero(self) -> SpeechPipeline:
+        return self.with_options(replace(self.options, threshold=0.0))
+
+    @cached_property
+    def _unprompted_recognizer(self):
+        from dronecoach.speech.whisper import WhisperRecognizer
+
+        rec = self.recognizer
+        return WhisperRecognizer(self.dictionary, self.lang, None, rec.window, rescore=False)
 
     def _unprompted_judgement(self, hyp, kind, phones, refused: Understanding) -> Understanding:
         """Where the check refused a copy: the unprompted decoding's closest phrase if it is
@@ -375,8 +383,6 @@ class SpeechPipeline:
         if d <= conf.UNPROMPTED_FAR.get(self.lang, -1.0) and c >= self.options.threshold:
             return Understanding(hyp.text, phones, m.phrase, m.command, kind_of(m.command), d, c,
                                  None)  # fmt: skip
-        from dataclasses import replace
-
         return replace(
             refused,
             reason=f"{refused.reason}; without the prompt it heard {text!r} (phoneme distance "
