@@ -850,14 +850,13 @@ def verdict_digest(path: str) -> None:
     hypotheses' numbers (the `hyp` digest), on another machine too."""
     import hashlib
     import json
-    import re
 
     sets: dict[tuple[str, str], hashlib._Hash] = {}
     whole, count = hashlib.sha256(), {}
     with open(path, encoding="utf-8") as f:
         for line in f:
             v = json.loads(line)
-            v["clip"] = re.sub(r"^.*/(corpus-[^/]+/)", r"\1", v["clip"])
+            v["clip"] = _cache_relative(v["clip"])
             b = json.dumps(v, sort_keys=True, ensure_ascii=False).encode()
             key = (v["lang"], v["set"])
             sets.setdefault(key, hashlib.sha256()).update(b)
@@ -876,19 +875,25 @@ def _below(path, root) -> str:
         return str(path)
 
 
+def _cache_relative(clip: str) -> str:
+    """A verdict's clip path from its corpus folder on (another machine's cache root cut)."""
+    import re
+
+    return re.sub(r"^.*/(corpus-[^/]+/)", r"\1", clip)
+
+
 def same_verdicts(a: str, b: str) -> None:
     """How many verdicts of two --verdicts files agree (keyed by set, clip, kind and
     threshold; corpus clips by their path below the cache folder); each one that differs is
     printed."""
     import json
-    import re
 
     def load(path):
         out = {}
         with open(path, encoding="utf-8") as f:
             for line in f:
                 v = json.loads(line)
-                clip = re.sub(r"^.*/(corpus-[^/]+/)", r"\1", v["clip"])  # the cache root
+                clip = _cache_relative(v["clip"])
                 out[(v["set"], v["lang"], clip, v["kind"], v["threshold"])] = v
         return out
 

@@ -3,7 +3,6 @@ purpose (each costs about half a second of CPU)."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import subprocess
 import sys
@@ -348,14 +347,14 @@ CANARY_CPUS = {("AuthenticAMD", "25", False), ("AuthenticAMD", "26", True)}
 
 
 def _cpu_kind() -> tuple[str, str, bool]:
-    from numpy._core._multiarray_umath import __cpu_features__ as cpu
+    from dronecoach.speech.whisper import cpu_features, cpuinfo
 
-    info = {}
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().split("\n\n")[0].splitlines():
-            key, _, value = line.partition(":")
-            info[key.strip()] = value.strip()
-    return info.get("vendor_id", "?"), info.get("cpu family", "?"), bool(cpu.get("AVX512F"))
+    info = cpuinfo()
+    return (
+        info.get("vendor_id", "?"),
+        info.get("cpu family", "?"),
+        bool(cpu_features().get("AVX512F")),
+    )
 
 
 def test_the_pinned_path_gives_the_recorded_bytes_on_this_cpu():

@@ -144,16 +144,34 @@ _READ_AT_IMPORT = ("CT2_USE_MKL",)
 _LATE: set[str] = set()  # pinned after CTranslate2 was imported: not in effect
 
 
-def _has_avx2() -> bool:
-    """Whether the CPU has AVX2 and FMA (NumPy's detection, which NPY_DISABLE_CPU_FEATURES
-    does not change)."""
+def cpu_features() -> dict[str, bool]:
+    """NumPy's detection of the CPU's features (which NPY_DISABLE_CPU_FEATURES does not
+    change); empty where this NumPy does not expose it."""
     try:
         from numpy._core._multiarray_umath import __cpu_features__ as cpu
     except ImportError:  # NumPy 1.x
         try:
             from numpy.core._multiarray_umath import __cpu_features__ as cpu
         except ImportError:
-            return False
+            return {}
+    return dict(cpu)
+
+
+def cpuinfo() -> dict[str, str]:
+    """The first processor's fields in /proc/cpuinfo (empty where there is none)."""
+    import contextlib
+
+    info: dict[str, str] = {}
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().split("\n\n")[0].splitlines():
+            key, _, value = line.partition(":")
+            info[key.strip()] = value.strip()
+    return info
+
+
+def _has_avx2() -> bool:
+    """Whether the CPU has AVX2 and FMA (`cpu_features`)."""
+    cpu = cpu_features()
     return bool(cpu.get("AVX2")) and bool(cpu.get("FMA3"))
 
 
@@ -176,19 +194,10 @@ def kernels() -> str:
 def _cpu_identity() -> str:
     """The CPU as /proc/cpuinfo names it (vendor, family, model) and NumPy's list of its
     features: what a native path's kernels follow."""
-    import contextlib
     import platform
 
-    info: dict[str, str] = {}
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().split("\n\n")[0].splitlines():
-            key, _, value = line.partition(":")
-            info[key.strip()] = value.strip()
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__ as cpu
-    except ImportError:  # NumPy 1.x
-        cpu = {}
-    flags = ",".join(sorted(k for k, v in cpu.items() if v))
+    info = cpuinfo()
+    flags = ",".join(sorted(k for k, v in cpu_features().items() if v))
     ident = " ".join(info.get(k, "?") for k in ("vendor_id", "cpu family", "model"))
     return f"{platform.machine()} {ident} [{flags}]"
 
