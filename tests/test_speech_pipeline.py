@@ -12,6 +12,7 @@ import pytest
 import soundfile as sf
 
 from dronecoach.errors import UserError
+from dronecoach.speech.audio import decode_audio, resample
 from dronecoach.speech.corpus import SPEAKERS, add_noise, synthesize_clip
 from dronecoach.speech.dictionary import kind_of, load_dictionary
 from dronecoach.speech.pipeline import (
@@ -143,6 +144,18 @@ def test_decode_audio_bytes_converts_any_rate_and_format():
         y = decode_audio_bytes(_wav_bytes(np.column_stack([x, x]), 44100, fmt))
         assert y.dtype == np.float64 and y.ndim == 1 and abs(len(y) - 16000) <= 1
         assert 0.2 < np.abs(y).max() <= 1.0
+
+
+@pytest.mark.parametrize("fmt", ["WAV", "RAW"])
+def test_decode_audio_reads_gsm_telephone_audio(tmp_path, fmt):
+    """GSM 06.10 (telephone prompts, Asterisk's .gsm; `sox x.gsm x.wav` keeps the codec in
+    a WAV) is read as a non-seekable stream by libsndfile: reading it must still work."""
+    x = np.sin(np.arange(8000) / 5) * 0.4
+    path = tmp_path / ("take.wav" if fmt == "WAV" else "take.gsm")
+    sf.write(path, x, 8000, subtype="GSM610", format=fmt)
+    y = decode_audio(path)
+    assert abs(len(y) - 16000) <= 16000 * 0.05 and 0.2 < np.abs(y).max() <= 1.0
+    assert np.corrcoef(y[200:15000], resample(x, 8000)[200:15000])[0, 1] > 0.9
 
 
 @pytest.mark.parametrize(

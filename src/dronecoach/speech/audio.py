@@ -57,7 +57,10 @@ def decode_audio(
                     f"{max_seconds:g} s (cut the recording, or raise the limit: "
                     "--max-seconds / max_clip_seconds)"
                 )
-            data = f.read(dtype="float64", always_2d=True)
+            # frames named: libsndfile opens some encodings (GSM 6.10 in a WAV, as `sox x.gsm
+            # x.wav` writes it) as not seekable, where reading "all" is refused
+            data = f.read(max(frames, 0) if not f.seekable() else -1, dtype="float64",
+                          always_2d=True)  # fmt: skip
     except UserError:
         raise
     except Exception as exc:  # libsndfile reports format problems with several types
