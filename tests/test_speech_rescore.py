@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -320,6 +321,75 @@ def test_only_clips_refused_as_copies_are_decoded_again_without_the_prompt(lr, m
     monkeypatch.setattr(wh, "UNPROMPTED", frozenset())
     asked.clear()
     assert all(h.unprompted is None for h in p.hear_many(clips, [None] * 3)) and not asked
+
+
+def test_a_copy_is_decoded_again_only_for_the_kinds_a_clip_is_judged_as(lr, monkeypatch):
+    """A clip refused as a copy only when judged as an evaluation is not decoded again when
+    it is judged as an action (most clips look copied as the other kind at threshold 0);
+    `complete` adds what a later judgement as another kind needs, and a hypothesis cached
+    before the kinds were recorded (every kind looked at) is left as it is."""
+    p = lr["es"]
+    refused = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
+    assert not p.with_options(dataclasses.replace(p.options, threshold=0.0)).judge(
+        refused, "action").reason_is_copy  # fmt: skip
+    asked = []
+
+    def decode_many(self, clips, shortlist=None):
+        if self.prompt is None:
+            asked.append(len(clips))
+            return [Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
+                    for _ in clips]  # fmt: skip
+        return [refused for _ in clips]
+
+    monkeypatch.setattr(wh.WhisperRecognizer, "decode_many", decode_many)
+    tone = (np.sin(np.arange(16000) / 5) * 8000).astype(np.int16)
+    (h,) = p.hear_many([tone], ["action"])
+    assert not asked and h.unprompted is None and h.unprompted_checked == ("action",)
+    assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h  # the cache's form
+    assert p.complete([tone], [h], [frozenset(["action"])])[0] is h  # nothing missing
+    (g,) = p.complete([tone], [h], [frozenset(["evaluation", None])])
+    assert asked == [1] and g.unprompted_checked == ("action", "any", "evaluation")
+    assert p.judge(g, "evaluation").command == "well"
+    assert Hypothesis.from_json(json.loads(json.dumps(g.to_json()))) == g
+    legacy = dataclasses.replace(h, unprompted_checked=None)
+    assert p.complete([tone], [legacy], [frozenset(["evaluation"])])[0] is legacy
+    assert asked == [1]
+
+
+def test_the_harness_completes_a_cached_hypothesis_for_a_new_kind(lr, monkeypatch, tmp_path):
+    """recognize_clips: a clip cached as heard as an action, asked for as an evaluation,
+    gets its unprompted decoding then, and the cache keeps it (decoders mocked)."""
+    from dronecoach.speech import harness
+    from dronecoach.speech.corpus import Clip
+
+    refused = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
+    asked = []
+
+    def decode_many(self, clips, shortlist=None):
+        asked.append(self.prompt is None)
+        if self.prompt is None:
+            return [Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
+                    for _ in clips]  # fmt: skip
+        return [refused for _ in clips]
+
+    monkeypatch.setattr(wh.WhisperRecognizer, "decode_many", decode_many)
+    harness._DECODERS.clear()
+    monkeypatch.setattr(harness, "pipeline_for", lambda d, lang, o: lr[lang])
+    tone = (np.sin(np.arange(16000) / 5) * 8000).astype(np.int16)
+    clip = Clip(Path("x.wav"), "es", "well", tone)
+    d = lr["es"].dictionary
+    (h,) = lr["es"].hear_many([tone], ["action"])  # as `hear` of an action writes it
+    assert asked == [False] and h.unprompted is None
+    cache = harness.RecognitionCache(tmp_path, lr["es"].fingerprint)
+    cache.put(f"{clip.digest}:free", h)
+    cache.save()
+    [(g, secs)] = harness.recognize_clips([clip], d, lr["es"].options, tmp_path,
+                                          kinds=["evaluation"])  # fmt: skip
+    assert asked == [False, True] and g.unprompted is not None and secs > 0
+    assert g.unprompted_checked == ("action", "any", "evaluation")
+    [(k, secs)] = harness.recognize_clips([clip], d, lr["es"].options, tmp_path,
+                                          kinds=["evaluation"])  # fmt: skip
+    assert asked == [False, True] and k == g and secs == 0.0  # from the cache, complete
 
 
 def test_an_unscored_decoded_phrase_is_not_checked(lr):

@@ -104,17 +104,21 @@ def recognize_clips(
     kinds: list[str] | None = None,
 ) -> list[tuple[Hypothesis, float]]:
     """(hypothesis, decode CPU seconds) per clip, decoding only what the cache lacks.
-    Each clip is decoded as its command's kind, or as `kinds[i]` where given. Whisper
-    decodes BATCH clips per call (CPU seconds are the batch's share per clip)."""
+    Each clip is decoded as its command's kind, or as `kinds[i]` where given, and made
+    ready to be judged as that kind and as no kind (the protocol's verdicts, `listen` and
+    `teach`). Whisper decodes BATCH clips per call (CPU seconds are the batch's share per
+    clip)."""
 
     out: list[tuple[Hypothesis, float] | None] = [None] * len(clips)
     caches: dict[str, RecognitionCache] = {}
     free = options.resolved == "whisper"  # a free recogniser hears the same whatever the kind
-    keys = [
-        f"{c.digest}:{'free' if free else (kinds[i] if kinds else kind_of(c.command))}"
-        for i, c in enumerate(clips)
-    ]
+    kind = [kinds[i] if kinds else kind_of(c.command) for i, c in enumerate(clips)]
+    keys = [f"{c.digest}:{'free' if free else kind[i]}" for i, c in enumerate(clips)]
+    judged: dict[str, frozenset[str | None]] = {}  # cache key -> every kind it is judged as
+    for i, k in enumerate(keys):
+        judged[k] = judged.get(k, frozenset([None])) | {kind[i]}
     todo: dict[str, list[int]] = {}  # cache key -> clips with it (decoded once)
+    hits: dict[str, list[int]] = {}
     for i, clip in enumerate(clips):
         if clip.lang not in caches:
             rec = pipeline_for(dictionary, clip.lang, options)
@@ -122,8 +126,25 @@ def recognize_clips(
         hit = caches[clip.lang].get(keys[i])
         if hit is not None:
             out[i] = (hit, 0.0)
+            hits.setdefault(keys[i], []).append(i)
         else:
             todo.setdefault(keys[i], []).append(i)
+    if free:  # a cached hypothesis judged as a kind its check had not looked at: now
+        for lang in dict.fromkeys(clips[ix[0]].lang for ix in hits.values()):
+            rec = pipeline_for(dictionary, lang, options)
+            mine = [ix[0] for ix in hits.values() if clips[ix[0]].lang == lang]
+            for b in range(0, len(mine), BATCH):
+                part = mine[b : b + BATCH]
+                t0 = time.process_time()
+                old = [out[i][0] for i in part]
+                new = rec.complete([clips[i].samples for i in part], old,
+                                   [judged[keys[i]] for i in part])  # fmt: skip
+                secs = (time.process_time() - t0) / len(part)
+                for i, h, hyp in zip(part, old, new, strict=True):
+                    if hyp is not h:
+                        for j in hits[keys[i]]:
+                            out[j] = (hyp, secs if j == i else 0.0)
+                        caches[lang].put(keys[i], hyp)
     batch = BATCH if free else 1
     done = 0
     firsts = [ix[0] for ix in todo.values()]
@@ -132,9 +153,9 @@ def recognize_clips(
         rec = pipeline_for(dictionary, lang, options)
         for b in range(0, len(mine), batch):
             part = mine[b : b + batch]
-            ks = [kinds[i] if kinds else kind_of(clips[i].command) for i in part]
             t0 = time.process_time()
-            hyps = rec.hear_many([clips[i].samples for i in part], ks)
+            hyps = rec.hear_many([clips[i].samples for i in part], [kind[i] for i in part],
+                                 [judged[keys[i]] for i in part])  # fmt: skip
             secs = (time.process_time() - t0) / len(part)
             for i, hyp in zip(part, hyps, strict=True):
                 for j in todo[keys[i]]:

@@ -34,6 +34,7 @@ from dronecoach.speech.recognizer import MODES, Hypothesis, Recognizer
 
 # The end of the second check's reason for a refused copy (what the fallback looks for).
 COPIED = "a phrase copied from the prompt"
+ANY = "any"  # a judgement as no kind, in Hypothesis.unprompted_checked
 
 DEFAULT_THRESHOLD = 0.5
 # The recognisers behind the seam; "auto" is the one the measurements chose (`AUTO`,
@@ -222,10 +223,17 @@ class SpeechPipeline:
         audio quieter than QUIET_DBFS: an empty hypothesis with 0 frames."""
         return self.hear_many([samples], [kind])[0]
 
-    def hear_many(self, clips: list[np.ndarray], kinds: list[str | None]) -> list[Hypothesis]:
+    def hear_many(
+        self,
+        clips: list[np.ndarray],
+        kinds: list[str | None],
+        judged: list[frozenset[str | None]] | None = None,
+    ) -> list[Hypothesis]:
         """`hear` of many clips (Whisper decodes them in batches; same results as one by
-        one)."""
+        one). `judged[i]`: the kinds (None: no kind) clip i will be judged as, for which a
+        refused copy is decoded again without the prompt (default: `kinds[i]` alone)."""
         xs = [self.check(c) for c in clips]
+        judged = judged if judged is not None else [frozenset([k]) for k in kinds]
         out: list[Hypothesis | None] = [None] * len(xs)
         loud = []
         for i, x in enumerate(xs):
@@ -235,7 +243,9 @@ class SpeechPipeline:
                 loud.append(i)
         if self.options.resolved == "whisper":
             got = self.recognizer.decode_many([xs[i] for i in loud], self.shortlist)
-            got = self._unprompted_where_copied([xs[i] for i in loud], got)
+            got = self._unprompted_where_copied(
+                [xs[i] for i in loud], got, [judged[i] for i in loud], fresh=True
+            )
             for i, h in zip(loud, got, strict=True):
                 out[i] = h
         else:
@@ -332,26 +342,54 @@ class SpeechPipeline:
             d = next((dd for dd, _, q in self._beam_distances(hyp) if q == phrase), d)
         return Understanding(hyp.text, phones, phrase, command, kind_of(command), d, c, None)
 
-    def _unprompted_where_copied(self, xs: list[np.ndarray], hyps: list[Hypothesis]):
+    def complete(
+        self, clips: list[np.ndarray], hyps: list[Hypothesis], judged: list[frozenset[str | None]]
+    ) -> list[Hypothesis]:
+        """Cached hypotheses of these clips made ready to be judged as `judged[i]`: a clip
+        whose check had not looked at one of those kinds gets it now (and, where it refuses
+        a copy, its decoding without the prompt), as `hear_many` would have. Unchanged
+        where nothing is missing (a hypothesis that records no checked kinds is complete)."""
+        return self._unprompted_where_copied(
+            [self.check(c) for c in clips], hyps, judged, fresh=False
+        )
+
+    def _unprompted_where_copied(
+        self,
+        xs: list[np.ndarray],
+        hyps: list[Hypothesis],
+        judged: list[frozenset[str | None]],
+        fresh: bool,
+    ) -> list[Hypothesis]:
         """Each clip whose decoded phrase the second check refuses as copied from the prompt
-        (as either kind, at any threshold) decoded again without the prompt, kept in
-        `Hypothesis.unprompted` (languages in `whisper.UNPROMPTED`)."""
+        (judged as one of `judged[j]`, at any threshold) decoded again without the prompt,
+        kept in `Hypothesis.unprompted`, the kinds looked at in `unprompted_checked`
+        (languages in `whisper.UNPROMPTED`). Only the kinds a clip is judged as: judging a
+        clip as the other kind makes most of them look copied at threshold 0 (67 of 117
+        Spanish tuning clips against 9 as their own kind or no kind)."""
         from dronecoach.speech.whisper import UNPROMPTED
 
         rec = self.recognizer
         if self.lang not in UNPROMPTED or not (getattr(rec, "rescore", False) and rec.check_size):
             return hyps
         judge = self._at_threshold_zero
-        need = [
-            j for j, h in enumerate(hyps)
-            if any(judge._judge_free(h, k, fallback=False).reason_is_copy for k in KINDS)
-        ]  # fmt: skip
-        if not need:
-            return hyps
-        again = self._unprompted_recognizer.decode_many([xs[j] for j in need])
-        out = list(hyps)
-        for j, h in zip(need, again, strict=True):
-            out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
+        out, need = list(hyps), []
+        for j, h in enumerate(hyps):
+            if not fresh and h.unprompted_checked is None:
+                continue  # recorded before kinds were: every kind was looked at
+            done = set(h.unprompted_checked or ())
+            todo = {ANY if k is None else k for k in judged[j]} - done
+            if not todo:
+                continue
+            out[j] = replace(h, unprompted_checked=tuple(sorted(done | todo)))
+            if h.unprompted is None and any(
+                judge._judge_free(h, None if k == ANY else k, fallback=False).reason_is_copy
+                for k in todo
+            ):
+                need.append(j)
+        if need:
+            again = self._unprompted_recognizer.decode_many([xs[j] for j in need])
+            for j, h in zip(need, again, strict=True):
+                out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
         return out
 
     @cached_property

@@ -91,27 +91,40 @@ class Hypothesis:
     # probability), where the second check refused its decoded phrase as copied from the
     # prompt (`pipeline.SpeechPipeline.hear_many`, `whisper.UNPROMPTED`); None elsewhere.
     unprompted: tuple[str, tuple[str, ...], float | None, float | None] | None = None
+    # The kinds ("action", "evaluation", "any" for no kind) whose judgements the copy check
+    # looked at to decide on that decoding: a cached hypothesis judged as another kind gets
+    # its check then (`pipeline.SpeechPipeline.complete`). None: not recorded (a decoding
+    # from before it was, when every kind was looked at, or one without the route).
+    unprompted_checked: tuple[str, ...] | None = None
 
     def to_json(self) -> list:
         out = [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score,
                self.loop_frames]  # fmt: skip
-        extra = self.unprompted is not None
+        checked = self.unprompted_checked is not None
+        extra = self.unprompted is not None or checked
         if self.logprob is not None or self.no_speech is not None or self.rescored or extra:
             out += [self.logprob, self.no_speech]
         if self.rescored or extra:
             out.append([[p, r] for p, r in self.rescored])
         if extra:
-            text, nbest, logprob, no_speech = self.unprompted
-            out.append([text, list(nbest), logprob, no_speech])
+            if self.unprompted is None:
+                out.append(None)
+            else:
+                text, nbest, logprob, no_speech = self.unprompted
+                out.append([text, list(nbest), logprob, no_speech])
+        if checked:
+            out.append(list(self.unprompted_checked))
         return out
 
     @classmethod
     def from_json(cls, v: list) -> Hypothesis:
         rescored = tuple((str(p), float(r)) for p, r in v[12]) if len(v) > 12 else ()
-        unprompted = (v[13][0], tuple(v[13][1]), v[13][2], v[13][3]) if len(v) > 13 else None
+        u = v[13] if len(v) > 13 else None
+        unprompted = None if u is None else (u[0], tuple(u[1]), u[2], u[3])
+        checked = tuple(str(k) for k in v[14]) if len(v) > 14 else None
         return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:12], rescored=rescored,
-                   unprompted=unprompted)  # fmt: skip
+                   unprompted=unprompted, unprompted_checked=checked)  # fmt: skip
 
 
 def _ln(p: float) -> float | None:
