@@ -2,9 +2,12 @@
 of the talk key to the advice in the session (the server's state lists it), over N takes.
 
     python benchmarks/bench_teach_voice.py [--takes 20] [--recognizer pocketsphinx whisper]
+    python benchmarks/bench_teach_voice.py --lang es --recognizer whisper [--clip FILE]
 
 The page records from Chromium's fake microphone (a WAV of "turn left" by the project's first
-English speaker, then noise), posts the take on release, the server decodes it and queues the
+English speaker, or "gira a la izquierda" by the first Spanish one with `--lang es`, then
+noise; `--clip FILE`: that sound file instead, any rate, then 2 s of quiet noise), posts the
+take on release, the server decodes it and queues the
 advice. Latency = wall time from `keyup` to the advice row in /api/state (polled every 5 ms),
 so it includes the browser's encoding and upload, the decode and the queueing (the learner is
 paused: after 4 waiting actions the session refuses further advice as "too many actions
@@ -16,6 +19,7 @@ times: give the machine's load (`uptime`) with the numbers.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import sys
@@ -29,6 +33,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from teach_helpers import TOKEN, serve, spoken, write_clip
 
+from dronecoach.speech.audio import decode_audio
+from dronecoach.speech.corpus import SAMPLE_RATE, noise, to_int16
 from dronecoach.speech.dictionary import load_dictionary
 from dronecoach.teach.listen import Listener
 from dronecoach.teach.server import allowed_hosts, create_app
@@ -42,16 +48,19 @@ def last(state: dict) -> float | None:
     return state["advice"][-1]["time"] if state["advice"] else None
 
 
-def takes(recognizer: str, n: int, tmp: Path, clip: Path, hold: float) -> list[float]:
+PHRASE = {"en": "turn left", "es": "gira a la izquierda"}
+
+
+def takes(recognizer: str, n: int, tmp: Path, clip: Path, hold: float, lang: str) -> list[float]:
     from playwright.sync_api import sync_playwright
 
     listener = Listener(load_dictionary(), recognizer=recognizer)
-    listener.warm_up("en")
-    session = open_session("pillars", "grid", tmp / f"s-{recognizer}", "en", seed=0)
+    listener.warm_up(lang)
+    session = open_session("pillars", "grid", tmp / f"s-{recognizer}", lang, seed=0)
     d = load_dictionary()
 
     def app(port):
-        return create_app(session, listener, d, "en", TOKEN, allowed_hosts("127.0.0.1", port),
+        return create_app(session, listener, d, lang, TOKEN, allowed_hosts("127.0.0.1", port),
                           tmp / f"rec-{recognizer}", takes=1)  # fmt: skip
 
     session.start()
@@ -94,13 +103,23 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--takes", type=int, default=20)
     ap.add_argument("--recognizer", nargs="+", default=["pocketsphinx", "whisper"])
+    ap.add_argument("--lang", choices=sorted(PHRASE), default="en")
+    ap.add_argument("--clip", type=Path, default=None, help="a sound file to say instead")
     args = ap.parse_args()
-    samples, speech = spoken("turn left")
+    if args.clip is None:
+        samples, speech = spoken(PHRASE[args.lang], args.lang)
+    else:
+        x = decode_audio(args.clip)
+        tail = noise(2 * SAMPLE_RATE, np.random.default_rng(1)) * 1e-3
+        samples = to_int16(32767 * np.concatenate([x, tail]))  # decode_audio: [-1, 1]
+        speech = len(x) / SAMPLE_RATE
+    print(f"saying {str(args.clip) if args.clip else PHRASE[args.lang]!r} ({speech:.2f} s), "
+          f"{args.lang}, load average {os.getloadavg()[0]:.1f}", flush=True)  # fmt: skip
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
-        clip = write_clip(tmp / "turn-left.wav", samples)
+        clip = write_clip(tmp / "take.wav", samples)
         for rec in args.recognizer:
-            ts = takes(rec, args.takes, tmp, clip, speech + 0.3)
+            ts = takes(rec, args.takes, tmp, clip, speech + 0.3, args.lang)
             p95 = float(np.percentile(ts, 95))
             print(f"{rec}: release -> advice in the session over {len(ts)} takes: median "
                   f"{statistics.median(ts) * 1000:.0f} ms, p95 {p95 * 1000:.0f} ms, max "
