@@ -295,32 +295,52 @@ def test_judging_at_zero_then_thresholding_is_judging_at_the_threshold(
         assert (u.command, u.phrase, u.confidence) == (z.command, z.phrase, z.confidence)
 
 
+BARE = Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
+
+
+def mock_decoder(monkeypatch, prompted, asked):
+    """WhisperRecognizer.decode_many mocked: `prompted(clip)` is the prompted decoding; a
+    clip it is asked to decode `again` (in the same pass), or one a recogniser without the
+    prompt decodes, is heard as BARE, and its first sample noted in `asked` (the clip's id)."""
+    words = (BARE.text, BARE.nbest, BARE.logprob, BARE.no_speech)
+
+    def decode_many(self, clips, shortlist=None, again=None):
+        if self.prompt is None:
+            asked.extend(int(c[0]) for c in clips)
+            return [BARE for _ in clips]
+        out = [prompted(c) for c in clips]
+        for j, h in enumerate(out):
+            if again is not None and again(j, h):
+                asked.append(int(clips[j][0]))
+                out[j] = dataclasses.replace(h, unprompted=words)
+        return out
+
+    monkeypatch.setattr(wh.WhisperRecognizer, "decode_many", decode_many)
+
+
+def clip_with_id(v: int) -> np.ndarray:
+    tone = (np.sin(np.arange(16000) / 5) * 8000).astype(np.int16)  # loud enough to decode
+    return np.concatenate([[v], tone[1:]]).astype(np.int16)
+
+
 def test_only_clips_refused_as_copies_are_decoded_again_without_the_prompt(lr, monkeypatch):
-    """hear_many asks the unprompted recogniser for exactly the clips the check refuses as
-    copies (as any kind), and keeps its words in Hypothesis.unprompted (decoders mocked)."""
+    """hear_many decodes again without the prompt exactly the clips the check refuses as
+    copies, and keeps the words in Hypothesis.unprompted (decoders mocked)."""
     p = lr["es"]
     refused = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
     sure = copied([("perfecto", conf.CHECK_SILENCE["es"] + 9.0)])
     asked = []
-
-    def decode_many(self, clips, shortlist=None):
-        if self.prompt is None:
-            asked.append([int(c[0]) for c in clips])
-            return [Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
-                    for _ in clips]  # fmt: skip
-        return [refused if c[0] == 1 else sure for c in clips]
-
-    monkeypatch.setattr(wh.WhisperRecognizer, "decode_many", decode_many)
-    tone = (np.sin(np.arange(16000) / 5) * 8000).astype(np.int16)  # loud enough to decode
-    clips = [np.concatenate([[v], tone[1:]]).astype(np.int16) for v in (2, 1, 2)]  # id first
+    mock_decoder(monkeypatch, lambda c: refused if c[0] == 1 else sure, asked)
+    clips = [clip_with_id(v) for v in (2, 1, 2)]
     got = p.hear_many(clips, [None] * 3)
-    assert asked == [[1]], asked
+    assert asked == [1], asked
     assert got[1].unprompted == ("Correcto.", ("correcto",), -0.3, 0.05)
     assert got[0].unprompted is None and got[2].unprompted is None
     assert p.judge(got[1], "evaluation").command == "well"
     monkeypatch.setattr(wh, "UNPROMPTED", frozenset())
     asked.clear()
-    assert all(h.unprompted is None for h in p.hear_many(clips, [None] * 3)) and not asked
+    off = SpeechPipeline(p.dictionary, "es", p.options)  # the route is read once a pipeline
+    assert all(h.unprompted is None for h in off.hear_many(clips, [None] * 3)) and not asked
 
 
 def test_a_copy_is_decoded_again_only_for_the_kinds_a_clip_is_judged_as(lr, monkeypatch):
@@ -333,27 +353,21 @@ def test_a_copy_is_decoded_again_only_for_the_kinds_a_clip_is_judged_as(lr, monk
     assert not p.with_options(dataclasses.replace(p.options, threshold=0.0)).judge(
         refused, "action").reason_is_copy  # fmt: skip
     asked = []
-
-    def decode_many(self, clips, shortlist=None):
-        if self.prompt is None:
-            asked.append(len(clips))
-            return [Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
-                    for _ in clips]  # fmt: skip
-        return [refused for _ in clips]
-
-    monkeypatch.setattr(wh.WhisperRecognizer, "decode_many", decode_many)
-    tone = (np.sin(np.arange(16000) / 5) * 8000).astype(np.int16)
+    mock_decoder(monkeypatch, lambda c: refused, asked)
+    tone = clip_with_id(3)
     (h,) = p.hear_many([tone], ["action"])
     assert not asked and h.unprompted is None and h.unprompted_checked == ("action",)
     assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h  # the cache's form
     assert p.complete([tone], [h], [frozenset(["action"])])[0] is h  # nothing missing
     (g,) = p.complete([tone], [h], [frozenset(["evaluation", None])])
-    assert asked == [1] and g.unprompted_checked == ("action", "any", "evaluation")
+    assert asked == [3] and g.unprompted_checked == ("action", "any", "evaluation")
     assert p.judge(g, "evaluation").command == "well"
     assert Hypothesis.from_json(json.loads(json.dumps(g.to_json()))) == g
     legacy = dataclasses.replace(h, unprompted_checked=None)
     assert p.complete([tone], [legacy], [frozenset(["evaluation"])])[0] is legacy
-    assert asked == [1]
+    assert asked == [3]
+    (k,) = p.hear_many([tone], ["evaluation"])  # heard as an evaluation: decoded again at once
+    assert asked == [3, 3] and k.unprompted is not None
 
 
 def test_the_harness_completes_a_cached_hypothesis_for_a_new_kind(lr, monkeypatch, tmp_path):
@@ -364,32 +378,23 @@ def test_the_harness_completes_a_cached_hypothesis_for_a_new_kind(lr, monkeypatc
 
     refused = copied([("perfecto", conf.CHECK_SILENCE["es"] - 3.0), ("correcto", -9.0)])
     asked = []
-
-    def decode_many(self, clips, shortlist=None):
-        asked.append(self.prompt is None)
-        if self.prompt is None:
-            return [Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
-                    for _ in clips]  # fmt: skip
-        return [refused for _ in clips]
-
-    monkeypatch.setattr(wh.WhisperRecognizer, "decode_many", decode_many)
-    harness._DECODERS.clear()
+    mock_decoder(monkeypatch, lambda c: refused, asked)
     monkeypatch.setattr(harness, "pipeline_for", lambda d, lang, o: lr[lang])
-    tone = (np.sin(np.arange(16000) / 5) * 8000).astype(np.int16)
+    tone = clip_with_id(4)
     clip = Clip(Path("x.wav"), "es", "well", tone)
     d = lr["es"].dictionary
     (h,) = lr["es"].hear_many([tone], ["action"])  # as `hear` of an action writes it
-    assert asked == [False] and h.unprompted is None
+    assert not asked and h.unprompted is None
     cache = harness.RecognitionCache(tmp_path, lr["es"].fingerprint)
     cache.put(f"{clip.digest}:free", h)
     cache.save()
     [(g, secs)] = harness.recognize_clips([clip], d, lr["es"].options, tmp_path,
                                           kinds=["evaluation"])  # fmt: skip
-    assert asked == [False, True] and g.unprompted is not None and secs > 0
+    assert asked == [4] and g.unprompted is not None and secs > 0
     assert g.unprompted_checked == ("action", "any", "evaluation")
     [(k, secs)] = harness.recognize_clips([clip], d, lr["es"].options, tmp_path,
                                           kinds=["evaluation"])  # fmt: skip
-    assert asked == [False, True] and k == g and secs == 0.0  # from the cache, complete
+    assert asked == [4] and k == g and secs == 0.0  # from the cache, complete
 
 
 def test_an_unscored_decoded_phrase_is_not_checked(lr):

@@ -3,6 +3,7 @@ purpose (each costs about half a second of CPU)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -73,6 +74,25 @@ def test_batched_decoding_equals_one_by_one_and_is_cached(pipelines, d, tmp_path
     fp = p.fingerprint
     assert RecognitionCache(tmp_path, fp).path.is_file()
     assert SpeechPipeline(d, "es").fingerprint != fp
+
+
+def test_the_same_pass_unprompted_decoding_is_a_recogniser_without_the_prompt(d):
+    """decode_many(again=...) decodes the clips it names once more without the prompt from
+    the same encoder output: the hypotheses of a recogniser without the prompt decoding
+    just those clips, to the bit (the encoder's rows do not depend on the batch)."""
+    from dronecoach.speech.whisper import WhisperRecognizer
+
+    rec = WhisperRecognizer(d, "es", "phrases", rescore=True)
+    bare = WhisperRecognizer(d, "es", None, rec.window)
+    xs = [stock_espeak(w, v) for w, v in (("bien", "es"), ("atrás", "es-419"), ("sube", "es"))]
+    got = rec.decode_many(xs, None, again=lambda j, h: j != 1)
+    want = bare.decode_many([xs[0], xs[2]])
+    assert [g.unprompted for g in got] == [
+        (w.text, w.nbest, w.logprob, w.no_speech) if w is not None else None
+        for w in (want[0], None, want[1])
+    ]
+    plain = rec.decode_many(xs, None)
+    assert [dataclasses.replace(g, unprompted=None) for g in got] == plain
 
 
 def test_listen_cli_names_the_command_with_a_confidence(tmp_path):

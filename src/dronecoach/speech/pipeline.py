@@ -242,10 +242,14 @@ class SpeechPipeline:
             else:
                 loud.append(i)
         if self.options.resolved == "whisper":
-            got = self.recognizer.decode_many([xs[i] for i in loud], self.shortlist)
-            got = self._unprompted_where_copied(
-                [xs[i] for i in loud], got, [judged[i] for i in loud], fresh=True
-            )
+            kinds_of = [self._kinds_to_check(None, judged[i]) for i in loud]
+            again = None
+            if self._unprompted_route:  # a copy it refuses: decoded again in the same pass
+                again = lambda j, h: self._refused_as_copy(h, kinds_of[j])  # noqa: E731
+            got = self.recognizer.decode_many([xs[i] for i in loud], self.shortlist, again)
+            if self._unprompted_route:
+                got = [replace(h, unprompted_checked=tuple(sorted(kinds_of[j])))
+                       for j, h in enumerate(got)]  # fmt: skip
             for i, h in zip(loud, got, strict=True):
                 out[i] = h
         else:
@@ -349,48 +353,49 @@ class SpeechPipeline:
         whose check had not looked at one of those kinds gets it now (and, where it refuses
         a copy, its decoding without the prompt), as `hear_many` would have. Unchanged
         where nothing is missing (a hypothesis that records no checked kinds is complete)."""
-        return self._unprompted_where_copied(
-            [self.check(c) for c in clips], hyps, judged, fresh=False
-        )
+        if not self._unprompted_route:
+            return hyps
+        out, need = list(hyps), []
+        for j, h in enumerate(hyps):
+            if h.unprompted_checked is None:
+                continue  # recorded before kinds were: every kind was looked at
+            todo = self._kinds_to_check(h, judged[j])
+            if not todo:
+                continue
+            out[j] = replace(h, unprompted_checked=tuple(sorted({*h.unprompted_checked, *todo})))
+            if self._refused_as_copy(h, todo):
+                need.append(j)
+        if need:
+            xs = [self.check(clips[j]) for j in need]
+            for j, h in zip(need, self._unprompted_recognizer.decode_many(xs), strict=True):
+                out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
+        return out
 
-    def _unprompted_where_copied(
-        self,
-        xs: list[np.ndarray],
-        hyps: list[Hypothesis],
-        judged: list[frozenset[str | None]],
-        fresh: bool,
-    ) -> list[Hypothesis]:
-        """Each clip whose decoded phrase the second check refuses as copied from the prompt
-        (judged as one of `judged[j]`, at any threshold) decoded again without the prompt,
-        kept in `Hypothesis.unprompted`, the kinds looked at in `unprompted_checked`
-        (languages in `whisper.UNPROMPTED`). Only the kinds a clip is judged as: judging a
-        clip as the other kind makes most of them look copied at threshold 0 (67 of 117
-        Spanish tuning clips against 9 as their own kind or no kind)."""
+    @cached_property
+    def _unprompted_route(self) -> bool:
+        """Whether a refused copy is decoded again without the prompt (languages in
+        `whisper.UNPROMPTED`, with the rescoring and its second check)."""
         from dronecoach.speech.whisper import UNPROMPTED
 
         rec = self.recognizer
-        if self.lang not in UNPROMPTED or not (getattr(rec, "rescore", False) and rec.check_size):
-            return hyps
+        return self.lang in UNPROMPTED and bool(getattr(rec, "rescore", False) and rec.check_size)
+
+    @staticmethod
+    def _kinds_to_check(h: Hypothesis | None, judged: frozenset[str | None]) -> set[str]:
+        """The kinds (`ANY` for no kind) of `judged` that `h`'s copy check has not looked at."""
+        done = set(h.unprompted_checked or ()) if h is not None else set()
+        return {ANY if k is None else k for k in judged} - done
+
+    def _refused_as_copy(self, h: Hypothesis, kinds: set[str]) -> bool:
+        """Whether a judgement of `h` as one of `kinds`, at threshold 0 (so at any
+        threshold), is the second check's refusal of a copy, with no unprompted decoding yet.
+        Only the kinds a clip is judged as: as the other kind most clips look copied at
+        threshold 0 (67 of 117 Spanish tuning clips, against 9 as their own kind or none)."""
         judge = self._at_threshold_zero
-        out, need = list(hyps), []
-        for j, h in enumerate(hyps):
-            if not fresh and h.unprompted_checked is None:
-                continue  # recorded before kinds were: every kind was looked at
-            done = set(h.unprompted_checked or ())
-            todo = {ANY if k is None else k for k in judged[j]} - done
-            if not todo:
-                continue
-            out[j] = replace(h, unprompted_checked=tuple(sorted(done | todo)))
-            if h.unprompted is None and any(
-                judge._judge_free(h, None if k == ANY else k, fallback=False).reason_is_copy
-                for k in todo
-            ):
-                need.append(j)
-        if need:
-            again = self._unprompted_recognizer.decode_many([xs[j] for j in need])
-            for j, h in zip(need, again, strict=True):
-                out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
-        return out
+        return h.unprompted is None and any(
+            judge._judge_free(h, None if k == ANY else k, fallback=False).reason_is_copy
+            for k in kinds
+        )
 
     @cached_property
     def _at_threshold_zero(self) -> SpeechPipeline:

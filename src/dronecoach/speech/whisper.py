@@ -480,38 +480,48 @@ class WhisperRecognizer:
                 self._silence_scores.update(zip(g, got, strict=True))
         return [self._silence_scores[p] for p in phrases]
 
-    def decode_many(self, clips: list[np.ndarray], shortlist=None) -> list[Hypothesis]:
+    def _generate(self, e: np.ndarray, prompt: list[int], chunk: list[np.ndarray]):
+        """Hypotheses of encoder rows `e` (one per clip of `chunk`) after `prompt`."""
+        import ctranslate2
+
+        tok = self._tokenizer
+        res = self._model.model.generate(
+            ctranslate2.StorageView.from_array(np.ascontiguousarray(e)), [prompt] * len(chunk),
+            beam_size=BEAM, num_hypotheses=BEAM, max_length=len(prompt) + MAX_NEW_TOKENS,
+            return_scores=True, return_no_speech_prob=True, suppress_blank=True,
+            sampling_temperature=1.0, sampling_topk=1,
+        )  # fmt: skip
+        hyps = []
+        for c, r in zip(chunk, res, strict=True):
+            texts = [tok.decode([t for t in s if t < tok.eot]).strip() for s in r.sequences_ids]
+            score = float(r.scores[0]) if r.scores else None
+            hyps.append(
+                Hypothesis(
+                    texts[0] if texts else "", tuple(texts[1:]), self.lang,
+                    frames=len(c) // 160, logprob=score, no_speech=float(r.no_speech_prob),
+                )
+            )  # fmt: skip
+        return hyps
+
+    def decode_many(self, clips: list[np.ndarray], shortlist=None, again=None) -> list[Hypothesis]:
         """Hypotheses of many clips, BATCH at a time (same results as one by one).
         `shortlist` (with `rescore`): hypothesis -> phrases to rescore (empty: none); their
-        log-likelihood ratios go into `Hypothesis.rescored`."""
+        log-likelihood ratios go into `Hypothesis.rescored`. `again` (index, hypothesis) ->
+        bool: the clips decoded once more without the prompt (`Hypothesis.unprompted`), from
+        the same encoder output: the prompt changes only the decoder, and a clip's encoder
+        rows are the same bytes in any batch, so this is a recogniser without the prompt's
+        decoding of those clips, without a second encoder pass."""
         import dataclasses
-
-        import ctranslate2
 
         out: list[Hypothesis] = []
         prompt = self._prompt_tokens
         tok = self._tokenizer
-        model = self._model.model
+        bare = prompt[-len(tok.sot_sequence) - 1 :]  # sot, language, task, no-timestamps
         for i in range(0, len(clips), BATCH):
             chunk = clips[i : i + BATCH]
             feats = np.stack([self._features(c) for c in chunk])
             e = self._encode(feats)
-            res = model.generate(
-                ctranslate2.StorageView.from_array(e), [prompt] * len(chunk),
-                beam_size=BEAM, num_hypotheses=BEAM, max_length=len(prompt) + MAX_NEW_TOKENS,
-                return_scores=True, return_no_speech_prob=True, suppress_blank=True,
-                sampling_temperature=1.0, sampling_topk=1,
-            )  # fmt: skip
-            hyps = []
-            for c, r in zip(chunk, res, strict=True):
-                texts = [tok.decode([t for t in s if t < tok.eot]).strip() for s in r.sequences_ids]
-                score = float(r.scores[0]) if r.scores else None
-                hyps.append(
-                    Hypothesis(
-                        texts[0] if texts else "", tuple(texts[1:]), self.lang,
-                        frames=len(c) // 160, logprob=score, no_speech=float(r.no_speech_prob),
-                    )
-                )  # fmt: skip
+            hyps = self._generate(e, prompt, chunk)
             if self.rescore and shortlist is not None:
                 lists = [list(shortlist(h)) for h in hyps]
                 n = feats.shape[-1]
@@ -526,5 +536,12 @@ class WhisperRecognizer:
                     sil = self.silence_scores(ph)
                     lr = tuple((p, round(g - z, 4)) for p, g, z in zip(ph, got, sil, strict=True))
                     hyps[j] = dataclasses.replace(hyps[j], rescored=lr)
+            rows = [j for j, h in enumerate(hyps) if again is not None and again(i + j, h)]
+            if rows:
+                got = self._generate(e[rows], bare, [chunk[j] for j in rows])
+                for j, g in zip(rows, got, strict=True):
+                    hyps[j] = dataclasses.replace(
+                        hyps[j], unprompted=(g.text, g.nbest, g.logprob, g.no_speech)
+                    )
             out += hyps
         return out
