@@ -142,6 +142,11 @@ class Understanding:
         return d
 
 
+def _checked_names(kinds: frozenset[str | None]) -> set[str]:
+    """Kinds as `Hypothesis.unprompted_checked` names them (`ANY` for no kind)."""
+    return {ANY if k is None else k for k in kinds}
+
+
 def decode_audio_bytes(data: bytes, max_seconds: float = DEFAULT_MAX_SECONDS) -> np.ndarray:
     """Bytes of a sound file (WAV, FLAC, OGG, MP3, ...) -> 16 kHz mono float in [-1, 1].
 
@@ -242,7 +247,7 @@ class SpeechPipeline:
             else:
                 loud.append(i)
         if self.options.resolved == "whisper":
-            kinds_of = [self._kinds_to_check(None, judged[i]) for i in loud]
+            kinds_of = [_checked_names(judged[i]) for i in loud]
             again = None
             if self._unprompted_route:  # a copy it refuses: decoded again in the same pass
                 again = lambda j, h: self._refused_as_copy(h, kinds_of[j])  # noqa: E731
@@ -359,7 +364,7 @@ class SpeechPipeline:
         for j, h in enumerate(hyps):
             if h.unprompted_checked is None:
                 continue  # recorded before kinds were: every kind was looked at
-            todo = self._kinds_to_check(h, judged[j])
+            todo = _checked_names(judged[j]) - set(h.unprompted_checked)
             if not todo:
                 continue
             out[j] = replace(h, unprompted_checked=tuple(sorted({*h.unprompted_checked, *todo})))
@@ -379,12 +384,6 @@ class SpeechPipeline:
 
         rec = self.recognizer
         return self.lang in UNPROMPTED and bool(getattr(rec, "rescore", False) and rec.check_size)
-
-    @staticmethod
-    def _kinds_to_check(h: Hypothesis | None, judged: frozenset[str | None]) -> set[str]:
-        """The kinds (`ANY` for no kind) of `judged` that `h`'s copy check has not looked at."""
-        done = set(h.unprompted_checked or ()) if h is not None else set()
-        return {ANY if k is None else k for k in judged} - done
 
     def _refused_as_copy(self, h: Hypothesis, kinds: set[str]) -> bool:
         """Whether a judgement of `h` as one of `kinds`, at threshold 0 (so at any
