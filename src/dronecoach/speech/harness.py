@@ -129,44 +129,44 @@ def recognize_clips(
             hits.setdefault(keys[i], []).append(i)
         else:
             todo.setdefault(keys[i], []).append(i)
-    if free:  # a cached hypothesis judged as a kind its check had not looked at: now
-        for lang in dict.fromkeys(clips[ix[0]].lang for ix in hits.values()):
+
+    def batches(firsts: list[int], size: int):
+        """(language, its pipeline, up to `size` clips of it) over the clips `firsts`."""
+        for lang in dict.fromkeys(clips[i].lang for i in firsts):
             rec = pipeline_for(dictionary, lang, options)
-            mine = [ix[0] for ix in hits.values() if clips[ix[0]].lang == lang]
-            for b in range(0, len(mine), BATCH):
-                part = mine[b : b + BATCH]
-                t0 = time.process_time()
-                old = [out[i][0] for i in part]
-                new = rec.complete([clips[i].samples for i in part], old,
-                                   [judged[keys[i]] for i in part])  # fmt: skip
-                secs = (time.process_time() - t0) / len(part)
-                for i, h, hyp in zip(part, old, new, strict=True):
-                    if hyp is not h:
-                        for j in hits[keys[i]]:
-                            out[j] = (hyp, secs if j == i else 0.0)
-                        caches[lang].put(keys[i], hyp)
-    batch = BATCH if free else 1
+            mine = [i for i in firsts if clips[i].lang == lang]
+            for b in range(0, len(mine), size):
+                yield lang, rec, mine[b : b + size]
+
+    if free:  # a cached hypothesis judged as a kind its check had not looked at: now
+        for lang, rec, part in batches([ix[0] for ix in hits.values()], BATCH):
+            t0 = time.process_time()
+            old = [out[i][0] for i in part]
+            new = rec.complete([clips[i].samples for i in part], old,
+                               [judged[keys[i]] for i in part])  # fmt: skip
+            secs = (time.process_time() - t0) / len(part)
+            for i, h, hyp in zip(part, old, new, strict=True):
+                if hyp is not h:
+                    for j in hits[keys[i]]:
+                        out[j] = (hyp, secs if j == i else 0.0)
+                    caches[lang].put(keys[i], hyp)
     done = 0
     firsts = [ix[0] for ix in todo.values()]
-    for lang in dict.fromkeys(clips[i].lang for i in firsts):
-        mine = [i for i in firsts if clips[i].lang == lang]
-        rec = pipeline_for(dictionary, lang, options)
-        for b in range(0, len(mine), batch):
-            part = mine[b : b + batch]
-            t0 = time.process_time()
-            hyps = rec.hear_many([clips[i].samples for i in part], [kind[i] for i in part],
-                                 [judged[keys[i]] for i in part])  # fmt: skip
-            secs = (time.process_time() - t0) / len(part)
-            for i, hyp in zip(part, hyps, strict=True):
-                for j in todo[keys[i]]:
-                    out[j] = (hyp, secs if j == i else 0.0)
-                caches[lang].put(keys[i], hyp)
-            done += len(part)
-            if progress:
-                progress(f"decoding ({options.resolved})", done, len(firsts))
-            if done // 200 != (done - len(part)) // 200:
-                for c in caches.values():
-                    c.save()
+    for lang, rec, part in batches(firsts, BATCH if free else 1):
+        t0 = time.process_time()
+        hyps = rec.hear_many([clips[i].samples for i in part], [kind[i] for i in part],
+                             [judged[keys[i]] for i in part])  # fmt: skip
+        secs = (time.process_time() - t0) / len(part)
+        for i, hyp in zip(part, hyps, strict=True):
+            for j in todo[keys[i]]:
+                out[j] = (hyp, secs if j == i else 0.0)
+            caches[lang].put(keys[i], hyp)
+        done += len(part)
+        if progress:
+            progress(f"decoding ({options.resolved})", done, len(firsts))
+        if done // 200 != (done - len(part)) // 200:
+            for c in caches.values():
+                c.save()
     for c in caches.values():
         c.save()
     return [o for o in out if o is not None]

@@ -389,6 +389,12 @@ class WhisperRecognizer:
             out += [tok.sot_prev, *tok.encode(" " + self._prompt_text.strip())]
         return [*out, *tok.sot_sequence, tok.no_timestamps]
 
+    @cached_property
+    def _start_tokens(self) -> list[int]:
+        """The decoder's start without the prompt: sot, language, task, no-timestamps (what
+        a recogniser without the prompt starts from)."""
+        return self._prompt_tokens[-len(self._tokenizer.sot_sequence) - 1 :]
+
     def _features(self, samples: np.ndarray) -> np.ndarray:
         """Log-mel frames of the clip zero-padded (in audio) to the window, as Whisper's own
         pre-processing pads a short segment."""
@@ -441,9 +447,8 @@ class WhisperRecognizer:
 
         if not phrases:
             return []
-        prompt = self._prompt_tokens  # (sets the tokenizer)
+        start = self._start_tokens
         tok = self._tokenizer
-        start = prompt[-len(tok.sot_sequence) - 1 :]  # sot, language, task, no-timestamps
         tokens = [tok.encode(phrase_text(p)) for p in phrases]
         out: list[float] = []
         for i in range(0, len(phrases), ALIGN_ROWS):
@@ -515,8 +520,6 @@ class WhisperRecognizer:
 
         out: list[Hypothesis] = []
         prompt = self._prompt_tokens
-        tok = self._tokenizer
-        bare = prompt[-len(tok.sot_sequence) - 1 :]  # sot, language, task, no-timestamps
         for i in range(0, len(clips), BATCH):
             chunk = clips[i : i + BATCH]
             feats = np.stack([self._features(c) for c in chunk])
@@ -538,7 +541,7 @@ class WhisperRecognizer:
                     hyps[j] = dataclasses.replace(hyps[j], rescored=lr)
             rows = [j for j, h in enumerate(hyps) if again is not None and again(i + j, h)]
             if rows:
-                got = self._generate(e[rows], bare, [chunk[j] for j in rows])
+                got = self._generate(e[rows], self._start_tokens, [chunk[j] for j in rows])
                 for j, g in zip(rows, got, strict=True):
                     hyps[j] = dataclasses.replace(
                         hyps[j], unprompted=(g.text, g.nbest, g.logprob, g.no_speech)
