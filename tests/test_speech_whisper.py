@@ -51,6 +51,62 @@ def test_the_obvious_clip_is_heard_in_both_languages(pipelines):
     assert [u.command for u in got] == ["left", "very_bad"], got
 
 
+def test_a_clip_cut_tight_is_heard_after_its_lead_in(d, monkeypatch):
+    """espeak-ng's file starts with the word; Whisper hears it after LEAD_SECONDS of
+    silence (twelfth pass). Rates 150/200, not the reported obvious set's. Without the
+    lead-in these clips are heard worse (rejected here on the pinned path)."""
+    from dronecoach.speech import whisper
+
+    said = {"en": [("up", "en-us", 150, "up"), ("bad", "en", 200, "bad")],
+            "es": [("abajo", "es-419", 200, "down")]}  # fmt: skip
+    clips = {lg: [(stock_espeak(w, v, r), c) for w, v, r, c in xs] for lg, xs in said.items()}
+
+    def heard(mode):
+        monkeypatch.setattr(whisper, "LEAD_MODE", mode)
+        return [
+            SpeechPipeline(d, lg, PipelineOptions(recognizer="auto")).understand(x).command == c
+            for lg, xs in clips.items()
+            for x, c in xs
+        ]
+
+    assert heard("top-up") == [True, True, True]
+    assert not all(heard("off"))
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.integers(0, 9000),  # digital silence before the sound
+    st.integers(0, 40000),  # the sound's length
+    st.sampled_from(["top-up", "always", "off"]),
+    st.sampled_from([np.int16, np.float32]),
+    st.floats(1.0, 10.0),
+)
+def test_the_lead_in_only_adds_silence_before_the_clip_within_the_window(
+    before, n, mode, dtype, window
+):
+    from dronecoach.speech import whisper
+
+    rng = np.random.default_rng(n)
+    sound = (rng.uniform(-1, 1, n) * (3000 if dtype == np.int16 else 0.1)).astype(dtype)
+    x = np.concatenate([np.zeros(before, dtype), sound])
+    old = whisper.LEAD_MODE
+    whisper.LEAD_MODE = mode
+    try:
+        y = whisper.lead_in(x, window)
+    finally:
+        whisper.LEAD_MODE = old
+    added = len(y) - len(x)
+    assert y.dtype == x.dtype and added >= 0
+    assert np.array_equal(y[added:], x) and not y[:added].any()
+    assert len(y) <= max(len(x), int(window * 16000))
+    want = int(whisper.LEAD_SECONDS * 16000)
+    if mode == "off" or (mode == "top-up" and before >= want) or len(x) >= window * 16000:
+        assert added == 0  # a padded clip is heard exactly as before
+    elif mode == "top-up" and n >= 160 and before % 160 == 0:
+        # the sound starts on a frame: it is topped up to LEAD_SECONDS (or to the window)
+        assert added == min(want - before, int(window * 16000) - len(x))
+
+
 def test_out_of_domain_speech_is_rejected_with_a_reason(pipelines):
     u = pipelines["en"].understand(stock_espeak("where is the kitchen", "en-us"))
     assert u.command is None and "confidence" in u.reason and u.text
@@ -343,6 +399,7 @@ import hashlib
 import numpy as np
 from dronecoach.speech import whisper
 from dronecoach.speech.dictionary import load_dictionary
+whisper.LEAD_MODE = "off"  # the kernels' bytes as recorded (before the lead-in existed)
 x = np.random.default_rng(2022).integers(-3000, 3000, 32000).astype(np.int16)
 r = whisper.WhisperRecognizer(load_dictionary(), "es", "phrases")
 f = r._features(x)

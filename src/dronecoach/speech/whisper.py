@@ -61,6 +61,16 @@ THREADS = 2
 # fixed groups, and ALIGN_ROWS is part of a rescoring recogniser's fingerprint.
 ENCODE_ROWS = 4
 ALIGN_ROWS = 8
+# Silence before the speech (twelfth pass, docs/voice.md): a clip whose speech starts at its
+# first sample (what `espeak-ng -w x.wav` writes, a recording cut tight) is heard far worse
+# than the same words after a pause; on the tuning corpus cut to its speech (40 dB, every 2nd
+# clip) correct fell 93.2 -> 84.6 % (en) and 92.3 -> 83.8 % (es), and 0.15-0.6 s of digital
+# silence before it gave most of that back. LEAD_MODE "top-up" adds what a clip lacks of
+# LEAD_SECONDS before its first frame within LEAD_DB of its loudest; "always" adds
+# LEAD_SECONDS to every clip; "off" adds nothing. Never past the window.
+LEAD_SECONDS = 0.3
+LEAD_MODE = "top-up"
+LEAD_DB = 30.0
 DECODE_VERSION = 2  # bump when what is decoded or stored changes (invalidates caches); 2: log_mel
 # Initial prompt: None (plain transcription), "phrases" (the dictionary's phrases of the
 # language listed before the clip, which primes the model towards them), "names" (only each
@@ -300,6 +310,32 @@ def log_mel(x: np.ndarray, frames: int) -> np.ndarray:
     return (spec + 4.0) / 4.0
 
 
+def onset(x: np.ndarray, db: float = LEAD_DB) -> int:
+    """Samples before the first 10 ms frame within `db` of the clip's loudest (0 for a clip
+    shorter than a frame or digital silence)."""
+    n = len(x) // HOP
+    if n == 0:
+        return 0
+    f = np.asarray(x[: n * HOP], np.float64).reshape(n, HOP)
+    power = np.mean(f * f, axis=1)
+    if power.max() <= 0:
+        return 0
+    return int(np.argmax(power >= power.max() * 10 ** (-db / 10))) * HOP
+
+
+def lead_in(x: np.ndarray, window: float) -> np.ndarray:
+    """`x` with the digital silence before it that LEAD_MODE asks for, within the window."""
+    if LEAD_MODE == "off":
+        return x
+    want = int(LEAD_SECONDS * 16000)
+    if LEAD_MODE == "top-up":
+        want -= onset(x)
+    want = min(want, int(window * 16000) - len(x))
+    if want <= 0:
+        return x
+    return np.concatenate([np.zeros(want, np.asarray(x).dtype), x])
+
+
 class WhisperRecognizer:
     """One language's free transcription with Whisper base; `decode` is deterministic."""
 
@@ -333,6 +369,8 @@ class WhisperRecognizer:
             f"{self.lang} beam{BEAM} max{MAX_NEW_TOKENS} window{self.window:g} "
             f"prompt={self.prompt} v{DECODE_VERSION} {cpu_path()}".encode()
         )
+        if LEAD_MODE != "off":
+            h.update(f" lead {LEAD_MODE} {LEAD_SECONDS:g} s {LEAD_DB:g} dB".encode())
         if self.prompt:
             h.update(self._prompt_text.encode())
         if self.rescore:  # the gate uses the confidence weights: they decide what is scored
@@ -520,6 +558,7 @@ class WhisperRecognizer:
 
         out: list[Hypothesis] = []
         prompt = self._prompt_tokens
+        clips = [lead_in(c, self.window) for c in clips]
         for i in range(0, len(clips), BATCH):
             chunk = clips[i : i + BATCH]
             feats = np.stack([self._features(c) for c in chunk])
