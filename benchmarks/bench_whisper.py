@@ -8,6 +8,8 @@
     python benchmarks/bench_whisper.py --breakdown --lang en   # encoder vs beam search CPU
     python benchmarks/bench_whisper.py --every 4 --rescore      # likelihood-ratio rescoring:
                                      # fit LR_WEIGHTS, choose LR_BELOW, adopt or not (tuning)
+    python benchmarks/bench_whisper.py --lead off top-up always --every 2 --snr 40 20
+                                     # silence before a clip cut tight (whisper.LEAD_MODE)
 
 Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
 rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
@@ -181,6 +183,15 @@ def main() -> None:
         "call a batch, as before the eighth pass)",
     )
     ap.add_argument(
+        "--lead",
+        nargs="+",
+        choices=["off", "top-up", "always"],
+        default=None,
+        help="tuning cost (in-domain not right + false acceptance) of each whisper.LEAD_MODE "
+        "on the sets of --failures and the --snr 40 dB clips cut to their speech "
+        "(`evaluation.cut_to_speech`: the obvious clips' tuning analogue)",
+    )
+    ap.add_argument(
         "--verdicts",
         metavar="OUT",
         default=None,
@@ -222,6 +233,8 @@ def main() -> None:
         return None
     if args.verdicts:
         return verdicts(args)
+    if args.lead:
+        return lead(args)
     if args.guards:
         return guards(args)
     if args.check:
@@ -583,6 +596,46 @@ def failures(args) -> None:
         for cls, n in sorted(counts.items()):
             base = n_in if cls.startswith(("rejected", "wrong")) else n_out
             print(f"   {cls}: {n} ({100 * n / max(1, base):.1f} %)")
+
+
+def lead(args) -> None:
+    """The tuning cost of each LEAD_MODE (docs/voice.md, twelfth pass): the corpus at --snr
+    every --every-th clip, its 40 dB clips cut to their speech, and the tuning rejection +
+    near-domain sets (each clip as both kinds); shipped options, threshold 0.5."""
+    d = load_dictionary()
+    cache = default_cache_dir()
+    root = cache / f"corpus-{d.digest()}-seed0"
+    opts = PipelineOptions(recognizer="auto", threshold=0.5)
+    for lang in args.lang:
+        for snr in {*args.snr, 40.0}:
+            if not (root / snr_dir(snr) / lang).is_dir():
+                build_corpus(root, d, [lang], (snr,), 0)
+        sets = {
+            f"{snr:g} dB": load_clip_set(root / snr_dir(snr), d, [lang]).clips[:: args.every]
+            for snr in args.snr
+        }
+        sets["40 dB cut to speech"] = ev.cut_to_speech(
+            load_clip_set(root / snr_dir(40.0), d, [lang]).clips[:: args.every]
+        )
+        ood = ev.rejection_clips(lang, "tuning")[0] + ev.near_domain_clips(lang)
+        for mode in args.lead:
+            whisper.LEAD_MODE = mode
+            p = pipeline_for(d, lang, opts)
+            wrong = n = 0
+            for name, clips in sets.items():
+                hyps = recognize_clips(clips, d, opts, cache)
+                bad = sum(p.judge(h, kind_of(c.command)).command != c.command
+                          for c, (h, _) in zip(clips, hyps, strict=True))  # fmt: skip
+                wrong, n = wrong + bad, n + len(clips)
+                print(f"{lang} lead {mode}, {name}: not right {bad} of {len(clips)} "
+                      f"({100 * bad / len(clips):.1f} %)", flush=True)  # fmt: skip
+            hyps = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+            fa = sum(p.judge(h, k).command is not None
+                     for h, _ in hyps for k in ("action", "evaluation"))  # fmt: skip
+            fa_pc, nr_pc = 100 * fa / (2 * len(ood)), 100 * wrong / n
+            print(f"{lang} lead {mode}: not right {nr_pc:.1f} % + false acceptance {fa_pc:.1f} % "
+                  f"({fa} of {2 * len(ood)}) = cost {nr_pc + fa_pc:.1f}", flush=True)  # fmt: skip
+    whisper.LEAD_MODE = "top-up"
 
 
 def guards(args) -> None:

@@ -111,3 +111,17 @@ def test_a_raw_gsm_prompt_is_read_through_sox(tmp_path):
     (clip,) = sets["real human es-CO (July E. Jiménez)"][1]
     assert clip.command == "bad" and abs(len(clip.samples) - 16000) < 400
     assert np.abs(clip.samples).max() > 3000  # the tone, not silence
+
+
+def test_cut_to_speech_keeps_the_sound_and_drops_the_silence_around_it():
+    """The obvious clips' tuning analogue: a corpus clip's lead-in and tail are cut away."""
+    from pathlib import Path
+
+    from dronecoach.speech.corpus import Clip
+
+    rng = np.random.default_rng(3)
+    sound = (rng.uniform(-1, 1, 4800) * 8000).astype(np.int16)
+    quiet = (rng.uniform(-1, 1, 6400) * 2).astype(np.int16)  # a 40 dB floor's level
+    x = np.concatenate([quiet, sound, quiet[:4000]])
+    (c,) = ev.cut_to_speech([Clip(Path("a.wav"), "en", "up", x)])
+    assert np.array_equal(c.samples, sound) and c.command == "up"

@@ -30,7 +30,7 @@ import os
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -350,6 +350,18 @@ NEW_OOD: dict[str, tuple[str, ...]] = {
            "apaga la luz", "hace frío afuera", "léeme un cuento", "cómo te llamas",
            "hasta mañana", "feliz cumpleaños"),
 }  # fmt: skip
+
+
+def cut_to_speech(clips: list[Clip]) -> list[Clip]:
+    """The clips cut to their sound: from the first to the last 10 ms frame within
+    `whisper.LEAD_DB` of the loudest (the obvious clips' tuning analogue: a word with no
+    silence around it, as `espeak-ng -w` writes it)."""
+    from dronecoach.speech.whisper import onset
+
+    def cut(x: np.ndarray) -> np.ndarray:
+        return x[onset(x) : len(x) - onset(x[::-1])]
+
+    return [replace(c, samples=cut(c.samples)) for c in clips]
 
 
 def stock_espeak(text: str, voice: str, rate: int = 175) -> np.ndarray:
