@@ -620,6 +620,7 @@ def lead(args) -> None:
         ood = ev.rejection_clips(lang, "tuning")[0] + ev.near_domain_clips(lang)
         for mode in args.lead:
             whisper.LEAD_MODE = mode
+            harness._DECODERS.clear()  # a recogniser's fingerprint names its lead-in
             p = pipeline_for(d, lang, opts)
             wrong = n = 0
             for name, clips in sets.items():
