@@ -107,6 +107,39 @@ def test_the_lead_in_only_adds_silence_before_the_clip_within_the_window(
         assert added == min(want - before, int(window * 16000) - len(x))
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 150000), st.integers(1, 60), st.integers(0, 80000), st.floats(2.0, 10.0))
+def test_a_long_clip_keeps_its_sound_within_the_window(before, frames, after, window):
+    """A word after a long pause in a clip longer than the window: the quiet around it is cut
+    to LEAD_SECONDS, so the whole sound is in the window (where it fits) and nothing else of
+    the clip is lost."""
+    from dronecoach.speech import whisper
+
+    sound = (np.random.default_rng(frames).uniform(-1, 1, frames * 160) * 3000).astype(np.int16)
+    sound[:160] = sound[-160:] = 3000  # loud first and last frames: the sound's exact edges
+    x = np.concatenate([np.zeros(before, np.int16), sound, np.zeros(after, np.int16)])
+    y = whisper.lead_in(x, window)
+    size, lead = int(window * 16000), int(whisper.LEAD_SECONDS * 16000)
+    at = int(np.argmax(y != 0))  # the sound's first sample (its first frame is loud)
+    assert np.array_equal(y[at : at + len(sound)], sound)  # the sound whole, in one piece
+    assert not y[:at].any() and not y[at + len(sound) :].any()  # only silence around it
+    tail = len(y) - at - len(sound)
+    if len(x) <= size:
+        assert at >= min(before, lead) and len(y) <= max(len(x), size)
+    else:  # cut to LEAD_SECONDS around the sound (to within the frame its edge is in)
+        assert lead <= at < lead + 160 and min(after, lead) <= tail < min(after, lead) + 160
+    if len(sound) + 2 * lead <= size:
+        assert at + len(sound) <= size  # the sound is heard whole
+
+
+def test_a_word_after_a_long_pause_is_heard_in_spanish(pipelines):
+    """7 s of silence, then "derecha": Spanish's window is 6 s, so before the clip was cut to
+    its sound the word fell outside what the encoder hears."""
+    x = np.concatenate([np.zeros(7 * 16000, np.int16), stock_espeak("derecha", "es", 150)])
+    u = pipelines["es"].understand(x)
+    assert u.command == "right" and u.confidence >= 0.5, u
+
+
 def test_out_of_domain_speech_is_rejected_with_a_reason(pipelines):
     u = pipelines["en"].understand(stock_espeak("where is the kitchen", "en-us"))
     assert u.command is None and "confidence" in u.reason and u.text

@@ -359,7 +359,8 @@ def cut_to_speech(clips: list[Clip]) -> list[Clip]:
     from dronecoach.speech.whisper import onset
 
     def cut(x: np.ndarray) -> np.ndarray:
-        return x[onset(x) : len(x) - onset(x[::-1])]
+        start = onset(x)
+        return x if start == len(x) else x[start : len(x) - onset(x[::-1])]
 
     return [replace(c, samples=cut(c.samples)) for c in clips]
 

@@ -67,7 +67,8 @@ ALIGN_ROWS = 8
 # clip) correct fell 93.2 -> 84.6 % (en) and 92.3 -> 83.8 % (es), and 0.15-0.6 s of digital
 # silence before it gave most of that back. LEAD_MODE "top-up" adds what a clip lacks of
 # LEAD_SECONDS before its first frame within LEAD_DB of its loudest; "always" adds
-# LEAD_SECONDS to every clip; "off" adds nothing. Never past the window.
+# LEAD_SECONDS to every clip; "off" adds nothing. Never past the window; a clip longer than
+# the window is first cut to its sound and LEAD_SECONDS around it (`lead_in`).
 LEAD_SECONDS = 0.3
 LEAD_MODE = "top-up"
 LEAD_DB = 30.0
@@ -310,27 +311,34 @@ def log_mel(x: np.ndarray, frames: int) -> np.ndarray:
     return (spec + 4.0) / 4.0
 
 
-def onset(x: np.ndarray, db: float = LEAD_DB) -> int:
-    """Samples before the first 10 ms frame within `db` of the clip's loudest (0 for a clip
-    shorter than a frame or digital silence)."""
+def onset(x: np.ndarray, db: float | None = None) -> int:
+    """Samples before the first 10 ms frame within `db` (LEAD_DB) of the clip's loudest
+    (`len(x)` where no frame holds any sound: digital silence or a clip shorter than a frame)."""
+    db = LEAD_DB if db is None else db
     n = len(x) // HOP
-    if n == 0:
-        return 0
     f = np.asarray(x[: n * HOP], np.float64).reshape(n, HOP)
     power = np.mean(f * f, axis=1)
-    if power.max() <= 0:
-        return 0
+    if n == 0 or power.max() <= 0:
+        return len(x)
     return int(np.argmax(power >= power.max() * 10 ** (-db / 10))) * HOP
 
 
 def lead_in(x: np.ndarray, window: float) -> np.ndarray:
-    """`x` with the digital silence before it that LEAD_MODE asks for, within the window."""
+    """`x` with the digital silence before it that LEAD_MODE asks for, within the window. A
+    clip longer than the window first loses the quiet before and after its sound beyond
+    LEAD_SECONDS each: the encoder hears only the window (Spanish's is 6 s of the 10 s an
+    utterance may last), so a word after a long pause would otherwise not be heard at all."""
     if LEAD_MODE == "off":
         return x
-    want = int(LEAD_SECONDS * 16000)
-    if LEAD_MODE == "top-up":
-        want -= onset(x)
-    want = min(want, int(window * 16000) - len(x))
+    lead, size = int(LEAD_SECONDS * 16000), int(window * 16000)
+    start = onset(x)
+    if start == len(x):
+        return x  # no sound to put anywhere
+    if len(x) > size:
+        x = x[max(0, start - lead) : len(x) - max(0, onset(x[::-1]) - lead)]
+        start = min(start, lead)
+    want = lead - start if LEAD_MODE == "top-up" else lead
+    want = min(want, size - len(x))
     if want <= 0:
         return x
     return np.concatenate([np.zeros(want, np.asarray(x).dtype), x])
@@ -370,7 +378,7 @@ class WhisperRecognizer:
             f"prompt={self.prompt} v{DECODE_VERSION} {cpu_path()}".encode()
         )
         if LEAD_MODE != "off":
-            h.update(f" lead {LEAD_MODE} {LEAD_SECONDS:g} s {LEAD_DB:g} dB".encode())
+            h.update(f" lead {LEAD_MODE} {LEAD_SECONDS:g} s {LEAD_DB:g} dB fit".encode())
         if self.prompt:
             h.update(self._prompt_text.encode())
         if self.rescore:  # the gate uses the confidence weights: they decide what is scored
