@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from dronecoach.speech import confidence as conf
@@ -89,6 +89,7 @@ def test_the_lead_in_only_adds_silence_before_the_clip_within_the_window(
     rng = np.random.default_rng(n)
     sound = (rng.uniform(-1, 1, n) * (3000 if dtype == np.int16 else 0.1)).astype(dtype)
     x = np.concatenate([np.zeros(before, dtype), sound])
+    assume(len(x) <= window * 16000)  # a longer clip is cut first: the next test
     old = whisper.LEAD_MODE
     whisper.LEAD_MODE = mode
     try:
@@ -100,7 +101,7 @@ def test_the_lead_in_only_adds_silence_before_the_clip_within_the_window(
     assert np.array_equal(y[added:], x) and not y[:added].any()
     assert len(y) <= max(len(x), int(window * 16000))
     want = int(whisper.LEAD_SECONDS * 16000)
-    if mode == "off" or (mode == "top-up" and before >= want) or len(x) >= window * 16000:
+    if mode == "off" or (mode == "top-up" and before >= want) or len(x) == int(window * 16000):
         assert added == 0  # a padded clip is heard exactly as before
     elif mode == "top-up" and n >= 160 and before % 160 == 0:
         # the sound starts on a frame: it is topped up to LEAD_SECONDS (or to the window)
