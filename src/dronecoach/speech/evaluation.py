@@ -356,11 +356,11 @@ def cut_to_speech(clips: list[Clip]) -> list[Clip]:
     """The clips cut to their sound: from the first to the last 10 ms frame within
     `whisper.LEAD_DB` of the loudest (the obvious clips' tuning analogue: a word with no
     silence around it, as `espeak-ng -w` writes it)."""
-    from dronecoach.speech.whisper import onset
+    from dronecoach.speech.whisper import sound_span
 
     def cut(x: np.ndarray) -> np.ndarray:
-        start = onset(x)
-        return x if start == len(x) else x[start : len(x) - onset(x[::-1])]
+        span = sound_span(x)
+        return x if span is None else x[span[0] : span[1]]
 
     return [replace(c, samples=cut(c.samples)) for c in clips]
 

@@ -323,6 +323,13 @@ def onset(x: np.ndarray, db: float | None = None) -> int:
     return int(np.argmax(power >= power.max() * 10 ** (-db / 10))) * HOP
 
 
+def sound_span(x: np.ndarray) -> tuple[int, int] | None:
+    """(first, end) sample of the clip's sound: its first to its last 10 ms frame within
+    LEAD_DB of its loudest (None where it has none)."""
+    start = onset(x)
+    return None if start == len(x) else (start, len(x) - onset(x[::-1]))
+
+
 def lead_in(x: np.ndarray, window: float) -> np.ndarray:
     """`x` with the digital silence before it that LEAD_MODE asks for, within the window. A
     clip longer than the window first loses the quiet before and after its sound beyond
@@ -331,11 +338,12 @@ def lead_in(x: np.ndarray, window: float) -> np.ndarray:
     if LEAD_MODE == "off":
         return x
     lead, size = int(LEAD_SECONDS * 16000), int(window * 16000)
-    start = onset(x)
-    if start == len(x):
+    span = sound_span(x)
+    if span is None:
         return x  # no sound to put anywhere
+    start, end = span
     if len(x) > size:
-        x = x[max(0, start - lead) : len(x) - max(0, onset(x[::-1]) - lead)]
+        x = x[max(0, start - lead) : end + lead]
         start = min(start, lead)
     want = lead - start if LEAD_MODE == "top-up" else lead
     want = min(want, size - len(x))
