@@ -133,6 +133,9 @@ def test_buttons_and_keys_advise_the_drone(playwright, server):
         httpx.post(f"{base}/api/control", json={"speed": 1000}, headers=AUTH)
         page.keyboard.press(" ")
         wait_state(base, lambda s: s["episode"] >= 3 and s["step"] > 12, timeout=20)
+        # Space toggles what the page shows: press it once the page knows it runs (its state
+        # can lag the server's, and a stale "paused" would make it resume again).
+        expect(page.locator("#pause")).to_contain_text("Pause")
         page.keyboard.press(" ")
         s = wait_state(base, lambda s: s["paused"])
         expect(page.locator("#pause")).to_contain_text("Resume")

@@ -152,6 +152,9 @@ def test_buttons_and_keys_advise_the_flying_dqn_in_chromium(tmp_path):
             httpx.post(f"{base}/api/control", json={"speed": 1000}, headers=auth)
             page.keyboard.press(" ")
             wait_for(lambda: state(base)["episode"] >= 1, timeout=60)
+            # Space toggles what the page shows: press it once the page knows it runs (its
+            # state can lag the server's, and a stale "paused" would make it resume again).
+            sync_api.expect(page.locator("#pause")).to_contain_text("Pause")
             page.keyboard.press(" ")
             wait_for(lambda: state(base)["paused"])
             sync_api.expect(page.locator("#pause")).to_contain_text("Resume")
