@@ -311,16 +311,15 @@ def log_mel(x: np.ndarray, frames: int) -> np.ndarray:
     return (spec + 4.0) / 4.0
 
 
-def onset(x: np.ndarray, db: float | None = None) -> int:
-    """Samples before the first 10 ms frame within `db` (LEAD_DB) of the clip's loudest
-    (`len(x)` where no frame holds any sound: digital silence or a clip shorter than a frame)."""
-    db = LEAD_DB if db is None else db
+def onset(x: np.ndarray) -> int:
+    """Samples before the first 10 ms frame within LEAD_DB of the clip's loudest (`len(x)`
+    where no frame holds any sound: digital silence or a clip shorter than a frame)."""
     n = len(x) // HOP
     f = np.asarray(x[: n * HOP], np.float64).reshape(n, HOP)
     power = np.mean(f * f, axis=1)
     if n == 0 or power.max() <= 0:
         return len(x)
-    return int(np.argmax(power >= power.max() * 10 ** (-db / 10))) * HOP
+    return int(np.argmax(power >= power.max() * 10 ** (-LEAD_DB / 10))) * HOP
 
 
 def sound_span(x: np.ndarray) -> tuple[int, int] | None:
