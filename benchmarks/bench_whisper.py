@@ -10,6 +10,12 @@
                                      # fit LR_WEIGHTS, choose LR_BELOW, adopt or not (tuning)
     python benchmarks/bench_whisper.py --lead off top-up always --every 2 --snr 40 20
                                      # silence before a clip cut tight (whisper.LEAD_MODE)
+    python benchmarks/bench_whisper.py --no-repeat 0 2 3 --every 2 --snr 40 20
+                                     # no repeated n-gram (whisper.NO_REPEAT_NGRAM)
+    python benchmarks/bench_whisper.py --slow off 17/16 9/8 6/5 4/3 3/2 --every 2 --snr 40 20
+                                     # the second look, slowed (whisper.SLOW)
+    python benchmarks/bench_whisper.py --slow-floor 0 0.6 0.7 0.8 0.9 --every 2 --snr 40 20
+                                     # the confidence it needs (whisper.SLOW_FLOOR)
 
 Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
 rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
@@ -192,6 +198,30 @@ def main() -> None:
         "(`evaluation.cut_to_speech`: the obvious clips' tuning analogue)",
     )
     ap.add_argument(
+        "--no-repeat",
+        nargs="+",
+        type=int,
+        default=None,
+        metavar="N",
+        help="tuning cost, as --lead's, of each whisper.NO_REPEAT_NGRAM (0: off)",
+    )
+    ap.add_argument(
+        "--slow",
+        nargs="+",
+        default=None,
+        metavar="UP/DOWN",
+        help="tuning cost, as --lead's, of the second look at each whisper.SLOW ratio of the "
+        "language (off: none)",
+    )
+    ap.add_argument(
+        "--slow-floor",
+        nargs="+",
+        type=float,
+        default=None,
+        metavar="C",
+        help="tuning cost, as --lead's, of each whisper.SLOW_FLOOR of the language",
+    )
+    ap.add_argument(
         "--verdicts",
         metavar="OUT",
         default=None,
@@ -234,7 +264,13 @@ def main() -> None:
     if args.verdicts:
         return verdicts(args)
     if args.lead:
-        return lead(args)
+        return tuning_cost(args, "LEAD_MODE", args.lead)
+    if args.no_repeat:
+        return tuning_cost(args, "NO_REPEAT_NGRAM", args.no_repeat)
+    if args.slow:
+        return tuning_cost(args, "SLOW", args.slow)
+    if args.slow_floor:
+        return tuning_cost(args, "SLOW_FLOOR", args.slow_floor)
     if args.guards:
         return guards(args)
     if args.check:
@@ -598,10 +634,11 @@ def failures(args) -> None:
             print(f"   {cls}: {n} ({100 * n / max(1, base):.1f} %)")
 
 
-def lead(args) -> None:
-    """The tuning cost of each LEAD_MODE (docs/voice.md, twelfth pass): the corpus at --snr
-    every --every-th clip, its 40 dB clips cut to their speech, and the tuning rejection +
-    near-domain sets (each clip as both kinds); shipped options, threshold 0.5."""
+def tuning_cost(args, name: str, values: list) -> None:
+    """The tuning cost of each value of the decoding setting `whisper.<name>` (LEAD_MODE:
+    docs/voice.md, twelfth pass): the corpus at --snr every --every-th clip, its 40 dB clips
+    cut to their speech, and the tuning rejection + near-domain sets (each clip as both
+    kinds); shipped options, threshold 0.5. Both settings are in the fingerprint."""
     d = load_dictionary()
     cache = default_cache_dir()
     root = cache / f"corpus-{d.digest()}-seed0"
@@ -618,25 +655,35 @@ def lead(args) -> None:
             load_clip_set(root / snr_dir(40.0), d, [lang]).clips[:: args.every]
         )
         ood = ev.rejection_clips(lang, "tuning")[0] + ev.near_domain_clips(lang)
-        for mode in args.lead:
-            whisper.LEAD_MODE = mode
-            harness._DECODERS.clear()  # a recogniser's fingerprint names its lead-in
+        shipped = getattr(whisper, name)
+        for mode in values:
+            if name == "SLOW":  # per language: "off" or "up/down"
+                ratio = {} if mode == "off" else {lang: tuple(map(int, mode.split("/")))}
+                setattr(whisper, name, {k: v for k, v in shipped.items() if k != lang} | ratio)
+            elif name == "SLOW_FLOOR":  # per language
+                setattr(whisper, name, shipped | {lang: mode})
+            else:
+                setattr(whisper, name, mode)
+            harness._DECODERS.clear()  # a recogniser's fingerprint names the setting
             p = pipeline_for(d, lang, opts)
             wrong = n = 0
-            for name, clips in sets.items():
+            label = f"{name} {mode}"
+            for set_name, clips in sets.items():
                 hyps = recognize_clips(clips, d, opts, cache)
                 bad = sum(p.judge(h, kind_of(c.command)).command != c.command
                           for c, (h, _) in zip(clips, hyps, strict=True))  # fmt: skip
                 wrong, n = wrong + bad, n + len(clips)
-                print(f"{lang} lead {mode}, {name}: not right {bad} of {len(clips)} "
+                print(f"{lang} {label}, {set_name}: not right {bad} of {len(clips)} "
                       f"({100 * bad / len(clips):.1f} %)", flush=True)  # fmt: skip
-            hyps = recognize_clips(ood, d, opts, cache, kinds=["action"] * len(ood))
+            # Each clip as both kinds, so its re-decodes look at both (`Hypothesis.checked`).
+            both, kinds = [c for c in ood for _ in (0, 1)], ["action", "evaluation"] * len(ood)
+            hyps = recognize_clips(both, d, opts, cache, kinds=kinds)
             fa = sum(p.judge(h, k).command is not None
-                     for h, _ in hyps for k in ("action", "evaluation"))  # fmt: skip
+                     for (h, _), k in zip(hyps, kinds, strict=True))  # fmt: skip
             fa_pc, nr_pc = 100 * fa / (2 * len(ood)), 100 * wrong / n
-            print(f"{lang} lead {mode}: not right {nr_pc:.1f} % + false acceptance {fa_pc:.1f} % "
+            print(f"{lang} {label}: not right {nr_pc:.1f} % + false acceptance {fa_pc:.1f} % "
                   f"({fa} of {2 * len(ood)}) = cost {nr_pc + fa_pc:.1f}", flush=True)  # fmt: skip
-    whisper.LEAD_MODE = "top-up"
+        setattr(whisper, name, shipped)
 
 
 def guards(args) -> None:
@@ -836,8 +883,11 @@ def rescore_cost(langs: list[str]) -> None:
                 out = recognize_clips(both, d, opts, None, kinds=kinds)
                 ms = 1000 * (time.process_time() - t) / len(both)
                 n = sum(bool(h.rescored) for h, _ in out)
+                slow = sum(h.slowed is not None for h, _ in out[: len(clips)])
+                cmd_ms = 1000 * sum(s for _, s in out[: len(clips)]) / len(clips)
                 print(f"{lang} rescore={mode} round {rep + 1}: {len(clips)} tuning + {len(ood)} "
-                      f"rejection clips, {ms:.0f} ms CPU per clip, {n} rescored", flush=True)  # fmt: skip
+                      f"rejection clips, {ms:.0f} ms CPU per clip, {n} rescored; the command "
+                      f"clips alone {cmd_ms:.0f} ms ({slow} heard again slowed)", flush=True)  # fmt: skip
 
 
 VERDICT_THRESHOLDS = (0.0, 0.5)  # the report's (curves from threshold 0) and the default

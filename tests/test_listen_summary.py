@@ -20,7 +20,7 @@ def test_listen_prints_accuracy_per_command(capsys):
 
 def test_listen_suggests_lang_for_spanish_clips_heard_as_english(tmp_path, capsys):
     root = small_corpus()
-    for cmd in ("forward", "left"):  # outside LANG/COMMAND/: heard with the default, en
+    for cmd in ("forward", "turn_left"):  # outside LANG/COMMAND/: heard with the default, en
         shutil.copy(root / "es" / cmd / "es1-t1.wav", tmp_path / f"{cmd}.wav")
     assert run_cli(["listen", str(tmp_path)]) == 0
     captured = capsys.readouterr()

@@ -17,7 +17,7 @@ def test_listen_json_one_object_per_file(capsys):
     assert [r["path"] for r in rows] == [str(f) for f in files]
     for r in rows:
         assert list(r) == ["path", "lang", "text", "phonemes", "phrase", "command", "kind",
-                           "distance", "confidence", "reason"]  # fmt: skip
+                           "distance", "confidence", "reason", "slowed"]  # fmt: skip
     assert rows[0]["command"] == "turn_left" and rows[0]["kind"] == "action"
     assert rows[1]["command"] == "perfect" and rows[1]["kind"] == "evaluation"
     assert rows[0]["text"] in ("turn left", "rotate left", "spin left")

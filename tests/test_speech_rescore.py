@@ -298,11 +298,14 @@ def test_judging_at_zero_then_thresholding_is_judging_at_the_threshold(
 BARE = Hypothesis("Correcto.", ("correcto",), "es", logprob=-0.3, no_speech=0.05)
 
 
-def mock_decoder(monkeypatch, prompted, asked):
+def mock_decoder(monkeypatch, prompted, asked, second_look=False):
     """WhisperRecognizer.decode_many mocked: `prompted(clip)` is the prompted decoding; a
     clip it is asked to decode `again` (in the same pass), or one a recogniser without the
-    prompt decodes, is heard as BARE, and its first sample noted in `asked` (the clip's id)."""
+    prompt decodes, is heard as BARE, and its first sample noted in `asked` (the clip's id).
+    The second look is off unless `second_look` (these tests are the copy route's)."""
     words = (BARE.text, BARE.nbest, BARE.logprob, BARE.no_speech)
+    if not second_look:
+        monkeypatch.setattr(SpeechPipeline, "_second_look", property(lambda self: False))
 
     def decode_many(self, clips, shortlist=None, again=None):
         if self.prompt is None:
@@ -356,14 +359,14 @@ def test_a_copy_is_decoded_again_only_for_the_kinds_a_clip_is_judged_as(lr, monk
     mock_decoder(monkeypatch, lambda c: refused, asked)
     tone = clip_with_id(3)
     (h,) = p.hear_many([tone], ["action"])
-    assert not asked and h.unprompted is None and h.unprompted_checked == ("action",)
+    assert not asked and h.unprompted is None and h.checked == ("action",)
     assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h  # the cache's form
     assert p.complete([tone], [h], [frozenset(["action"])])[0] is h  # nothing missing
     (g,) = p.complete([tone], [h], [frozenset(["evaluation", None])])
-    assert asked == [3] and g.unprompted_checked == ("action", "any", "evaluation")
+    assert asked == [3] and g.checked == ("action", "any", "evaluation")
     assert p.judge(g, "evaluation").command == "well"
     assert Hypothesis.from_json(json.loads(json.dumps(g.to_json()))) == g
-    legacy = dataclasses.replace(h, unprompted_checked=None)
+    legacy = dataclasses.replace(h, checked=None)
     assert p.complete([tone], [legacy], [frozenset(["evaluation"])])[0] is legacy
     assert asked == [3]
     (k,) = p.hear_many([tone], ["evaluation"])  # heard as an evaluation: decoded again at once
@@ -391,7 +394,7 @@ def test_the_harness_completes_a_cached_hypothesis_for_a_new_kind(lr, monkeypatc
     [(g, secs)] = harness.recognize_clips([clip], d, lr["es"].options, tmp_path,
                                           kinds=["evaluation"])  # fmt: skip
     assert asked == [4] and g.unprompted is not None and secs > 0
-    assert g.unprompted_checked == ("action", "any", "evaluation")
+    assert g.checked == ("action", "any", "evaluation")
     [(k, secs)] = harness.recognize_clips([clip], d, lr["es"].options, tmp_path,
                                           kinds=["evaluation"])  # fmt: skip
     assert asked == [4] and k == g and secs == 0.0  # from the cache, complete

@@ -152,7 +152,8 @@ def _print_understanding(path: Path, lang: str, u, args: argparse.Namespace) -> 
     else:
         got = u.command or f"(rejected: {u.reason})"
         dist = "-" if u.distance is None else f"{u.distance:.2f}"
-        print(f"{path}: heard {u.text!r} [{u.phonemes}] -> {got} (phrase {u.phrase!r}, "
+        heard = f"{u.text!r} (slowed)" if u.slowed else repr(u.text)
+        print(f"{path}: heard {heard} [{u.phonemes}] -> {got} (phrase {u.phrase!r}, "
               f"phoneme distance {dist}, confidence {u.confidence:.2f})")  # fmt: skip
     sys.stdout.flush()
 

@@ -34,7 +34,7 @@ from dronecoach.speech.recognizer import MODES, Hypothesis, Recognizer
 
 # The end of the second check's reason for a refused copy (what the fallback looks for).
 COPIED = "a phrase copied from the prompt"
-ANY = "any"  # a judgement as no kind, in Hypothesis.unprompted_checked
+ANY = "any"  # a judgement as no kind, in Hypothesis.checked
 
 DEFAULT_THRESHOLD = 0.5
 # The recognisers behind the seam; "auto" is the one the measurements chose (`AUTO`,
@@ -119,7 +119,8 @@ class Understanding:
 
     text: the recogniser's words; phonemes: the phone loop's ARPAbet phones; phrase: the
     dictionary phrase the text matched; distance: normalised phoneme distance of the phone
-    hypothesis to that phrase (0 = identical); confidence: acoustic confidence in [0, 1]."""
+    hypothesis to that phrase (0 = identical); confidence: acoustic confidence in [0, 1];
+    slowed: taken from Whisper's second look (the clip slowed and heard again)."""
 
     text: str
     phonemes: str
@@ -129,6 +130,7 @@ class Understanding:
     distance: float | None
     confidence: float
     reason: str | None
+    slowed: bool = False
 
     @property
     def reason_is_copy(self) -> bool:
@@ -143,7 +145,7 @@ class Understanding:
 
 
 def _checked_names(kinds: frozenset[str | None]) -> set[str]:
-    """Kinds as `Hypothesis.unprompted_checked` names them (`ANY` for no kind)."""
+    """Kinds as `Hypothesis.checked` names them (`ANY` for no kind)."""
     return {ANY if k is None else k for k in kinds}
 
 
@@ -248,13 +250,9 @@ class SpeechPipeline:
                 loud.append(i)
         if self.options.resolved == "whisper":
             kinds_of = [_checked_names(judged[i]) for i in loud]
-            again = None
-            if self._unprompted_route:  # a copy it refuses: decoded again in the same pass
-                again = lambda j, h: self._refused_as_copy(h, kinds_of[j])  # noqa: E731
-            got = self.recognizer.decode_many([xs[i] for i in loud], self.shortlist, again)
-            if self._unprompted_route:
-                got = [replace(h, unprompted_checked=tuple(sorted(kinds_of[j])))
-                       for j, h in enumerate(got)]  # fmt: skip
+            got = self._decode_whisper([xs[i] for i in loud], kinds_of)
+            if self._unprompted_route or self._second_look:
+                got = [replace(h, checked=tuple(sorted(kinds_of[j]))) for j, h in enumerate(got)]
             for i, h in zip(loud, got, strict=True):
                 out[i] = h
         else:
@@ -262,11 +260,56 @@ class SpeechPipeline:
                 out[i] = self.recognizer.decode(xs[i], kinds[i])
         return [h for h in out if h is not None]
 
+    def _decode_whisper(self, xs: list[np.ndarray], kinds_of: list[set[str]]) -> list[Hypothesis]:
+        """Whisper's hypotheses of int16 clips `xs` to be judged as `kinds_of[j]`: a copy it
+        refuses decoded again without the prompt in the same pass, and the clips it is unsure
+        of heard again slowed (`_unsure`, `Hypothesis.slowed`; that hearing with the same
+        route, but no third)."""
+        from dronecoach.speech.whisper import slowed
+
+        got = self._decode_whisper_once(xs, kinds_of)
+        rows = [j for j, h in enumerate(got) if self._second_look and self._unsure(h, kinds_of[j])]
+        if rows:
+            slow = self._decode_whisper_once([slowed(xs[j], self.lang) for j in rows],
+                                             [kinds_of[j] for j in rows])  # fmt: skip
+            for j, h in zip(rows, slow, strict=True):
+                got[j] = replace(got[j], slowed=replace(h, checked=tuple(sorted(kinds_of[j]))))
+        return got
+
+    def _decode_whisper_once(self, xs: list[np.ndarray], kinds_of: list[set[str]]):
+        """`_decode_whisper` without the second look."""
+        again = None
+        if self._unprompted_route:
+            again = lambda j, h: self._refused_as_copy(h, kinds_of[j])  # noqa: E731
+        return self.recognizer.decode_many(xs, self.shortlist, again)
+
+    @cached_property
+    def _second_look(self) -> bool:
+        """Whether clips Whisper is unsure of are heard again slowed (languages in
+        `whisper.SLOW`, with the rescoring: the `auto` route)."""
+        from dronecoach.speech.whisper import SLOW
+
+        return self.lang in SLOW and bool(getattr(self.recognizer, "rescore", False))
+
+    def _unsure(self, h: Hypothesis, kinds: set[str]) -> bool:
+        """Whether the first hearing `h`, judged as one of `kinds` at threshold 0, delivers no
+        command or one below `whisper.SLOW_BELOW`: the clips the second look hears again."""
+        from dronecoach.speech.whisper import SLOW_BELOW
+
+        judge = self._at_threshold_zero
+        for k in kinds:
+            u = judge._judge_free(h, None if k == ANY else k)
+            if u.command is None or u.confidence < SLOW_BELOW:
+                return True
+        return False
+
     def judge(self, hyp: Hypothesis, kind: str | None = None) -> Understanding:
         """Match and score a decoded utterance (cheap: re-run whenever options change)."""
         if kind is not None and kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS} or None")
         if self.options.resolved == "whisper":
+            if hyp.slowed is not None and self._second_look:
+                return self._judge_second_look(hyp, kind)
             return self._judge_free(hyp, kind)
         phones = " ".join(hyp.phones)
         if not hyp.text:
@@ -297,6 +340,42 @@ class SpeechPipeline:
         return Understanding(
             hyp.text, phones, m.phrase, m.command, kind_of(m.command), d_phrase, c, None
         )
+
+    def _judge_second_look(self, hyp: Hypothesis, kind: str | None) -> Understanding:
+        """A clip heard twice: the first hearing where it delivers a command at SLOW_BELOW or
+        more, else the slowed hearing where that delivers a command more surely than the
+        first, else the first (with what the slowed hearing heard). Both are judged at
+        threshold 0 and the result thresholded, so the judgement at any threshold is this
+        one thresholded."""
+        from dronecoach.speech.whisper import SLOW_BELOW, SLOW_FLOOR
+
+        zero = self._at_threshold_zero
+        first = zero._judge_free(hyp, kind)
+        if first.command is not None and first.confidence >= SLOW_BELOW:
+            return self._thresholded(first)
+        second = zero._judge_free(hyp.slowed, kind)
+        floor = SLOW_FLOOR.get(self.lang, 0.0)
+        if (
+            second.command is not None
+            and second.confidence >= floor
+            and (first.command is None or second.confidence > first.confidence)
+        ):
+            return self._thresholded(replace(second, slowed=True))
+        u = self._thresholded(first)
+        if u.command is None:
+            u = replace(u, reason=f"{u.reason}; slowed, it heard {hyp.slowed.text!r}")
+        return u
+
+    def _thresholded(self, u: Understanding) -> Understanding:
+        """A judgement at threshold 0 at this pipeline's threshold."""
+        t = self.options.threshold
+        if u.command is None or u.confidence >= t:
+            return u
+        return replace(
+            u, command=None, kind=None,
+            reason=f"low confidence {u.confidence:.2f} < threshold {t:g} (heard {u.text!r}, "
+            f"phoneme distance {u.distance:.2f} to {u.phrase!r})",
+        )  # fmt: skip
 
     @cached_property
     def _free_matcher(self) -> PhonemeMatcher:
@@ -352,28 +431,51 @@ class SpeechPipeline:
         return Understanding(hyp.text, phones, phrase, command, kind_of(command), d, c, None)
 
     def complete(
-        self, clips: list[np.ndarray], hyps: list[Hypothesis], judged: list[frozenset[str | None]]
+        self,
+        clips: list[np.ndarray],
+        hyps: list[Hypothesis],
+        judged: list[frozenset[str | None]],
+        second_look: bool = True,
     ) -> list[Hypothesis]:
         """Cached hypotheses of these clips made ready to be judged as `judged[i]`: a clip
-        whose check had not looked at one of those kinds gets it now (and, where it refuses
-        a copy, its decoding without the prompt), as `hear_many` would have. Unchanged
-        where nothing is missing (a hypothesis that records no checked kinds is complete)."""
-        if not self._unprompted_route:
+        whose re-decodes had not looked at one of those kinds gets them now (where it refuses
+        a copy, its decoding without the prompt; where it is unsure, the second look, itself
+        completed so), as `hear_many` would have. Unchanged where nothing is missing (a
+        hypothesis that records no checked kinds is complete)."""
+        if not (self._unprompted_route or self._second_look):
             return hyps
-        out, need = list(hyps), []
+        out, todo = list(hyps), {}
         for j, h in enumerate(hyps):
-            if h.unprompted_checked is None:
+            if h.checked is None:
                 continue  # recorded before kinds were: every kind was looked at
-            todo = _checked_names(judged[j]) - set(h.unprompted_checked)
-            if not todo:
-                continue
-            out[j] = replace(h, unprompted_checked=tuple(sorted({*h.unprompted_checked, *todo})))
-            if self._refused_as_copy(h, todo):
-                need.append(j)
-        if need:
-            xs = [self.check(clips[j]) for j in need]
+            missing = _checked_names(judged[j]) - set(h.checked)
+            if missing:
+                todo[j] = missing
+                out[j] = replace(h, checked=tuple(sorted({*h.checked, *missing})))
+        need = [
+            j for j in todo if self._unprompted_route and self._refused_as_copy(out[j], todo[j])
+        ]
+        if need:  # (a slowed clip may be longer than an utterance may be: not checked)
+            xs = [self.check(clips[j]) if second_look else clips[j] for j in need]
             for j, h in zip(need, self._unprompted_recognizer.decode_many(xs), strict=True):
                 out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
+        if not (second_look and self._second_look):
+            return out
+        from dronecoach.speech.whisper import slowed
+
+        fresh = [j for j in todo if out[j].slowed is None and self._unsure(out[j], todo[j])]
+        again = [j for j in todo if out[j].slowed is not None]
+        xs = {j: slowed(self.check(clips[j]), self.lang) for j in fresh + again}
+        if fresh:
+            got = self._decode_whisper_once([xs[j] for j in fresh],
+                                            [set(out[j].checked) for j in fresh])  # fmt: skip
+            for j, h in zip(fresh, got, strict=True):
+                out[j] = replace(out[j], slowed=replace(h, checked=out[j].checked))
+        if again:
+            got = self.complete([xs[j] for j in again], [out[j].slowed for j in again],
+                                [judged[j] for j in again], second_look=False)  # fmt: skip
+            for j, h in zip(again, got, strict=True):
+                out[j] = replace(out[j], slowed=h)
         return out
 
     @cached_property

@@ -91,17 +91,21 @@ class Hypothesis:
     # probability), where the second check refused its decoded phrase as copied from the
     # prompt (`pipeline.SpeechPipeline.hear_many`, `whisper.UNPROMPTED`); None elsewhere.
     unprompted: tuple[str, tuple[str, ...], float | None, float | None] | None = None
-    # The kinds ("action", "evaluation", "any" for no kind) whose judgements the copy check
-    # looked at to decide on that decoding: a cached hypothesis judged as another kind gets
-    # its check then (`pipeline.SpeechPipeline.complete`). None: not recorded (a decoding
-    # from before it was, when every kind was looked at, or one without the route).
-    unprompted_checked: tuple[str, ...] | None = None
+    # The kinds ("action", "evaluation", "any" for no kind) whose judgements decided the
+    # clip's re-decodes (the copy check's decoding without the prompt, the second look): a
+    # cached hypothesis judged as another kind gets them then (`pipeline.SpeechPipeline.
+    # complete`). None: not recorded (a decoding without those routes, or one from before
+    # kinds were recorded, when every kind was looked at).
+    checked: tuple[str, ...] | None = None
+    # The second look: the clip slowed (`whisper.slowed`) and heard again, where the first
+    # hearing delivers no sure command as a kind it is judged as (`pipeline`); None elsewhere.
+    slowed: Hypothesis | None = None
 
     def to_json(self) -> list:
         out = [self.text, list(self.nbest), self.text_lang, list(self.phones), self.frames,
                self.path_ascore, self.path_score, self.loop_ascore, self.loop_score,
                self.loop_frames]  # fmt: skip
-        checked = self.unprompted_checked is not None
+        checked = self.checked is not None or self.slowed is not None
         extra = self.unprompted is not None or checked
         if self.logprob is not None or self.no_speech is not None or self.rescored or extra:
             out += [self.logprob, self.no_speech]
@@ -114,7 +118,9 @@ class Hypothesis:
                 text, nbest, logprob, no_speech = self.unprompted
                 out.append([text, list(nbest), logprob, no_speech])
         if checked:
-            out.append(list(self.unprompted_checked))
+            out.append(None if self.checked is None else list(self.checked))
+        if self.slowed is not None:
+            out.append(self.slowed.to_json())
         return out
 
     @classmethod
@@ -122,9 +128,10 @@ class Hypothesis:
         rescored = tuple((str(p), float(r)) for p, r in v[12]) if len(v) > 12 else ()
         u = v[13] if len(v) > 13 else None
         unprompted = None if u is None else (u[0], tuple(u[1]), u[2], u[3])
-        checked = tuple(str(k) for k in v[14]) if len(v) > 14 else None
+        checked = tuple(str(k) for k in v[14]) if len(v) > 14 and v[14] is not None else None
+        slowed = cls.from_json(v[15]) if len(v) > 15 else None
         return cls(v[0], tuple(v[1]), v[2], tuple(v[3]), *v[4:12], rescored=rescored,
-                   unprompted=unprompted, unprompted_checked=checked)  # fmt: skip
+                   unprompted=unprompted, checked=checked, slowed=slowed)  # fmt: skip
 
 
 def _ln(p: float) -> float | None:

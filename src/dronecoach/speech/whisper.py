@@ -38,6 +38,7 @@ from dronecoach.speech.recognizer import Hypothesis
 
 FASTER_WHISPER = "1.2.1"  # the version pinned in pyproject (part of the fingerprint)
 MAX_NEW_TOKENS = 12
+NO_REPEAT_NGRAM = 0  # > 0: no n-gram of new tokens repeats (CTranslate2's; 0: off)
 BEAM = 3  # beams (and n-best kept): agreement of the beams is confidence evidence
 BATCH = 8
 WINDOW_SECONDS = 10.0  # 30 s (Whisper's training window) cost ~4x the CPU per clip
@@ -121,6 +122,19 @@ LR_SILENCE_SECONDS = 1.0  # the reference clip: digital silence
 # phrase: cost 12.5 against 13.8 with 2, 15.1 with 1). A language without an entry aligns nothing more.
 CHECK_PER_KIND: dict[str, int] = {"en": 1, "es": 3}
 
+
+# The second look (thirteenth pass): a clip whose first hearing delivers no command at a
+# confidence of SLOW_BELOW or more, as a kind it is judged as, is slowed (resampled by up/down
+# and played at 16 kHz: pitch, formants and tempo all lower) and heard again with the same
+# route; the pipeline takes that hearing where it is surer (`pipeline.SpeechPipeline.judge`).
+# Whisper base mishears high formant voices as laughter or singing ("jajaja"). Per language,
+# chosen on the tuning sets only (`benchmarks/bench_whisper.py --slow ... --every 2 --snr 40
+# 20`, docs/voice.md): English 9/8 (about 2 semitones), Spanish 4/3 (about 5).
+SLOW: dict[str, tuple[int, int]] = {"en": (9, 8), "es": (4, 3)}
+SLOW_BELOW = 0.5
+# The slowed hearing is taken only at this confidence or more: two hearings are two chances
+# to hear a command in noise. Judging only (not in the fingerprint).
+SLOW_FLOOR: dict[str, float] = {}
 
 # Whether the pipeline rescores, per language: "lr" or "off", chosen on the tuning sets only
 # (`benchmarks/bench_whisper.py --rescore`, docs/voice.md).
@@ -329,6 +343,17 @@ def sound_span(x: np.ndarray) -> tuple[int, int] | None:
     return None if start == len(x) else (start, len(x) - onset(x[::-1]))
 
 
+def slowed(x: np.ndarray, lang: str) -> np.ndarray:
+    """int16 samples `x` resampled by the language's SLOW ratio (played at 16 kHz: slower and
+    lower), for the second look."""
+    from scipy.signal import resample_poly
+
+    from dronecoach.speech.audio import to_int16
+
+    up, down = SLOW[lang]
+    return to_int16(resample_poly(np.asarray(x, np.float64) / 32768.0, up, down))
+
+
 def lead_in(x: np.ndarray, window: float) -> np.ndarray:
     """`x` with the digital silence before it that LEAD_MODE asks for, within the window. A
     clip longer than the window first loses the quiet before and after its sound beyond
@@ -384,6 +409,8 @@ class WhisperRecognizer:
             f"{self.lang} beam{BEAM} max{MAX_NEW_TOKENS} window{self.window:g} "
             f"prompt={self.prompt} v{DECODE_VERSION} {cpu_path()}".encode()
         )
+        if NO_REPEAT_NGRAM:
+            h.update(f" no-repeat {NO_REPEAT_NGRAM}".encode())
         if LEAD_MODE != "off":
             h.update(f" lead {LEAD_MODE} {LEAD_SECONDS:g} s {LEAD_DB:g} dB fit".encode())
         if self.prompt:
@@ -409,6 +436,13 @@ class WhisperRecognizer:
                     f" check{self.check_size} silence>={CHECK_SILENCE.get(self.lang)} "
                     f"margin<={CHECK_MARGIN.get(self.lang)} "
                     f"unprompted{self.lang in UNPROMPTED}".encode()
+                )
+            if self.lang in SLOW:  # what is heard again, and the judgement that decides it
+                from dronecoach.speech.confidence import LR_BELOW, LR_WEIGHTS, UNPROMPTED_FAR
+
+                h.update(
+                    f" slow {SLOW[self.lang]} below{SLOW_BELOW:g} lr{LR_WEIGHTS.get(self.lang)}"
+                    f"@{LR_BELOW.get(self.lang)} far{UNPROMPTED_FAR.get(self.lang)}".encode()
                 )
         return h.hexdigest()[:24]
 
@@ -547,7 +581,7 @@ class WhisperRecognizer:
             ctranslate2.StorageView.from_array(np.ascontiguousarray(e)), [prompt] * len(chunk),
             beam_size=BEAM, num_hypotheses=BEAM, max_length=len(prompt) + MAX_NEW_TOKENS,
             return_scores=True, return_no_speech_prob=True, suppress_blank=True,
-            sampling_temperature=1.0, sampling_topk=1,
+            sampling_temperature=1.0, sampling_topk=1, no_repeat_ngram_size=NO_REPEAT_NGRAM,
         )  # fmt: skip
         hyps = []
         for c, r in zip(chunk, res, strict=True):
