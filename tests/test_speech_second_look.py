@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -115,3 +116,21 @@ def test_a_cached_hypothesis_judged_as_a_new_kind_gets_its_second_look(auto, mon
     assert g.slowed is not None and len(calls) == 2 and g.checked == ("action", "evaluation")
     assert auto.complete([tone()], [g], [frozenset(["evaluation"])])[0] is g
     assert len(calls) == 2
+
+
+@pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng makes the clips")
+def test_a_high_voice_misheard_at_once_is_heard_right_slowed(d):
+    """espeak-ng's own female variants (tuning voices of the corpus, at its stock pitch),
+    which Whisper base mishears the first time ("solía" for "subir", "good, bad" for "move
+    back"): heard right on the second look, and rejected with it off."""
+    from dronecoach.speech.evaluation import stock_espeak
+
+    said = {"es": ("subir", "es+f3", 150, "up"), "en": ("move back", "en-us+f3", 210, "back")}
+    for lang, (words, voice, rate, command) in said.items():
+        x = stock_espeak(words, voice, rate)
+        p = SpeechPipeline(d, lang, PipelineOptions(recognizer="auto"))
+        u = p.understand(x)
+        assert u.command == command and u.slowed and u.confidence >= 0.5, u
+        h = p.hear(x)
+        once = p.judge(dataclasses.replace(h, slowed=None))
+        assert once.command is None, once  # the first hearing alone: rejected
