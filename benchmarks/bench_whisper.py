@@ -879,15 +879,18 @@ def rescore_cost(langs: list[str]) -> None:
                     p.recognizer.silence_scores([ph for _, ph in d.entries(lang)])
                     print(f"{lang}: silence scores of all {len(d.entries(lang))} phrases, once "
                           f"per process: {time.process_time() - t:.2f} s", flush=True)  # fmt: skip
-                t = time.process_time()
-                out = recognize_clips(both, d, opts, None, kinds=kinds)
+                t = time.process_time()  # the command clips, then the rejection clips
+                out = recognize_clips(clips, d, opts, None, kinds=kinds[: len(clips)])
+                t_cmd = time.process_time() - t
+                out += recognize_clips(ood, d, opts, None, kinds=kinds[len(clips) :])
                 ms = 1000 * (time.process_time() - t) / len(both)
                 n = sum(bool(h.rescored) for h, _ in out)
-                slow = sum(h.slowed is not None for h, _ in out[: len(clips)])
-                cmd_ms = 1000 * sum(s for _, s in out[: len(clips)]) / len(clips)
+                slow = [sum(h.slowed is not None for h, _ in part)
+                        for part in (out[: len(clips)], out[len(clips) :])]  # fmt: skip
                 print(f"{lang} rescore={mode} round {rep + 1}: {len(clips)} tuning + {len(ood)} "
-                      f"rejection clips, {ms:.0f} ms CPU per clip, {n} rescored; the command "
-                      f"clips alone {cmd_ms:.0f} ms ({slow} heard again slowed)", flush=True)  # fmt: skip
+                      f"rejection clips, {ms:.0f} ms CPU per clip, {n} rescored, {slow[0]} + "
+                      f"{slow[1]} heard again slowed; the command clips alone "
+                      f"{1000 * t_cmd / len(clips):.0f} ms", flush=True)  # fmt: skip
 
 
 VERDICT_THRESHOLDS = (0.0, 0.5)  # the report's (curves from threshold 0) and the default
