@@ -42,6 +42,14 @@ from dronecoach.speech.dictionary import kind_of, load_dictionary
 from dronecoach.speech.harness import pipeline_for, recognize_clips
 from dronecoach.speech.pipeline import PipelineOptions
 
+# Decoding and judging settings whose tuning cost `tuning_cost` prints, value by value:
+# (flag, value type, metavar, the setting and what its values mean).
+TUNING_SETTINGS = (
+    ("--no-repeat", int, "N", "whisper.NO_REPEAT_NGRAM (no repeated n-gram; 0: off)"),
+    ("--slow", str, "UP/DOWN", "whisper.SLOW ratio of the language (the second look; off: none)"),
+    ("--slow-floor", float, "C", "whisper.SLOW_FLOOR of the language"),
+)
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -197,30 +205,9 @@ def main() -> None:
         "on the sets of --failures and the --snr 40 dB clips cut to their speech "
         "(`evaluation.cut_to_speech`: the obvious clips' tuning analogue)",
     )
-    ap.add_argument(
-        "--no-repeat",
-        nargs="+",
-        type=int,
-        default=None,
-        metavar="N",
-        help="tuning cost, as --lead's, of each whisper.NO_REPEAT_NGRAM (0: off)",
-    )
-    ap.add_argument(
-        "--slow",
-        nargs="+",
-        default=None,
-        metavar="UP/DOWN",
-        help="tuning cost, as --lead's, of the second look at each whisper.SLOW ratio of the "
-        "language (off: none)",
-    )
-    ap.add_argument(
-        "--slow-floor",
-        nargs="+",
-        type=float,
-        default=None,
-        metavar="C",
-        help="tuning cost, as --lead's, of each whisper.SLOW_FLOOR of the language",
-    )
+    for flag, type_, meta, what in TUNING_SETTINGS:
+        ap.add_argument(flag, nargs="+", type=type_, default=None, metavar=meta,
+                        help=f"tuning cost, as --lead's, of each {what}")  # fmt: skip
     ap.add_argument(
         "--verdicts",
         metavar="OUT",
@@ -265,12 +252,10 @@ def main() -> None:
         return verdicts(args)
     if args.lead:
         return tuning_cost(args, "LEAD_MODE", args.lead)
-    if args.no_repeat:
-        return tuning_cost(args, "NO_REPEAT_NGRAM", args.no_repeat)
-    if args.slow:
-        return tuning_cost(args, "SLOW", args.slow)
-    if args.slow_floor:
-        return tuning_cost(args, "SLOW_FLOOR", args.slow_floor)
+    for flag, _, _, what in TUNING_SETTINGS:
+        values = getattr(args, flag[2:].replace("-", "_"))
+        if values:
+            return tuning_cost(args, what.split()[0].removeprefix("whisper."), values)
     if args.guards:
         return guards(args)
     if args.check:
