@@ -47,7 +47,7 @@ def test_the_slowed_hearing_is_taken_only_where_the_first_is_unsure(auto, d):
     sure = auto.judge(dataclasses.replace(SURE, slowed=UNSURE), "action")
     assert sure == auto.judge(SURE, "action") and not sure.slowed  # the sure first stands
     both = auto.judge(dataclasses.replace(UNSURE, slowed=UNSURE), "action")
-    assert both.command is None and "slowed, it heard" in both.reason
+    assert both.command is None and "; slowed: " in both.reason
     off = SpeechPipeline(d, "es", PipelineOptions(recognizer="whisper", rescore="off"))
     assert off.judge(dataclasses.replace(UNSURE, slowed=SURE), "action").command is None
 

@@ -344,38 +344,28 @@ class SpeechPipeline:
     def _judge_second_look(self, hyp: Hypothesis, kind: str | None) -> Understanding:
         """A clip heard twice: the first hearing where it delivers a command at SLOW_BELOW or
         more, else the slowed hearing where that delivers a command more surely than the
-        first, else the first (with what the slowed hearing heard). Both are judged at
-        threshold 0 and the result thresholded, so the judgement at any threshold is this
-        one thresholded."""
+        first, else the first (its reason followed by the slowed hearing's). The choice is made on
+        both judged at threshold 0, and a free judgement at a threshold is the one at 0
+        thresholded, so the judgement at any threshold is this one thresholded."""
         from dronecoach.speech.whisper import SLOW_BELOW, SLOW_FLOOR
 
         zero = self._at_threshold_zero
         first = zero._judge_free(hyp, kind)
         if first.command is not None and first.confidence >= SLOW_BELOW:
-            return self._thresholded(first)
+            return self._judge_free(hyp, kind)
         second = zero._judge_free(hyp.slowed, kind)
-        floor = SLOW_FLOOR.get(self.lang, 0.0)
         if (
             second.command is not None
-            and second.confidence >= floor
+            and second.confidence >= SLOW_FLOOR.get(self.lang, 0.0)
             and (first.command is None or second.confidence > first.confidence)
         ):
-            return self._thresholded(replace(second, slowed=True))
-        u = self._thresholded(first)
+            return replace(self._judge_free(hyp.slowed, kind), slowed=True)
+        u = self._judge_free(hyp, kind)
         if u.command is None:
-            u = replace(u, reason=f"{u.reason}; slowed, it heard {hyp.slowed.text!r}")
+            s = self._judge_free(hyp.slowed, kind)
+            why = s.reason or f"heard {s.text!r}, confidence {s.confidence:.2f}"
+            u = replace(u, reason=f"{u.reason}; slowed: {why}")
         return u
-
-    def _thresholded(self, u: Understanding) -> Understanding:
-        """A judgement at threshold 0 at this pipeline's threshold."""
-        t = self.options.threshold
-        if u.command is None or u.confidence >= t:
-            return u
-        return replace(
-            u, command=None, kind=None,
-            reason=f"low confidence {u.confidence:.2f} < threshold {t:g} (heard {u.text!r}, "
-            f"phoneme distance {u.distance:.2f} to {u.phrase!r})",
-        )  # fmt: skip
 
     @cached_property
     def _free_matcher(self) -> PhonemeMatcher:
