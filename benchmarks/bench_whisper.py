@@ -42,12 +42,19 @@ from dronecoach.speech.dictionary import kind_of, load_dictionary
 from dronecoach.speech.harness import pipeline_for, recognize_clips
 from dronecoach.speech.pipeline import PipelineOptions
 
+
+def _ratio(text: str) -> tuple[int, int] | None:
+    """`UP/DOWN` -> (up, down); `off` -> None (the language left out)."""
+    return None if text == "off" else tuple(map(int, text.split("/")))
+
+
 # Decoding and judging settings whose tuning cost `tuning_cost` prints, value by value:
-# (flag, value type, metavar, the setting and what its values mean).
+# (flag, the `whisper` setting, value type, metavar, what its values mean). A setting that is
+# a dict is per language: a value sets the language's entry (None: removes it).
 TUNING_SETTINGS = (
-    ("--no-repeat", int, "N", "whisper.NO_REPEAT_NGRAM (no repeated n-gram; 0: off)"),
-    ("--slow", str, "UP/DOWN", "whisper.SLOW ratio of the language (the second look; off: none)"),
-    ("--slow-floor", float, "C", "whisper.SLOW_FLOOR of the language"),
+    ("--no-repeat", "NO_REPEAT_NGRAM", int, "N", "no repeated n-gram (0: off)"),
+    ("--slow", "SLOW", _ratio, "UP/DOWN", "the second look's ratio (off: none)"),
+    ("--slow-floor", "SLOW_FLOOR", float, "C", "the confidence the second look needs"),
 )
 
 
@@ -205,9 +212,9 @@ def main() -> None:
         "on the sets of --failures and the --snr 40 dB clips cut to their speech "
         "(`evaluation.cut_to_speech`: the obvious clips' tuning analogue)",
     )
-    for flag, type_, meta, what in TUNING_SETTINGS:
+    for flag, name, type_, meta, what in TUNING_SETTINGS:
         ap.add_argument(flag, nargs="+", type=type_, default=None, metavar=meta,
-                        help=f"tuning cost, as --lead's, of each {what}")  # fmt: skip
+                        help=f"tuning cost, as --lead's, of each whisper.{name}: {what}")  # fmt: skip
     ap.add_argument(
         "--verdicts",
         metavar="OUT",
@@ -252,10 +259,10 @@ def main() -> None:
         return verdicts(args)
     if args.lead:
         return tuning_cost(args, "LEAD_MODE", args.lead)
-    for flag, _, _, what in TUNING_SETTINGS:
+    for flag, name, *_ in TUNING_SETTINGS:
         values = getattr(args, flag[2:].replace("-", "_"))
         if values:
-            return tuning_cost(args, what.split()[0].removeprefix("whisper."), values)
+            return tuning_cost(args, name, values)
     if args.guards:
         return guards(args)
     if args.check:
@@ -623,7 +630,8 @@ def tuning_cost(args, name: str, values: list) -> None:
     """The tuning cost of each value of the decoding setting `whisper.<name>` (LEAD_MODE:
     docs/voice.md, twelfth pass): the corpus at --snr every --every-th clip, its 40 dB clips
     cut to their speech, and the tuning rejection + near-domain sets (each clip as both
-    kinds); shipped options, threshold 0.5. Both settings are in the fingerprint."""
+    kinds); shipped options, threshold 0.5. A dict setting is set for the language alone
+    (a None value leaves the language out)."""
     d = load_dictionary()
     cache = default_cache_dir()
     root = cache / f"corpus-{d.digest()}-seed0"
@@ -642,17 +650,15 @@ def tuning_cost(args, name: str, values: list) -> None:
         ood = ev.rejection_clips(lang, "tuning")[0] + ev.near_domain_clips(lang)
         shipped = getattr(whisper, name)
         for mode in values:
-            if name == "SLOW":  # per language: "off" or "up/down"
-                ratio = {} if mode == "off" else {lang: tuple(map(int, mode.split("/")))}
-                setattr(whisper, name, {k: v for k, v in shipped.items() if k != lang} | ratio)
-            elif name == "SLOW_FLOOR":  # per language
-                setattr(whisper, name, shipped | {lang: mode})
+            if isinstance(shipped, dict):  # per language
+                mine = {} if mode is None else {lang: mode}
+                setattr(whisper, name, {k: v for k, v in shipped.items() if k != lang} | mine)
             else:
                 setattr(whisper, name, mode)
             harness._DECODERS.clear()  # a recogniser's fingerprint names the setting
             p = pipeline_for(d, lang, opts)
             wrong = n = 0
-            label = f"{name} {mode}"
+            label = f"{name} {'off' if mode is None else mode}"
             for set_name, clips in sets.items():
                 hyps = recognize_clips(clips, d, opts, cache)
                 bad = sum(p.judge(h, kind_of(c.command)).command != c.command
