@@ -7,6 +7,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from speech_helpers import small_corpus
 
 from dronecoach.speech import evaluation as ev
@@ -74,3 +76,41 @@ def test_a_report_of_whisper_sets_names_its_cpu_path(tmp_path):
     assert f"Whisper's CPU path: `{cpu_path()}`" in "\n".join(lines)
     saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
     assert saved["whisper_cpu_path"] == cpu_path()
+
+
+@given(st.integers(0, 500), st.integers(1, 500))
+def test_the_wilson_interval_is_scipys_and_holds_the_share(k, n):
+    """The interval of a proportion is scipy's Wilson interval, holds the observed share and
+    narrows as the clips grow (the same share of four times the clips)."""
+    from scipy.stats import binomtest
+
+    k = min(k, n)
+    lo, hi = pr.wilson(k, n)
+    ref = binomtest(k, n).proportion_ci(0.95, method="wilson")
+    assert np.allclose([lo, hi], [100 * ref.low, 100 * ref.high], atol=1e-6)
+    assert lo <= 100 * k / n <= hi
+    lo4, hi4 = pr.wilson(4 * k, 4 * n)
+    assert hi4 - lo4 < hi - lo
+
+
+def test_a_rejection_clip_judged_twice_counts_once_in_the_interval():
+    """A rejection set judges each clip as both kinds: its interval is over clips, so 10
+    clips twice are as uncertain as 10 clips, not as 20."""
+    from pathlib import Path
+
+    from dronecoach.speech.corpus import Clip
+    from dronecoach.speech.pipeline import Understanding
+
+    clips = [Clip(Path(f"rejection/en/speech/x-{i}.wav"), "en", "", np.zeros(10, np.int16))
+             for i in range(10)]  # fmt: skip
+    both = [c for c in clips for _ in (0, 1)]
+    s = pr.Decoded("rejection (tuning)", "en", False, both, ["action", "evaluation"] * 10)
+    heard = Understanding("go up", "", "go up", "up", "action", 0.0, 0.9, None)
+    none = Understanding("", "", None, None, None, None, 0.0, "no speech heard")
+    us = [heard if i < 2 else none for i in range(20)]  # one clip accepted as both kinds
+    m = pr.metrics(s, us, 0.5)
+    assert m["false_acceptance"] == 10.0
+    assert np.allclose(m["false_acceptance_ci"], pr.wilson(1, 10))
+    assert m["false_acceptance_ci"][1] - m["false_acceptance_ci"][0] > np.subtract(
+        *pr.wilson(2, 20)[::-1]
+    )

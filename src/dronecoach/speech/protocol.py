@@ -4,7 +4,8 @@ the default threshold chosen on the tuning sets only.
 
 Per language and set: accuracy on accepted clips, false rejection (in-domain clips
 rejected), correct (delivered right / all in-domain clips), and false acceptance (rejection
-clips that became advice, decoded as either kind).
+clips that became advice, decoded as either kind), the last two with a 95 % Wilson interval
+over the set's clips (`wilson`): a set of a few dozen clips cannot tell 94 from 96 %.
 """
 
 from __future__ import annotations
@@ -124,18 +125,39 @@ def judge(s: Decoded, dictionary: Dictionary, threshold: float = 0.0) -> list[Un
     return [p.judge(h, k) for h, k in zip(s.hyps, s.kinds, strict=True)]
 
 
+def wilson(successes: float, trials: float, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval (95 % by default) of a proportion, in %. `successes` may be
+    fractional: a clip judged twice counts its two outcomes as halves (`metrics`), so the
+    trials are clips, not decodes, which are not independent. (0, 100) for no trials."""
+    if trials <= 0:
+        return 0.0, 100.0
+    p, z2 = successes / trials, z * z
+    mid = (p + z2 / (2 * trials)) / (1 + z2 / trials)
+    half = z * np.sqrt(p * (1 - p) / trials + z2 / (4 * trials * trials)) / (1 + z2 / trials)
+    lo = 0.0 if p <= 0 else max(0.0, mid - half)  # (the formula's exact ends, kept exact)
+    hi = 1.0 if p >= 1 else min(1.0, mid + half)
+    return 100.0 * lo, 100.0 * hi
+
+
 def metrics(s: Decoded, us: list[Understanding], threshold: float) -> dict:
-    """Figures of one set at a threshold (from understandings judged at threshold 0)."""
+    """Figures of one set at a threshold (from understandings judged at threshold 0), with
+    the 95 % interval of `correct` and `false_acceptance` over the set's distinct clips (a
+    rejection clip is judged as an action and as an evaluation: two decodes, one clip)."""
     ok = [u.command is not None and u.confidence >= threshold for u in us]
     n = max(1, len(us))
+    clips = len({str(c.path) for c in s.clips}) or 1
     if not s.in_domain:
-        return {"clips": len(us), "false_acceptance": 100.0 * sum(ok) / n}
+        fa = 100.0 * sum(ok) / n
+        return {"clips": len(us), "false_acceptance": fa,
+                "false_acceptance_ci": wilson(fa / 100.0 * clips, clips)}  # fmt: skip
     right = [a and u.command == c.command for a, u, c in zip(ok, us, s.clips, strict=True)]
+    correct = 100.0 * sum(right) / n
     return {
         "clips": len(us),
         "accuracy_on_accepted": 100.0 * sum(right) / max(1, sum(ok)),
         "false_rejection": 100.0 * (len(us) - sum(ok)) / n,
-        "correct": 100.0 * sum(right) / n,
+        "correct": correct,
+        "correct_ci": wilson(correct / 100.0 * clips, clips),
     }
 
 

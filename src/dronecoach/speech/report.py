@@ -152,9 +152,10 @@ def write_protocol_report(
         "sets only). Accuracy on accepted = delivered right / accepted; false rejection = "
         "in-domain clips rejected; correct = delivered right / all in-domain clips; false "
         "acceptance = rejection-set decodes (each clip as an action and as an evaluation) "
-        "that became advice.",
+        "that became advice. In brackets: the 95 % Wilson interval over the set's clips (a "
+        "rejection clip's two decodes count as one clip).",
         "",
-        "| language | recogniser | set | clips | accuracy on accepted % | false rejection % | correct % | false acceptance % | CPU ms/clip |",
+        "| language | recogniser | set | clips | accuracy on accepted % | false rejection % | correct % (95 % interval) | false acceptance % (95 % interval) | CPU ms/clip |",
         "|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     rows = []
@@ -168,7 +169,10 @@ def write_protocol_report(
             rows.append({"language": lang, "recognizer": rec, "set": s.name, "cpu_ms": ms, **m})
 
             def f(key: str, m=m) -> str:
-                return f"{m[key]:.1f}" if key in m else "-"
+                if key not in m:
+                    return "-"
+                lo, hi = m.get(f"{key}_ci", (None, None))
+                return f"{m[key]:.1f}" + (f" ({lo:.1f}-{hi:.1f})" if lo is not None else "")
 
             lines.append(
                 f"| {lang} | {rec} | {s.name} | {m['clips']} | {f('accuracy_on_accepted')} | "
