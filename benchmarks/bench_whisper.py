@@ -14,6 +14,8 @@
                                      # no repeated n-gram (whisper.NO_REPEAT_NGRAM)
     python benchmarks/bench_whisper.py --slow off 17/16 9/8 6/5 4/3 3/2 --every 2 --snr 40 20
                                      # the second look, slowed (whisper.SLOW)
+    python benchmarks/bench_whisper.py --slow 4/3 4/3,3/2 4/3,5/3 --lang es --every 2 --snr 40 20
+                                     # a third look where the second is unsure too
     python benchmarks/bench_whisper.py --slow-floor 0 0.6 0.7 0.8 0.9 --every 2 --snr 40 20
                                      # the confidence it needs (whisper.SLOW_FLOOR)
 
@@ -43,9 +45,12 @@ from dronecoach.speech.harness import pipeline_for, recognize_clips
 from dronecoach.speech.pipeline import PipelineOptions
 
 
-def _ratio(text: str) -> tuple[int, int] | None:
-    """`UP/DOWN` -> (up, down); `off` -> None (the language left out)."""
-    return None if text == "off" else tuple(map(int, text.split("/")))
+def _ratios(text: str) -> tuple[tuple[int, int], ...] | None:
+    """`UP/DOWN[,UP/DOWN...]` -> ((up, down), ...), one a look; `off` -> None (the language
+    left out)."""
+    if text == "off":
+        return None
+    return tuple(tuple(map(int, r.split("/"))) for r in text.split(","))
 
 
 # Decoding and judging settings whose tuning cost `tuning_cost` prints, value by value:
@@ -53,7 +58,7 @@ def _ratio(text: str) -> tuple[int, int] | None:
 # a dict is per language: a value sets the language's entry (None: removes it).
 TUNING_SETTINGS = (
     ("--no-repeat", "NO_REPEAT_NGRAM", int, "N", "no repeated n-gram (0: off)"),
-    ("--slow", "SLOW", _ratio, "UP/DOWN", "the second look's ratio (off: none)"),
+    ("--slow", "SLOW", _ratios, "UP/DOWN[,UP/DOWN]", "the looks' ratios (off: none)"),
     ("--slow-floor", "SLOW_FLOOR", float, "C", "the confidence the second look needs"),
 )
 
@@ -935,9 +940,12 @@ def verdicts(args) -> None:
                         n += 1
                         if t == 0.5 and kind == k:
                             ok += (u.command == c.command) if s.in_domain else u.command is None
+            share, clips = ok / max(1, len(s.clips)), len({str(c.path) for c in s.clips})
+            lo, hi = pr.wilson(share * clips, clips)
             print(f"{s.lang} {s.name}: {len(s.clips)} instances, "
                   f"{'correct' if s.in_domain else 'rejected'} at 0.5 "
-                  f"{100 * ok / max(1, len(s.clips)):.1f} %", flush=True)  # fmt: skip
+                  f"{100 * share:.1f} % (95 % interval over {clips} clips "
+                  f"{lo:.1f}-{hi:.1f})", flush=True)  # fmt: skip
     print(f"{n} verdicts -> {args.verdicts}")
     verdict_digest(args.verdicts)
 

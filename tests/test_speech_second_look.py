@@ -1,7 +1,8 @@
-"""Whisper's second look: a clip the first hearing is unsure of is slowed and heard again.
-The judging rule on hand-made hypotheses (no model), which clips are heard again with the
-decoder mocked (in one pass and when a cached hypothesis is completed), and the real model
-on a clip of a high voice that only the slowed hearing gets right."""
+"""Whisper's second look: a clip the first hearing is unsure of is slowed and heard again
+(in Spanish, still unsure, slowed more and heard a third time). The judging rule on
+hand-made hypotheses (no model), which clips are heard again with the decoder mocked (in one
+pass and when a cached hypothesis is completed), and the real model on a clip of a high voice
+that only the slowed hearing gets right."""
 
 from __future__ import annotations
 
@@ -48,26 +49,31 @@ def test_the_slowed_hearing_is_taken_only_where_the_first_is_unsure(auto, d):
     assert sure == auto.judge(SURE, "action") and not sure.slowed  # the sure first stands
     both = auto.judge(dataclasses.replace(UNSURE, slowed=UNSURE), "action")
     assert both.command is None and "; slowed: " in both.reason
+    third = dataclasses.replace(UNSURE, slowed=dataclasses.replace(UNSURE, slowed=SURE))
+    assert auto.judge(third, "action") == u  # the third look's hearing, surer than both
+    none = dataclasses.replace(UNSURE, slowed=dataclasses.replace(UNSURE, slowed=UNSURE))
+    assert "; slowed: " in auto.judge(none, "action").reason
+    assert "; slowed more: " in auto.judge(none, "action").reason  # each hearing's reason
     off = SpeechPipeline(d, "es", PipelineOptions(recognizer="whisper", rescore="off"))
     assert off.judge(dataclasses.replace(UNSURE, slowed=SURE), "action").command is None
 
 
 @settings(max_examples=60, deadline=None)
 @given(
-    texts=st.tuples(st.sampled_from(TEXTS), st.sampled_from(TEXTS)),
-    logprobs=st.tuples(st.floats(-3.0, 0.0), st.floats(-3.0, 0.0)),
-    no_speech=st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)),
+    heard=st.lists(
+        st.tuples(st.sampled_from(TEXTS), st.floats(-3.0, 0.0), st.floats(0.0, 1.0)),
+        min_size=2,
+        max_size=3,
+    ),
     kind=st.sampled_from(["action", "evaluation", None]),
     t=st.floats(0.0, 1.0),
 )
-def test_a_judgement_at_any_threshold_is_the_one_at_zero_thresholded(
-    auto, texts, logprobs, no_speech, kind, t
-):
-    """What the threshold curves rely on: the second look changes the judgement, not how a
+def test_a_judgement_at_any_threshold_is_the_one_at_zero_thresholded(auto, heard, kind, t):
+    """What the threshold curves rely on: the looks change the judgement, not how a
     threshold acts on it (a delivered command's confidence is the one compared)."""
-    second = Hypothesis(texts[1], (), "es", frames=80, logprob=logprobs[1], no_speech=no_speech[1])
-    h = Hypothesis(texts[0], (), "es", frames=80, logprob=logprobs[0], no_speech=no_speech[0],
-                   slowed=second)  # fmt: skip
+    h = None
+    for text, logprob, no_speech in reversed(heard):  # the first hearing, then each look
+        h = Hypothesis(text, (), "es", frames=80, logprob=logprob, no_speech=no_speech, slowed=h)
     zero, u = at(auto, 0.0).judge(h, kind), at(auto, t).judge(h, kind)
     assert u.confidence == zero.confidence and u.slowed == zero.slowed
     assert u.command == (zero.command if zero.confidence >= t else None)
@@ -92,10 +98,9 @@ def test_only_an_unsure_clip_is_heard_again_slowed(auto, monkeypatch):
     calls = []
     mock_decoder(monkeypatch, lambda c: UNSURE if len(c) == 16000 else SURE, calls)
     (h,) = auto.hear_many([tone()], ["action"])
-    up, down = wh.SLOW["es"]
-    assert calls == [16000, -(-16000 * up // down)]  # the clip, then once slowed
+    assert calls == [16000, slowed_size(0)]  # the clip, then once slowed: sure, no third
     assert h.slowed is not None and h.slowed.text == SURE.text and h.checked == ("action",)
-    assert h.slowed.checked == ("action",)
+    assert h.slowed.checked == ("action",) and h.slowed.slowed is None
     assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h  # the cache's form
     assert auto.judge(h, "action").command == "back"
     calls.clear()
@@ -104,18 +109,53 @@ def test_only_an_unsure_clip_is_heard_again_slowed(auto, monkeypatch):
     assert calls == [16000] and g.slowed is None  # sure at once: heard once
 
 
-def test_a_cached_hypothesis_judged_as_a_new_kind_gets_its_second_look(auto, monkeypatch):
+def slowed_size(look: int, n: int = 16000) -> int:
+    """The length of an n-sample clip at a look (resampled by its up/down ratio)."""
+    up, down = wh.SLOW["es"][look]
+    return -(-n * up // down)
+
+
+def test_a_clip_unsure_at_the_second_look_is_heard_at_the_third(auto, monkeypatch):
+    """Spanish looks twice: the third hearing (5/3) where the second (4/3) is unsure too, each
+    a resampling of the clip itself, and the judgement takes the surest."""
+    assert len(wh.SLOW["es"]) == 2
+    calls = []
+    mock_decoder(monkeypatch, lambda c: SURE if len(c) == slowed_size(1) else UNSURE, calls)
+    (h,) = auto.hear_many([tone()], ["action"])
+    assert calls == [16000, slowed_size(0), slowed_size(1)]
+    assert h.slowed.text == UNSURE.text and h.slowed.slowed.text == SURE.text
+    assert h.slowed.slowed.checked == ("action",) and h.slowed.slowed.slowed is None
+    assert Hypothesis.from_json(json.loads(json.dumps(h.to_json()))) == h  # the cache's form
+    u = auto.judge(h, "action")
+    assert u.command == "back" and u.slowed
+
+
+def test_a_cached_hypothesis_judged_as_a_new_kind_gets_its_looks(auto, monkeypatch):
     """Sure as an action, so heard once; judged later as an evaluation (which it is not
-    sure of), `complete` hears it slowed then, and not again once it has."""
+    sure of), `complete` hears it slowed then (twice: the second look is not sure of it as an
+    evaluation either), and not again once it has."""
     calls = []
     mock_decoder(monkeypatch, lambda c: SURE, calls)
     (h,) = auto.hear_many([tone()], ["action"])
     assert h.slowed is None and calls == [16000]
     assert auto.complete([tone()], [h], [frozenset(["action"])])[0] is h  # nothing missing
     (g,) = auto.complete([tone()], [h], [frozenset(["evaluation"])])
-    assert g.slowed is not None and len(calls) == 2 and g.checked == ("action", "evaluation")
+    assert calls == [16000, slowed_size(0), slowed_size(1)]
+    assert g.checked == ("action", "evaluation") and g.slowed.slowed is not None
     assert auto.complete([tone()], [g], [frozenset(["evaluation"])])[0] is g
-    assert len(calls) == 2
+    assert len(calls) == 3
+
+
+def test_completing_a_slowed_hearing_hears_its_next_look(auto, monkeypatch):
+    """A clip heard slowed as an action (sure there at the second look) and judged later as
+    an evaluation: its second look's hearing is completed in turn, with the third look."""
+    calls = []
+    mock_decoder(monkeypatch, lambda c: UNSURE if len(c) == 16000 else SURE, calls)
+    (h,) = auto.hear_many([tone()], ["action"])
+    assert h.slowed.slowed is None and len(calls) == 2
+    (g,) = auto.complete([tone()], [h], [frozenset(["evaluation"])])
+    assert calls[2:] == [slowed_size(1)]  # the first hearing stays; the third look is new
+    assert g.slowed.checked == ("action", "evaluation") and g.slowed.slowed is not None
 
 
 @pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng makes the clips")

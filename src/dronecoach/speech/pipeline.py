@@ -264,16 +264,29 @@ class SpeechPipeline:
         """Whisper's hypotheses of int16 clips `xs` to be judged as `kinds_of[j]`: a copy it
         refuses decoded again without the prompt in the same pass, and the clips it is unsure
         of heard again slowed (`_unsure`, `Hypothesis.slowed`; that hearing with the same
-        route, but no third)."""
-        from dronecoach.speech.whisper import slowed
-
+        route, and where it is unsure too, the next look's: `whisper.SLOW`)."""
         got = self._decode_whisper_once(xs, kinds_of)
         rows = [j for j, h in enumerate(got) if self._second_look and self._unsure(h, kinds_of[j])]
         if rows:
-            slow = self._decode_whisper_once([slowed(xs[j], self.lang) for j in rows],
-                                             [kinds_of[j] for j in rows])  # fmt: skip
+            slow = self._heard_slowed([xs[j] for j in rows], [kinds_of[j] for j in rows], 0)
             for j, h in zip(rows, slow, strict=True):
-                got[j] = replace(got[j], slowed=replace(h, checked=tuple(sorted(kinds_of[j]))))
+                got[j] = replace(got[j], slowed=h)
+        return got
+
+    def _heard_slowed(self, xs: list[np.ndarray], kinds_of: list[set[str]], look: int):
+        """The hearings of clips `xs` at look `look` (`whisper.slowed`), each with the
+        hearing of the next look where it is itself unsure, as `Hypothesis.slowed`."""
+        from dronecoach.speech.whisper import SLOW, slowed
+
+        got = self._decode_whisper_once([slowed(x, self.lang, look) for x in xs], kinds_of)
+        got = [replace(h, checked=tuple(sorted(k))) for h, k in zip(got, kinds_of, strict=True)]
+        if look + 1 < len(SLOW[self.lang]):
+            rows = [j for j, h in enumerate(got) if self._unsure(h, kinds_of[j])]
+            if rows:
+                nxt = self._heard_slowed([xs[j] for j in rows], [kinds_of[j] for j in rows],
+                                         look + 1)  # fmt: skip
+                for j, h in zip(rows, nxt, strict=True):
+                    got[j] = replace(got[j], slowed=h)
         return got
 
     def _decode_whisper_once(self, xs: list[np.ndarray], kinds_of: list[set[str]]):
@@ -342,29 +355,37 @@ class SpeechPipeline:
         )
 
     def _judge_second_look(self, hyp: Hypothesis, kind: str | None) -> Understanding:
-        """A clip heard twice: the first hearing where it delivers a command at SLOW_BELOW or
-        more, else the slowed hearing where that delivers a command more surely than the
-        first, else the first (its reason followed by the slowed hearing's). The choice is made on
-        both judged at threshold 0, and a free judgement at a threshold is the one at 0
-        thresholded, so the judgement at any threshold is this one thresholded."""
+        """A clip heard more than once: the first hearing where it delivers a command at
+        SLOW_BELOW or more, else the surest slowed hearing (the second look, and those after
+        it) where that delivers a command more surely than the first, else the first (its
+        reason followed by each slowed hearing's). The choice is made on all judged at
+        threshold 0, and a free judgement at a threshold is the one at 0 thresholded, so the
+        judgement at any threshold is this one thresholded."""
         from dronecoach.speech.whisper import SLOW_BELOW, SLOW_FLOOR
 
         zero = self._at_threshold_zero
         first = zero._judge_free(hyp, kind)
         if first.command is not None and first.confidence >= SLOW_BELOW:
             return self._judge_free(hyp, kind)
-        second = zero._judge_free(hyp.slowed, kind)
-        if (
-            second.command is not None
-            and second.confidence >= SLOW_FLOOR.get(self.lang, 0.0)
-            and (first.command is None or second.confidence > first.confidence)
-        ):
-            return replace(self._judge_free(hyp.slowed, kind), slowed=True)
+        looks, h = [], hyp.slowed
+        while h is not None:
+            looks.append(h)
+            h = h.slowed
+        best, bar = None, first.confidence if first.command is not None else -1.0
+        for h in looks:
+            u = zero._judge_free(h, kind)
+            surer = u.command is not None and u.confidence > bar
+            if surer and u.confidence >= SLOW_FLOOR.get(self.lang, 0.0):
+                best, bar = h, u.confidence
+        if best is not None:
+            return replace(self._judge_free(best, kind), slowed=True)
         u = self._judge_free(hyp, kind)
         if u.command is None:
-            s = self._judge_free(hyp.slowed, kind)
-            why = s.reason or f"heard {s.text!r}, confidence {s.confidence:.2f}"
-            u = replace(u, reason=f"{u.reason}; slowed: {why}")
+            whys = []
+            for h in looks:
+                s = self._judge_free(h, kind)
+                whys.append(s.reason or f"heard {s.text!r}, confidence {s.confidence:.2f}")
+            u = replace(u, reason=f"{u.reason}; slowed: " + "; slowed more: ".join(whys))
         return u
 
     @cached_property
@@ -425,15 +446,18 @@ class SpeechPipeline:
         clips: list[np.ndarray],
         hyps: list[Hypothesis],
         judged: list[frozenset[str | None]],
-        second_look: bool = True,
+        look: int = -1,
     ) -> list[Hypothesis]:
         """Cached hypotheses of these clips made ready to be judged as `judged[i]`: a clip
         whose re-decodes had not looked at one of those kinds gets them now (where it refuses
         a copy, its decoding without the prompt; where it is unsure, the second look, itself
         completed so), as `hear_many` would have. Unchanged where nothing is missing (a
-        hypothesis that records no checked kinds is complete)."""
+        hypothesis that records no checked kinds is complete). `look`: which hearing of the
+        clips `hyps` are (-1: the first; k: the k-th slowed look, `whisper.slowed`)."""
         if not (self._unprompted_route or self._second_look):
             return hyps
+        from dronecoach.speech.whisper import SLOW, slowed
+
         out, todo = list(hyps), {}
         for j, h in enumerate(hyps):
             if h.checked is None:
@@ -446,24 +470,23 @@ class SpeechPipeline:
             j for j in todo if self._unprompted_route and self._refused_as_copy(out[j], todo[j])
         ]
         if need:  # (a slowed clip may be longer than an utterance may be: not checked)
-            xs = [self.check(clips[j]) if second_look else clips[j] for j in need]
+            xs = [self.check(clips[j]) for j in need]
+            if look >= 0:
+                xs = [slowed(x, self.lang, look) for x in xs]
             for j, h in zip(need, self._unprompted_recognizer.decode_many(xs), strict=True):
                 out[j] = replace(out[j], unprompted=(h.text, h.nbest, h.logprob, h.no_speech))
-        if not (second_look and self._second_look):
+        if not self._second_look or look + 1 >= len(SLOW[self.lang]):
             return out
-        from dronecoach.speech.whisper import slowed
-
         fresh = [j for j in todo if out[j].slowed is None and self._unsure(out[j], todo[j])]
         again = [j for j in todo if out[j].slowed is not None]
-        xs = {j: slowed(self.check(clips[j]), self.lang) for j in fresh + again}
         if fresh:
-            got = self._decode_whisper_once([xs[j] for j in fresh],
-                                            [set(out[j].checked) for j in fresh])  # fmt: skip
+            got = self._heard_slowed([self.check(clips[j]) for j in fresh],
+                                     [set(out[j].checked) for j in fresh], look + 1)  # fmt: skip
             for j, h in zip(fresh, got, strict=True):
-                out[j] = replace(out[j], slowed=replace(h, checked=out[j].checked))
+                out[j] = replace(out[j], slowed=h)
         if again:
-            got = self.complete([xs[j] for j in again], [out[j].slowed for j in again],
-                                [judged[j] for j in again], second_look=False)  # fmt: skip
+            got = self.complete([clips[j] for j in again], [out[j].slowed for j in again],
+                                [judged[j] for j in again], look + 1)  # fmt: skip
             for j, h in zip(again, got, strict=True):
                 out[j] = replace(out[j], slowed=h)
         return out

@@ -99,6 +99,7 @@ class Hypothesis:
     checked: tuple[str, ...] | None = None
     # The second look: the clip slowed (`whisper.slowed`) and heard again, where the first
     # hearing delivers no sure command as a kind it is judged as (`pipeline`); None elsewhere.
+    # Its own `slowed` is the next look's hearing, where it is unsure too (`whisper.SLOW`).
     slowed: Hypothesis | None = None
 
     def to_json(self) -> list:

@@ -129,8 +129,10 @@ CHECK_PER_KIND: dict[str, int] = {"en": 1, "es": 3}
 # route; the pipeline takes that hearing where it is surer (`pipeline.SpeechPipeline.judge`).
 # Whisper base mishears high formant voices as laughter or singing ("jajaja"). Per language,
 # chosen on the tuning sets only (`benchmarks/bench_whisper.py --slow ... --every 2 --snr 40
-# 20`, docs/voice.md): English 9/8 (about 2 semitones), Spanish 4/3 (about 5).
-SLOW: dict[str, tuple[int, int]] = {"en": (9, 8), "es": (4, 3)}
+# 20`, docs/voice.md): English 9/8 (about 2 semitones), Spanish 4/3 (about 5). The looks
+# are a sequence: a clip still unsure at one look is heard at the next (each a resampling of
+# the clip itself); Spanish takes a third look at 5/3 (fourteenth pass: `--slow 4/3,5/3`).
+SLOW: dict[str, tuple[tuple[int, int], ...]] = {"en": ((9, 8),), "es": ((4, 3), (5, 3))}
 SLOW_BELOW = 0.5
 # The slowed hearing is taken only at this confidence or more: two hearings are two chances
 # to hear a command in noise. Judging only (not in the fingerprint).
@@ -343,14 +345,14 @@ def sound_span(x: np.ndarray) -> tuple[int, int] | None:
     return None if start == len(x) else (start, len(x) - onset(x[::-1]))
 
 
-def slowed(x: np.ndarray, lang: str) -> np.ndarray:
-    """int16 samples `x` resampled by the language's SLOW ratio (played at 16 kHz: slower and
-    lower), for the second look."""
+def slowed(x: np.ndarray, lang: str, look: int = 0) -> np.ndarray:
+    """int16 samples `x` resampled by the language's SLOW ratio of look `look` (played at
+    16 kHz: slower and lower), for the second look and those after it."""
     from scipy.signal import resample_poly
 
     from dronecoach.speech.audio import to_int16
 
-    up, down = SLOW[lang]
+    up, down = SLOW[lang][look]
     return to_int16(resample_poly(np.asarray(x, np.float64) / 32768.0, up, down))
 
 
@@ -440,8 +442,9 @@ class WhisperRecognizer:
             if self.lang in SLOW:  # what is heard again, and the judgement that decides it
                 from dronecoach.speech.confidence import LR_BELOW, LR_WEIGHTS, UNPROMPTED_FAR
 
-                h.update(
-                    f" slow {SLOW[self.lang]} below{SLOW_BELOW:g} lr{LR_WEIGHTS.get(self.lang)}"
+                looks = SLOW[self.lang][0] if len(SLOW[self.lang]) == 1 else SLOW[self.lang]
+                h.update(  # (one look written as before the looks were a sequence)
+                    f" slow {looks} below{SLOW_BELOW:g} lr{LR_WEIGHTS.get(self.lang)}"
                     f"@{LR_BELOW.get(self.lang)} far{UNPROMPTED_FAR.get(self.lang)}".encode()
                 )
         return h.hexdigest()[:24]
