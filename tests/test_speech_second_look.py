@@ -1,5 +1,5 @@
 """Whisper's second look: a clip the first hearing is unsure of is slowed and heard again
-(in Spanish, still unsure, slowed more and heard a third time). The judging rule on
+(and with two looks, still unsure, slowed more and heard a third time). The judging rule on
 hand-made hypotheses (no model), which clips are heard again with the decoder mocked (in one
 pass and when a cached hypothesis is completed), and the real model on a clip of a high voice
 that only the slowed hearing gets right."""
@@ -109,16 +109,21 @@ def test_only_an_unsure_clip_is_heard_again_slowed(auto, monkeypatch):
     assert calls == [16000] and g.slowed is None  # sure at once: heard once
 
 
+@pytest.fixture
+def two_looks(monkeypatch):
+    """Spanish looks twice (the fourteenth pass's option): 4/3, then 5/3."""
+    monkeypatch.setattr(wh, "SLOW", {**wh.SLOW, "es": ((4, 3), (5, 3))})
+
+
 def slowed_size(look: int, n: int = 16000) -> int:
     """The length of an n-sample clip at a look (resampled by its up/down ratio)."""
     up, down = wh.SLOW["es"][look]
     return -(-n * up // down)
 
 
-def test_a_clip_unsure_at_the_second_look_is_heard_at_the_third(auto, monkeypatch):
-    """Spanish looks twice: the third hearing (5/3) where the second (4/3) is unsure too, each
-    a resampling of the clip itself, and the judgement takes the surest."""
-    assert len(wh.SLOW["es"]) == 2
+def test_a_clip_unsure_at_the_second_look_is_heard_at_the_third(auto, monkeypatch, two_looks):
+    """With two looks: the third hearing (5/3) where the second (4/3) is unsure too, each a
+    resampling of the clip itself, and the judgement takes the surest."""
     calls = []
     mock_decoder(monkeypatch, lambda c: SURE if len(c) == slowed_size(1) else UNSURE, calls)
     (h,) = auto.hear_many([tone()], ["action"])
@@ -130,23 +135,26 @@ def test_a_clip_unsure_at_the_second_look_is_heard_at_the_third(auto, monkeypatc
     assert u.command == "back" and u.slowed
 
 
-def test_a_cached_hypothesis_judged_as_a_new_kind_gets_its_looks(auto, monkeypatch):
+@pytest.mark.parametrize("looks", [((4, 3),), ((4, 3), (5, 3))])
+def test_a_cached_hypothesis_judged_as_a_new_kind_gets_its_looks(auto, monkeypatch, looks):
     """Sure as an action, so heard once; judged later as an evaluation (which it is not
-    sure of), `complete` hears it slowed then (twice: the second look is not sure of it as an
+    sure of), `complete` hears it slowed then (at every look: no look is sure of it as an
     evaluation either), and not again once it has."""
+    monkeypatch.setattr(wh, "SLOW", {**wh.SLOW, "es": looks})
     calls = []
     mock_decoder(monkeypatch, lambda c: SURE, calls)
     (h,) = auto.hear_many([tone()], ["action"])
     assert h.slowed is None and calls == [16000]
     assert auto.complete([tone()], [h], [frozenset(["action"])])[0] is h  # nothing missing
     (g,) = auto.complete([tone()], [h], [frozenset(["evaluation"])])
-    assert calls == [16000, slowed_size(0), slowed_size(1)]
-    assert g.checked == ("action", "evaluation") and g.slowed.slowed is not None
+    assert calls == [16000, *(slowed_size(k) for k in range(len(looks)))]
+    assert g.checked == ("action", "evaluation")
+    assert (g.slowed.slowed is not None) == (len(looks) == 2)
     assert auto.complete([tone()], [g], [frozenset(["evaluation"])])[0] is g
-    assert len(calls) == 3
+    assert len(calls) == 1 + len(looks)
 
 
-def test_completing_a_slowed_hearing_hears_its_next_look(auto, monkeypatch):
+def test_completing_a_slowed_hearing_hears_its_next_look(auto, monkeypatch, two_looks):
     """A clip heard slowed as an action (sure there at the second look) and judged later as
     an evaluation: its second look's hearing is completed in turn, with the third look."""
     calls = []
