@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from teach_helpers import TOKEN, serve, spoken, write_clip
 
 from dronecoach.speech.audio import decode_audio
-from dronecoach.speech.corpus import SAMPLE_RATE, noise, to_int16
+from dronecoach.speech.corpus import SAMPLE_RATE, noise, round_int16
 from dronecoach.speech.dictionary import load_dictionary
 from dronecoach.teach.listen import Listener
 from dronecoach.teach.server import allowed_hosts, create_app
@@ -111,7 +111,7 @@ def main() -> None:
     else:
         x = decode_audio(args.clip)
         tail = noise(2 * SAMPLE_RATE, np.random.default_rng(1)) * 1e-3
-        samples = to_int16(32767 * np.concatenate([x, tail]))  # decode_audio: [-1, 1]
+        samples = round_int16(32767 * np.concatenate([x, tail]))  # decode_audio: [-1, 1]
         speech = len(x) / SAMPLE_RATE
     print(f"saying {str(args.clip) if args.clip else PHRASE[args.lang]!r} ({speech:.2f} s), "
           f"{args.lang}, load average {os.getloadavg()[0]:.1f}", flush=True)  # fmt: skip

@@ -631,6 +631,24 @@ def failures(args) -> None:
             print(f"   {cls}: {n} ({100 * n / max(1, base):.1f} %)")
 
 
+def pitched_up(clips: list) -> list:
+    """Tuning clips as higher voices (docs/voice.md, fourteenth pass): resampled by 4/5 and
+    played at 16 kHz (3.9 semitones higher, 1.25 times faster), with 40 dB of noise again;
+    a tuning set (the corpus speakers alone)."""
+    from dataclasses import replace
+
+    from scipy.signal import resample_poly
+
+    from dronecoach.speech.corpus import add_noise, round_int16
+
+    out = []
+    for i, c in enumerate(clips):
+        x = resample_poly(c.samples.astype(np.float64), 4, 5)
+        y = round_int16(add_noise(x, 40.0, np.random.default_rng(i)))
+        out.append(replace(c, samples=y))
+    return out
+
+
 def tuning_cost(args, name: str, values: list) -> None:
     """The tuning cost of each value of the decoding setting `whisper.<name>` (LEAD_MODE:
     docs/voice.md, twelfth pass): the corpus at --snr every --every-th clip, its 40 dB clips
@@ -652,6 +670,8 @@ def tuning_cost(args, name: str, values: list) -> None:
         sets["40 dB cut to speech"] = ev.cut_to_speech(
             load_clip_set(root / snr_dir(40.0), d, [lang]).clips[:: args.every]
         )
+        # Printed, not in the cost (comparable with the earlier passes): high voices.
+        high = pitched_up(load_clip_set(root / snr_dir(40.0), d, [lang]).clips[:: args.every])
         ood = ev.rejection_clips(lang, "tuning")[0] + ev.near_domain_clips(lang)
         shipped = getattr(whisper, name)
         for mode in values:
@@ -671,6 +691,11 @@ def tuning_cost(args, name: str, values: list) -> None:
                 wrong, n = wrong + bad, n + len(clips)
                 print(f"{lang} {label}, {set_name}: not right {bad} of {len(clips)} "
                       f"({100 * bad / len(clips):.1f} %)", flush=True)  # fmt: skip
+            hyps = recognize_clips(high, d, opts, cache)
+            bad = sum(p.judge(h, kind_of(c.command)).command != c.command
+                      for c, (h, _) in zip(high, hyps, strict=True))  # fmt: skip
+            print(f"{lang} {label}, 40 dB pitched up 3.9 semitones (not in the cost): not right "
+                  f"{bad} of {len(high)} ({100 * bad / len(high):.1f} %)", flush=True)  # fmt: skip
             # Each clip as both kinds, so its re-decodes look at both (`Hypothesis.checked`).
             both, kinds = [c for c in ood for _ in (0, 1)], ["action", "evaluation"] * len(ood)
             hyps = recognize_clips(both, d, opts, cache, kinds=kinds)

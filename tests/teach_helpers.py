@@ -15,8 +15,8 @@ from dronecoach.speech.corpus import (
     SAMPLE_RATE,
     SPEAKERS,
     noise,
+    round_int16,
     synthesize_clip,
-    to_int16,
     write_wav,
 )
 
@@ -30,7 +30,7 @@ def spoken(phrase: str, lang: str = "en", tail_seconds: float = 2.0) -> tuple[np
     starting the phrase again while the button is still held."""
     x = synthesize_clip(phrase, SPEAKERS[lang][0], 0, 40.0, 0, lang)
     floor = float(np.std(x[:3000].astype(np.float64)))
-    tail = to_int16(noise(int(SAMPLE_RATE * tail_seconds), np.random.default_rng(1)) * floor)
+    tail = round_int16(noise(int(SAMPLE_RATE * tail_seconds), np.random.default_rng(1)) * floor)
     return np.concatenate([x, tail]), len(x) / SAMPLE_RATE
 
 

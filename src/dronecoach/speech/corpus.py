@@ -126,7 +126,10 @@ def add_noise(x: np.ndarray, snr_db: float, rng: np.random.Generator) -> np.ndar
     return x + noise(len(x), rng) * np.sqrt(p / 10 ** (snr_db / 10))
 
 
-def to_int16(x: np.ndarray) -> np.ndarray:
+def round_int16(x: np.ndarray) -> np.ndarray:
+    """Samples already at int16 scale, rounded and clipped (`audio.to_int16` is the one
+    that scales floats in [-1, 1]: two names, since the same name for both hid a probe's
+    32768-fold clipping, docs/voice.md fourteenth pass)."""
     return np.clip(np.round(x), -32768, 32767).astype(np.int16)
 
 
@@ -147,7 +150,7 @@ def synthesize_clip(
     lead = int(SAMPLE_RATE * (PAD_SECONDS[0] + rng.uniform(0, 0.15)))
     tail = int(SAMPLE_RATE * PAD_SECONDS[1])
     x = np.concatenate([np.zeros(lead), x, np.zeros(tail)])
-    return to_int16(add_noise(x, snr_db, rng))
+    return round_int16(add_noise(x, snr_db, rng))
 
 
 def write_wav(path: Path, samples: np.ndarray) -> None:
@@ -204,7 +207,7 @@ def snr_dir(snr: float) -> str:
 def read_audio(path: Path, max_seconds: float | None = DEFAULT_MAX_SECONDS) -> np.ndarray:
     """A sound file as 16 kHz mono int16; UserError naming the file if it cannot be used
     (empty, unreadable, longer than `max_seconds`, silent)."""
-    return to_int16(decode_audio(Path(path), max_seconds) * 32768.0)
+    return round_int16(decode_audio(Path(path), max_seconds) * 32768.0)
 
 
 def load_clip_set(
@@ -254,6 +257,6 @@ def load_clip_set(
                     continue
                 if snr_db is not None:
                     rng = np.random.default_rng(_seed(seed, hashlib.sha256(x.tobytes()).digest()))
-                    x = to_int16(add_noise(x.astype(np.float64), snr_db, rng))
+                    x = round_int16(add_noise(x.astype(np.float64), snr_db, rng))
                 out.clips.append(Clip(path, lang, cmd_dir.name, x))
     return out

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from dronecoach.speech.audio import SAMPLE_RATE, resample
-from dronecoach.speech.corpus import SPEAKERS, Clip, add_noise, noise, to_int16
+from dronecoach.speech.corpus import SPEAKERS, Clip, add_noise, noise, round_int16
 from dronecoach.speech.dictionary import COMMANDS, Dictionary
 
 
@@ -184,7 +184,7 @@ def held_out_clips(
         for cmd in COMMANDS:
             for i, phrase in enumerate(dictionary.phrases[lang][cmd]):
                 rng = np.random.default_rng(_seed(seed, lang, v.name, phrase))
-                x = to_int16(_pad(synthesize(phrase, v), rng))
+                x = round_int16(_pad(synthesize(phrase, v), rng))
                 clips.append(
                     Clip(Path(f"held-out/{lang}/{cmd}/{v.name}-p{i + 1}.wav"), lang, cmd, x)
                 )
@@ -249,7 +249,7 @@ def apply_condition(x: np.ndarray, condition: str, rng: np.random.Generator) -> 
         out = resample_poly(y, up, down)  # played back at 16 kHz: pitch and tempo shift
     else:
         raise ValueError(f"unknown condition {condition!r}; use one of {CONDITIONS}")
-    return to_int16(add_noise(out, 40.0, rng))
+    return round_int16(add_noise(out, 40.0, rng))
 
 
 def condition_clips(clips: list[Clip], seed: int = 0) -> dict[str, list[Clip]]:
@@ -295,7 +295,8 @@ def non_speech(lang: str, seed: int) -> list[Clip]:
     for level in (3.0, 15.0):
         out.append((f"near-silence-{level:g}", noise(n, rng) * level))
     return [
-        Clip(Path(f"rejection/{lang}/noise/{name}.wav"), lang, "", to_int16(x)) for name, x in out
+        Clip(Path(f"rejection/{lang}/noise/{name}.wav"), lang, "", round_int16(x))
+        for name, x in out
     ]
 
 
@@ -317,7 +318,7 @@ def rejection_clips(lang: str, which: str, seed: int = 0) -> tuple[list[Clip], l
     for i, text in enumerate(texts):
         for v in voices[i % max(1, len(voices)) :][:2] if voices else ():
             rng = np.random.default_rng(_seed(seed, lang, v.name, text))
-            x = to_int16(_pad(synthesize(text, v), rng))
+            x = round_int16(_pad(synthesize(text, v), rng))
             clips.append(Clip(Path(f"rejection/{lang}/speech/{v.name}-{i + 1}.wav"), lang, "", x))
     return clips + non_speech(lang, seed), skipped
 
@@ -330,7 +331,7 @@ def near_domain_clips(lang: str, seed: int = 0) -> list[Clip]:
     for i, text in enumerate(TUNING_NEAR_OOD.get(lang, ())):
         for v in voices[i % len(voices) :][:2]:
             rng = np.random.default_rng(_seed(seed + 2000, lang, v.name, text))
-            x = to_int16(_pad(synthesize(text, v), rng))
+            x = round_int16(_pad(synthesize(text, v), rng))
             clips.append(Clip(Path(f"rejection/{lang}/near/{v.name}-{i + 1}.wav"), lang, "", x))
     return clips
 
@@ -377,7 +378,7 @@ def stock_espeak(text: str, voice: str, rate: int = 175) -> np.ndarray:
         out = Path(tmp) / "x.wav"
         subprocess.run([exe, "-v", voice, "-s", str(rate), "-w", str(out), text], check=True,
                        capture_output=True, timeout=60)  # fmt: skip
-        return to_int16(decode_audio(out, 30.0) * 32768.0)
+        return round_int16(decode_audio(out, 30.0) * 32768.0)
 
 
 def obvious_clips(dictionary: Dictionary, lang: str) -> tuple[list[Clip], list[str]]:
@@ -477,7 +478,7 @@ def human_clips(
             if not command and i % every:
                 continue
             try:
-                x = to_int16(_read_any(p) * 32768.0)  # corpus's to_int16 takes int16 scale
+                x = round_int16(_read_any(p) * 32768.0)  # corpus's round_int16 takes int16 scale
             except UserError:
                 long += 1
                 continue

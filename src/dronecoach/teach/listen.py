@@ -29,7 +29,7 @@ def decode_wav(data: bytes, max_seconds: float = MAX_SECONDS) -> np.ndarray:
     <= max_seconds), which bounds what decoding and resampling cost."""
     import soundfile as sf
 
-    from dronecoach.speech.corpus import to_int16
+    from dronecoach.speech.corpus import round_int16
     from dronecoach.teach.limits import wav_header
 
     if not data:
@@ -50,7 +50,7 @@ def decode_wav(data: bytes, max_seconds: float = MAX_SECONDS) -> np.ndarray:
         x, rate = sf.read(io.BytesIO(data), dtype="float64", always_2d=True)
     except Exception as exc:
         raise UserError(f"the audio cannot be decoded: {exc}") from None
-    return to_int16(resample_bounded(x.mean(axis=1), rate) * 32768.0)
+    return round_int16(resample_bounded(x.mean(axis=1), rate) * 32768.0)
 
 
 MAX_RATIO_TERM = 1000  # 16000/44100 = 160/441 stays exact; odd rates are approximated
