@@ -138,8 +138,10 @@ def engine_available(engine: str) -> bool:
     return shutil.which("flite" if engine == "flite" else "text2wave") is not None
 
 
-def synthesize(text: str, voice: Voice) -> np.ndarray:
-    """Float samples at 16 kHz (full scale +-32768) of `text` spoken by `voice`."""
+def speak(text: str, voice: Voice) -> np.ndarray:
+    """Float samples at 16 kHz, at int16 scale (+-32768), of `text` spoken by `voice` of any
+    engine. Not `synthesize`: `espeak.synthesize` gives int16 and its own rate,
+    `kokoro.synthesize` floats in [-1, 1] at 24 kHz; this one puts every engine on one."""
     import soundfile as sf
 
     if voice.engine == "espeak":
@@ -184,7 +186,7 @@ def held_out_clips(
         for cmd in COMMANDS:
             for i, phrase in enumerate(dictionary.phrases[lang][cmd]):
                 rng = np.random.default_rng(_seed(seed, lang, v.name, phrase))
-                x = round_int16(_pad(synthesize(phrase, v), rng))
+                x = round_int16(_pad(speak(phrase, v), rng))
                 clips.append(
                     Clip(Path(f"held-out/{lang}/{cmd}/{v.name}-p{i + 1}.wav"), lang, cmd, x)
                 )
@@ -318,7 +320,7 @@ def rejection_clips(lang: str, which: str, seed: int = 0) -> tuple[list[Clip], l
     for i, text in enumerate(texts):
         for v in voices[i % max(1, len(voices)) :][:2] if voices else ():
             rng = np.random.default_rng(_seed(seed, lang, v.name, text))
-            x = round_int16(_pad(synthesize(text, v), rng))
+            x = round_int16(_pad(speak(text, v), rng))
             clips.append(Clip(Path(f"rejection/{lang}/speech/{v.name}-{i + 1}.wav"), lang, "", x))
     return clips + non_speech(lang, seed), skipped
 
@@ -331,7 +333,7 @@ def near_domain_clips(lang: str, seed: int = 0) -> list[Clip]:
     for i, text in enumerate(TUNING_NEAR_OOD.get(lang, ())):
         for v in voices[i % len(voices) :][:2]:
             rng = np.random.default_rng(_seed(seed + 2000, lang, v.name, text))
-            x = round_int16(_pad(synthesize(text, v), rng))
+            x = round_int16(_pad(speak(text, v), rng))
             clips.append(Clip(Path(f"rejection/{lang}/near/{v.name}-{i + 1}.wav"), lang, "", x))
     return clips
 
