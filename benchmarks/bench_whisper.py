@@ -100,6 +100,13 @@ def main() -> None:
     )
     ap.add_argument("--human-every", type=int, default=1)
     ap.add_argument(
+        "--human-offset",
+        type=int,
+        default=0,
+        help="the real human files from the N-th of every --human-every (up to the fifteenth "
+        "pass every figure is offset 0 of every 3rd: 1 and 2 are prompts no run had heard)",
+    )
+    ap.add_argument(
         "--no-refit",
         action="store_true",
         help="judge the --protocol run with the shipped weights (FREE_WEIGHTS, LR_WEIGHTS) "
@@ -381,7 +388,7 @@ def protocol(args) -> None:
         got, skip = pr.build_sets(
             d, args.lang, cache, (40.0,), args.conditions_every, None, rec,
             args.held_out_every, args.every, Path(args.human) if args.human else None,
-            args.human_every,
+            args.human_every, args.human_offset,
         )  # fmt: skip
         print(f"{rec}: decoded in {time.time() - t0:.0f} s", flush=True)
         sets += got
@@ -934,7 +941,7 @@ def verdicts(args) -> None:
     sets, skipped = pr.build_sets(
         d, args.lang, cache, tuple(args.snr), args.conditions_every, None, "whisper",
         args.held_out_every, args.every, Path(args.human) if args.human else None,
-        args.human_every,
+        args.human_every, args.human_offset,
     )  # fmt: skip
     opts = PipelineOptions(recognizer="whisper")
     for lang in args.lang:

@@ -93,6 +93,27 @@ def test_human_sets_keep_every_nth_prompt_and_every_command_word(tmp_path):
     assert any("es-CO" in s and "not installed" in s for s in skipped)
 
 
+def test_human_offsets_split_the_prompts_into_disjoint_sets(tmp_path):
+    """Every 3rd prompt from offsets 0, 1 and 2: no prompt in two sets, none left out (a
+    fresh test set beside the one every earlier figure used); the command words in each."""
+    root = _human_root(tmp_path)
+    names = []
+    for offset in range(3):
+        sets, _ = ev.human_clips(root, "en", every=3, offset=offset)
+        ((ood, _),) = sets.values()
+        names.append({c.path.as_posix() for c in ood})
+        mx = ev.human_clips(root, "es", every=3, offset=offset)[0][
+            "real human es-MX (Allison Smith)"
+        ]
+        assert [c.command for c in mx[1]] == ["bad"]
+    assert names[0] == {"human/en_US_f_Allison/a.wav", "human/en_US_f_Allison/digits/1.wav"}
+    assert not (names[0] & names[1] or names[0] & names[2] or names[1] & names[2])
+    ((every_file, _),) = ev.human_clips(root, "en")[0].values()
+    assert set().union(*names) == {c.path.as_posix() for c in every_file}
+    with pytest.raises(ValueError, match=r"offset must be in 0\.\.2"):
+        ev.human_clips(root, "en", every=3, offset=3)
+
+
 @pytest.mark.skipif(shutil.which("sox") is None, reason="Debian package sox not installed")
 def test_a_raw_gsm_prompt_is_read_through_sox(tmp_path):
     import subprocess

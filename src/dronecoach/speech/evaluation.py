@@ -452,13 +452,17 @@ def _read_any(path: Path) -> np.ndarray:
 
 
 def human_clips(
-    root: Path, lang: str, every: int = 1
+    root: Path, lang: str, every: int = 1, offset: int = 0
 ) -> tuple[dict[str, tuple[list[Clip], list[Clip]]], list[str]]:
     """{set name: (rejection clips, in-domain clips)} of the real human sets of `lang`
-    found below `root` (every N-th file, sorted by path), and what was skipped (a missing
-    package, files over 10 s: one utterance may last at most that)."""
+    found below `root` (every N-th file from the `offset`-th, sorted by path; the command
+    words whatever the offset), and what was skipped (a missing package, files over 10 s:
+    one utterance may last at most that). Up to the fifteenth pass every figure used offset
+    0 of every 3rd file: offsets 1 and 2 are prompts no run had heard (docs/voice.md)."""
     from dronecoach.errors import UserError
 
+    if not 0 <= offset < every:
+        raise ValueError(f"offset must be in 0..{every - 1} (every {every}), not {offset}")
     sets: dict[str, tuple[list[Clip], list[Clip]]] = {}
     skipped: list[str] = []
     for folder, pattern, lg, name, _licence in HUMAN_SETS:
@@ -477,7 +481,7 @@ def human_clips(
         for i, p in enumerate(files):
             rel = f"{folder}/{p.relative_to(base).as_posix()}"
             command = HUMAN_COMMANDS.get(rel, "")
-            if not command and i % every:
+            if not command and i % every != offset:
                 continue
             try:
                 x = round_int16(_read_any(p) * 32768.0)  # corpus's round_int16 takes int16 scale

@@ -56,11 +56,13 @@ def build_sets(
     tuning_every: int = 1,
     human_root: Path | None = None,
     human_every: int = 1,
+    human_offset: int = 0,
 ) -> tuple[list[Decoded], list[str]]:
     """All sets of the protocol, decoded by `recognizer` (pocketsphinx: grammar mode);
     (sets, skipped voices). `held_out_every` N > 1 keeps every N-th held-out clip (a
     cheaper run; the report names the clip counts). `human_root`: also the real human sets
-    found there (`evaluation.human_clips`, every `human_every`-th file)."""
+    found there (`evaluation.human_clips`, every `human_every`-th file from the
+    `human_offset`-th)."""
     from dronecoach.speech import evaluation as ev
     from dronecoach.speech.harness import recognize_clips
 
@@ -99,7 +101,7 @@ def build_sets(
             kinds = ["action", "evaluation"] * len(clips)
             sets.append(Decoded(f"rejection ({which})", lang, False, both, kinds))
         if human_root is not None:
-            human, skip = ev.human_clips(human_root, lang, human_every)
+            human, skip = ev.human_clips(human_root, lang, human_every, human_offset)
             skipped += skip
             for name, (ood, commands) in human.items():
                 if commands:
