@@ -133,8 +133,10 @@ CHECK_PER_KIND: dict[str, int] = {"en": 1, "es": 3}
 # are a sequence: a clip still unsure at one look is heard at the next (each a resampling of
 # the clip itself). A Spanish third look at 5/3 wins on the tuning sets (`--slow 4/3,5/3`:
 # cost 6.1 -> 5.3) and on the held-out voices (94.3 -> 95.5 %), but lets more real human
-# speech through (rejected 95.7 / 95.2 -> 94.8 / 94.1 %) and takes a command clip's CPU past
-# 0.6 s: not the default (fourteenth pass); `{"es": ((4, 3), (5, 3))}` turns it on.
+# speech through (rejected 95.7 / 95.2 -> 94.8 / 94.1 %; 97.6 / 96.2 -> 96.5 / 95.4 % on the
+# prompts no earlier run heard), and of the verdicts it changes as many become wrong advice as
+# right: not the default (fourteenth and fifteenth passes); `{"es": ((4, 3), (5, 3))}` turns it
+# on.
 SLOW: dict[str, tuple[tuple[int, int], ...]] = {"en": ((9, 8),), "es": ((4, 3),)}
 SLOW_BELOW = 0.5
 # The slowed hearing is taken only at this confidence or more: two hearings are two chances
