@@ -253,6 +253,9 @@ def main() -> None:
         "what another machine compares with docs/voice.md's without the files",
     )
     args = ap.parse_args()
+    if not 0 <= args.human_offset < args.human_every:  # before any set is built or decoded
+        ap.error(f"--human-offset must be in 0..{args.human_every - 1} (--human-every "
+                 f"{args.human_every}), not {args.human_offset}")  # fmt: skip
     if args.per_kind is not None or args.far is not None:  # every language alike
         whisper.TUNED_SHORTLIST = {}
         whisper.RESCORE_PER_KIND = args.per_kind or whisper.RESCORE_PER_KIND
