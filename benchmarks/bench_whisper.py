@@ -18,6 +18,8 @@
                                      # a third look where the second is unsure too
     python benchmarks/bench_whisper.py --slow-floor 0 0.6 0.7 0.8 0.9 --every 2 --snr 40 20
                                      # the confidence it needs (whisper.SLOW_FLOOR)
+    python benchmarks/bench_whisper.py --summary OUT.json      # each set of a --verdicts file,
+                                     # as its kind and as no kind (the README's figures)
 
 Sets: the project corpus (seed 0, 40 dB; every N-th clip with --every) and the tuning
 rejection set (`evaluation.rejection_clips(lang, "tuning")`). Nothing reported in
@@ -238,6 +240,14 @@ def main() -> None:
         "sets, real human sets under --human",
     )
     ap.add_argument(
+        "--summary",
+        nargs="+",
+        metavar="FILE",
+        default=None,
+        help="each set's figure at 0.5 in --verdicts files, as its kind and as no kind "
+        "(decodes nothing)",
+    )
+    ap.add_argument(
         "--same-verdicts",
         nargs=2,
         metavar=("A", "B"),
@@ -266,6 +276,10 @@ def main() -> None:
         return rescore_breakdown(args.lang)
     if args.same_verdicts:
         return same_verdicts(*args.same_verdicts)
+    if args.summary:
+        for path in args.summary:
+            verdict_summary(path)
+        return None
     if args.digest:
         for path in args.digest:
             verdict_digest(path)
@@ -959,7 +973,6 @@ def verdicts(args) -> None:
     n = 0
     with open(args.verdicts, "w", encoding="utf-8") as f:
         for s in sets:
-            ok = 0
             for c, h, k in zip(s.clips, s.hyps, s.kinds, strict=True):
                 digest = hashlib.sha256(json.dumps(h.to_json()).encode()).hexdigest()[:16]
                 for t in VERDICT_THRESHOLDS:
@@ -973,16 +986,52 @@ def verdicts(args) -> None:
                             "hyp": digest,
                         }, ensure_ascii=False) + "\n")  # fmt: skip
                         n += 1
-                        if t == 0.5 and kind == k:
-                            ok += (u.command == c.command) if s.in_domain else u.command is None
-            share, clips = ok / max(1, len(s.clips)), len({str(c.path) for c in s.clips})
-            lo, hi = pr.wilson(share * clips, clips)
-            print(f"{s.lang} {s.name}: {len(s.clips)} instances, "
-                  f"{'correct' if s.in_domain else 'rejected'} at 0.5 "
-                  f"{100 * share:.1f} % (95 % interval over {clips} clips "
-                  f"{lo:.1f}-{hi:.1f})", flush=True)  # fmt: skip
     print(f"{n} verdicts -> {args.verdicts}")
+    verdict_summary(args.verdicts)
     verdict_digest(args.verdicts)
+
+
+def _truth(clip: str) -> str:
+    """The command a verdict's clip says ("" for a rejection clip): its folder's name, or for
+    a real human prompt of a command word, `evaluation.HUMAN_COMMANDS`'."""
+    if clip.startswith("human/"):
+        return ev.HUMAN_COMMANDS.get(clip.removeprefix("human/"), "")
+    return clip.rsplit("/", 2)[-2]
+
+
+def verdict_summary(path: str, threshold: float = 0.5) -> None:
+    """Each set's figure in a --verdicts file at `threshold`: correct (in-domain sets) or
+    rejected (rejection sets), judged as the set's kind (a voice experiment's channel; a
+    rejection clip as an action and as an evaluation, each half a clip) and as no kind
+    (`listen` without --kind, `teach`: once a clip), with the 95 % Wilson interval over
+    the set's distinct clips. What the README's Whisper tables give, from the file alone."""
+    import json
+
+    from dronecoach.speech import protocol as pr
+
+    sets: dict[tuple[str, str], dict[str, dict]] = {}
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            v = json.loads(line)
+            if v["threshold"] != threshold:
+                continue
+            rows = sets.setdefault((v["lang"], v["set"]), {"kind": {}, "none": {}})
+            ood = v["set"].startswith("rejection")
+            good = v["command"] is None if ood else v["command"] == _truth(v["clip"])
+            if v["kind"] is None:
+                rows["none"][v["clip"]] = good  # a rejection clip's twice: the same verdict
+            else:
+                rows["kind"].setdefault(v["clip"], []).append(good)
+    for (lang, name), rows in sets.items():
+        clips = len(rows["kind"])
+        what = "rejected" if name.startswith("rejection") else "correct"
+        shares = []
+        for judged in (rows["kind"], rows["none"]):
+            share = sum(sum(g) / len(g) if isinstance(g, list) else g for g in judged.values())
+            lo, hi = pr.wilson(share, clips)
+            shares.append(f"{100 * share / max(1, clips):.1f} % ({lo:.1f}-{hi:.1f})")
+        print(f"{lang} {name}: {clips} clips, {what} at {threshold:g} as its kind {shares[0]}, "
+              f"as no kind {shares[1]}", flush=True)  # fmt: skip
 
 
 def verdict_digest(path: str) -> None:
