@@ -251,3 +251,19 @@ def test_a_failed_learner_shows_on_the_page_and_advice_is_refused(playwright, se
         assert not errors
     finally:
         browser.close()
+
+
+def test_a_session_that_takes_evaluations_shows_only_their_buttons(playwright, server):
+    base, session, _ = server
+    session.advice_taken = "evaluations"  # as `teach --advice evaluations` opens it
+    browser, page, errors = open_page(playwright, base)
+    try:
+        expect(page.locator("#actions")).to_be_hidden()
+        expect(page.locator("#evaluations")).to_be_visible()
+        expect(page.locator("h2", has_text="Advise an action")).to_be_hidden()
+        page.keyboard.press("w")  # an action's key still reaches the server, which refuses it
+        expect(page.locator("#log")).to_contain_text("takes evaluations only")
+        assert state(base)["waiting"]["actions"] == []
+        assert not errors
+    finally:
+        browser.close()

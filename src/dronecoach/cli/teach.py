@@ -63,6 +63,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="a participant ID the person chooses (e.g. P07; never a name): names the session "
         "folder and is kept in session.json, for `dronecoach study`",
     )
+    p.add_argument(
+        "--advice",
+        default="both",
+        choices=("both", "actions", "evaluations"),  # teach.session.ADVICE_TAKEN (kept light)
+        help="what the person may give: both (default), actions (the paper's policy shaping "
+        "condition) or evaluations (reward shaping); with one kind the other is refused and "
+        "speech is judged as that kind",
+    )
     p.add_argument("--speed", type=float, default=2.0, help="steps per second (default 2)")
     p.add_argument("--max-steps", type=int, default=None, help="step limit per episode")
     p.add_argument(
@@ -123,10 +131,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     if args.max_steps is not None and args.max_steps < 1:
         raise UserError(f"--max-steps must be >= 1, got {args.max_steps}")
-    from dronecoach.teach.session import _check_speed, check_participant
+    from dronecoach.teach.session import _check_speed, check_advice, check_participant
 
     _check_speed(args.speed)
     check_participant(args.participant)
+    check_advice(args.advice)
     from dronecoach.teach.session import check_agent
 
     if args.backend is None:
@@ -156,6 +165,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
         args.max_steps,
         participant=args.participant,
         agent=args.agent,
+        advice=args.advice,
     )
     # The simulated-trainer comparison is of tabular agents on the grid: not for a flown DQN.
     args.no_baseline = args.no_baseline or args.agent == "dqn"

@@ -102,14 +102,14 @@ class Listener:
             self._pipes[lang] = SpeechPipeline(self.dictionary, lang, self.options)
         return self._pipes[lang]
 
-    def hear(self, wav: bytes, lang: str) -> dict[str, Any]:
-        """{text, phonemes, phrase, command (None: rejected), kind, confidence, reason};
-        UserError for a body that is not usable audio."""
+    def hear(self, wav: bytes, lang: str, kind: str | None = None) -> dict[str, Any]:
+        """{text, phonemes, phrase, command (None: rejected), kind, confidence, reason},
+        judged as `kind` (None: either); UserError for a body that is not usable audio."""
         samples = decode_wav(wav)
         if not np.any(samples):
             return {"text": "", "command": None, "confidence": 0.0, "reason": "silence"}
         with self._lock:
-            understood = self._pipeline(lang).understand(samples)
+            understood = self._pipeline(lang).understand(samples, kind)
         return understood.to_json()
 
     def non_speech(self, samples: np.ndarray, lang: str) -> str | None:
@@ -123,10 +123,11 @@ class Listener:
             return understood.reason or "no speech heard"
         return None
 
-    def hear_text(self, text: str, lang: str) -> dict[str, Any]:
+    def hear_text(self, text: str, lang: str, kind: str | None = None) -> dict[str, Any]:
         """A browser recogniser's hypothesis (Web Speech API) through the domain matcher:
-        its words -> phonemes -> Levenshtein to every phrase, as the paper did. There is no
-        acoustic evidence here, so the match confidence (1 - normalised distance) decides."""
+        its words -> phonemes -> Levenshtein to every phrase (of `kind`; None: either), as the
+        paper did. There is no acoustic evidence here, so the match confidence (1 -
+        normalised distance) decides."""
         from dronecoach.speech.matcher import PhonemeMatcher
 
         self.dictionary.require(lang)
@@ -135,7 +136,7 @@ class Listener:
             key = f"text-{lang}"
             if key not in self._pipes:
                 self._pipes[key] = PhonemeMatcher(self.dictionary, lang, self.options.threshold)
-            m = self._pipes[key].match(text, None, lang)
+            m = self._pipes[key].match(text, kind, lang)
         reason = None
         if m.command is None:
             reason = "no words heard" if m.phrase is None else (

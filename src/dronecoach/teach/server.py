@@ -325,7 +325,7 @@ def create_app(
         lg = language(request)
         session.check_running()  # before the audio costs anything
         body = await read_audio_body(request)
-        heard = await pool.run(listener.hear, body, lg)
+        heard = await pool.run(listener.hear, body, lg, session.kind_taken)
         if heard["command"] is not None:
             event = session.advise(heard["command"], "voice", heard["text"], heard["confidence"])
         else:
@@ -346,7 +346,7 @@ def create_app(
             raise HTTPError(400, 'give "text": the recogniser\'s hypothesis (at most 200 chars)')
         if not isinstance(lg, str) or lg not in dictionary.languages:
             raise HTTPError(400, f"unknown language {lg!r}; use {', '.join(dictionary.languages)}")
-        heard = listener.hear_text(text, lg)
+        heard = listener.hear_text(text, lg, session.kind_taken)
         if heard["command"] is not None:
             event = session.advise(heard["command"], "voice", text, heard["confidence"])
         else:

@@ -48,6 +48,15 @@ from dronecoach.learning.trainer import Advice
 from dronecoach.speech.dictionary import COMMANDS, index_of, kind_of
 
 SOURCES = ("button", "key", "voice", "api")
+# What a session takes (`teach --advice`): both kinds (the paper's policy + reward shaping
+# condition, the default), or one, as the paper's policy shaping / reward shaping conditions
+# give a trainer. With one kind, advice of the other is refused and speech is judged as that
+# kind, as the voice experiment's channel judges it (docs/teach.md).
+ADVICE_TAKEN: dict[str, str | None] = {
+    "both": None,
+    "actions": "action",
+    "evaluations": "evaluation",
+}
 MAX_QUEUED_ACTIONS = 4  # a person's actions wait at most this deep; more is refused, not lost
 MIN_SPEED, MAX_SPEED = 0.1, 1000.0  # steps per second
 TRAIL_POINTS = 500
@@ -189,6 +198,7 @@ class TeachSession:
         deep=None,
     ):
         self.env, self.folder, self.meta = env, Path(folder), dict(meta)
+        self.advice_taken = check_advice(self.meta.get("advice_taken", "both"))
         self.table = table if table is not None else getattr(env, "table", None)
         self.advisor = HumanAdvisor()
         rng = np.random.default_rng(seed)
@@ -224,6 +234,11 @@ class TeachSession:
         self._error: BaseException | None = None
         self.report_lock = threading.Lock()  # one report.md / figure writer at a time
 
+    @property
+    def kind_taken(self) -> str | None:
+        """The one kind of advice this session takes (None: either)."""
+        return ADVICE_TAKEN[self.advice_taken]
+
     # -- control, from any thread ------------------------------------------------------------
     def start(self) -> None:
         self._thread.start()
@@ -241,8 +256,12 @@ class TeachSession:
             self.check_running()
             event = make_event(self._next_id, command, source, heard=heard, confidence=confidence)
             self._next_id += 1
-            # While a step is being taken (flown), an evaluation judges that step.
-            self.advisor.offer(event, step_held=self.learner.held is not None or self._flying)
+            if self.kind_taken is not None and event.kind != self.kind_taken:
+                event.status = "rejected"
+                event.reason = (f"this session takes {self.advice_taken} only "
+                                f"(teach --advice {self.advice_taken})")  # fmt: skip
+            else:  # while a step is being taken (flown), an evaluation judges that step
+                self.advisor.offer(event, step_held=self.learner.held is not None or self._flying)
             for e in self.advisor.finished:
                 self._record(e)
             self.advisor.finished.clear()
@@ -530,6 +549,7 @@ class TeachSession:
                 "advice": [e.to_json() for e in list(self.log_tail)[-12:]],
                 "advice_counts": dict(self.counts),
                 "physics": self.physics,
+                "advice_taken": self.advice_taken,
                 "error": self.error,
             }
             if self.physics and info.get("pose"):
@@ -587,6 +607,13 @@ def check_participant(participant: str | None) -> str | None:
     return participant
 
 
+def check_advice(advice: str) -> str:
+    """What a session takes (`ADVICE_TAKEN`); UserError for anything else."""
+    if advice not in ADVICE_TAKEN:
+        raise UserError(f"unknown --advice {advice!r}; use one of {', '.join(ADVICE_TAKEN)}")
+    return advice
+
+
 def session_folder(out: Path, participant: str | None = None) -> Path:
     """A new folder for this session under `out` (sessions never overwrite each other),
     named `<participant>-<stamp>` when the session has a participant ID."""
@@ -610,15 +637,18 @@ def open_session(
     max_steps: int | None = None,
     participant: str | None = None,
     agent: str = "qlearning",
+    advice: str = "both",
 ) -> TeachSession:
     """A new session of `scenario` on `backend`, saved in a fresh folder under `out`;
     `participant` (a chosen ID, `check_participant`) names it and is kept in session.json.
-    `agent="dqn"` (backend "flight" only) teaches a Double-DQN agent flying UAVFlight-v0."""
+    `agent="dqn"` (backend "flight" only) teaches a Double-DQN agent flying UAVFlight-v0.
+    `advice`: what the session takes (`ADVICE_TAKEN`: both, actions or evaluations)."""
     from dronecoach.core.grid import load_scenario
     from dronecoach.core.transitions import DEFAULT_MAX_STEPS
     from dronecoach.envs import make_env
 
     participant = check_participant(participant)
+    check_advice(advice)
     check_agent(agent, backend)
     grid = load_scenario(scenario)  # a bad map fails here, before anything starts
     if agent == "dqn":
@@ -640,6 +670,7 @@ def open_session(
         "scenario_label": grid.name,
         "backend": backend,
         "agent": agent,
+        "advice_taken": advice,
         "lang": lang,
         "seed": seed,
         "max_steps": max_steps,

@@ -3,8 +3,9 @@
 Each session folder holds session.json (its participant ID, scenario, backend, seed),
 episodes.csv (one row per episode of the taught agent) and advice.jsonl (every piece of advice
 and its fate). `gather` reads them; `write_study` writes
-- participants.csv: one row per participant (sessions, episodes, mean return, steps, reached,
-  advice by kind and by channel, voice advice accepted and rejected);
+- participants.csv: one row per participant (and what the sessions took, `teach --advice`:
+  sessions, episodes, mean return, steps, reached, advice by kind and by channel, voice
+  advice accepted and rejected);
 - study_episodes.csv: the tidy table, one row per participant x session x episode;
 - learning_curves.png: every participant's curve beside the simulated conditions of the
   paper's protocol on the same scenario (grid, lossless channel);
@@ -29,6 +30,7 @@ ANONYMOUS = "(no ID)"
 PARTICIPANT_COLUMNS = (
     "participant",
     "scenario",
+    "advice_taken",
     "sessions",
     "episodes",
     "mean_return",
@@ -49,6 +51,7 @@ STUDY_EPISODE_COLUMNS = (  # study_episodes.csv: one row per participant episode
     "session",
     "scenario",
     "backend",
+    "advice_taken",
     "episode",
     "return",
     "received_return",
@@ -73,6 +76,7 @@ class Session:
     episodes: list[dict]
     advice: list[dict] = field(default_factory=list)
     source: str = ""  # the scenario as teach was given it (name or map path), to simulate
+    advice_taken: str = "both"  # what the session took (teach --advice): both, actions, evaluations
 
 
 def session_folders(paths: Sequence[Path]) -> list[Path]:
@@ -119,6 +123,7 @@ def read_session(folder: Path) -> Session:
         episodes,
         advice,
         str(meta.get("scenario") or ""),
+        str(meta.get("advice_taken", "both")),  # sessions before teach --advice took both
     )
 
 
@@ -139,6 +144,7 @@ def episode_table(sessions: Sequence[Session]) -> list[dict]:
                     "session": s.folder.name,
                     "scenario": s.scenario,
                     "backend": s.backend,
+                    "advice_taken": s.advice_taken,
                     "episode": i,
                     "return": float(e["return"]),
                     "received_return": float(e["received_return"]),
@@ -153,12 +159,13 @@ def episode_table(sessions: Sequence[Session]) -> list[dict]:
 
 
 def participant_table(sessions: Sequence[Session]) -> list[dict]:
-    """One row per participant (and scenario): outcomes and the advice they gave."""
-    groups: dict[tuple[str, str], list[Session]] = {}
+    """One row per participant, scenario and what the sessions took (a participant taught
+    under two `teach --advice` settings is two rows): outcomes and the advice they gave."""
+    groups: dict[tuple[str, str, str], list[Session]] = {}
     for s in sessions:
-        groups.setdefault((s.participant, s.scenario), []).append(s)
+        groups.setdefault((s.participant, s.scenario, s.advice_taken), []).append(s)
     rows = []
-    for (participant, scenario), group in groups.items():
+    for (participant, scenario, taken), group in groups.items():
         eps = [e for s in group for e in s.episodes]
         advice = [a for s in group for a in s.advice]
         given = [a for a in advice if a.get("status") == "applied"]
@@ -173,6 +180,7 @@ def participant_table(sessions: Sequence[Session]) -> list[dict]:
             {
                 "participant": participant,
                 "scenario": scenario,
+                "advice_taken": taken,
                 "sessions": len(group),
                 "episodes": len(eps),
                 "mean_return": mean("return"),

@@ -46,6 +46,11 @@ function render(s) {
   banner.textContent = s.error
     ? `The learner stopped: ${s.error}. Advice is no longer taken; the session is saved up to its last complete episode — end it with Ctrl-C.`
     : "";
+  // A session that takes one kind of advice (teach --advice) shows only that kind's buttons.
+  for (const [id, other] of [["actions", "evaluations"], ["evaluations", "actions"]]) {
+    const box = document.getElementById(id);
+    box.hidden = box.previousElementSibling.hidden = s.advice_taken === other;
+  }
   document.getElementById("s-episode").textContent = s.episode;
   document.getElementById("s-step").textContent = s.step;
   document.getElementById("s-return").textContent = s.return.toFixed(1);
