@@ -1004,7 +1004,9 @@ def verdict_summary(path: str, threshold: float = 0.5) -> None:
     rejected (rejection sets), judged as the set's kind (a voice experiment's channel; a
     rejection clip as an action and as an evaluation, each half a clip) and as no kind
     (`listen` without --kind, `teach`: once a clip), with the 95 % Wilson interval over
-    the set's distinct clips. What the README's Whisper tables give, from the file alone."""
+    the set's distinct clips; a rejection set also as actions alone and as evaluations alone
+    (`teach --advice actions|evaluations`). What the README's Whisper tables and
+    docs/teach.md give, from the file alone."""
     import json
 
     from dronecoach.speech import protocol as pr
@@ -1022,16 +1024,22 @@ def verdict_summary(path: str, threshold: float = 0.5) -> None:
                 rows["none"][v["clip"]] = good  # a rejection clip's twice: the same verdict
             else:
                 rows["kind"].setdefault(v["clip"], []).append(good)
+                rows.setdefault(v["kind"], {})[v["clip"]] = good
     for (lang, name), rows in sets.items():
         clips = len(rows["kind"])
         what = "rejected" if name.startswith("rejection") else "correct"
-        shares = []
-        for judged in (rows["kind"], rows["none"]):
-            share = sum(sum(g) / len(g) if isinstance(g, list) else g for g in judged.values())
-            lo, hi = pr.wilson(share, clips)
-            shares.append(f"{100 * share / max(1, clips):.1f} % ({lo:.1f}-{hi:.1f})")
-        print(f"{lang} {name}: {clips} clips, {what} at {threshold:g} as its kind {shares[0]}, "
-              f"as no kind {shares[1]}", flush=True)  # fmt: skip
+
+        def share(judged: dict, n: int = clips) -> str:
+            ok = sum(sum(g) / len(g) if isinstance(g, list) else g for g in judged.values())
+            lo, hi = pr.wilson(ok, n)
+            return f"{100 * ok / max(1, n):.1f} % ({lo:.1f}-{hi:.1f})"
+
+        line = (f"{lang} {name}: {clips} clips, {what} at {threshold:g} as its kind "
+                f"{share(rows['kind'])}, as no kind {share(rows['none'])}")  # fmt: skip
+        if what == "rejected":  # what a session taking one kind gets (teach --advice)
+            line += "; as actions " + share(rows.get("action", {}))
+            line += ", as evaluations " + share(rows.get("evaluation", {}))
+        print(line, flush=True)
 
 
 def verdict_digest(path: str) -> None:

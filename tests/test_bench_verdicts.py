@@ -57,6 +57,7 @@ def test_summary_counts_kinds_as_halves_and_no_kind_once(bench, tmp_path, capsys
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith(f"es {rej}: 2 clips, rejected at 0.5 as its kind 75.0 % (")
     assert ", as no kind 50.0 % (" in lines[0]
+    assert "; as actions 50.0 % (" in lines[0] and ", as evaluations 100.0 % (" in lines[0]
     assert lines[1].startswith("es held-out: 2 clips, correct at 0.5 as its kind 100.0 % (")
     assert ", as no kind 50.0 % (" in lines[1]
     assert "as its kind 100.0 %" in lines[2] and "as no kind 0.0 %" in lines[2]
