@@ -21,6 +21,7 @@ from dronecoach.speech.corpus import (
 )
 
 TOKEN = "test-token-0123456789"
+AUTH = {"X-Dronecoach-Token": TOKEN}  # the session token header every request needs
 OUT_OF_DOMAIN = "what a lovely morning for a picnic"
 
 

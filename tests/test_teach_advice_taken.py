@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("fastapi")
 from starlette.testclient import TestClient
-from teach_helpers import TOKEN, spoken, wav_bytes
+from teach_helpers import AUTH, TOKEN, spoken, wav_bytes
 
 from dronecoach.errors import UserError
 from dronecoach.speech.dictionary import kind_of, load_dictionary
@@ -19,12 +19,9 @@ from dronecoach.teach.server import allowed_hosts, create_app
 from dronecoach.teach.session import ADVICE_TAKEN, open_session
 from dronecoach.teach.study import participant_table, read_session
 
-BASE = "http://127.0.0.1:8765"
-AUTH = {"X-Dronecoach-Token": TOKEN}
-
 
 @pytest.fixture(scope="module")
-def listener():
+def listener():  # issue 10's pipeline: hears the synthesised test clips in well under a second
     return Listener(load_dictionary(), recognizer="pocketsphinx")
 
 
@@ -71,7 +68,7 @@ def test_speech_and_browser_text_are_judged_as_the_kind_taken(tmp_path, listener
     asgi = create_app(session, listener, load_dictionary(), "en", TOKEN,
                       allowed_hosts("127.0.0.1", 8765), tmp_path / "rec")  # fmt: skip
     try:
-        with TestClient(asgi, base_url=BASE) as client:
+        with TestClient(asgi, base_url="http://127.0.0.1:8765") as client:
             clip, _ = spoken("turn right", tail_seconds=0.3)
             r = client.post("/api/speech", content=wav_bytes(clip),
                             headers={**AUTH, "Content-Type": "audio/wav"})  # fmt: skip
