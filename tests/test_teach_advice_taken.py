@@ -51,15 +51,16 @@ def test_a_bad_setting_is_refused_before_any_folder(tmp_path):
     assert not (tmp_path / "sessions").exists()
 
 
-def test_the_command_line_offers_what_a_session_takes():
+def test_the_command_line_offers_what_a_session_takes(capsys):
     from dronecoach.cli import build_parser
 
     parser = build_parser()
-    teach = next(
-        a for a in parser._subparsers._group_actions[0].choices["teach"]._actions
-        if "--advice" in a.option_strings
-    )  # fmt: skip
-    assert tuple(teach.choices) == tuple(ADVICE_TAKEN) and teach.default == "both"
+    assert parser.parse_args(["teach"]).advice == "both"
+    for advice in ADVICE_TAKEN:
+        assert parser.parse_args(["teach", "--advice", advice]).advice == advice
+    with pytest.raises(SystemExit):
+        parser.parse_args(["teach", "--advice", "policy"])
+    assert "invalid choice: 'policy'" in capsys.readouterr().err
 
 
 def test_speech_and_browser_text_are_judged_as_the_kind_taken(tmp_path, listener):

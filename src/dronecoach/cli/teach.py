@@ -131,11 +131,10 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     if args.max_steps is not None and args.max_steps < 1:
         raise UserError(f"--max-steps must be >= 1, got {args.max_steps}")
-    from dronecoach.teach.session import _check_speed, check_advice, check_participant
+    from dronecoach.teach.session import _check_speed, check_participant
 
     _check_speed(args.speed)
     check_participant(args.participant)
-    check_advice(args.advice)
     from dronecoach.teach.session import check_agent
 
     if args.backend is None:
