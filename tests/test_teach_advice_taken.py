@@ -15,8 +15,9 @@ from teach_helpers import AUTH, TOKEN, spoken, wav_bytes
 from dronecoach.errors import UserError
 from dronecoach.speech.dictionary import kind_of, load_dictionary
 from dronecoach.teach.listen import Listener
+from dronecoach.teach.report import write_report
 from dronecoach.teach.server import allowed_hosts, create_app
-from dronecoach.teach.session import ADVICE_TAKEN, open_session
+from dronecoach.teach.session import ADVICE_TAKEN, ADVICE_TAKEN_AS, open_session
 from dronecoach.teach.study import participant_table, read_session
 
 
@@ -43,6 +44,14 @@ def test_a_session_that_takes_actions_refuses_evaluations(tmp_path):
     assert meta["advice_taken"] == "actions"
     log = [json.loads(line) for line in (s.folder / "advice.jsonl").read_text().splitlines()]
     assert any(e["command"] == "perfect" and e["status"] == "rejected" for e in log)
+
+
+def test_the_report_names_the_paper_condition_the_session_was(tmp_path):
+    assert set(ADVICE_TAKEN_AS) == set(ADVICE_TAKEN)
+    s = open_session("open", "grid", tmp_path, "en", advice="evaluations")
+    s.close()
+    text = write_report(s).read_text()
+    assert "Advice taken: evaluations only (the paper's reward shaping condition)." in text
 
 
 def test_a_bad_setting_is_refused_before_any_folder(tmp_path):

@@ -8,7 +8,7 @@ from collections import Counter
 from pathlib import Path
 
 from dronecoach.experiment.results import ExperimentResult
-from dronecoach.teach.session import ERROR_FILE, TeachSession, atomic_write
+from dronecoach.teach.session import ADVICE_TAKEN_AS, ERROR_FILE, TeachSession, atomic_write
 
 BASELINE_AGENTS = 20
 
@@ -58,7 +58,8 @@ def _write_report(session: TeachSession, baseline: ExperimentResult | None) -> P
         f"Scenario **{meta.get('scenario_label')}**, backend **{meta.get('backend')}**, "
         f"language {meta.get('lang')}, seed {meta.get('seed')}, started {meta.get('started')}. "
         f"{len(taught.episodes)} complete episode(s), "
-        f"{sum(e.steps for e in taught.episodes)} steps.",
+        f"{sum(e.steps for e in taught.episodes)} steps. "
+        f"Advice taken: {ADVICE_TAKEN_AS[session.advice_taken]}.",
     ]
     if session.error is not None:
         sections.append(

@@ -57,6 +57,11 @@ ADVICE_TAKEN: dict[str, str | None] = {
     "actions": "action",
     "evaluations": "evaluation",
 }
+ADVICE_TAKEN_AS = {  # the same, as report.md says it: the paper's condition it is
+    "both": "actions and evaluations (the paper's policy and reward shaping condition)",
+    "actions": "actions only (the paper's policy shaping condition)",
+    "evaluations": "evaluations only (the paper's reward shaping condition)",
+}
 MAX_QUEUED_ACTIONS = 4  # a person's actions wait at most this deep; more is refused, not lost
 MIN_SPEED, MAX_SPEED = 0.1, 1000.0  # steps per second
 TRAIL_POINTS = 500
