@@ -18,7 +18,7 @@ from dronecoach.teach.listen import Listener
 from dronecoach.teach.report import write_report
 from dronecoach.teach.server import allowed_hosts, create_app
 from dronecoach.teach.session import ADVICE_TAKEN, ADVICE_TAKEN_AS, open_session
-from dronecoach.teach.study import participant_table, read_session
+from dronecoach.teach.study import participant_curves, participant_table, read_session
 
 
 @pytest.fixture(scope="module")
@@ -114,3 +114,5 @@ def test_the_study_keeps_what_each_session_took_apart(tmp_path):
     by = {r["advice_taken"]: r for r in rows}
     assert set(by) == {"both", "actions"}
     assert by["both"]["sessions"] == 2 and by["actions"]["sessions"] == 1
+    sessions = [old, read_session(tmp_path / "b"), read_session(tmp_path / "c")]
+    assert participant_curves(sessions, "open") == {"P01": [10.0, 10.0], "P01 (actions)": [10.0]}

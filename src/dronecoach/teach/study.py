@@ -206,6 +206,19 @@ def _write_csv(path: Path, rows: list[dict], columns: Sequence[str]) -> None:
     write_csv(path, rows, columns)
 
 
+def participant_curves(sessions: Sequence[Session], scenario: str) -> dict[str, list[float]]:
+    """Return per episode of each participant on `scenario`, one curve per participant and
+    setting (as participants.csv's rows): "P01", or "P01 (actions)" for a one-kind session."""
+    by: dict[str, list[float]] = {}
+    for s in sessions:
+        if s.scenario == scenario:
+            name = s.participant
+            if s.advice_taken != "both":
+                name += f" ({s.advice_taken})"
+            by.setdefault(name, []).extend(float(e["return"]) for e in s.episodes)
+    return by
+
+
 def plot_study_curves(sessions: Sequence[Session], baseline, out: Path, scenario: str) -> Path:
     """Each participant's return per episode over the simulated conditions' mean curves."""
     import matplotlib
@@ -225,11 +238,7 @@ def plot_study_curves(sessions: Sequence[Session], baseline, out: Path, scenario
             t = np.arange(len(m))
             ax.plot(t, m, lw=1.5, label=f"simulated: {cond.replace('_', ' ')}")
             ax.fill_between(t, m - sd, m + sd, alpha=0.12)
-    by: dict[str, list[float]] = {}
-    for s in sessions:
-        if s.scenario == scenario:
-            by.setdefault(s.participant, []).extend(float(e["return"]) for e in s.episodes)
-    for participant, returns in by.items():
+    for participant, returns in participant_curves(sessions, scenario).items():
         ax.plot(range(len(returns)), returns, "k--", marker="o", ms=3, lw=1, alpha=0.8)
         if returns:
             ax.annotate(participant, (len(returns) - 1, returns[-1]), fontsize=7)
