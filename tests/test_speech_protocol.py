@@ -78,6 +78,23 @@ def test_a_report_of_whisper_sets_names_its_cpu_path(tmp_path):
     assert saved["whisper_cpu_path"] == cpu_path()
 
 
+def test_the_report_gives_each_set_as_no_kind_too(tmp_path):
+    """An evaluation heard in a set judged as actions is no action; as no kind (listen, teach)
+    it is the evaluation: the report's "as no kind" column counts it as accepted."""
+    noise = ev.non_speech("en", 0)[:2]
+    s = pr.Decoded("rejection (tuning)", "en", False, noise, ["action"] * 2, recognizer="whisper")
+    s.hyps = [Hypothesis("perfect", ("perfect",), "en", logprob=-0.02, no_speech=0.01)] * 2
+    s.seconds = [0.0, 0.0]
+    assert all(u.command is None for u in pr.judge(s, D, 0.5))
+    assert all(u.command == "perfect" for u in pr.judge(s, D, 0.5, as_kind=False))
+    lines = write_protocol_report([s], D, tmp_path / "rep", 0.5)
+    row = next(line for line in lines if line.startswith("| en | whisper | rejection (tuning) |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[7].startswith("0.0 (") and cells[8].startswith("100.0 (")
+    saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
+    assert saved["rows"][0]["no_kind"]["false_acceptance"] == 100.0
+
+
 @given(st.integers(0, 500), st.integers(1, 500))
 def test_the_wilson_interval_is_scipys_and_holds_the_share(k, n):
     """The interval of a proportion is scipy's Wilson interval, holds the observed share and

@@ -120,11 +120,16 @@ def build_sets(
     return sets, sorted(set(skipped))
 
 
-def judge(s: Decoded, dictionary: Dictionary, threshold: float = 0.0) -> list[Understanding]:
+def judge(
+    s: Decoded, dictionary: Dictionary, threshold: float = 0.0, as_kind: bool = True
+) -> list[Understanding]:
+    """Each decode of `s` judged as its kind (the voice experiment's channel) or, with
+    `as_kind=False`, as no kind: against every phrase (`listen` without --kind, `teach`)."""
     from dronecoach.speech.harness import pipeline_for
 
     p = pipeline_for(dictionary, s.lang, replace(s.options, threshold=threshold))
-    return [p.judge(h, k) for h, k in zip(s.hyps, s.kinds, strict=True)]
+    kinds = s.kinds if as_kind else [None] * len(s.hyps)
+    return [p.judge(h, k) for h, k in zip(s.hyps, kinds, strict=True)]
 
 
 def wilson(successes: float, trials: float, z: float = 1.959964) -> tuple[float, float]:

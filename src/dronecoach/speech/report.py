@@ -153,10 +153,12 @@ def write_protocol_report(
         "in-domain clips rejected; correct = delivered right / all in-domain clips; false "
         "acceptance = rejection-set decodes (each clip as an action and as an evaluation) "
         "that became advice. In brackets: the 95 % Wilson interval over the set's clips (a "
-        "rejection clip's two decodes count as one clip).",
+        "rejection clip's two decodes count as one clip). As no kind = the same decodes "
+        "judged against every phrase, as `listen` without --kind and `teach` judge: correct "
+        "for an in-domain set, false acceptance for a rejection set.",
         "",
-        "| language | recogniser | set | clips | accuracy on accepted % | false rejection % | correct % (95 % interval) | false acceptance % (95 % interval) | CPU ms/clip |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| language | recogniser | set | clips | accuracy on accepted % | false rejection % | correct % (95 % interval) | false acceptance % (95 % interval) | as no kind % (95 % interval) | CPU ms/clip |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     rows = []
     for lang, rec in sorted({(s.lang, s.recognizer) for s in sets}):
@@ -164,9 +166,11 @@ def write_protocol_report(
         judged = [(s, pr.judge(s, dictionary)) for s in mine]
         for s, us in judged:
             m = pr.metrics(s, us, threshold)
+            none = pr.metrics(s, pr.judge(s, dictionary, as_kind=False), threshold)
             secs = [t for t in s.seconds if t > 0]
             ms = f"{1000 * statistics.fmean(secs):.0f}" if secs else "cached"
-            rows.append({"language": lang, "recognizer": rec, "set": s.name, "cpu_ms": ms, **m})
+            rows.append({"language": lang, "recognizer": rec, "set": s.name, "cpu_ms": ms, **m,
+                         "no_kind": none})  # fmt: skip
 
             def f(key: str, m=m) -> str:
                 if key not in m:
@@ -174,9 +178,11 @@ def write_protocol_report(
                 lo, hi = m.get(f"{key}_ci", (None, None))
                 return f"{m[key]:.1f}" + (f" ({lo:.1f}-{hi:.1f})" if lo is not None else "")
 
+            either = f("correct" if s.in_domain else "false_acceptance", none)
             lines.append(
                 f"| {lang} | {rec} | {s.name} | {m['clips']} | {f('accuracy_on_accepted')} | "
-                f"{f('false_rejection')} | {f('correct')} | {f('false_acceptance')} | {ms} |"
+                f"{f('false_rejection')} | {f('correct')} | {f('false_acceptance')} | {either} | "
+                f"{ms} |"
             )
         fig, ax = plt.subplots(figsize=(5, 4))
         for pos, neg, style in (
