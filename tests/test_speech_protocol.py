@@ -56,6 +56,8 @@ def test_metrics_curve_and_report(tmp_path):
     saved = json.loads((tmp_path / "rep" / "protocol.json").read_text())
     assert 0.0 <= saved["chosen"]["en pocketsphinx"] <= 1.0 and len(saved["rows"]) == 2
     assert saved["whisper_cpu_path"] is None  # Whisper heard nothing here
+    # pocketsphinx decodes with the kind's grammar: no figure as no kind
+    assert all(r["no_kind"] == {} for r in saved["rows"])
     assert not any("Whisper's CPU path" in line for line in lines)
 
 

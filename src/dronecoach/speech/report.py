@@ -155,7 +155,8 @@ def write_protocol_report(
         "that became advice. In brackets: the 95 % Wilson interval over the set's clips (a "
         "rejection clip's two decodes count as one clip). As no kind = the same decodes "
         "judged against every phrase, as `listen` without --kind and `teach` judge: correct "
-        "for an in-domain set, false acceptance for a rejection set.",
+        "for an in-domain set, false acceptance for a rejection set (Whisper; pocketsphinx "
+        "decodes with the kind's grammar, so it has none here).",
         "",
         "| language | recogniser | set | clips | accuracy on accepted % | false rejection % | correct % (95 % interval) | false acceptance % (95 % interval) | as no kind % (95 % interval) | CPU ms/clip |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -166,7 +167,10 @@ def write_protocol_report(
         judged = [(s, pr.judge(s, dictionary)) for s in mine]
         for s, us in judged:
             m = pr.metrics(s, us, threshold)
-            none = pr.metrics(s, pr.judge(s, dictionary, as_kind=False), threshold)
+            # as no kind: exact for a free recogniser (it hears the same whatever the kind);
+            # pocketsphinx decoded each clip with its kind's grammar, so it has no such figure
+            free = s.options.resolved == "whisper"
+            none = pr.metrics(s, pr.judge(s, dictionary, as_kind=False), threshold) if free else {}
             secs = [t for t in s.seconds if t > 0]
             ms = f"{1000 * statistics.fmean(secs):.0f}" if secs else "cached"
             rows.append({"language": lang, "recognizer": rec, "set": s.name, "cpu_ms": ms, **m,
