@@ -7,13 +7,15 @@ from __future__ import annotations
 import json
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("fastapi")
 from starlette.testclient import TestClient
 from teach_helpers import AUTH, TOKEN, spoken, wav_bytes
 
 from dronecoach.errors import UserError
-from dronecoach.speech.dictionary import kind_of, load_dictionary
+from dronecoach.speech.dictionary import COMMANDS, kind_of, load_dictionary
 from dronecoach.teach.listen import Listener
 from dronecoach.teach.report import write_report
 from dronecoach.teach.server import allowed_hosts, create_app
@@ -52,6 +54,27 @@ def test_the_report_names_the_paper_condition_the_session_was(tmp_path):
     s.close()
     text = write_report(s).read_text()
     assert "Advice taken: evaluations only (the paper's reward shaping condition)." in text
+
+
+@pytest.fixture(scope="module")
+def one_kind_sessions(tmp_path_factory):
+    out = tmp_path_factory.mktemp("kinds")
+    sessions = {a: open_session("open", "grid", out, "en", advice=a) for a in ADVICE_TAKEN}
+    yield sessions
+    for s in sessions.values():
+        s.close()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(sorted(ADVICE_TAKEN)), st.sampled_from(COMMANDS), st.sampled_from(
+    ["button", "key", "voice", "api"]))  # fmt: skip
+def test_advice_is_refused_exactly_when_its_kind_is_not_taken(one_kind_sessions, advice, c, src):
+    s = one_kind_sessions[advice]
+    event = s.advise(c, src)
+    taken = ADVICE_TAKEN[advice]
+    refused = event.status == "rejected" and "takes" in (event.reason or "")
+    assert refused == (taken is not None and kind_of(c) != taken)
+    s.advisor.actions.clear()  # room for the next example (at most 4 actions wait)
 
 
 def test_a_bad_setting_is_refused_before_any_folder(tmp_path):
